@@ -1,0 +1,355 @@
+"""The Drake grasp scene: one object and two parallel-jaw grippers, built once, queried many times.
+
+``GraspScene`` holds one MultibodyPlant and SceneGraph with the object (a free body with its mass
+properties, a rigid hydroelastic collision geometry on its true mesh) and two floating grippers
+(compliant hydroelastic boxes, fingers open). Every query only moves the grippers in the one
+context and asks the SceneGraph's QueryObject, so no diagram is rebuilt per grasp.
+
+Why the answers are exact on non-convex objects: Drake's point-contact and pairwise-distance
+queries treat a Mesh as its convex hull, so this module never uses them with the object. All
+gripper-object questions go through the hydroelastic contact surface between a compliant gripper
+box and the object's rigid mesh, which Drake computes on the mesh's own triangles, and through
+``ComputeSignedDistanceToPoint``, which Drake evaluates on the true (watertight) mesh. A box
+intersects the object if and only if the object's surface crosses the box, or the box lies wholly
+inside the object; the first is the contact surface, the second a signed distance at the box
+centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    Box,
+    CollisionFilterDeclaration,
+    GeometryId,
+    GeometrySet,
+    HydroelasticContactRepresentation,
+    ProximityProperties,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_grasp.grippers import GripperSpec, load_gripper
+from drake_grasp.poses import validate_poses
+from drake_grasp.scene.contacts import Contacts, closing_contact_points
+from drake_grasp.scene.scene_builder import (
+    ARM_NAMES,
+    GripperInstance,
+    add_gripper,
+    add_object,
+    collision_geometry_ids_by_name,
+)
+
+# The inward normal is read from the object's signed-distance gradient this far (m) outside the
+# contact point, on the finger's side, where the gradient is well defined.
+NORMAL_PROBE_OFFSET = 1.0e-4
+# A patch centre within this distance (m) of the surface counts as on it.
+ON_SURFACE_TOLERANCE = 1.0e-7
+CLOSING_REGION_NAME = "closing_region"
+# A gripper that takes no part in a single-arm query is parked this far from the origin (m).
+PARKING_DISTANCE = 1.0e3
+
+
+def default_plant_config() -> MultibodyPlantConfig:
+    """The plant configuration shared by queries and simulation (SAP for drake:mimic)."""
+    return MultibodyPlantConfig(
+        time_step=1.0e-3,
+        discrete_contact_approximation="sap",
+        contact_model="hydroelastic_with_fallback",
+    )
+
+
+@dataclass
+class SceneConfig:
+    """Parameters of a grasp scene.
+
+    Attributes:
+        plant: Drake's plant configuration.
+        contact_band: vertices of the object's surface within this distance (m) of a finger's
+            first-touch extreme along the closing axis make up that finger's contact patch.
+    """
+
+    plant: MultibodyPlantConfig = field(default_factory=default_plant_config)
+    contact_band: float = 1.0e-5
+
+
+@dataclass(frozen=True)
+class ClosingContact:
+    """The two contacts of one gripper closing on the object, in W.
+
+    Attributes:
+        p_WC: (2, 3) contact points of finger 1 (+x) and finger 2 (-x), metres.
+        n_WC: (2, 3) unit inward normals.
+        width: distance between the contacts along the closing axis, metres.
+    """
+
+    p_WC: np.ndarray
+    n_WC: np.ndarray
+    width: float
+
+
+@dataclass(frozen=True)
+class _ArmQuery:
+    """What one query tells about one gripper."""
+
+    closing: ClosingContact | None
+    palm_collision: bool
+    finger_collision: bool
+
+
+class GraspScene:
+    """An object and two grippers in one Drake diagram, for exact batched contact queries.
+
+    Args:
+        obj: the object (``drake_grasp.load_object``): mesh in W, mass, com, inertia, friction.
+        grippers: the (left, right) grippers, as ``GripperSpec`` or names for ``load_gripper``.
+            They may differ (a heterogeneous pair).
+        config: scene parameters.
+
+    Attributes:
+        obj, grippers, config: as given (grippers as specs).
+        diagram, plant, scene_graph: the built Drake systems.
+        object_geometry_id: the object's collision geometry.
+    """
+
+    def __init__(
+        self, obj, grippers=("panda_hand", "panda_hand"), *, config: SceneConfig | None = None
+    ):
+        if len(grippers) != 2:
+            raise ValueError(f"grippers must be a (left, right) pair, got {len(grippers)} items")
+        self.obj = obj
+        self.grippers: tuple[GripperSpec, GripperSpec] = tuple(
+            g if isinstance(g, GripperSpec) else load_gripper(g) for g in grippers
+        )
+        self.config = config or SceneConfig()
+
+        builder = DiagramBuilder()
+        self.plant, self.scene_graph = AddMultibodyPlant(self.config.plant, builder)
+        self.object_body, self.object_geometry_id = add_object(self.plant, obj)
+        self._arms: list[GripperInstance] = [
+            add_gripper(self.plant, self.scene_graph, spec, arm, friction=float(obj.friction))
+            for spec, arm in zip(self.grippers, ARM_NAMES, strict=True)
+        ]
+        self._closing_region_ids = [self._add_closing_region(arm) for arm in self._arms]
+        self._gripper_geometry_ids = [
+            {
+                name: geometry_id
+                for name, geometry_id in collision_geometry_ids_by_name(
+                    self.plant, self.scene_graph, arm.model_instance
+                ).items()
+                if name != CLOSING_REGION_NAME
+            }
+            for arm in self._arms
+        ]
+        self._filter_collisions()
+        self.plant.Finalize()
+        self.diagram = builder.Build()
+        self._context = self.diagram.CreateDefaultContext()
+        self._plant_context = self.plant.GetMyMutableContextFromRoot(self._context)
+        self._scene_graph_context = self.scene_graph.GetMyContextFromRoot(self._context)
+        self._open_fingers()
+        self._geometry_roles = self._classify_geometries()
+        # Box centres in G, for the "wholly inside the object" half of the intersection test.
+        self._box_centers_G = [
+            {b.name: b.X_GB[:3, 3] for b in spec.boxes_open} for spec in self.grippers
+        ]
+
+    def contacts(self, X_WG: np.ndarray) -> Contacts:
+        """Contacts and collisions of dual-arm grasp poses, with the fingers open.
+
+        Args:
+            X_WG: (N, 2, 4, 4) or (2, 4, 4) poses of the left and right gripper frames G in W.
+
+        Returns:
+            One ``Contacts`` over the N pairs (N = 1 for a single (2, 4, 4) pair).
+
+        Raises:
+            ValueError: ``X_WG`` has the wrong shape, non-finite entries or a non-rigid pose.
+        """
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
+        n = len(X_WG)
+        results = Contacts(
+            points=np.full((n, 4, 3), np.nan),
+            normals=np.full((n, 4, 3), np.nan),
+            widths=np.full((n, 2), np.nan),
+            found=np.zeros((n, 2), bool),
+            palm_collision=np.zeros((n, 2), bool),
+            finger_collision=np.zeros((n, 2), bool),
+            gripper_collision=np.zeros(n, bool),
+        )
+        for i in range(n):
+            arm_queries, results.gripper_collision[i] = self._query(X_WG[i, 0], X_WG[i, 1])
+            for arm, query in enumerate(arm_queries):
+                _store(results, i, arm, query)
+        return results
+
+    def single_contacts(self, X_WG: np.ndarray, *, arm: int = 0) -> Contacts:
+        """Contacts of one gripper alone (the other is parked far away).
+
+        Args:
+            X_WG: (M, 4, 4) or (4, 4) poses of gripper ``arm``'s frame G in W.
+            arm: 0 for the left gripper, 1 for the right one.
+
+        Returns:
+            ``Contacts`` with the other arm's entries empty (not found, no collision) and
+            ``gripper_collision`` all False.
+        """
+        if arm not in (0, 1):
+            raise ValueError(f"arm must be 0 (left) or 1 (right), got {arm!r}")
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
+        pairs = np.repeat(self._parked_poses()[None], len(X_WG), axis=0)
+        pairs[:, arm] = X_WG
+        return self.contacts(pairs)
+
+    def _query(self, X_WG_left: np.ndarray, X_WG_right: np.ndarray) -> tuple[list[_ArmQuery], bool]:
+        poses = (X_WG_left, X_WG_right)
+        for instance, X_WG in zip(self._arms, poses, strict=True):
+            self.plant.SetFreeBodyPose(self._plant_context, instance.base, RigidTransform(X_WG))
+        query_object = self.scene_graph.get_query_output_port().Eval(self._scene_graph_context)
+        surfaces, point_pairs = query_object.ComputeContactSurfacesWithFallback(
+            HydroelasticContactRepresentation.kPolygon
+        )
+        crossing = [set(), set()]  # names of each arm's boxes crossed by the object's surface
+        closing_surfaces = [None, None]
+        gripper_collision = False
+        pairs = [(s.id_M(), s.id_N(), s) for s in surfaces]
+        # A gripper geometry without hydroelastic properties falls back to point contact, where
+        # Drake uses the object's convex hull: a conservative answer, never a missed collision.
+        pairs += [(p.id_A, p.id_B, None) for p in point_pairs]
+        for id_a, id_b, surface in pairs:
+            role_a, role_b = self._geometry_roles.get(id_a), self._geometry_roles.get(id_b)
+            if role_a is None and role_b is None:
+                continue
+            if role_a is not None and role_b is not None:
+                gripper_collision = True
+                continue
+            arm, name = role_a if role_a is not None else role_b
+            if name == CLOSING_REGION_NAME:
+                closing_surfaces[arm] = surface
+            else:
+                crossing[arm].add(name)
+        arm_queries = []
+        for arm, X_WG in enumerate(poses):
+            inside = {
+                name
+                for name, p_GBo in self._box_centers_G[arm].items()
+                if name not in crossing[arm]
+                and self._object_contains(query_object, X_WG[:3, :3] @ p_GBo + X_WG[:3, 3])
+            }
+            colliding = crossing[arm] | inside
+            pad_names = {b.name for b in self.grippers[arm].finger_pads}
+            closing = None
+            if closing_surfaces[arm] is not None:
+                closing = self._closing_contact(query_object, closing_surfaces[arm], X_WG)
+            arm_queries.append(
+                _ArmQuery(
+                    closing=closing,
+                    palm_collision=bool(colliding - pad_names),
+                    finger_collision=bool(colliding & pad_names),
+                )
+            )
+        return arm_queries, gripper_collision
+
+    def _object_contains(self, query_object, p_WQ: np.ndarray) -> bool:
+        for result in query_object.ComputeSignedDistanceToPoint(p_WQ, 0.0):
+            if result.id_G == self.object_geometry_id and result.distance < 0.0:
+                return True
+        return False
+
+    def _closing_contact(self, query_object, surface, X_WG: np.ndarray) -> ClosingContact:
+        mesh = surface.poly_mesh_W()
+        vertices_W = np.array([mesh.vertex(v) for v in range(mesh.num_vertices())])
+        centres_W, nearest_W, width = closing_contact_points(
+            vertices_W, X_WG, contact_band=self.config.contact_band
+        )
+        p_WC, n_WC = np.empty((2, 3)), np.empty((2, 3))
+        for finger, towards_finger_W in enumerate((X_WG[:3, 0], -X_WG[:3, 0])):
+            # Just outside the contact on the finger's side the distance is the offset itself
+            # when the patch centre lies on the surface, and larger when it does not.
+            for candidate_W in (centres_W[finger], nearest_W[finger]):
+                p_WQ = candidate_W + NORMAL_PROBE_OFFSET * towards_finger_W
+                distance, gradient_W = self._object_distance(query_object, p_WQ)
+                if abs(distance - NORMAL_PROBE_OFFSET) < ON_SURFACE_TOLERANCE:
+                    break
+            p_WC[finger] = candidate_W
+            n_WC[finger] = -gradient_W if gradient_W is not None else -towards_finger_W
+        return ClosingContact(p_WC=p_WC, n_WC=n_WC, width=width)
+
+    def _object_distance(self, query_object, p_WQ: np.ndarray):
+        """Signed distance (m) from the object to p_WQ and its unit gradient (None if unknown)."""
+        for result in query_object.ComputeSignedDistanceToPoint(p_WQ, 10 * NORMAL_PROBE_OFFSET):
+            if result.id_G == self.object_geometry_id:
+                gradient = np.asarray(result.grad_W)
+                norm = np.linalg.norm(gradient)
+                return result.distance, (gradient / norm if norm > 0.5 else None)
+        return np.inf, None
+
+    def _parked_poses(self) -> np.ndarray:
+        parked = np.repeat(np.eye(4)[None], 2, axis=0)
+        parked[0, :3, 3] = [PARKING_DISTANCE, 0.0, 0.0]
+        parked[1, :3, 3] = [-PARKING_DISTANCE, 0.0, 0.0]
+        return parked
+
+    def _add_closing_region(self, instance: GripperInstance) -> GeometryId:
+        spec = instance.spec
+        properties = ProximityProperties()
+        # Only the region's shape matters: the query reads the surface inside it, not pressure.
+        AddCompliantHydroelasticProperties(
+            resolution_hint=float(spec.closing_region_size.min()),
+            hydroelastic_modulus=1.0e6,
+            properties=properties,
+        )
+        return self.plant.RegisterCollisionGeometry(
+            instance.base,
+            RigidTransform(spec.closing_region_center_G),
+            Box(*spec.closing_region_size),
+            CLOSING_REGION_NAME,
+            properties,
+        )
+
+    def _filter_collisions(self) -> None:
+        manager = self.scene_graph.collision_filter_manager()
+        arm_sets = []
+        for gripper_ids, closing_id in zip(
+            self._gripper_geometry_ids, self._closing_region_ids, strict=True
+        ):
+            ids = [*gripper_ids.values(), closing_id]
+            arm_sets.append(GeometrySet(ids))
+            manager.Apply(CollisionFilterDeclaration().ExcludeWithin(GeometrySet(ids)))
+        for arm, closing_id in enumerate(self._closing_region_ids):
+            manager.Apply(
+                CollisionFilterDeclaration().ExcludeBetween(
+                    GeometrySet([closing_id]), arm_sets[1 - arm]
+                )
+            )
+
+    def _open_fingers(self) -> None:
+        for instance in self._arms:
+            for joint_name in ("finger_1_joint", "finger_2_joint"):
+                joint = self.plant.GetJointByName(joint_name, instance.model_instance)
+                joint.set_translation(self._plant_context, instance.spec.finger_travel)
+        self.plant.SetFreeBodyPose(self._plant_context, self.object_body, RigidTransform())
+
+    def _classify_geometries(self) -> dict[GeometryId, tuple[int, str]]:
+        roles = {}
+        for arm, (gripper_ids, closing_id) in enumerate(
+            zip(self._gripper_geometry_ids, self._closing_region_ids, strict=True)
+        ):
+            for name, geometry_id in gripper_ids.items():
+                roles[geometry_id] = (arm, name)
+            roles[closing_id] = (arm, CLOSING_REGION_NAME)
+        return roles
+
+
+def _store(results: Contacts, i: int, arm: int, query: _ArmQuery) -> None:
+    results.palm_collision[i, arm] = query.palm_collision
+    results.finger_collision[i, arm] = query.finger_collision
+    if query.closing is not None:
+        results.found[i, arm] = True
+        results.points[i, 2 * arm : 2 * arm + 2] = query.closing.p_WC
+        results.normals[i, 2 * arm : 2 * arm + 2] = query.closing.n_WC
+        results.widths[i, arm] = query.closing.width
