@@ -90,6 +90,7 @@ def run_demo(
         specs,
         X_WG[None],
         out_dir / "pair.png",
+        labels=["collision-free"],
         contact_points_W=contacts.points,
         title=f"{obj.name}: dual-arm pair",
     )
