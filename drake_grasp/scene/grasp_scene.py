@@ -153,6 +153,7 @@ class GraspScene:
         self._scene_graph_context = self.scene_graph.GetMyContextFromRoot(self._context)
         self._open_fingers()
         self._geometry_roles = self._classify_geometries()
+        self._object_bounds_W = np.asarray(obj.mesh.bounds, dtype=float)
         # Box centres in G, for the "wholly inside the object" half of the intersection test.
         self._box_centers_G = [
             {b.name: b.X_GB[:3, 3] for b in spec.boxes_open} for spec in self.grippers
@@ -211,7 +212,7 @@ class GraspScene:
             self.plant.SetFreeBodyPose(self._plant_context, instance.base, RigidTransform(X_WG))
         query_object = self.scene_graph.get_query_output_port().Eval(self._scene_graph_context)
         surfaces, point_pairs = query_object.ComputeContactSurfacesWithFallback(
-            HydroelasticContactRepresentation.kPolygon
+            HydroelasticContactRepresentation.kTriangle
         )
         crossing = [set(), set()]  # names of each arm's boxes crossed by the object's surface
         closing_surfaces = [None, None]
@@ -255,14 +256,16 @@ class GraspScene:
         return arm_queries, gripper_collision
 
     def _object_contains(self, query_object, p_WQ: np.ndarray) -> bool:
+        low, high = self._object_bounds_W
+        if np.any(p_WQ < low) or np.any(p_WQ > high):
+            return False
         for result in query_object.ComputeSignedDistanceToPoint(p_WQ, 0.0):
             if result.id_G == self.object_geometry_id and result.distance < 0.0:
                 return True
         return False
 
     def _closing_contact(self, query_object, surface, X_WG: np.ndarray) -> ClosingContact:
-        mesh = surface.poly_mesh_W()
-        vertices_W = np.array([mesh.vertex(v) for v in range(mesh.num_vertices())])
+        vertices_W = np.array(surface.tri_mesh_W().vertices())
         centres_W, nearest_W, width = closing_contact_points(
             vertices_W, X_WG, contact_band=self.config.contact_band
         )
