@@ -1,0 +1,88 @@
+"""Stability analysis of dual-arm grasps: force closure (DG16M) and grasp quality metrics.
+
+    fc = force_closure(p_WC, n_WC, obj, preset="dg16m")     # p_WC, n_WC: (N, 4, 3)
+    fc.residual, fc.rank, fc.stable, fc.forces, fc.status, fc.method
+
+Modules, one job each:
+
+* :mod:`presets`: the `dg16m` and `physical` presets and their resolution against an object;
+* :mod:`grasp_matrix`: contact frames, the PCWF grasp matrix, its numerical rank;
+* :mod:`bounded_cone`: the admissible contact forces (friction cone capped by a force ball):
+  support function, projection, membership;
+* :mod:`socp_mathematicalprogram`: the SOCP through Drake's MathematicalProgram (reference);
+* :mod:`batched_solver` and :mod:`certificates`: the vectorised, certified solver;
+* :mod:`force_closure`: the public test, choosing the path and falling back;
+* :mod:`metrics`: Q(G), the smallest singular value, the Ferrari-Canny epsilon;
+* :mod:`robust_margin`: the largest disturbance resisted in every direction.
+"""
+
+from drake_grasp.stability.batched_solver import BatchedSolution, solve_force_closure_batched
+from drake_grasp.stability.bounded_cone import (
+    bounded_cone_contains,
+    bounded_cone_project,
+    bounded_cone_support,
+    bounded_cone_support_point,
+)
+from drake_grasp.stability.certificates import residual_lower_bound, residual_upper_bound
+from drake_grasp.stability.force_closure import (
+    METHODS,
+    STATUSES,
+    ForceClosureResult,
+    force_closure,
+    solve_force_closure,
+)
+from drake_grasp.stability.grasp_matrix import (
+    RANK_RTOL,
+    contact_frames,
+    grasp_matrix,
+    grasp_matrix_rank,
+)
+from drake_grasp.stability.metrics import ferrari_canny, grasp_quality_volume, min_singular_value
+from drake_grasp.stability.presets import (
+    DG16M,
+    PHYSICAL,
+    PRESETS,
+    ContactPhysics,
+    StabilityPreset,
+    get_preset,
+    gravity_wrench,
+    replace_preset,
+    resolve_physics,
+)
+from drake_grasp.stability.robust_margin import AXIS_DISTURBANCES, robust_margin
+from drake_grasp.stability.socp_mathematicalprogram import ForceClosureProgram
+
+__all__ = [
+    "AXIS_DISTURBANCES",
+    "DG16M",
+    "METHODS",
+    "PHYSICAL",
+    "PRESETS",
+    "RANK_RTOL",
+    "STATUSES",
+    "BatchedSolution",
+    "ContactPhysics",
+    "ForceClosureProgram",
+    "ForceClosureResult",
+    "StabilityPreset",
+    "bounded_cone_contains",
+    "bounded_cone_project",
+    "bounded_cone_support",
+    "bounded_cone_support_point",
+    "contact_frames",
+    "ferrari_canny",
+    "force_closure",
+    "get_preset",
+    "grasp_matrix",
+    "grasp_matrix_rank",
+    "grasp_quality_volume",
+    "gravity_wrench",
+    "min_singular_value",
+    "replace_preset",
+    "residual_lower_bound",
+    "residual_upper_bound",
+    "resolve_physics",
+    "robust_margin",
+    "solve_force_closure",
+    "solve_force_closure_batched",
+]

@@ -1,0 +1,178 @@
+"""Certified bounds on the optimal residual wrench of the force-closure SOCP.
+
+For a pair with grasp matrix G = [G_1 ... G_4] (6 x 12), external wrench w and admissible sets
+K_i = K(mu, f_max_i) (:mod:`bounded_cone`), the optimal residual is
+
+    r* = min_{f_i in K_i} ||sum_i G_i f_i + w||.
+
+Upper bound. Any admissible f gives r* <= ||G f + w||. :func:`residual_upper_bound` takes a
+candidate f (from an approximate solver), projects it exactly onto the K_i, and also tries one
+correction toward zero residual, f' = P_K(f - G^+ (G f + w)) with G^+ = G^T (G G^T)^-1 the
+minimum-norm right inverse: for an interior point that nearly balances the wrench this lands on
+an exactly balancing admissible force set, residual at rounding level. The better of the two
+admissible candidates is returned.
+
+Lower bound (weak duality). For any y with ||y|| <= 1 and any f with f_i in K_i,
+||G f + w|| >= y . (G f + w) = y . w + sum_i (G_i^T y) . f_i >= y . w - sum_i h_i(-G_i^T y),
+where h_i is the support function of K_i. Hence
+
+    r* >= phi(y) = y . w - sum_i h_{K_i}(-G_i^T y),
+
+with equality at the optimal y = (G f* + w) / r* when r* > 0 (strong duality holds: the K_i are
+compact). :func:`residual_lower_bound` evaluates phi exactly from the closed-form support function.
+
+So a candidate with ||G f + w|| <= threshold proves "stable", and a y with phi(y) > threshold
+proves "unstable", whatever solver produced them; only float64 rounding (about 1e-13 N here)
+separates the computed bounds from exact ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_grasp.stability.bounded_cone import bounded_cone_project, bounded_cone_support
+
+__all__ = [
+    "UpperBound",
+    "lower_bound_last",
+    "residual_lower_bound",
+    "residual_upper_bound",
+    "right_inverse_gram",
+    "upper_bound_last",
+]
+
+
+@dataclass
+class UpperBound:
+    """An admissible force set and the residual it achieves.
+
+    Attributes:
+        residual: (N,) ||G f_C + w|| (N), an upper bound on the optimal residual.
+        f_C: (N, 4, 3) contact-frame forces (N), each exactly in its K_i.
+        wrench_error: (N, 6) G f_C + w, the unbalanced wrench ([N; N*m]).
+    """
+
+    residual: np.ndarray
+    f_C: np.ndarray
+    wrench_error: np.ndarray
+
+
+def right_inverse_gram(G: np.ndarray) -> np.ndarray:
+    """Returns (G G^T)^-1 for (N, 6, 12) grasp matrices of full row rank, shape (N, 6, 6)."""
+    return np.linalg.inv(G @ np.swapaxes(G, -1, -2))
+
+
+# The bounds are computed with the batch axis last (contiguous per-pair vectors, several times
+# faster in numpy); the public functions below take and return the usual batch-first arrays.
+
+
+def upper_bound_last(
+    G: np.ndarray,
+    w: np.ndarray,
+    f: np.ndarray,
+    mu: float,
+    f_max: np.ndarray,
+    gram_inverse: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batch-last :func:`residual_upper_bound`.
+
+    Args:
+        G: (6, 12, N) grasp matrices.
+        w: (6,) external wrench.
+        f: (4, 3, N) candidate contact-frame forces (N).
+        mu: Friction coefficient.
+        f_max: (4,) per-contact force bounds (N).
+        gram_inverse: Optional (6, 6, N) (G G^T)^-1.
+
+    Returns:
+        (residual (N,), admissible forces (4, 3, N), wrench error (6, N)).
+    """
+    n = f.shape[-1]
+    r = np.asarray(f_max, dtype=float)[:, None]
+    f_a = bounded_cone_project(f, mu, r, axis=1)
+    e_a = np.einsum("ajn,jn->an", G, f_a.reshape(12, n)) + w[:, None]
+    r_a = np.sqrt(np.einsum("an,an->n", e_a, e_a))
+    if gram_inverse is None:
+        return r_a, f_a, e_a
+    step = np.einsum("ajn,an->jn", G, np.einsum("abn,bn->an", gram_inverse, e_a))
+    f_b = bounded_cone_project(f_a - step.reshape(4, 3, n), mu, r, axis=1)
+    e_b = np.einsum("ajn,jn->an", G, f_b.reshape(12, n)) + w[:, None]
+    r_b = np.sqrt(np.einsum("an,an->n", e_b, e_b))
+    better = r_b < r_a
+    return np.where(better, r_b, r_a), np.where(better, f_b, f_a), np.where(better, e_b, e_a)
+
+
+def lower_bound_last(
+    G: np.ndarray, w: np.ndarray, y: np.ndarray, mu: float, f_max: np.ndarray
+) -> np.ndarray:
+    """Batch-last :func:`residual_lower_bound`: G (6, 12, N), y (6, N); returns (N,)."""
+    n = y.shape[-1]
+    norm = np.sqrt(np.einsum("an,an->n", y, y))
+    y = y / np.where(norm > 0, norm, np.inf)  # a zero direction gives the bound 0
+    d = -np.einsum("ajn,an->jn", G, y).reshape(4, 3, n)  # -G_i^T y for each contact
+    support = bounded_cone_support(d, mu, np.asarray(f_max, dtype=float)[:, None], axis=1)
+    return w @ y - support.sum(axis=0)
+
+
+def _batch_last(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype=float), 0, -1))
+
+
+def residual_upper_bound(
+    G: np.ndarray,
+    w: np.ndarray,
+    f_C: np.ndarray,
+    mu: float,
+    f_max: np.ndarray,
+    *,
+    gram_inverse: np.ndarray | None = None,
+) -> UpperBound:
+    """Returns an admissible force set near `f_C` and the residual it achieves.
+
+    Args:
+        G: (N, 6, 12) grasp matrices.
+        w: (6,) external wrench ([N; N*m]).
+        f_C: (N, 4, 3) candidate contact-frame forces (N), admissible or not.
+        mu: Friction coefficient.
+        f_max: (4,) per-contact force bounds (N).
+        gram_inverse: Optional (N, 6, 6) (G G^T)^-1 (:func:`right_inverse_gram`); when given,
+            the minimum-norm correction toward zero residual is also tried.
+
+    Returns:
+        The UpperBound; its residual is >= the optimal residual up to rounding.
+    """
+    residual, f, e = upper_bound_last(
+        _batch_last(G),
+        np.asarray(w, dtype=float),
+        _batch_last(f_C),
+        mu,
+        f_max,
+        None if gram_inverse is None else _batch_last(gram_inverse),
+    )
+    return UpperBound(residual=residual, f_C=np.moveaxis(f, -1, 0), wrench_error=e.T)
+
+
+def residual_lower_bound(
+    G: np.ndarray, w: np.ndarray, y: np.ndarray, mu: float, f_max: np.ndarray
+) -> np.ndarray:
+    """Returns phi(y) = y . w - sum_i h_{K_i}(-G_i^T y), a lower bound on the optimal residual.
+
+    Args:
+        G: (N, 6, 12) grasp matrices.
+        w: (6,) external wrench ([N; N*m]).
+        y: (N, 6) dual directions; rows are normalised here (a zero row gives the bound 0).
+        mu: Friction coefficient.
+        f_max: (4,) per-contact force bounds (N).
+
+    Returns:
+        (N,) lower bounds (N); a bound <= 0 proves nothing.
+    """
+    return lower_bound_last(
+        _batch_last(G),
+        np.asarray(w, dtype=float),
+        _batch_last(y),
+        mu,
+        f_max,
+    )

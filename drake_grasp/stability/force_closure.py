@@ -1,0 +1,265 @@
+"""`force_closure`: can two parallel-jaw grasps hold the object? (DG16M, thesis section 4.3.1)
+
+For each pair of grasps (four point contacts with friction, ordered [left finger 1, left finger 2,
+right finger 1, right finger 2]) the test is
+
+1. the rank filter: rank(G) = 6 (thesis eq. 4.3, :func:`grasp_matrix_rank`), else the pair is
+   "rank_deficient" and unstable, without an optimisation (as in the released DG16M code);
+2. the SOCP: r* = min ||sum_i G_i f_i + w_ext|| over ||f_i|| <= f_max_i and
+   ||f_i^t|| <= mu f_i^n (eqs. 4.4-4.7), with w_ext the gravity wrench about the centre of mass;
+   the pair is stable when r* <= threshold (eq. 4.8).
+
+Two paths solve step 2 and give the same labels:
+
+* ``method="batched"`` (default): the vectorised interior-point solver of :mod:`batched_solver`
+  proves each label with a primal or a dual certificate; every pair it cannot prove (its optimum
+  is within the certification margin of the threshold, or it is numerically hard) is solved by
+  the MathematicalProgram path instead, so its labels are the reference labels on every pair.
+* ``method="mathematicalprogram"``: Drake's MathematicalProgram with Clarabel (or SCS), one
+  reused program updated per pair (:mod:`socp_mathematicalprogram`): the reference.
+
+Pairs near the threshold. Every residual reported is achieved by the reported, exactly
+admissible forces, so it is an upper bound on r*; the label is "stable" when it is <= threshold.
+The batched path claims "stable" only for residuals <= threshold / 2 (leaving the reference's
+suboptimality 5e-6 N of room at the DG16M threshold, over a thousand times what Clarabel was
+measured to need on stable pairs) and "unstable" only with a dual bound r* > threshold (then no
+admissible forces, the reference's included, can come under the threshold). A pair whose
+optimum lies in between, within the solvers' tolerance of the threshold, is decided by the
+reference path, by the same rule. Residuals of unstable pairs are certified to within
+1e-7 N + 1e-6 r of the optimum.
+
+Large inputs are processed in chunks (65,536 pairs by default) so that memory stays bounded, and
+chunks can be spread over worker processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from drake_grasp.stability.batched_solver import solve_force_closure_batched
+from drake_grasp.stability.grasp_matrix import (
+    RANK_RTOL,
+    contact_frames,
+    grasp_matrix_from_frames,
+    grasp_matrix_rank,
+    validate_contacts,
+)
+from drake_grasp.stability.presets import ContactPhysics, StabilityPreset, resolve_physics
+from drake_grasp.stability.socp_mathematicalprogram import SOLVERS, ForceClosureProgram
+
+__all__ = ["METHODS", "STATUSES", "ForceClosureResult", "force_closure", "solve_force_closure"]
+
+METHODS = ("batched", "mathematicalprogram")
+PARALLEL_MIN_PAIRS = 8192  # below this, starting worker processes costs more than it saves
+STATUSES = ("stable", "unstable", "rank_deficient", "solver_failed")
+
+
+@dataclass
+class ForceClosureResult:
+    """The force-closure answer for N dual-arm pairs.
+
+    Attributes:
+        residual: (N,) optimal residual wrench norm ||sum_i G_i f_i + w_ext|| (N, with moments
+            in N*m), achieved by `forces`; NaN where no optimisation ran (rank-deficient) or the
+            solver failed.
+        rank: (N,) numerical rank of the 6 x 12 grasp matrix (relative tolerance RANK_RTOL).
+        stable: (N,) True where rank(G) = 6 and residual <= threshold.
+        forces: (N, 4, 3) optimal contact forces f_WC in W (N) applied by the fingers on the
+            object, each admissible; NaN where residual is NaN.
+        status: (N,) one of "stable", "unstable", "rank_deficient", "solver_failed".
+        method: (N,) which path answered: "batched" (certified by the batched solver),
+            "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation).
+        physics: The resolved physical parameters (mu, f_max, mass, g, threshold, centre of
+            mass) the pairs were tested with.
+    """
+
+    residual: np.ndarray
+    rank: np.ndarray
+    stable: np.ndarray
+    forces: np.ndarray
+    status: np.ndarray
+    method: np.ndarray
+    physics: ContactPhysics = field(repr=False)
+
+    def __len__(self) -> int:
+        return int(self.residual.shape[0])
+
+
+def _empty(n: int) -> dict[str, np.ndarray]:
+    return {
+        "residual": np.full(n, np.nan),
+        "rank": np.zeros(n, dtype=np.int64),
+        "stable": np.zeros(n, dtype=bool),
+        "forces": np.full((n, 4, 3), np.nan),
+        "status": np.full(n, "rank_deficient", dtype="<U14"),
+        "method": np.full(n, "rank_filter", dtype="<U19"),
+    }
+
+
+def _solve_with_program(
+    G: np.ndarray, physics: ContactPhysics, solver: str, solver_options: dict | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Returns (residual, f_C, success, stable) of the MathematicalProgram path."""
+    program = ForceClosureProgram(
+        mu=physics.mu,
+        f_max=physics.f_max,
+        w_ext=physics.w_ext,
+        solver=solver,
+        solver_options=solver_options,
+    )
+    solution = program.solve_batch(G)
+    stable = solution.success & (solution.residual <= physics.threshold)
+    return solution.residual, solution.f_C, solution.success, stable
+
+
+def solve_force_closure(
+    p_WC: np.ndarray,
+    n_WC: np.ndarray,
+    physics: ContactPhysics,
+    *,
+    method: str = "batched",
+    solver: str = "clarabel",
+    solver_options: dict | None = None,
+    rank_rtol: float = RANK_RTOL,
+) -> dict[str, np.ndarray]:
+    """Runs the force-closure test on one chunk of validated pairs.
+
+    Args:
+        p_WC: (N, 4, 3) contact points in W (m), validated (:func:`validate_contacts`).
+        n_WC: (N, 4, 3) unit inward normals in W, validated.
+        physics: The resolved physics.
+        method: "batched" or "mathematicalprogram".
+        solver: The MathematicalProgram solver, "clarabel" or "scs".
+        solver_options: Extra options for that solver.
+        rank_rtol: Relative tolerance of the rank filter.
+
+    Returns:
+        The ForceClosureResult fields (without physics) as a dict of arrays.
+    """
+    n = p_WC.shape[0]
+    out = _empty(n)
+    R_WC = contact_frames(n_WC)
+    G = grasp_matrix_from_frames(p_WC, R_WC, physics.p_WCm)
+    out["rank"] = grasp_matrix_rank(G, rtol=rank_rtol)
+    full = np.flatnonzero(out["rank"] == 6)
+    f_C = np.full((n, 4, 3), np.nan)
+    if method == "batched":
+        batched = solve_force_closure_batched(
+            G[full],
+            physics.w_ext,
+            mu=physics.mu,
+            f_max=physics.f_max,
+            threshold=physics.threshold,
+        )
+        done = full[batched.certified]
+        out["residual"][done] = batched.residual[batched.certified]
+        out["stable"][done] = batched.stable[batched.certified]
+        out["method"][done] = "batched"
+        f_C[done] = batched.f_C[batched.certified]
+        reference = full[~batched.certified]
+    else:
+        reference = full
+    if reference.size:
+        residual, f_ref, success, stable = _solve_with_program(
+            G[reference], physics, solver, solver_options
+        )
+        out["residual"][reference] = residual
+        out["stable"][reference] = stable
+        out["method"][reference] = "mathematicalprogram"
+        f_C[reference] = f_ref
+        out["status"][reference[~success]] = "solver_failed"
+    solved = full[out["status"][full] != "solver_failed"]
+    out["status"][solved] = np.where(out["stable"][solved], "stable", "unstable")
+    # Contact-frame forces to W: f_WC = R_WC f_C.
+    out["forces"] = np.einsum("nkij,nkj->nki", R_WC, f_C)
+    return out
+
+
+def _solve_chunk(args: tuple) -> dict[str, np.ndarray]:
+    p_WC, n_WC, physics, kwargs = args
+    return solve_force_closure(p_WC, n_WC, physics, **kwargs)
+
+
+def force_closure(
+    p_WC: np.ndarray,
+    n_WC: np.ndarray,
+    obj: Any,
+    *,
+    preset: str | StabilityPreset = "physical",
+    grippers: Sequence[Any] | None = None,
+    f_max: float | Sequence[float] | None = None,
+    method: str = "batched",
+    solver: str = "clarabel",
+    solver_options: dict | None = None,
+    chunk_size: int = 65536,
+    workers: int = 1,
+) -> ForceClosureResult:
+    """Tests dual-arm pairs for force closure under gravity (DG16M, thesis section 4.3.1).
+
+    Args:
+        p_WC: (N, 4, 3) contact points in W (m), ordered [left f1, left f2, right f1, right f2];
+            a single pair may be given as (4, 3).
+        n_WC: (N, 4, 3) inward contact normals in W (pointing into the object), any length.
+        obj: The object: ``.com`` (3,) m in W, and ``.mass`` (kg) / ``.friction`` when the
+            preset takes them from the object.
+        preset: "physical" (default: the object's mass and friction, the grippers' force, g =
+            9.81), "dg16m" (mu 0.4, f_max 60 N, 6 kg, g = 10), or a StabilityPreset.
+        grippers: (left, right) grippers with ``.grip_force`` (N), for presets that take f_max
+            from the grippers.
+        f_max: Per-contact force bound (N), a float or (left, right); overrides the preset.
+        method: "batched" (certified vectorised solver, with the reference path for any pair it
+            cannot certify) or "mathematicalprogram" (the reference path for every pair).
+        solver: MathematicalProgram solver: "clarabel" (default) or "scs".
+        solver_options: Extra options for that solver, e.g. {"tol_gap_abs": 1e-10}.
+        chunk_size: Pairs per chunk; peak memory grows with it, about 1 kB per pair.
+        workers: Worker processes sharing the chunks (1: all in this process); the chunks are
+            made small enough to give each worker a share. Inputs below PARALLEL_MIN_PAIRS are
+            solved in this process. Use more than 1 only when the caller is not already
+            parallel (the data set pipeline runs one process per object).
+
+    Returns:
+        The ForceClosureResult of the N pairs.
+
+    Raises:
+        ValueError: Naming the argument that is malformed (shapes, NaN points, zero normals, a
+            missing or non-finite ``obj.com``, unknown preset or method, ...).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method={method!r} is not known; choose one of {METHODS}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver={solver!r} is not supported; choose one of {SOLVERS}")
+    if int(chunk_size) < 1 or int(workers) < 1:
+        raise ValueError(f"chunk_size and workers must be positive, got {chunk_size}, {workers}")
+    p_WC = np.asarray(p_WC, dtype=float)
+    n_WC = np.asarray(n_WC, dtype=float)
+    if p_WC.shape == (4, 3):
+        p_WC = p_WC[None]
+    if n_WC.shape == (4, 3):
+        n_WC = n_WC[None]
+    p_WC, n_WC = validate_contacts(p_WC, n_WC, num_contacts=4)
+    if p_WC.ndim != 3:
+        raise ValueError(f"p_WC must have shape (N, 4, 3), got {p_WC.shape}")
+    physics = resolve_physics(obj, preset, grippers=grippers, f_max=f_max)
+    kwargs = {"method": method, "solver": solver, "solver_options": solver_options}
+    n = p_WC.shape[0]
+    parallel = workers > 1 and n >= PARALLEL_MIN_PAIRS
+    size = min(int(chunk_size), -(-n // workers)) if parallel else int(chunk_size)
+    jobs = [(p_WC[s : s + size], n_WC[s : s + size], physics, kwargs) for s in range(0, n, size)]
+    if parallel:
+        # Forked workers inherit the imported modules; each builds its own Drake program.
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if "fork" in methods else None)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            parts = list(pool.map(_solve_chunk, jobs))
+    else:
+        parts = [_solve_chunk(job) for job in jobs]
+    if not parts:
+        parts = [_empty(0)]
+    fields = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
+    return ForceClosureResult(physics=physics, **fields)

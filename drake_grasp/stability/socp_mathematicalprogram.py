@@ -1,0 +1,185 @@
+"""The dual-arm force-closure SOCP through Drake's MathematicalProgram: the reference path.
+
+For a pair with grasp matrix G (6 x 12, :func:`grasp_matrix`) and gravity wrench w_ext, the
+program (thesis eqs. 4.4-4.8 with the norm, not its square, as the objective, like the released
+DG16M code) is
+
+    minimise    t
+    over        f_C = [f_C1; f_C2; f_C3; f_C4] (contact-frame forces, N),  t (N)
+    subject to  ||G f_C + w_ext|| <= t                      (residual wrench, Lorentz cone)
+                ||f_Ci|| <= f_max_i                         (force bound, Lorentz cone)
+                ||(f_Ci,t1, f_Ci,t2)|| <= mu f_Ci,n          (friction cone, Lorentz cone)
+
+The friction and force-bound cones are written in contact-frame coordinates, so their
+coefficients are the same for every pair; only the residual cone's A = [1 0; 0 G] and
+b = [0; w_ext] change, and they are updated in place with ``UpdateCoefficients`` rather than the
+program being rebuilt. The solver is Clarabel by default, SCS as the alternative; Mosek is not
+used. When the solver does not report success, the same program is solved again with the
+fallback configurations in RETRIES (Clarabel without equilibration, then SCS at tight
+tolerances): on the library pairs Clarabel stalls ("InsufficientProgress") on about one pair in
+100,000 that these settings solve.
+
+The reported residual is ``||G f_C + w_ext||`` at the returned forces after they are projected
+exactly onto their admissible sets (which moves them by at most the solver's feasibility
+tolerance), so the forces and the residual always describe a physically admissible force set.
+A solve the solver does not report as successful gives status "solver_failed" with NaN residual
+and forces, never a stability label.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.solvers import (
+    ClarabelSolver,
+    MathematicalProgram,
+    ScsSolver,
+    SolverOptions,
+)
+
+from drake_grasp.stability.bounded_cone import bounded_cone_project
+
+__all__ = ["RETRIES", "SOLVERS", "ForceClosureProgram", "ProgramSolution"]
+
+SOLVERS = ("clarabel", "scs")
+_SCS_TIGHT = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 200000}
+RETRIES: dict[str, tuple[tuple[str, dict[str, float | int]], ...]] = {
+    "clarabel": (("clarabel", {"equilibrate_enable": False}), ("scs", _SCS_TIGHT)),
+    "scs": (("clarabel", {}),),
+}
+"""Per primary solver, the (solver, options) tried in turn after a failed solve."""
+
+
+@dataclass
+class ProgramSolution:
+    """The MathematicalProgram answers for a batch of pairs.
+
+    Attributes:
+        residual: (N,) ||G f_C + w_ext|| at the returned forces (N); NaN where the solve failed.
+        f_C: (N, 4, 3) contact-frame forces (N), each exactly in its admissible set; NaN where
+            the solve failed.
+        success: (N,) whether the solver reported success.
+        solver_status: (N,) the solver's own status string (e.g. "Solved", "AlmostSolved").
+    """
+
+    residual: np.ndarray
+    f_C: np.ndarray
+    success: np.ndarray
+    solver_status: np.ndarray
+
+
+class ForceClosureProgram:
+    """One reusable force-closure SOCP; each pair only updates the residual cone.
+
+    Args:
+        mu: Friction coefficient (-).
+        f_max: (4,) bound on each contact force's norm (N).
+        w_ext: (6,) external wrench about Cm in W ([N; N*m]).
+        solver: "clarabel" (default) or "scs".
+        solver_options: Optional extra options, a mapping of option name to value passed to the
+            chosen solver (e.g. {"tol_gap_abs": 1e-10} for Clarabel, {"eps_abs": 1e-9} for SCS).
+        retry: Whether a failed solve is retried with the RETRIES configurations.
+    """
+
+    def __init__(
+        self,
+        *,
+        mu: float,
+        f_max: np.ndarray,
+        w_ext: np.ndarray,
+        solver: str = "clarabel",
+        solver_options: dict[str, float | int] | None = None,
+        retry: bool = True,
+    ) -> None:
+        if solver not in SOLVERS:
+            raise ValueError(f"solver={solver!r} is not supported; choose one of {SOLVERS}")
+        self.mu = float(mu)
+        self.f_max = np.broadcast_to(np.asarray(f_max, dtype=float), (4,)).copy()
+        self.w_ext = np.asarray(w_ext, dtype=float).reshape(6)
+        primary = (
+            solver,
+            {**({} if solver == "clarabel" else _SCS_TIGHT), **(solver_options or {})},
+        )
+        self._attempts = [_configure(*primary)]
+        if retry:
+            self._attempts += [_configure(name, options) for name, options in RETRIES[solver]]
+
+        prog = MathematicalProgram()
+        self._f = prog.NewContinuousVariables(12, "f_C")
+        self._t = prog.NewContinuousVariables(1, "t")
+        friction = np.zeros((3, 3))
+        friction[0, 2] = self.mu  # mu f_n >= ||(f_t1, f_t2)||
+        friction[1, 0] = 1.0
+        friction[2, 1] = 1.0
+        bound = np.vstack([np.zeros((1, 3)), np.eye(3)])  # f_max >= ||f||
+        for i in range(4):
+            f_i = self._f[3 * i : 3 * i + 3]
+            prog.AddLorentzConeConstraint(friction, np.zeros(3), f_i)
+            prog.AddLorentzConeConstraint(bound, np.array([self.f_max[i], 0.0, 0.0, 0.0]), f_i)
+        self._A = np.zeros((7, 13))
+        self._A[0, 0] = 1.0
+        self._b = np.concatenate([[0.0], self.w_ext])
+        self._residual_cone = prog.AddLorentzConeConstraint(
+            self._A, self._b, np.concatenate([self._t, self._f])
+        ).evaluator()
+        prog.AddLinearCost(np.array([1.0]), 0.0, self._t)
+        self._prog = prog
+
+    def solve(self, G: np.ndarray) -> tuple[np.ndarray, bool, str]:
+        """Solves one pair, retrying failed solves with the fallback configurations.
+
+        Args:
+            G: (6, 12) grasp matrix (contact-frame forces to wrench about Cm in W).
+
+        Returns:
+            (f_C (4, 3) forces as returned by the solver, success, solver status string; after a
+            retry the statuses of all attempts joined by " > ").
+        """
+        self._A[1:, 1:] = G
+        self._residual_cone.UpdateCoefficients(self._A, self._b)
+        statuses = []
+        for solver, options in self._attempts:
+            result = solver.Solve(self._prog, None, options)
+            details = result.get_solver_details()
+            status = getattr(details, "status", None)
+            statuses.append(str(status if status is not None else details.scs_status))
+            f_C = result.GetSolution(self._f).reshape(4, 3)
+            if result.is_success() and np.all(np.isfinite(f_C)):
+                return f_C, True, " > ".join(statuses)
+        return f_C, False, " > ".join(statuses)
+
+    def solve_batch(self, G: np.ndarray) -> ProgramSolution:
+        """Solves each pair in turn, reusing the program.
+
+        Args:
+            G: (N, 6, 12) grasp matrices.
+
+        Returns:
+            The ProgramSolution for the N pairs.
+        """
+        G = np.asarray(G, dtype=float)
+        n = G.shape[0]
+        f_C = np.full((n, 4, 3), np.nan)
+        success = np.zeros(n, dtype=bool)
+        solver_status = np.empty(n, dtype=object)
+        for k in range(n):
+            f_k, ok, status = self.solve(G[k])
+            solver_status[k] = status
+            if ok:
+                f_C[k] = bounded_cone_project(f_k, self.mu, self.f_max)
+                success[k] = True
+        residual = np.linalg.norm(
+            np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + self.w_ext, axis=-1
+        )
+        return ProgramSolution(
+            residual=residual, f_C=f_C, success=success, solver_status=solver_status.astype(str)
+        )
+
+
+def _configure(name: str, options: dict[str, float | int]) -> tuple[object, SolverOptions]:
+    solver = ClarabelSolver() if name == "clarabel" else ScsSolver()
+    solver_options = SolverOptions()
+    for option, value in options.items():
+        solver_options.SetOption(solver.solver_id(), option, value)
+    return solver, solver_options
