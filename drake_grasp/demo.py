@@ -2,8 +2,10 @@
 
 Steps: build a library object, put it and two grippers into one Drake scene, draw antipodal
 candidates for each gripper, keep those that close on the object without collisions (exact
-queries on the true mesh), pick the pair whose grasp centres lie farthest apart and do not
-collide with each other, print its contacts and collision flags, and draw it.
+queries on the true mesh), pick the pair whose grasp centres lie farthest apart, do not collide
+with each other and hold the object by force closure (the ``physical`` preset: the object's mass
+and mu, each gripper's grip force), print its contacts, collision flags and force-closure
+residual, and draw it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from drake_grasp.grippers import load_gripper
 from drake_grasp.objects import load_object
 from drake_grasp.sampling import antipodal_candidate_poses
 from drake_grasp.scene import Contacts, GraspScene
+from drake_grasp.stability import ForceClosureResult, force_closure
 from drake_grasp.visualization import render_grasp_pairs
 
 
@@ -29,12 +32,14 @@ class DemoResult:
     Attributes:
         X_WG: (2, 4, 4) the chosen pair's gripper poses in W.
         contacts: the pair's contacts.
+        stability: the pair's force-closure result (``physical`` preset).
         picture: path of the written picture.
         summary: path of the JSON summary.
     """
 
     X_WG: np.ndarray
     contacts: Contacts
+    stability: ForceClosureResult
     picture: Path
     summary: Path
 
@@ -82,40 +87,51 @@ def run_demo(
             f"{spec.name}: {ok.sum()} of {len(candidates)} candidates close on the object "
             f"without collision"
         )
-    X_WG = _farthest_collision_free_pair(scene, *graspable)
+    X_WG = _farthest_stable_pair(scene, *graspable)
     contacts = scene.contacts(X_WG)
-    _print_pair(contacts)
+    stability = force_closure(contacts.points, contacts.normals, obj, grippers=specs)
+    _print_pair(contacts, stability)
     picture = render_grasp_pairs(
         obj.mesh,
         specs,
         X_WG[None],
         out_dir / "pair.png",
-        labels=["collision-free"],
+        labels=["stable" if stability.stable[0] else "collision-free"],
         contact_points_W=contacts.points,
         title=f"{obj.name}: dual-arm pair",
     )
     summary = out_dir / "pair.json"
-    summary.write_text(json.dumps(_summary(obj, specs, X_WG, contacts), indent=2))
+    summary.write_text(json.dumps(_summary(obj, specs, X_WG, contacts, stability), indent=2))
     print(f"wrote {picture} and {summary} ({time.perf_counter() - start:.1f} s)")
-    return DemoResult(X_WG=X_WG, contacts=contacts, picture=picture, summary=summary)
+    return DemoResult(
+        X_WG=X_WG, contacts=contacts, stability=stability, picture=picture, summary=summary
+    )
 
 
-def _farthest_collision_free_pair(scene: GraspScene, left: np.ndarray, right: np.ndarray):
+def _farthest_stable_pair(scene: GraspScene, left: np.ndarray, right: np.ndarray):
+    """The collision-free pair with the farthest grasp centres that holds by force closure
+    (the first collision-free one of the farthest 200 if none of them holds)."""
     if len(left) == 0 or len(right) == 0:
         raise RuntimeError("no graspable single-arm candidate; draw more surface points")
     tcp = [scene.grippers[a].tcp_offset for a in (0, 1)]
     c_left = left[:, :3, 3] + tcp[0] * left[:, :3, 2]
     c_right = right[:, :3, 3] + tcp[1] * right[:, :3, 2]
     distance = np.linalg.norm(c_left[:, None] - c_right[None], axis=2)
-    for flat in np.argsort(-distance, axis=None)[:50]:
-        i, j = np.unravel_index(flat, distance.shape)
-        X_WG = np.stack([left[i], right[j]])
-        if scene.contacts(X_WG).graspable[0]:
-            return X_WG
-    raise RuntimeError("the 50 farthest pairs all collide; draw more surface points")
+    order = np.argsort(-distance, axis=None)[:200]
+    i, j = np.unravel_index(order, distance.shape)
+    X_WG = np.stack([left[i], right[j]], axis=1)
+    contacts = scene.contacts(X_WG)
+    ok = contacts.graspable
+    if not ok.any():
+        raise RuntimeError("the 200 farthest pairs all collide; draw more surface points")
+    stable = np.zeros(len(X_WG), bool)
+    stable[ok] = force_closure(
+        contacts.points[ok], contacts.normals[ok], scene.obj, grippers=scene.grippers
+    ).stable
+    return X_WG[np.argmax(stable) if stable.any() else np.argmax(ok)]
 
 
-def _print_pair(contacts: Contacts) -> None:
+def _print_pair(contacts: Contacts, stability: ForceClosureResult) -> None:
     names = ["left finger 1", "left finger 2", "right finger 1", "right finger 2"]
     for k, name in enumerate(names):
         p, n = contacts.points[0, k], contacts.normals[0, k]
@@ -129,9 +145,13 @@ def _print_pair(contacts: Contacts) -> None:
         f"{contacts.finger_collision[0].tolist()}, gripper-gripper collision "
         f"{bool(contacts.gripper_collision[0])}"
     )
+    print(
+        f"  force closure (physical preset): {stability.status[0]}, residual "
+        f"{stability.residual[0]:.2e} N, grasp-matrix rank {int(stability.rank[0])}"
+    )
 
 
-def _summary(obj, specs, X_WG, contacts: Contacts) -> dict:
+def _summary(obj, specs, X_WG, contacts: Contacts, stability: ForceClosureResult) -> dict:
     return {
         "object": obj.name,
         "grippers": [s.name for s in specs],
@@ -142,4 +162,10 @@ def _summary(obj, specs, X_WG, contacts: Contacts) -> dict:
         "palm_collision": contacts.palm_collision[0].tolist(),
         "finger_collision": contacts.finger_collision[0].tolist(),
         "gripper_collision": bool(contacts.gripper_collision[0]),
+        "force_closure": {
+            "preset": "physical",
+            "status": str(stability.status[0]),
+            "residual_N": float(stability.residual[0]),
+            "contact_forces_N": stability.forces[0].tolist(),
+        },
     }
