@@ -71,10 +71,17 @@ class SceneConfig:
         plant: Drake's plant configuration.
         contact_band: vertices of the object's surface within this distance (m) of a finger's
             first-touch extreme along the closing axis make up that finger's contact patch.
+        approach_sweep: when positive, every gripper collision box (not the closing region) is
+            replaced by the box it sweeps when the gripper moves this far (m) back along -z_G,
+            so that ``palm_collision`` and ``finger_collision`` answer "does the gripper hit the
+            object anywhere on its last ``approach_sweep`` metres of approach?" in one query
+            (DG16M's approach check, exactly, for the continuum of back-off distances). Contacts
+            (the closing region) are unchanged. 0 (default): the boxes as in the SDF.
     """
 
     plant: MultibodyPlantConfig = field(default_factory=default_plant_config)
     contact_band: float = 1.0e-5
+    approach_sweep: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -145,6 +152,8 @@ class GraspScene:
             }
             for arm in self._arms
         ]
+        if self.config.approach_sweep > 0.0:
+            self._sweep_gripper_boxes(self.config.approach_sweep)
         self._filter_collisions()
         self.plant.Finalize()
         self.diagram = builder.Build()
@@ -313,6 +322,32 @@ class GraspScene:
             CLOSING_REGION_NAME,
             properties,
         )
+
+    def _sweep_gripper_boxes(self, sweep: float) -> None:
+        """Replaces each gripper box by its sweep along -z_G (a box translated along an axis of
+        its own frame sweeps a longer box); only boxes whose z axis is parallel to z_G."""
+        source_id = self.plant.get_source_id()
+        for spec, ids in zip(self.grippers, self._gripper_geometry_ids, strict=True):
+            for box in spec.boxes_open:
+                R_GB = box.X_GB[:3, :3]
+                if not np.allclose(np.abs(R_GB[:, 2]), [0.0, 0.0, 1.0], atol=1e-9):
+                    raise ValueError(
+                        f"gripper {spec.name!r}: box {box.name!r} is not aligned with z_G; "
+                        "approach_sweep needs boxes whose z axis is the approach axis"
+                    )
+                geometry_id = ids[box.name]
+                # The box hangs on its own body F (the palm on the base, a pad on its finger):
+                # shift it in F by half the sweep along -z_G, R_FG = R_FB R_GB^T.
+                X_FB = self.scene_graph.model_inspector().GetPoseInFrame(geometry_id)
+                R_FG = X_FB.rotation().matrix() @ R_GB.T
+                p_FB = X_FB.translation() - 0.5 * sweep * R_FG[:, 2]
+                size = np.asarray(box.size, float) + [0.0, 0.0, sweep]
+                # ChangeShape keeps the geometry's id, name and proximity properties (its
+                # compliant hydroelastic mesh is rebuilt) but not the collision filters declared
+                # before it (measured), so it runs before _filter_collisions.
+                self.scene_graph.ChangeShape(
+                    source_id, geometry_id, Box(*size), RigidTransform(X_FB.rotation(), p_FB)
+                )
 
     def _filter_collisions(self) -> None:
         manager = self.scene_graph.collision_filter_manager()

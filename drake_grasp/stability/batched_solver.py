@@ -104,7 +104,7 @@ class _Problem:
     In the conic form s = h + E x, s in cones, the dual variables z live in the same cones.
     """
 
-    _STATE = ("G_last", "P", "x", "s", "z", "e")
+    _STATE = ("G_last", "P", "M", "x", "s", "z", "e")
 
     def __init__(
         self, G: np.ndarray, w: np.ndarray, mu: float, f_max: np.ndarray, index: np.ndarray
@@ -117,6 +117,9 @@ class _Problem:
         self.iterations = np.zeros(n, dtype=np.int64)
         self.G_last = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N)
         self.P = np.einsum("aim,ajm->ijm", self.G_last, self.G_last)  # G^T G, (12, 12, N)
+        # (G G^T)^-1, (6, 6, N), for the correction toward zero residual; computed once per
+        # pair here (one stacked inverse) rather than for the near-balanced pairs every iteration.
+        self.M = np.ascontiguousarray(np.moveaxis(right_inverse_gram(G), 0, -1))
         self.h = np.zeros((4, 8, 1))
         self.h[0, 4:, 0] = np.asarray(f_max, dtype=float) / self.scale
         # Start each contact halfway between a mid-range squeeze, (0, 0, f_max_i / 2), and its
@@ -136,11 +139,6 @@ class _Problem:
         self.z = np.zeros((4, 8, n))
         self.z[0] = INITIAL_DUAL
         self.e = self.wrench_error()
-
-    def gram_inverse(self, mask: np.ndarray) -> np.ndarray:
-        """Returns (G G^T)^-1, (6, 6, M), for the pairs in `mask` (needed by few pairs)."""
-        G = np.moveaxis(_select(self.G_last, mask), -1, 0)
-        return np.ascontiguousarray(np.moveaxis(right_inverse_gram(G), 0, -1))
 
     def wrench_error(self) -> np.ndarray:
         """Returns G x + w, (6, N), in units of the largest force bound."""
@@ -330,7 +328,7 @@ def solve_force_closure_batched(
                     _select(f, redo),
                     mu,
                     f_max,
-                    problem.gram_inverse(redo) if correct else None,
+                    _select(problem.M, redo) if correct else None,
                 )
         # Lower bound, where it may already certify: the complementarity s . z (times f_max^2,
         # in N^2) estimates the squared objective's suboptimality, so the residual is about

@@ -28,6 +28,13 @@ optimum lies in between, within the solvers' tolerance of the threshold, is deci
 reference path, by the same rule. Residuals of unstable pairs are certified to within
 1e-7 N + 1e-6 r of the optimum.
 
+Labels only. With ``exact_residuals=False`` the batched path stops an unstable pair as soon as
+its dual bound exceeds the threshold, without refining the residual (2.0 instead of 6.9
+interior-point iterations per pair on library pairs): labels are certified exactly as above and
+agree with the reference, but the residual of an unstable pair is only an upper bound on r*
+(the residual of the returned admissible forces, proven > threshold), not the optimum. Stable
+pairs and pairs answered by the reference path are unaffected.
+
 Large inputs are processed in chunks (65,536 pairs by default) so that memory stays bounded, and
 chunks can be spread over worker processes.
 """
@@ -67,7 +74,8 @@ class ForceClosureResult:
     Attributes:
         residual: (N,) optimal residual wrench norm ||sum_i G_i f_i + w_ext|| (N, with moments
             in N*m), achieved by `forces`; NaN where no optimisation ran (rank-deficient) or the
-            solver failed.
+            solver failed. With ``exact_residuals=False``, an unstable pair's residual is that of
+            its admissible `forces`: an upper bound on the optimum, above the threshold.
         rank: (N,) numerical rank of the 6 x 12 grasp matrix (relative tolerance RANK_RTOL).
         stable: (N,) True where rank(G) = 6 and residual <= threshold.
         forces: (N, 4, 3) optimal contact forces f_WC in W (N) applied by the fingers on the
@@ -127,6 +135,7 @@ def solve_force_closure(
     solver: str = "clarabel",
     solver_options: dict | None = None,
     rank_rtol: float = RANK_RTOL,
+    exact_residuals: bool = True,
 ) -> dict[str, np.ndarray]:
     """Runs the force-closure test on one chunk of validated pairs.
 
@@ -138,6 +147,7 @@ def solve_force_closure(
         solver: The MathematicalProgram solver, "clarabel" or "scs".
         solver_options: Extra options for that solver.
         rank_rtol: Relative tolerance of the rank filter.
+        exact_residuals: False to certify labels only (see the module docstring).
 
     Returns:
         The ForceClosureResult fields (without physics) as a dict of arrays.
@@ -156,6 +166,8 @@ def solve_force_closure(
             mu=physics.mu,
             f_max=physics.f_max,
             threshold=physics.threshold,
+            # An infinite gap tolerance certifies an unstable pair by its dual bound alone.
+            gap_atol=1e-7 if exact_residuals else np.inf,
         )
         done = full[batched.certified]
         out["residual"][done] = batched.residual[batched.certified]
@@ -199,6 +211,7 @@ def force_closure(
     solver_options: dict | None = None,
     chunk_size: int = 65536,
     workers: int = 1,
+    exact_residuals: bool = True,
 ) -> ForceClosureResult:
     """Tests dual-arm pairs for force closure under gravity (DG16M, thesis section 4.3.1).
 
@@ -222,6 +235,10 @@ def force_closure(
             made small enough to give each worker a share. Inputs below PARALLEL_MIN_PAIRS are
             solved in this process. Use more than 1 only when the caller is not already
             parallel (the data set pipeline runs one process per object).
+        exact_residuals: True (default): every residual is the optimum (certified to
+            1e-7 N + 1e-6 r for batched unstable pairs). False: labels only, about 3x faster on
+            the batched path; an unstable pair's residual is then an upper bound above the
+            threshold (see the module docstring). Labels are certified either way.
 
     Returns:
         The ForceClosureResult of the N pairs.
@@ -246,7 +263,12 @@ def force_closure(
     if p_WC.ndim != 3:
         raise ValueError(f"p_WC must have shape (N, 4, 3), got {p_WC.shape}")
     physics = resolve_physics(obj, preset, grippers=grippers, f_max=f_max)
-    kwargs = {"method": method, "solver": solver, "solver_options": solver_options}
+    kwargs = {
+        "method": method,
+        "solver": solver,
+        "solver_options": solver_options,
+        "exact_residuals": bool(exact_residuals),
+    }
     n = p_WC.shape[0]
     parallel = workers > 1 and n >= PARALLEL_MIN_PAIRS
     size = min(int(chunk_size), -(-n // workers)) if parallel else int(chunk_size)
