@@ -1,0 +1,188 @@
+"""The build pipeline end to end: CLI, seeds, pool, Ray, SIGKILL + resume, bad meshes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from drake_grasp.cli import main
+from drake_grasp.dataset import PARTIAL_SUFFIX, read_grasp_file
+from drake_grasp.pipeline import BuildConfig, LabelConfig, library_jobs, run_jobs
+from drake_grasp.sampling import SamplingConfig
+
+OBJECTS = ["chair", "bar"]
+SINGLES = 30
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _cli_args(out: Path, *extra: str) -> list[str]:
+    return [
+        "build",
+        "--objects",
+        *OBJECTS,
+        "--out",
+        str(out),
+        "--singles",
+        str(SINGLES),
+        "--max-passing",
+        "100",
+        "--no-progress",
+        *extra,
+    ]
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.h5"))}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """An uninterrupted in-process build (workers 1) through the CLI."""
+    out = tmp_path_factory.mktemp("reference")
+    assert main(_cli_args(out, "--workers", "1")) == 0
+    return out
+
+
+def test_build_writes_one_labelled_file_per_object(reference, capsys):
+    files = _files(reference)
+    assert sorted(files) == ["bar_s0.h5", "chair_s0.h5"]
+    data = read_grasp_file(reference / "chair_s0.h5")
+    assert data.format == "drake_grasp" and data.X_WG.shape[1:] == (2, 4, 4)
+    assert 0 < data.labels.sum() <= 100
+    assert data.singles.shape == (SINGLES, 4, 4)
+    for name in ("q_volume", "min_singular", "ferrari_canny", "robust_margin", "rank"):
+        assert data.qualities[name].shape == (len(data),)
+    # Passing pairs have a positive Q(G) and a non-negative robust margin; failures margin 0.
+    assert np.all(data.qualities["q_volume"][data.labels] > 0)
+    assert np.all(data.qualities["robust_margin"][~data.labels] == 0)
+    assert data.config["build"]["sampling"]["num_grasps"] == SINGLES
+    log = [json.loads(line) for line in (reference / "build_log.jsonl").read_text().splitlines()]
+    assert {entry["name"] for entry in log} == {"chair_s0", "bar_s0"}
+    assert all(entry["status"] == "done" for entry in log)
+
+
+def test_same_seed_same_bytes_on_the_process_pool(reference, tmp_path, capsys):
+    assert main(_cli_args(tmp_path, "--workers", "2")) == 0
+    assert _files(tmp_path) == _files(reference)
+    out = capsys.readouterr().out
+    assert "objects: 2  done: 2" in out and "passing" in out
+
+
+def test_another_seed_gives_other_labels(reference, tmp_path):
+    assert main(_cli_args(tmp_path, "--workers", "1", "--seed", "1", "--objects", "chair")) == 0
+    assert (tmp_path / "chair_s0.h5").read_bytes() != (reference / "chair_s0.h5").read_bytes()
+
+
+def test_resume_skips_finished_objects(reference, tmp_path, capsys):
+    for name, data in _files(reference).items():
+        (tmp_path / name).write_bytes(data)
+    (tmp_path / "bar_s0.h5").write_bytes(b"corrupt")  # not a complete file: redone
+    (tmp_path / f"chair_s0.h5{PARTIAL_SUFFIX}").write_bytes(b"partial")
+    assert main(_cli_args(tmp_path, "--workers", "1", "--resume", "--json")) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["skipped"] == 1 and summary["done"] == 1
+    assert _files(tmp_path) == _files(reference)
+    assert not list(tmp_path.glob(f"*{PARTIAL_SUFFIX}"))
+
+
+def test_ray_tasks_give_the_same_files(reference, tmp_path):
+    pytest.importorskip("ray")
+    assert main(_cli_args(tmp_path, "--ray", "local", "--workers", "2")) == 0
+    assert _files(tmp_path) == _files(reference)
+
+
+def test_sigkill_then_resume_gives_the_same_files(reference, tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    command = [
+        sys.executable,
+        "-m",
+        "drake_grasp.cli",
+        *_cli_args(tmp_path, "--workers", "1", "--objects", "chair", "bar", "stool"),
+    ]
+    process = subprocess.Popen(
+        command,
+        env=env,
+        cwd=REPO,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not list(tmp_path.glob("*.h5")) and time.monotonic() < deadline:
+            assert process.poll() is None, "the build ended before it could be killed"
+            time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGKILL)
+    finally:
+        process.wait()
+    killed = _files(tmp_path)
+    assert 1 <= len(killed) < 3
+    for name in killed:  # nothing corrupt under a final name
+        read_grasp_file(tmp_path / name)
+    assert (
+        main(
+            _cli_args(tmp_path, "--workers", "1", "--resume", "--objects", "chair", "bar", "stool")
+        )
+        == 0
+    )
+    files = _files(tmp_path)
+    assert len(files) == 3
+    for name, data in _files(reference).items():
+        assert files[name] == data
+
+
+def test_bad_meshes_are_reported_and_good_ones_built(tmp_path, capsys):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box((0.3, 0.05, 0.05)).export(meshes / "good_bar.obj")
+    trimesh.creation.box((300.0, 50.0, 50.0)).export(meshes / "mm_bar.obj")
+    (meshes / "empty.stl").write_bytes(b"")
+    (meshes / "broken.obj").write_text("v 0 0 0\nv 1 0\nf 1 2 9\n")
+    out = tmp_path / "out"
+    status = main(
+        [
+            "build",
+            "--meshes",
+            str(meshes),
+            "--out",
+            str(out),
+            "--singles",
+            "20",
+            "--workers",
+            "2",
+            "--no-progress",
+            "--json",
+        ]
+    )
+    assert status == 1
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["done"] == 1 and summary["failed"] == 3
+    assert sorted(p.name for p in out.glob("*.h5")) == ["good_bar.h5"]
+    failures = summary["failures"]
+    assert "millimetres" in failures["mm_bar"]
+    assert "empty" in failures["empty"]
+    assert "broken.obj" in failures["broken"]
+    log = [json.loads(line) for line in (out / "build_log.jsonl").read_text().splitlines()]
+    assert {e["name"]: e["status"] for e in log}["good_bar"] == "done"
+
+
+def test_run_jobs_heterogeneous_grippers(tmp_path):
+    config = BuildConfig(
+        grippers=("panda_hand", "robotiq_2f85"),
+        sampling=SamplingConfig(num_grasps=20),
+        labels=LabelConfig(max_passing=50, metrics=("q_volume",)),
+    )
+    (result,) = run_jobs(library_jobs(["chair"], [0], tmp_path), config)
+    assert result.status == "done" and result.num_singles == (20, 20)
+    data = read_grasp_file(tmp_path / "chair_s0.h5")
+    assert data.singles.shape == (40, 4, 4)
+    assert result.num_pairs <= 20 * 20
