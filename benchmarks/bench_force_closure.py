@@ -5,7 +5,8 @@ On the same pairs (antipodal grasps sampled on every library object, paired at r
 
 1. the batched certified solver through ``force_closure(method="batched")`` (grasp matrices,
    rank filter, certificates and any MathematicalProgram fallback included), in this process and
-   with two worker processes;
+   with two worker processes, with exact residuals (the default) and labels only
+   (``exact_residuals=False``);
 2. the MathematicalProgram path, ``force_closure(method="mathematicalprogram")``: one reused
    program, Clarabel, one pair at a time;
 3. the released DG16M formulation: a CVXPY re-implementation written here from the paper and
@@ -13,8 +14,12 @@ On the same pairs (antipodal grasps sampled on every library object, paired at r
    pair, four 3-vector variables, ||f_i|| <= 60 N, SOC(mu f_n, f_t), objective the residual
    norm, Clarabel, stable when loss < 1e-5), on the first `--cvxpy-pairs` of the same pairs;
 
-then label agreement between the paths and the peak memory of one million pairs (measured in a
-fresh process). Run from the repository root::
+then label agreement between the paths, which stage certified the batched labels (the
+interior-point iterations it took, and the MathematicalProgram fallback), and the peak memory of
+one million pairs (measured in a fresh process). Rates are given per wall second and per CPU
+second (this process and its workers): on a shared machine the CPU figure is the one to compare,
+and twice the 1-process CPU rate estimates two quiet cores. Batched timings are medians of
+``--repeats`` runs. Run from the repository root::
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_force_closure.py
 """
@@ -34,8 +39,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from drake_grasp.stability import force_closure, resolve_physics
+from drake_grasp.stability import (
+    force_closure,
+    grasp_matrix,
+    resolve_physics,
+    solve_force_closure_batched,
+)
 from drake_grasp.stability._synthetic import sample_library_pairs
+from drake_grasp.stability.grasp_matrix import grasp_matrix_rank
 
 
 def sample_pairs(num_pairs: int, seed: int):
@@ -57,24 +68,70 @@ def _label_object(job):
     return {name: getattr(fc, name) for name in FIELDS}
 
 
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its finished child processes (the pool's workers)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def timed_median(repeats: int, *args, **kwargs):
+    """label_all `repeats` times; returns (fields, median wall s, median CPU s)."""
+    runs = [label_all(*args, **kwargs) for _ in range(repeats)]
+    return (
+        runs[-1][0],
+        float(np.median([r[1] for r in runs])),
+        float(np.median([r[2] for r in runs])),
+    )
+
+
+def stage_counts(p, n, which, objects, exact_residuals: bool) -> dict[str, float]:
+    """Which stage certified the batched labels: interior-point iterations used, fallback."""
+    iterations, certified = [], []
+    for k, obj in enumerate(objects):
+        physics = resolve_physics(obj, "dg16m")
+        G = grasp_matrix(p[which == k], n[which == k], np.asarray(obj.com))
+        G = G[grasp_matrix_rank(G) == 6]
+        solution = solve_force_closure_batched(
+            G,
+            physics.w_ext,
+            mu=physics.mu,
+            f_max=physics.f_max,
+            threshold=physics.threshold,
+            gap_atol=1e-7 if exact_residuals else np.inf,
+        )
+        iterations.append(solution.iterations)
+        certified.append(solution.certified)
+    iterations, certified = np.concatenate(iterations), np.concatenate(certified)
+    return {
+        "pairs": len(iterations),
+        "mean_iterations": float(iterations.mean()),
+        "within_1": float(np.mean(certified & (iterations <= 1))),
+        "within_2": float(np.mean(certified & (iterations <= 2))),
+        "within_4": float(np.mean(certified & (iterations <= 4))),
+        "ipm": float(np.mean(certified)),
+        "fallback": float(np.mean(~certified)),
+    }
+
+
 def label_all(p, n, which, objects, *, processes: int = 1, **kwargs):
     """Runs force_closure object by object (each has its own centre of mass), optionally with a
     process pool over the objects as the data set pipeline does.
 
     Returns:
-        (fields of the concatenated results, wall seconds, CPU seconds of this process).
+        (fields of the concatenated results, wall seconds, CPU seconds of this process and of
+        its worker processes).
     """
     jobs = [
         (p[which == k], n[which == k], np.asarray(o.com), kwargs) for k, o in enumerate(objects)
     ]
-    wall, cpu = time.perf_counter(), time.process_time()
+    wall, cpu = time.perf_counter(), _cpu_seconds()
     if processes > 1:
         context = multiprocessing.get_context("fork")
         with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
             parts = list(pool.map(_label_object, jobs))
     else:
         parts = [_label_object(job) for job in jobs]
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    wall, cpu = time.perf_counter() - wall, _cpu_seconds() - cpu
     fields = {name: np.concatenate([part[name] for part in parts]) for name in FIELDS}
     return fields, wall, cpu
 
@@ -165,6 +222,7 @@ def main() -> None:
     parser.add_argument("--cvxpy-pairs", type=int, default=400, help="pairs for DG16M CVXPY")
     parser.add_argument("--memory-pairs", type=int, default=1_000_000, help="0 to skip")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="batched runs (median)")
     parser.add_argument("--memory-run", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_run:
@@ -177,10 +235,24 @@ def main() -> None:
         f"load average before {os.getloadavg()[0]:.1f}"
     )
 
-    batched, wall, cpu = label_all(p, n, which, objects, method="batched")
-    batched_rate, batched_cpu_rate = len(p) / wall, len(p) / cpu
-    _, wall2, _ = label_all(p, n, which, objects, method="batched", processes=2)
-    batched2_rate = len(p) / wall2
+    rates = {}
+    results = {}
+    for exact in (True, False):
+        for processes in (1, 2):
+            results[exact, processes], wall, cpu = timed_median(
+                args.repeats,
+                p,
+                n,
+                which,
+                objects,
+                processes=processes,
+                method="batched",
+                exact_residuals=exact,
+            )
+            rates[exact, processes] = (len(p) / wall, len(p) / cpu)
+    batched, labels_only = results[True, 1], results[False, 1]
+    batched_rate, batched_cpu_rate = rates[True, 1]
+    batched2_rate = rates[True, 2][0]
     reference, wall, cpu = label_all(p, n, which, objects, method="mathematicalprogram")
     mp_rate, mp_cpu_rate = len(p) / wall, len(p) / cpu
 
@@ -192,25 +264,33 @@ def main() -> None:
     _, cvx_sq_stable = run_cvxpy(p[rows], n[rows], which[rows], objects, "squared")
 
     agree = batched["status"] == reference["status"]
+    agree_labels = labels_only["status"] == reference["status"]
+    stages = {exact: stage_counts(p, n, which, objects, exact) for exact in (True, False)}
     solved = reference["status"] != "rank_deficient"
     diff = np.abs(batched["residual"] - reference["residual"])[solved]
     fallback = int((batched["method"] == "mathematicalprogram").sum())
     print(f"load average after the timed runs {os.getloadavg()[0]:.1f}")
     print()
-    print(f"{'path':58s} {'pairs/s':>9s} {'per CPU s':>10s}")
+    print(f"{'path':62s} {'pairs/s':>9s} {'per CPU s':>10s} {'/ MP CPU':>9s}")
     rows_out = [
-        ("batched certified solver (force_closure), 1 process", batched_rate, batched_cpu_rate),
-        ("batched certified solver, 2 processes over objects", batched2_rate, None),
+        ("batched, exact residuals, 1 process", *rates[True, 1]),
+        ("batched, exact residuals, 2 worker processes over objects", *rates[True, 2]),
+        ("batched, labels only (exact_residuals=False), 1 process", *rates[False, 1]),
+        ("batched, labels only, 2 worker processes over objects", *rates[False, 2]),
         ("MathematicalProgram + Clarabel, reused program", mp_rate, mp_cpu_rate),
         ("DG16M formulation, CVXPY + Clarabel, rebuilt per pair", cvxpy_rate, cvxpy_cpu_rate),
     ]
     for name, rate, cpu_rate in rows_out:
-        cpu_text = f"{cpu_rate:10.1f}" if cpu_rate else f"{'':10s}"
-        print(f"{name:58s} {rate:9.1f} {cpu_text}")
+        print(f"{name:62s} {rate:9.1f} {cpu_rate:10.1f} {cpu_rate / mp_cpu_rate:8.1f}x")
+    print(
+        "two quiet cores, estimated as 2 x the 1-process CPU rate: "
+        f"{2 * rates[True, 1][1]:.0f} pairs/s exact, {2 * rates[False, 1][1]:.0f} labels only"
+    )
     print()
     print(
-        f"batched / MathematicalProgram: {batched_rate / mp_rate:7.1f}x (1 process), "
-        f"{batched2_rate / mp_rate:7.1f}x (2 processes)"
+        f"batched / MathematicalProgram (wall): {batched_rate / mp_rate:7.1f}x (1 process), "
+        f"{batched2_rate / mp_rate:7.1f}x (2 processes); labels only "
+        f"{rates[False, 1][0] / mp_rate:.1f}x, {rates[False, 2][0] / mp_rate:.1f}x"
     )
     print(
         f"batched / DG16M CVXPY:         {batched_rate / cvxpy_rate:7.0f}x (1 process), "
@@ -228,6 +308,18 @@ def main() -> None:
         f"({fallback} pairs answered by the fallback); stable {int(reference['stable'].sum())}, "
         f"rank-deficient {int((~solved).sum())}"
     )
+    print(
+        f"labels only vs MathematicalProgram: {agree_labels.sum()} / {len(p)} agree "
+        f"({int((labels_only['method'] == 'mathematicalprogram').sum())} by the fallback)"
+    )
+    for exact, st in stages.items():
+        print(
+            f"stages ({'exact residuals' if exact else 'labels only'}, {st['pairs']} full-rank "
+            f"pairs): certified within 1 / 2 / 4 interior-point iterations "
+            f"{st['within_1']:.1%} / {st['within_2']:.1%} / {st['within_4']:.1%}, by the "
+            f"interior-point method {st['ipm']:.3%} (mean {st['mean_iterations']:.2f} "
+            f"iterations), fallback {st['fallback']:.3%}; no cheap pre-pass (see RESULTS)"
+        )
     print(
         f"residual |batched - MP|: max {diff.max():.2e} N, max relative "
         f"{np.max(diff / np.maximum(reference['residual'][solved], 1.0)):.2e}"

@@ -78,5 +78,13 @@ def test_worker_processes_give_identical_results():
     p_WC, n_WC = sample_antipodal_pairs(obj, 9000, seed=3)
     one = force_closure(p_WC, n_WC, obj, preset="dg16m")
     two = force_closure(p_WC, n_WC, obj, preset="dg16m", workers=2)
-    for name in ("residual", "rank", "stable", "forces", "status", "method"):
+    for name in ("rank", "stable", "status", "method"):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    # The chunks put pairs into differently composed solver windows, and numpy's vectorised
+    # kernels may round a pair's arithmetic differently by its position in an array (a vector
+    # lane or the scalar tail): the forces of a pair can then differ at 1e-14 N (seen at HEAD
+    # on one of these 9,000 pairs). Anything beyond rounding would be a bug.
+    for name in ("residual", "forces"):
+        np.testing.assert_allclose(
+            getattr(one, name), getattr(two, name), rtol=1e-12, atol=1e-12, err_msg=name
+        )

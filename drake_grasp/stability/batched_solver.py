@@ -19,12 +19,16 @@ method with Nesterov-Todd scaling and Mehrotra's predictor-corrector (the algori
   unstable ones, whose residuals must be accurate).
 
 The interior-point iterates are never trusted as such. After each iteration every pair still
-running is given certified bounds lb <= r* <= ub (:mod:`certificates`): ub from the iterate made
-exactly admissible (and, once its residual is small, corrected toward zero residual), lb from the
-dual direction y = (G f + w) / ||G f + w||. A pair stops as soon as
+running that may be certified (its iterate nearly balances the wrench, or its complementarity
+says the residual may be accurate enough) is given certified bounds lb <= r* <= ub
+(:mod:`certificates`): ub from the iterate made exactly admissible (and, once its residual is
+small, corrected toward zero residual), lb from the dual direction y = (G f + w) / ||G f + w||.
+A pair stops as soon as
 
 * ub <= (1 - stable_margin) * threshold: certified stable, or
-* lb > threshold and ub - lb <= gap_atol + gap_rtol * ub: certified unstable, residual accurate.
+* lb > threshold and ub - lb <= gap_atol + gap_rtol * ub: certified unstable, residual accurate
+  (with gap_atol = inf, labels only: lb > threshold suffices, 1.8 iterations per library pair
+  instead of 6.9 from a larger dual start, and the residual returned is only an upper bound).
 
 Pairs not certified within ``max_iterations`` (optimum within the margin of the threshold, or
 numerically hard) are returned uncertified; :func:`force_closure` sends them to the
@@ -51,17 +55,20 @@ from drake_grasp.stability._second_order_cone import (
     max_step,
     nt_scaling,
 )
-from drake_grasp.stability.bounded_cone import bounded_cone_contains, bounded_cone_support_point
+from drake_grasp.stability.bounded_cone import bounded_cone_support_point
 from drake_grasp.stability.certificates import (
     lower_bound_last,
-    right_inverse_gram,
     upper_bound_last,
 )
 
 __all__ = ["BatchedSolution", "solve_force_closure_batched"]
 
-# The dual start z = INITIAL_DUAL * e (see the module docstring).
+# The dual start z = INITIAL_DUAL * e (see the module docstring). When only labels are asked
+# for (an infinite gap tolerance) a larger start, LABELS_INITIAL_DUAL, proves "unstable" sooner:
+# 1.77 instead of 2.03 iterations per library pair (flat from 0.01 to 0.1), while it would cost
+# exact residuals 0.3 iterations more. Speed only, as for the rest of the start.
 INITIAL_DUAL = 0.003
+LABELS_INITIAL_DUAL = 0.03
 # The correction toward zero residual is tried once a pair's residual is below this fraction of
 # the largest force bound; above it the pair is far from balanced and the correction cannot
 # produce a stable certificate.
@@ -95,6 +102,13 @@ def _select(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.compress(mask, a, axis=-1)
 
 
+def _gram_inverse(G_last: np.ndarray) -> np.ndarray:
+    """Returns (G G^T)^-1, (6, 6, M), for grasp matrices G (6, 12, M) (needed by few pairs, so
+    computed where needed rather than kept for every pair)."""
+    gram = np.einsum("aim,bim->mab", G_last, G_last)
+    return np.ascontiguousarray(np.moveaxis(np.linalg.inv(gram), 0, -1))
+
+
 class _Problem:
     """The per-pair data and interior-point state of the pairs still running (batch last).
 
@@ -104,10 +118,16 @@ class _Problem:
     In the conic form s = h + E x, s in cones, the dual variables z live in the same cones.
     """
 
-    _STATE = ("G_last", "P", "M", "x", "s", "z", "e")
+    _STATE = ("G_last", "P", "x", "s", "z", "e", "ub", "lb", "f_best")
 
     def __init__(
-        self, G: np.ndarray, w: np.ndarray, mu: float, f_max: np.ndarray, index: np.ndarray
+        self,
+        G: np.ndarray,
+        w: np.ndarray,
+        mu: float,
+        f_max: np.ndarray,
+        index: np.ndarray,
+        initial_dual: float = INITIAL_DUAL,
     ) -> None:
         n = G.shape[0]
         self.scale = float(np.max(f_max))  # forces are solved in units of the largest bound
@@ -117,9 +137,6 @@ class _Problem:
         self.iterations = np.zeros(n, dtype=np.int64)
         self.G_last = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N)
         self.P = np.einsum("aim,ajm->ijm", self.G_last, self.G_last)  # G^T G, (12, 12, N)
-        # (G G^T)^-1, (6, 6, N), for the correction toward zero residual; computed once per
-        # pair here (one stacked inverse) rather than for the near-balanced pairs every iteration.
-        self.M = np.ascontiguousarray(np.moveaxis(right_inverse_gram(G), 0, -1))
         self.h = np.zeros((4, 8, 1))
         self.h[0, 4:, 0] = np.asarray(f_max, dtype=float) / self.scale
         # Start each contact halfway between a mid-range squeeze, (0, 0, f_max_i / 2), and its
@@ -137,8 +154,49 @@ class _Problem:
             self.x = x_squeeze
         self.s = self.E(self.x) + self.h
         self.z = np.zeros((4, 8, n))
-        self.z[0] = INITIAL_DUAL
+        self.z[0] = initial_dual
         self.e = self.wrench_error()
+        # Certified bounds lb <= r* <= ub (N) and the admissible forces achieving ub (N).
+        self.ub = np.full(n, np.inf)
+        self.lb = np.full(n, -np.inf)
+        self.f_best = np.zeros((4, 3, n))
+
+    def update_bounds(
+        self,
+        mask: np.ndarray,
+        w_ext: np.ndarray,
+        f_max: np.ndarray,
+        *,
+        correct: bool,
+        dual: bool | np.ndarray,
+    ) -> None:
+        """Tightens the certified bounds of the pairs in `mask` from their current iterates.
+
+        The upper bound comes from the iterate made exactly admissible (it is strictly inside
+        its cones up to rounding; the projection settles that exactly) and, with `correct`,
+        also corrected toward zero residual; the lower bound, for the pairs where `dual` holds
+        (a bool or a mask over the selected pairs), from the dual direction y = G f + w at the
+        admissible forces.
+        """
+        if not mask.any():
+            return
+        sel = np.flatnonzero(mask)
+        G = _select(self.G_last, mask)
+        ub, f, e = upper_bound_last(
+            G,
+            w_ext,
+            _select(self.x, mask) * self.scale,
+            self.mu,
+            f_max,
+            _gram_inverse(G) if correct else None,
+        )
+        better = ub < self.ub[sel]
+        self.ub[sel[better]] = ub[better]
+        self.f_best[..., sel[better]] = f[..., better]
+        dual = np.broadcast_to(dual, sel.shape)
+        if dual.any():
+            lb = lower_bound_last(_select(G, dual), w_ext, _select(e, dual), self.mu, f_max)
+            self.lb[sel[dual]] = np.fmax(self.lb[sel[dual]], lb)  # fmax: ignore a NaN bound
 
     def wrench_error(self) -> np.ndarray:
         """Returns G x + w, (6, N), in units of the largest force bound."""
@@ -259,7 +317,7 @@ def solve_force_closure_batched(
     gap_atol: float = 1e-7,
     gap_rtol: float = 1e-6,
     max_iterations: int = 40,
-    window: int = 2048,
+    window: int = 1024,
 ) -> BatchedSolution:
     """Solves and certifies the force-closure SOCP of many pairs at once.
 
@@ -275,10 +333,13 @@ def solve_force_closure_batched(
         threshold: Stability threshold on the residual norm (N).
         stable_margin: A pair is certified stable when its residual is at most
             (1 - stable_margin) * threshold.
-        gap_atol: Absolute accuracy (N) required of the residual of a certified unstable pair.
+        gap_atol: Absolute accuracy (N) required of the residual of a certified unstable pair;
+            np.inf certifies the label only (lb > threshold), leaving the residual an upper bound.
         gap_rtol: Relative accuracy required of the residual of a certified unstable pair.
         max_iterations: Interior-point iterations before a pair is given up as uncertified.
-        window: Number of pairs iterated together.
+        window: Number of pairs iterated together (1024: the arrays of a window stay small
+            enough to be reused by the allocator instead of being mapped afresh each
+            iteration, 7% faster than 2048 per CPU second).
 
     Returns:
         The BatchedSolution; uncertified pairs carry the best bounds found.
@@ -299,8 +360,10 @@ def solve_force_closure_batched(
     if n == 0:
         return out
 
+    initial_dual = LABELS_INITIAL_DUAL if np.isinf(gap_atol) else INITIAL_DUAL
+
     def admit(start: int, stop: int) -> _Problem:
-        return _Problem(G[start:stop], w_ext, mu, f_max, np.arange(start, stop))
+        return _Problem(G[start:stop], w_ext, mu, f_max, np.arange(start, stop), initial_dual)
 
     problem = admit(0, min(window, n))
     queued = len(problem)
@@ -311,52 +374,39 @@ def solve_force_closure_batched(
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             ok = _interior_point_iteration(problem)
         problem.iterations += 1
-        idx = problem.index
         scale = problem.scale
-        # Upper bound: the iterate itself when it is admissible (it is strictly inside its
-        # cones up to rounding, which the exact test below settles), else its projection.
-        f = problem.x * scale
-        e = problem.e * scale
-        ub = np.sqrt(np.einsum("an,an->n", e, e))
-        outside = ~bounded_cone_contains(f, mu, f_max[:, None], axis=1).all(axis=0)
-        near = ub <= CORRECTION_BELOW * scale  # the correction may balance these exactly
-        for redo, correct in ((outside & ~near, False), (near, True)):
-            if redo.any():
-                ub[redo], f[..., redo], e[..., redo] = upper_bound_last(
-                    _select(problem.G_last, redo),
-                    w_ext,
-                    _select(f, redo),
-                    mu,
-                    f_max,
-                    _select(problem.M, redo) if correct else None,
-                )
-        # Lower bound, where it may already certify: the complementarity s . z (times f_max^2,
-        # in N^2) estimates the squared objective's suboptimality, so the residual is about
-        # s . z / ub from its optimum. The test is only a filter (a pair it holds back is
-        # checked again after the next iteration), so it is generous by a factor of 100.
+        # Bounds are computed only where they may certify this iteration: for the pairs whose
+        # iterate nearly balances the wrench (the correction may prove "stable") and for those
+        # whose complementarity s . z (times f_max^2, in N^2, an estimate of the squared
+        # objective's suboptimality: the residual is about s . z / r from its optimum) says
+        # the residual may be accurate enough to prove "unstable". The latter test is only a
+        # filter (a pair it holds back is checked again after the next iteration), so it is
+        # generous by a factor of 100.
+        r = np.sqrt(np.einsum("an,an->n", problem.e, problem.e)) * scale
         suboptimality = np.einsum("kcn,kcn->n", problem.s, problem.z) * scale**2
-        tolerance = gap_atol + gap_rtol * ub
-        hopeful = (ub > stable_below) & (
-            suboptimality <= 100.0 * tolerance * np.maximum(ub, threshold)
+        near = r <= CORRECTION_BELOW * scale
+        hopeful = (r > stable_below) & (
+            suboptimality <= 100.0 * (gap_atol + gap_rtol * r) * np.maximum(r, threshold)
         )
-        lb = np.full(len(idx), -np.inf)
-        if hopeful.any():
-            lb[hopeful] = lower_bound_last(
-                _select(problem.G_last, hopeful), w_ext, _select(e, hopeful), mu, f_max
-            )
-        better = ub < out.residual[idx]
-        out.residual[idx[better]] = ub[better]
-        out.f_C[idx[better]] = np.moveaxis(_select(f, better), -1, 0)
-        out.lower_bound[idx] = np.fmax(out.lower_bound[idx], lb)  # fmax: ignore a NaN bound
-        out.iterations[idx] = problem.iterations
-        ub, lb = out.residual[idx], out.lower_bound[idx]
-        stable = ub <= stable_below
-        unstable = (lb > threshold) & (ub - lb <= gap_atol + gap_rtol * ub)
+        problem.update_bounds(hopeful & ~near, w_ext, f_max, correct=False, dual=True)
+        problem.update_bounds(near, w_ext, f_max, correct=True, dual=hopeful[near])
+        stable = problem.ub <= stable_below
+        unstable = (problem.lb > threshold) & (
+            problem.ub - problem.lb <= gap_atol + gap_rtol * problem.ub
+        )
         done = stable | unstable
-        out.certified[idx[done]] = True
-        out.stable[idx[stable]] = True
         running = ~done & ok & (problem.iterations < max_iterations)
         if not running.all():
+            # Pairs given up uncertified keep the best bound found, their iterate's included.
+            problem.update_bounds(~running & ~done, w_ext, f_max, correct=False, dual=False)
+            leaving = ~running
+            idx = problem.index[leaving]
+            out.certified[idx] = done[leaving]
+            out.stable[idx] = stable[leaving]
+            out.residual[idx] = problem.ub[leaving]
+            out.lower_bound[idx] = problem.lb[leaving]
+            out.f_C[idx] = np.moveaxis(_select(problem.f_best, leaving), -1, 0)
+            out.iterations[idx] = problem.iterations[leaving]
             problem.keep(running)
         if queued < n and len(problem) < 0.75 * window:
             stop = min(n, queued + window - len(problem))

@@ -29,7 +29,7 @@ reference path, by the same rule. Residuals of unstable pairs are certified to w
 1e-7 N + 1e-6 r of the optimum.
 
 Labels only. With ``exact_residuals=False`` the batched path stops an unstable pair as soon as
-its dual bound exceeds the threshold, without refining the residual (2.0 instead of 6.9
+its dual bound exceeds the threshold, without refining the residual (1.8 instead of 6.9
 interior-point iterations per pair on library pairs): labels are certified exactly as above and
 agree with the reference, but the residual of an unstable pair is only an upper bound on r*
 (the residual of the returned admissible forces, proven > threshold), not the optimum. Stable
