@@ -8,11 +8,13 @@ The public API (DESIGN.md)::
     scene = dg.GraspScene(obj, grippers=(grip, grip))
     c = scene.contacts(X_WG)            # X_WG: (N, 2, 4, 4)
     fc = dg.force_closure(c.points, c.normals, obj, preset="dg16m")
+    sim = dg.simulate_lift(scene, X_WG) # sim.success, sim.displacement, sim.reason
 """
 
 from drake_grasp.grippers import GripperSpec, available_grippers, load_gripper
 from drake_grasp.objects import GraspObject, MeshError, load_object
 from drake_grasp.scene import Contacts, GraspScene, SceneConfig
+from drake_grasp.simulation import LiftConfig, LiftResult, simulate_lift
 from drake_grasp.stability import (
     PRESETS,
     ForceClosureResult,
@@ -35,6 +37,8 @@ __all__ = [
     "GraspObject",
     "GraspScene",
     "GripperSpec",
+    "LiftConfig",
+    "LiftResult",
     "MeshError",
     "SceneConfig",
     "StabilityPreset",
@@ -48,4 +52,5 @@ __all__ = [
     "load_object",
     "min_singular_value",
     "robust_margin",
+    "simulate_lift",
 ]

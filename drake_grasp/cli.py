@@ -6,10 +6,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from drake_grasp.commands import build, demo, grippers, objects
+from drake_grasp.commands import build, demo, grippers, objects, simulate
 
 # Each module registers one sub-command (drake_grasp/commands/); add new ones here.
-COMMAND_MODULES = (objects, grippers, build, demo)
+COMMAND_MODULES = (objects, grippers, build, simulate, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,143 @@
+"""``drake-grasp simulate FILE --index I``: one pair's lift episode, in Meshcat or as an HTML file.
+
+FILE holds grasp pairs ``X_WG`` (N, 2, 4, 4): for now an ``.npz`` with an array ``X_WG`` or a
+``.json`` object with a list ``X_WG``, the object given by ``--object NAME [--seed S]`` or
+``--mesh PATH``. Readers are looked up by file suffix in ``PAIR_READERS``, so the data set's HDF5
+reader (which also knows the object) plugs in there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def read_npz_pairs(path: Path) -> np.ndarray:
+    """Reads the array ``X_WG`` (N, 2, 4, 4) of an ``.npz`` file."""
+    with np.load(path) as data:
+        if "X_WG" not in data:
+            raise ValueError(f"'{path}' has no array 'X_WG' (arrays: {', '.join(data.files)})")
+        return np.asarray(data["X_WG"], dtype=float)
+
+
+def read_json_pairs(path: Path) -> np.ndarray:
+    """Reads the list ``X_WG`` (N, 2, 4, 4) of a ``.json`` object."""
+    content = json.loads(path.read_text())
+    if not isinstance(content, dict) or "X_WG" not in content:
+        raise ValueError(f"'{path}' must be a JSON object with a key 'X_WG'")
+    return np.asarray(content["X_WG"], dtype=float)
+
+
+# File suffix -> reader of the (N, 2, 4, 4) pairs.
+PAIR_READERS = {".npz": read_npz_pairs, ".json": read_json_pairs}
+
+
+def read_pairs(path: str | Path) -> np.ndarray:
+    """Reads grasp pairs X_WG (N, 2, 4, 4) from a file, by its suffix."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"grasp file '{path}' does not exist")
+    reader = PAIR_READERS.get(path.suffix.lower())
+    if reader is None:
+        raise ValueError(
+            f"grasp file '{path}': unknown format '{path.suffix}'; known: "
+            f"{', '.join(sorted(PAIR_READERS))}"
+        )
+    return reader(path)
+
+
+def register(subparsers) -> None:
+    simulate = subparsers.add_parser(
+        "simulate", help="lift one grasp pair in Drake; show it in Meshcat or write HTML"
+    )
+    simulate.add_argument("file", help="grasp pairs: .npz or .json with X_WG (N, 2, 4, 4)")
+    simulate.add_argument("--index", type=int, default=0, help="pair to simulate")
+    source = simulate.add_mutually_exclusive_group(required=True)
+    source.add_argument("--object", help="library object the pairs were made for")
+    source.add_argument("--mesh", help="mesh file the pairs were made for")
+    simulate.add_argument("--seed", type=int, default=0, help="library object's seed")
+    simulate.add_argument("--mass", type=float, default=None, help="object mass override, kg")
+    simulate.add_argument(
+        "--gripper",
+        nargs=2,
+        default=["panda_hand", "panda_hand"],
+        metavar=("LEFT", "RIGHT"),
+        help="left and right gripper models",
+    )
+    simulate.add_argument("--config", help="LiftConfig YAML file")
+    simulate.add_argument("--shake", action="store_true", help="add the default shake phase")
+    simulate.add_argument("--meshcat", action="store_true", help="show it in Meshcat (localhost)")
+    simulate.add_argument("--html", help="write the recording as a self-contained HTML file")
+    simulate.add_argument("--json", action="store_true", help="print the outcome as JSON")
+    simulate.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import drake_grasp as dg
+    from drake_grasp.simulation import LiftConfig, LiftSimulator, ShakeConfig
+
+    X_WG = read_pairs(args.file)
+    if X_WG.ndim != 4 or X_WG.shape[1:] != (2, 4, 4):
+        raise ValueError(f"'{args.file}': X_WG must have shape (N, 2, 4, 4), got {X_WG.shape}")
+    if not 0 <= args.index < len(X_WG):
+        raise ValueError(f"--index {args.index} is out of range: '{args.file}' has {len(X_WG)}")
+    overrides = {} if args.mass is None else {"mass": args.mass}
+    if args.object is not None:
+        obj = dg.load_object(args.object, seed=args.seed, **overrides)
+    else:
+        obj = dg.load_object(args.mesh, **overrides)
+    grippers = tuple(dg.load_gripper(g) for g in args.gripper)
+    config = LiftConfig.from_yaml(args.config) if args.config else LiftConfig()
+    if args.shake and config.shake is None:
+        config.shake = ShakeConfig()
+    pair = X_WG[args.index]
+
+    meshcat = None
+    if args.meshcat or args.html:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+    simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
+    visualizer = simulator.lift.visualizer
+    if visualizer is not None:
+        visualizer.StartRecording()
+    from drake_grasp.simulation.simulate_lift import shake_axes
+
+    axes = shake_axes(args.seed, np.array([args.index])) if config.shake is not None else None
+    result = simulator.simulate(pair[None], shake_axes_W=axes)
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+    outcome = {
+        "index": args.index,
+        "object": obj.name,
+        "grippers": [g.name for g in grippers],
+        "success": bool(result.success[0]),
+        "reason": str(result.reason[0]),
+        "displacement_m": float(result.displacement[0]),
+        "rotation_rad": float(result.rotation[0]),
+        "simulated_s": float(result.end_time[0]),
+    }
+    if args.html:
+        Path(args.html).write_text(meshcat.StaticHtml())
+        outcome["html"] = str(args.html)
+    if args.json:
+        print(json.dumps(outcome, indent=2))
+    else:
+        print(
+            f"pair {args.index} on {obj.name}: {outcome['reason']} (object moved "
+            f"{1e3 * outcome['displacement_m']:.1f} mm, rotated "
+            f"{np.degrees(outcome['rotation_rad']):.2f} deg relative to the grippers; "
+            f"{outcome['simulated_s']:.2f} s simulated)"
+        )
+        if args.html:
+            print(f"wrote {args.html}")
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()} (the recording replays there)")
+        if sys.stdin.isatty():
+            input("press Enter to quit ")
+    return 0

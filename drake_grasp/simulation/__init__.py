@@ -1,0 +1,25 @@
+"""Lift simulation of dual-arm grasps in Drake: hydroelastic contact, floating PD grippers."""
+
+from drake_grasp.simulation.lift_protocol import (
+    REASONS,
+    LiftConfig,
+    LiftResult,
+    MountGains,
+    ShakeConfig,
+    reference_lift_config,
+)
+from drake_grasp.simulation.lift_simulator import LiftSimulator
+from drake_grasp.simulation.simulate_lift import LiftTask, run_lift_task, simulate_lift
+
+__all__ = [
+    "REASONS",
+    "LiftConfig",
+    "LiftResult",
+    "LiftSimulator",
+    "LiftTask",
+    "MountGains",
+    "ShakeConfig",
+    "reference_lift_config",
+    "run_lift_task",
+    "simulate_lift",
+]
