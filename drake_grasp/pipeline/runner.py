@@ -24,6 +24,7 @@ from drake_grasp.dataset.readers import read_grasp_file
 from drake_grasp.dataset.writer import PARTIAL_SUFFIX
 from drake_grasp.pipeline.build_object import ObjectResult, build_object
 from drake_grasp.pipeline.jobs import BuildConfig, ObjectJob
+from drake_grasp.ray_session import ray_session
 
 
 def is_finished(job: ObjectJob, config: BuildConfig) -> bool:
@@ -158,28 +159,7 @@ def _run_on_ray(
     workers: int,
     collect: Callable[[ObjectResult], None],
 ) -> None:
-    try:
-        import ray
-    except ImportError as error:
-        raise ValueError("--ray needs the 'ray' package: pip install 'drake-grasp[ray]'") from error
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address == "local":
-            ray.init(
-                num_cpus=max(1, workers),
-                include_dashboard=False,
-                log_to_driver=False,
-                runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}},
-            )
-        else:
-            try:
-                ray.init(address=address, log_to_driver=False)
-            except (ConnectionError, RuntimeError) as error:
-                raise ValueError(
-                    f"cannot join the Ray cluster at --ray {address!r} ({error}); start one with "
-                    "'ray start --head' or pass --ray local"
-                ) from error
-    try:
+    with ray_session(address, num_cpus=workers) as ray:
         remote = ray.remote(num_cpus=1, max_retries=2)(build_object)
         pending = {remote.remote(job, config): job for job in jobs}
         while pending:
@@ -187,6 +167,3 @@ def _run_on_ray(
             for ref in done:
                 pending.pop(ref)
                 collect(ray.get(ref))
-    finally:
-        if started_here:
-            ray.shutdown()

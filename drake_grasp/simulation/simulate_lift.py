@@ -25,6 +25,7 @@ import numpy as np
 
 from drake_grasp.grippers import GripperSpec
 from drake_grasp.poses import validate_poses
+from drake_grasp.ray_session import ray_session
 from drake_grasp.simulation.lift_protocol import (
     REASON_INITIAL_PENETRATION,
     LiftConfig,
@@ -206,32 +207,12 @@ def _run_tasks(tasks: list[LiftTask], *, workers: int, executor) -> list[LiftRes
 
 
 def _run_on_ray(tasks: list[LiftTask], address: str, workers: int) -> list[LiftResult]:
-    """The pipeline's Ray mechanism (``drake_grasp.pipeline.runner``) applied to lift tasks."""
-    try:
-        import ray
-    except ImportError as error:
-        raise ValueError(
-            "ray_address needs the 'ray' package: pip install 'drake-grasp[ray]'"
-        ) from error
+    """Runs the lift tasks as Ray tasks (the mechanism of ``drake-grasp build --ray``)."""
     if not tasks:
         return []
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address == "local":
-            ray.init(
-                num_cpus=max(1, workers),
-                include_dashboard=False,
-                log_to_driver=False,
-                runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}},
-            )
-        else:
-            ray.init(address=address, log_to_driver=False)
-    try:
+    with ray_session(address, num_cpus=workers) as ray:
         remote = ray.remote(num_cpus=1, max_retries=2)(run_lift_task)
         return ray.get([remote.remote(task) for task in tasks])
-    finally:
-        if started_here:
-            ray.shutdown()
 
 
 def _assemble(
