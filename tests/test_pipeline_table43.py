@@ -25,3 +25,12 @@ def test_random_below_farthest_below_force_closure_selected():
     for r in rows:
         assert r["fc_selected"][0] == 1.0  # by construction
         assert r["random"][0] < 1.0
+
+
+def test_gsr_column_simulates_a_seeded_subset_per_method():
+    table = _load_script()
+    row = table.compare_pairings("chair", singles=60, pairs=300, gsr_pairs=3, workers=1)
+    for m in table.METHODS:
+        assert row[m].gsr_total == 3 and 0.0 <= row[m].gsr <= 1.0
+        assert row[m].fce == row[m][0]  # the FCE columns are unchanged by the GSR subset
+    assert table.pooled_gsr({"chair": row}, "random") == row["random"].gsr

@@ -1,0 +1,121 @@
+"""``drake-grasp evaluate FILE``: FCE, GCR, GSR and TG of a grasp file or a folder of them.
+
+FILE is one of our data set files, a DG16M, DA2 or ACRONYM file, or a folder of them (one row
+per object, plus the overall row pooled over all pairs). Contacts are recomputed with the Drake
+scene; the rules are in ``drake_grasp.evaluation.metrics``. Exit status: 0, 1 when some file of
+a folder could not be evaluated (listed), 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+METRIC_CHOICES = ("fce", "gcr", "gsr", "tg")
+
+
+def _metrics(text: str) -> tuple[str, ...]:
+    names = tuple(m.strip().lower() for m in text.split(",") if m.strip())
+    unknown = [m for m in names if m not in METRIC_CHOICES]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown metrics {unknown or text!r}; choose from {','.join(METRIC_CHOICES)}"
+        )
+    return names
+
+
+def register(subparsers) -> None:
+    evaluate = subparsers.add_parser(
+        "evaluate",
+        help="score grasp pairs: force closure (FCE), collisions (GCR), lift simulation (GSR), "
+        "target regions (TG)",
+        description=__doc__.splitlines()[0],
+    )
+    evaluate.add_argument("file", help="grasp file (ours, DG16M, DA2, ACRONYM) or a folder")
+    evaluate.add_argument("--mesh", help="object mesh, for files whose object/file is not here")
+    evaluate.add_argument(
+        "--gripper",
+        nargs="+",
+        metavar="NAME",
+        help="gripper, or left and right grippers (default: the file's; robotiq_2f85 for "
+        "DG16M/DA2, panda_hand for ACRONYM)",
+    )
+    evaluate.add_argument(
+        "--preset",
+        choices=("physical", "dg16m"),
+        help="force-closure preset (default: our file's build preset; dg16m for DG16M/DA2)",
+    )
+    evaluate.add_argument(
+        "--metrics",
+        type=_metrics,
+        default=METRIC_CHOICES,
+        help="comma-separated subset of fce,gcr,gsr,tg (default: all; tg needs --target-region)",
+    )
+    evaluate.add_argument(
+        "--target-region",
+        action="append",
+        metavar="R",
+        help="TG target region: a point 'x,y,z' in W (m) or a file of (K, 3) points (.npy or "
+        "text rows); give it twice for one region per arm (matched in either order)",
+    )
+    evaluate.add_argument(
+        "--tg-threshold", type=float, default=0.06, help="TG distance threshold, m (thesis: 0.06)"
+    )
+    evaluate.add_argument("--limit", type=int, help="evaluate only N pairs per file")
+    evaluate.add_argument(
+        "--subset",
+        choices=("first", "random"),
+        default="first",
+        help="with --limit: the first N pairs, or N drawn with --seed",
+    )
+    evaluate.add_argument("--seed", type=int, default=0, help="subset and simulation seed")
+    evaluate.add_argument("--workers", type=int, help="simulation processes (default: CPUs)")
+    evaluate.add_argument("--per-pair", action="store_true", help="per-pair results in --json")
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress output")
+    evaluate.add_argument("--json", action="store_true", help="print the report as JSON")
+    evaluate.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_grasp.evaluation import (
+        evaluate_path,
+        format_report,
+        parse_target_region,
+        report_to_json,
+    )
+
+    if args.gripper is not None and len(args.gripper) not in (1, 2):
+        raise ValueError(f"--gripper takes one or two names, got {len(args.gripper)}")
+    grippers = None
+    if args.gripper is not None:
+        grippers = (args.gripper[0], args.gripper[-1])
+    regions = None
+    if args.target_region:
+        if len(args.target_region) > 2:
+            raise ValueError("--target-region is given once, or twice (one region per arm)")
+        regions = [parse_target_region(r) for r in args.target_region]
+
+    def progress(name: str) -> None:
+        if not args.no_progress:
+            print(f"evaluated {name}", file=sys.stderr)
+
+    report = evaluate_path(
+        args.file,
+        progress=progress,
+        metrics=args.metrics,
+        mesh=args.mesh,
+        grippers=grippers,
+        preset=args.preset,
+        target_regions=regions,
+        tg_threshold=args.tg_threshold,
+        limit=args.limit,
+        subset=args.subset,
+        seed=args.seed,
+        workers=args.workers,
+    )
+    if args.json:
+        print(json.dumps(report_to_json(report, per_pair=args.per_pair), indent=2))
+    else:
+        print(format_report(report, args.metrics))
+    return 1 if report.errors else 0

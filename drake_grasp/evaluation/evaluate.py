@@ -1,0 +1,290 @@
+"""Evaluates grasp files (one file or a folder of them): per-object and overall metrics.
+
+Typical use::
+
+    from drake_grasp.evaluation import evaluate_path
+    report = evaluate_path("dataset/", metrics=("fce", "gcr"), limit=200)
+    report.overall["fce"].value, [row.rates["fce"].count for row in report.files]
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_grasp.dataset import PARTIAL_SUFFIX
+from drake_grasp.evaluation.metrics import (
+    METRICS,
+    TG_THRESHOLD_M,
+    FileEvaluation,
+    Rate,
+    evaluate_pairs,
+    evaluate_single_arm,
+    failure_counts,
+)
+from drake_grasp.evaluation.sources import load_source
+from drake_grasp.poses import ROTATION_TOLERANCE
+from drake_grasp.scene import GraspScene
+
+GRASP_FILE_SUFFIXES = (".h5", ".hdf5")
+
+
+@dataclass
+class EvaluationReport:
+    """The evaluation of one file or a folder.
+
+    Attributes:
+        files: one FileEvaluation per evaluated file (sorted by file name).
+        overall: metric -> Rate pooled over all evaluated pairs of all files.
+        errors: (file, message) of the files that could not be evaluated (folders only; a
+            single file's problem raises).
+    """
+
+    files: list[FileEvaluation]
+    overall: dict[str, Rate]
+    errors: list[tuple[str, str]] = field(default_factory=list)
+
+
+def parse_target_region(text: str) -> np.ndarray:
+    """A target region from the command line: (K, 3) points in W, m.
+
+    Args:
+        text: a point "x,y,z" (m, in W), or a file of points: ``.npy`` (K, 3), or text
+            (``.txt``/``.csv``/``.xyz``) with one "x y z" or "x,y,z" row per point.
+
+    Raises:
+        ValueError: naming the text and the expected forms.
+    """
+    path = Path(text)
+    if path.is_file():
+        try:
+            if path.suffix == ".npy":
+                points = np.load(path)
+            else:
+                points = np.loadtxt(io.StringIO(path.read_text().replace(",", " ")), ndmin=2)
+        except (OSError, ValueError) as error:
+            raise ValueError(f"target region file '{path}' cannot be read ({error})") from error
+    else:
+        try:
+            points = np.array([float(v) for v in text.split(",")], float)
+        except ValueError:
+            points = np.zeros(0)
+    points = np.atleast_2d(np.asarray(points, float))
+    if (
+        points.ndim != 2
+        or points.shape[1] != 3
+        or len(points) == 0
+        or not np.isfinite(points).all()
+    ):
+        raise ValueError(
+            f"target region {text!r}: expected a point 'x,y,z' in metres (W) or a file of "
+            "(K, 3) points (.npy, or text rows 'x y z')"
+        )
+    return points
+
+
+def select_pairs(n: int, limit: int | None, *, subset: str = "first", seed: int = 0) -> np.ndarray:
+    """Indices of the pairs to evaluate: all, the first ``limit``, or a seeded random subset."""
+    if limit is None or limit >= n:
+        return np.arange(n)
+    if limit < 0:
+        raise ValueError(f"--limit must be non-negative, got {limit}")
+    if subset == "first":
+        return np.arange(limit)
+    if subset == "random":
+        return np.sort(np.random.default_rng(seed).choice(n, size=limit, replace=False))
+    raise ValueError(f"subset must be 'first' or 'random', got {subset!r}")
+
+
+def evaluate_file(
+    path: str | os.PathLike,
+    *,
+    metrics: tuple[str, ...] = METRICS,
+    mesh: str | os.PathLike | None = None,
+    grippers: tuple[str, str] | None = None,
+    preset: str | None = None,
+    target_regions: list[np.ndarray] | None = None,
+    tg_threshold: float = TG_THRESHOLD_M,
+    limit: int | None = None,
+    subset: str = "first",
+    seed: int = 0,
+    workers: int | None = None,
+    lift_config=None,
+) -> FileEvaluation:
+    """Evaluates one grasp file (ours, DG16M, DA2 or ACRONYM); see ``metrics`` for the rules.
+
+    Args:
+        path: the grasp file.
+        metrics: which of ("fce", "gcr", "gsr", "tg") to compute.
+        mesh: the object's mesh, for files whose ``object/file`` is not available here.
+        grippers: (left, right) gripper models; default from the file (see ``sources``).
+        preset: force-closure preset; default from the file's layout.
+        target_regions: one or two (K, 3) regions in W, m, for TG.
+        tg_threshold: m.
+        limit: evaluate only this many pairs (None: all).
+        subset: "first" (the first ``limit`` pairs) or "random" (a subset drawn with ``seed``).
+        seed: seed of the random subset and of the simulation.
+        workers: simulation processes (None: one per core).
+        lift_config: ``LiftConfig`` of GSR.
+
+    Returns:
+        The file's row. A pose that is not a rigid transform (non-finite, bad bottom row,
+        improper rotation) fails every computed metric with the reason "invalid_pose".
+
+    Raises:
+        FileNotFoundError, ValueError: the file or its object cannot be read (naming them).
+    """
+    unknown = sorted(set(metrics) - set(METRICS))
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; choose from {', '.join(METRICS)}")
+    source = load_source(path, mesh=mesh, grippers=grippers)
+    preset = preset or source.preset
+    data = source.data
+    index = select_pairs(len(data), limit, subset=subset, seed=seed)
+    scene = GraspScene(source.obj, source.gripper_names)
+    notes = []
+    if len(index) < len(data):
+        notes.append(f"{len(index)} of {len(data)} pairs evaluated ({subset})")
+    X_WG = data.X_WG[index]
+    valid = rigid_pose_mask(X_WG)
+    if not valid.all():
+        notes.append(f"{int((~valid).sum())} pairs are not rigid transforms: invalid_pose")
+    X_WG = X_WG[valid]
+    if data.dual_arm:
+        outcomes, rates = evaluate_pairs(
+            scene,
+            X_WG,
+            metrics=metrics,
+            preset=preset,
+            target_regions=target_regions,
+            tg_threshold=tg_threshold,
+            lift_config=lift_config,
+            workers=workers,
+            seed=seed,
+        )
+    else:
+        outcomes, rates = evaluate_single_arm(
+            scene,
+            X_WG,
+            metrics=metrics,
+            target_regions=target_regions,
+            tg_threshold=tg_threshold,
+        )
+        notes.append(
+            f"single-arm {data.format} file: grasps of the left gripper "
+            f"({source.gripper_names[0]}) alone; FCE and GSR not applicable"
+        )
+    if not valid.all():
+        outcomes, rates = _with_invalid_poses(outcomes, rates, valid)
+    outcomes.index = index
+    return FileEvaluation(
+        name=source.name,
+        file=str(data.path),
+        format=data.format,
+        grippers=source.gripper_names,
+        preset=preset,
+        pairs_in_file=len(data),
+        outcomes=outcomes,
+        rates=rates,
+        failures=failure_counts(outcomes),
+        notes=notes,
+    )
+
+
+def rigid_pose_mask(X: np.ndarray) -> np.ndarray:
+    """(N,) whether each item of X (N, ..., 4, 4) holds only finite rigid transforms."""
+    flat = np.asarray(X, float).reshape(len(X), -1, 4, 4)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(flat).all(axis=(1, 2, 3))
+        safe = np.where(np.isfinite(flat), flat, 0.0)
+        bottom = np.abs(safe[:, :, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=(1, 2)) <= ROTATION_TOLERANCE
+        R = safe[:, :, :3, :3]
+        orthonormality = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2, 3))
+        determinant = np.abs(np.linalg.det(R) - 1.0).max(axis=1)
+    return (
+        finite
+        & bottom
+        & (orthonormality <= ROTATION_TOLERANCE)
+        & (determinant <= ROTATION_TOLERANCE)
+    )
+
+
+def _with_invalid_poses(outcomes, rates: dict[str, Rate], valid: np.ndarray):
+    """Outcomes over all pairs: the invalid ones fail every computed metric ("invalid_pose")."""
+    n = len(valid)
+    for name, value in vars(outcomes).items():
+        if value is None or name == "index":
+            continue
+        value = np.asarray(value)
+        if value.dtype.kind in "US":
+            full = np.full((n, *value.shape[1:]), "invalid_pose", dtype=object)
+        elif value.dtype == bool:
+            full = np.zeros((n, *value.shape[1:]), bool)
+        else:
+            full = np.full((n, *value.shape[1:]), np.nan)
+        full[valid] = value
+        setattr(outcomes, name, full.astype(str) if value.dtype.kind in "US" else full)
+    rates = {m: Rate(r.count, n, r.note) if r.computed else r for m, r in rates.items()}
+    return outcomes, rates
+
+
+def grasp_files(folder: Path) -> list[Path]:
+    """The grasp files of a folder (not recursive; partial files of a build skipped)."""
+    return sorted(
+        p
+        for p in folder.iterdir()
+        if p.is_file()
+        and p.suffix.lower() in GRASP_FILE_SUFFIXES
+        and not p.name.endswith(PARTIAL_SUFFIX)
+    )
+
+
+def evaluate_path(
+    path: str | os.PathLike,
+    *,
+    progress: Callable[[str], None] | None = None,
+    **kwargs,
+) -> EvaluationReport:
+    """Evaluates a grasp file or every grasp file of a folder.
+
+    Args:
+        path: a file, or a folder of ``.h5`` files (one object each).
+        progress: called with each file name once it is done.
+        **kwargs: as ``evaluate_file`` (``mesh`` applies to every file of a folder).
+
+    Returns:
+        The per-file rows and the pooled overall rates. In a folder, a file that cannot be
+        evaluated is listed in ``errors`` and the others are still evaluated.
+
+    Raises:
+        FileNotFoundError: no such path, or a folder without grasp files.
+        ValueError, FileNotFoundError: a single file that cannot be evaluated.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = grasp_files(path)
+        if not files:
+            raise FileNotFoundError(
+                f"folder '{path}' holds no grasp files ({', '.join(GRASP_FILE_SUFFIXES)})"
+            )
+    elif path.exists():
+        files = [path]
+    else:
+        raise FileNotFoundError(f"no grasp file or folder '{path}'")
+    rows, errors = [], []
+    for file in files:
+        try:
+            rows.append(evaluate_file(file, **kwargs))
+        except (ValueError, FileNotFoundError, OSError, KeyError) as error:
+            if not path.is_dir():
+                raise
+            errors.append((str(file), f"{type(error).__name__}: {error}"))
+        if progress is not None:
+            progress(file.name)
+    overall = {m: Rate.pooled([row.rates[m] for row in rows]) for m in METRICS}
+    return EvaluationReport(rows, overall, errors)
