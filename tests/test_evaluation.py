@@ -223,3 +223,19 @@ def test_limit_selects_the_first_or_a_seeded_subset():
     np.testing.assert_array_equal(a, select_pairs(100, 5, subset="random", seed=4))
     assert len(set(a)) == 5 and np.all(np.diff(a) > 0)
     np.testing.assert_array_equal(select_pairs(4, 10), np.arange(4))
+
+
+def test_simulate_command_reads_a_grasp_file_and_its_object(built, tmp_path, capsys):
+    # The object and grippers come from the file; a heavier object on the same pair drops.
+    path = built / "bar_s0.h5"
+    html = tmp_path / "pair.html"
+    assert main(["simulate", str(path), "--index", "0", "--json", "--html", str(html)]) == 0
+    outcome = json.loads(capsys.readouterr().out)
+    assert outcome["object"] == "bar" and outcome["grippers"] == ["panda_hand", "panda_hand"]
+    assert outcome["success"], outcome
+    assert html.stat().st_size > 10_000
+    assert main(["simulate", str(path), "--index", "0", "--mass", "60", "--json"]) == 0
+    heavy = json.loads(capsys.readouterr().out)
+    assert not heavy["success"] and heavy["reason"] in {"dropped", "slipped", "rotated"}
+    assert main(["simulate", str(path), "--object", "bar"]) == 2
+    assert "names its object" in capsys.readouterr().err

@@ -1,9 +1,10 @@
 """``drake-grasp simulate FILE --index I``: one pair's lift episode, in Meshcat or as an HTML file.
 
-FILE holds grasp pairs ``X_WG`` (N, 2, 4, 4): for now an ``.npz`` with an array ``X_WG`` or a
-``.json`` object with a list ``X_WG``, the object given by ``--object NAME [--seed S]`` or
-``--mesh PATH``. Readers are looked up by file suffix in ``PAIR_READERS``, so the data set's HDF5
-reader (which also knows the object) plugs in there.
+FILE is a grasp file (HDF5: ours, DG16M or DA2, read by ``drake_grasp.dataset``), whose object
+and grippers are taken from the file as ``drake-grasp evaluate`` does (``--mesh`` supplies a mesh
+the file names but this machine lacks); or an ``.npz`` with an array ``X_WG`` (N, 2, 4, 4), or a
+``.json`` object with a list ``X_WG``, the object then given by ``--object NAME [--seed S]`` or
+``--mesh PATH``. Pair readers for the latter are looked up by suffix in ``PAIR_READERS``.
 """
 
 from __future__ import annotations
@@ -32,8 +33,9 @@ def read_json_pairs(path: Path) -> np.ndarray:
     return np.asarray(content["X_WG"], dtype=float)
 
 
-# File suffix -> reader of the (N, 2, 4, 4) pairs.
+# File suffix -> reader of the (N, 2, 4, 4) pairs of files that do not name their object.
 PAIR_READERS = {".npz": read_npz_pairs, ".json": read_json_pairs}
+GRASP_FILE_SUFFIXES = (".h5", ".hdf5")
 
 
 def read_pairs(path: str | Path) -> np.ndarray:
@@ -50,23 +52,49 @@ def read_pairs(path: str | Path) -> np.ndarray:
     return reader(path)
 
 
+def _pairs_and_object(args: argparse.Namespace):
+    """The object, the (left, right) gripper names and the pairs X_WG (N, 2, 4, 4) of FILE."""
+    import drake_grasp as dg
+
+    path = Path(args.file)
+    if path.suffix.lower() in GRASP_FILE_SUFFIXES:
+        from drake_grasp.evaluation.sources import load_source
+
+        if args.object is not None:
+            raise ValueError(f"'{path}' names its object: drop --object (or pass --mesh)")
+        source = load_source(path, mesh=args.mesh, grippers=args.gripper and tuple(args.gripper))
+        if source.data.X_WG.ndim != 4:
+            raise ValueError(f"'{path}' holds single-arm grasps; simulate lifts dual-arm pairs")
+        return source.obj, source.gripper_names, source.data.X_WG
+    if args.object is None and args.mesh is None:
+        raise ValueError(f"'{path}' does not name its object: pass --object NAME or --mesh PATH")
+    obj = (
+        dg.load_object(args.object, seed=args.seed)
+        if args.object is not None
+        else dg.load_object(args.mesh)
+    )
+    return obj, tuple(args.gripper or ("panda_hand", "panda_hand")), read_pairs(path)
+
+
 def register(subparsers) -> None:
     simulate = subparsers.add_parser(
         "simulate", help="lift one grasp pair in Drake; show it in Meshcat or write HTML"
     )
-    simulate.add_argument("file", help="grasp pairs: .npz or .json with X_WG (N, 2, 4, 4)")
+    simulate.add_argument(
+        "file", help="grasp file (.h5: ours, DG16M, DA2), or .npz/.json with X_WG (N, 2, 4, 4)"
+    )
     simulate.add_argument("--index", type=int, default=0, help="pair to simulate")
-    source = simulate.add_mutually_exclusive_group(required=True)
-    source.add_argument("--object", help="library object the pairs were made for")
+    source = simulate.add_mutually_exclusive_group()
+    source.add_argument("--object", help="library object the pairs were made for (.npz/.json)")
     source.add_argument("--mesh", help="mesh file the pairs were made for")
     simulate.add_argument("--seed", type=int, default=0, help="library object's seed")
     simulate.add_argument("--mass", type=float, default=None, help="object mass override, kg")
     simulate.add_argument(
         "--gripper",
         nargs=2,
-        default=["panda_hand", "panda_hand"],
+        default=None,
         metavar=("LEFT", "RIGHT"),
-        help="left and right gripper models",
+        help="left and right gripper models (default: the grasp file's, else panda_hand)",
     )
     simulate.add_argument("--config", help="LiftConfig YAML file")
     simulate.add_argument("--shake", action="store_true", help="add the default shake phase")
@@ -80,17 +108,25 @@ def run(args: argparse.Namespace) -> int:
     import drake_grasp as dg
     from drake_grasp.simulation import LiftConfig, LiftSimulator, ShakeConfig
 
-    X_WG = read_pairs(args.file)
+    obj, gripper_names, X_WG = _pairs_and_object(args)
     if X_WG.ndim != 4 or X_WG.shape[1:] != (2, 4, 4):
         raise ValueError(f"'{args.file}': X_WG must have shape (N, 2, 4, 4), got {X_WG.shape}")
     if not 0 <= args.index < len(X_WG):
         raise ValueError(f"--index {args.index} is out of range: '{args.file}' has {len(X_WG)}")
-    overrides = {} if args.mass is None else {"mass": args.mass}
-    if args.object is not None:
-        obj = dg.load_object(args.object, seed=args.seed, **overrides)
-    else:
-        obj = dg.load_object(args.mesh, **overrides)
-    grippers = tuple(dg.load_gripper(g) for g in args.gripper)
+    if args.mass is not None:
+        # Same mesh, new mass: the centre of mass stays, the inertia scales with the mass.
+        obj = dg.GraspObject.from_mesh(
+            obj.mesh,
+            name=obj.name,
+            mass=args.mass,
+            friction=obj.friction,
+            category=obj.category,
+            source=obj.source,
+            scale=obj.scale,
+            seed=obj.seed,
+            parameters=obj.parameters,
+        )
+    grippers = tuple(dg.load_gripper(g) for g in gripper_names)
     config = LiftConfig.from_yaml(args.config) if args.config else LiftConfig()
     if args.shake and config.shake is None:
         config.shake = ShakeConfig()
