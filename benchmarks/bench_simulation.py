@@ -11,8 +11,12 @@ when the scene finds the pair graspable), then, in one run:
   (``reference_lift_config``, 1 ms steps) and prints the share of identical outcomes (success)
   and identical reasons, with the outcome mix.
 
-Usage: python benchmarks/bench_simulation.py [--objects ...] [--pairs-per-object 10]
-       [--workers 2] [--agreement] [--json OUT]
+With ``--dataset DIR`` the pairs are instead a seeded random subset of the saved pairs (passing
+and failing) of each data set file in DIR, as ``drake-grasp build`` wrote them, simulated with the
+object and grippers the file names.
+
+Usage: python benchmarks/bench_simulation.py [--objects ... | --dataset DIR]
+       [--pairs-per-object 10] [--workers 2] [--agreement] [--json OUT]
 """
 
 from __future__ import annotations
@@ -77,6 +81,21 @@ def sample_graspable_pairs(scene, num_pairs: int, seed: int) -> np.ndarray:
     return np.array(pairs).reshape(-1, 2, 4, 4)
 
 
+def dataset_scenes_and_pairs(folder: str, pairs_per_object: int, seed: int):
+    """(scene, X_WG) for a seeded subset of the saved pairs of each data set file in folder."""
+    from pathlib import Path
+
+    from drake_grasp.evaluation.sources import load_source
+
+    rng = np.random.default_rng(seed)
+    for path in sorted(Path(folder).glob("*.h5")):
+        source = load_source(path)
+        X_WG = source.data.X_WG
+        picks = rng.choice(len(X_WG), size=min(pairs_per_object, len(X_WG)), replace=False)
+        scene = dg.GraspScene(source.obj, grippers=source.gripper_names)
+        yield path.stem, scene, X_WG[np.sort(picks)]
+
+
 def _agreement(fast, reference, rate: float) -> dict:
     return {
         "episodes_per_s": rate,
@@ -114,6 +133,7 @@ def _warm_up(_: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=DEFAULT_OBJECTS)
+    parser.add_argument("--dataset", help="folder of data set files to draw the pairs from")
     parser.add_argument("--pairs-per-object", type=int, default=10)
     parser.add_argument("--grippers", nargs=2, default=["panda_hand", "robotiq_2f85"])
     parser.add_argument("--workers", type=int, default=2)
@@ -135,10 +155,16 @@ def main() -> None:
     if args.time_step is not None:
         config = config.with_time_step(args.time_step)
     grippers = tuple(dg.load_gripper(g) for g in args.grippers)
+    if args.dataset:
+        sources = dataset_scenes_and_pairs(args.dataset, args.pairs_per_object, args.seed)
+    else:
+        sources = (
+            (name, scene, sample_graspable_pairs(scene, args.pairs_per_object, args.seed))
+            for name in args.objects
+            for scene in [dg.GraspScene(dg.load_object(name, seed=args.seed), grippers=grippers)]
+        )
     scenes, pairs = [], []
-    for name in args.objects:
-        scene = dg.GraspScene(dg.load_object(name, seed=args.seed), grippers=grippers)
-        X_WG = sample_graspable_pairs(scene, args.pairs_per_object, args.seed)
+    for name, scene, X_WG in sources:
         print(f"{name:10s} {scene.obj.mass:6.2f} kg  {len(X_WG)} pairs", flush=True)
         scenes.append(scene)
         pairs.append(X_WG)
