@@ -46,19 +46,20 @@ REASONS = (
 # limit slid 4 mm in 1.9 s at 2 ms steps, and the holding limit fell 11% below 4 mu F / g).
 # With 0.01, as Drake's documentation advises for near-rigid contact, the limit is the same
 # (0.95 of 4 mu F / g, the lift's 5% acceleration) at every step from 1 to 6 ms, and at 0.5 ms
-# with beta = 1 (benchmarks/RESULTS_simulation.md).
+# with beta = 1 (benchmarks/RESULTS.md).
 SAP_NEAR_RIGID_THRESHOLD = 0.01
 
 
 def default_lift_plant_config() -> MultibodyPlantConfig:
     """The plant of the lift simulation: SAP (needed for drake:mimic and implicit PD).
 
-    The time step, 6 ms, is the largest that passed the agreement test against the 1 ms
-    reference (``reference_lift_config``): 98.2% identical outcomes on 110 sampled pairs, where
-    4 ms gave 99.1% and 8 ms 92.7% (benchmarks/RESULTS_simulation.md).
+    The time step, 4 ms, is the largest that passed the agreement test against the 1 ms
+    reference (``reference_lift_config``) on 110 pairs drawn from data set files built by the
+    pipeline: 96.4 % identical outcomes, where 4.5 ms gave 94.5 %, 5 ms 93.6 % and 6 ms 94.5 %
+    (on 110 randomly paired antipodal grasps 6 ms had given 98.2 %; benchmarks/RESULTS.md).
     """
     return MultibodyPlantConfig(
-        time_step=6.0e-3,
+        time_step=4.0e-3,
         discrete_contact_approximation="sap",
         contact_model="hydroelastic_with_fallback",
         sap_near_rigid_threshold=SAP_NEAR_RIGID_THRESHOLD,
