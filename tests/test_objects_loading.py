@@ -249,3 +249,12 @@ def test_grasp_object_rejects_an_open_mesh():
     open_box = trimesh.Trimesh(cube.vertices, cube.faces[2:], process=False)
     with pytest.raises(MeshError, match="not watertight"):
         GraspObject.from_mesh(open_box, name="open_box", mass=1.0)
+
+
+def test_with_mass_keeps_the_com_and_scales_the_inertia():
+    obj = load_object("bucket", seed=0)
+    heavier = obj.with_mass(3.0 * obj.mass)
+    np.testing.assert_array_equal(heavier.com, obj.com)
+    np.testing.assert_allclose(heavier.inertia, 3.0 * obj.inertia)
+    with pytest.raises(ValueError, match="mass"):
+        obj.with_mass(-1.0)

@@ -114,18 +114,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.index < len(X_WG):
         raise ValueError(f"--index {args.index} is out of range: '{args.file}' has {len(X_WG)}")
     if args.mass is not None:
-        # Same mesh, new mass: the centre of mass stays, the inertia scales with the mass.
-        obj = dg.GraspObject.from_mesh(
-            obj.mesh,
-            name=obj.name,
-            mass=args.mass,
-            friction=obj.friction,
-            category=obj.category,
-            source=obj.source,
-            scale=obj.scale,
-            seed=obj.seed,
-            parameters=obj.parameters,
-        )
+        obj = obj.with_mass(args.mass)
     grippers = tuple(dg.load_gripper(g) for g in gripper_names)
     config = LiftConfig.from_yaml(args.config) if args.config else LiftConfig()
     if args.shake and config.shake is None:

@@ -8,6 +8,7 @@ the mesh itself: a uniform density chosen so that the solid weighs ``mass``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -146,6 +147,15 @@ class GraspObject:
         object.__setattr__(self, "com", _read_only_copy(self.com, (3,), "com"))
         object.__setattr__(self, "inertia", _read_only_copy(self.inertia, (3, 3), "inertia"))
         object.__setattr__(self, "parameters", dict(self.parameters))
+
+    def with_mass(self, mass: float) -> GraspObject:
+        """The same object with another mass (kg): the com stays, the inertia scales with it.
+
+        Raises:
+            MeshError: If mass is not positive and finite.
+        """
+        mass = require_positive_finite(mass, "mass")
+        return dataclasses.replace(self, mass=mass, inertia=self.inertia * (mass / self.mass))
 
     @classmethod
     def from_mesh(

@@ -163,6 +163,7 @@ class GraspScene:
         self._open_fingers()
         self._geometry_roles = self._classify_geometries()
         self._object_bounds_W = np.asarray(obj.mesh.bounds, dtype=float)
+        self._pad_names = [{b.name for b in spec.finger_pads} for spec in self.grippers]
         # Box centres in G, for the "wholly inside the object" half of the intersection test.
         self._box_centers_G = [
             {b.name: b.X_GB[:3, 3] for b in spec.boxes_open} for spec in self.grippers
@@ -251,7 +252,7 @@ class GraspScene:
                 and self._object_contains(query_object, X_WG[:3, :3] @ p_GBo + X_WG[:3, 3])
             }
             colliding = crossing[arm] | inside
-            pad_names = {b.name for b in self.grippers[arm].finger_pads}
+            pad_names = self._pad_names[arm]
             closing = None
             if closing_surfaces[arm] is not None:
                 closing = self._closing_contact(query_object, closing_surfaces[arm], X_WG)
