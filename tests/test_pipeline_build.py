@@ -68,6 +68,11 @@ def test_build_writes_one_labelled_file_per_object(reference, capsys):
     log = [json.loads(line) for line in (reference / "build_log.jsonl").read_text().splitlines()]
     assert {entry["name"] for entry in log} == {"chair_s0", "bar_s0"}
     assert all(entry["status"] == "done" for entry in log)
+    # The file counts every labelled candidate pair, not only the kept ones (as the log does).
+    chair = next(entry for entry in log if entry["name"] == "chair_s0")
+    assert data.counts["pairs_labelled"] == chair["num_pairs"] >= len(data)
+    assert data.counts["pairs_passing"] == chair["num_passing"] >= data.labels.sum()
+    assert data.category == "chair"
 
 
 def test_same_seed_same_bytes_on_the_process_pool(reference, tmp_path, capsys):
@@ -185,4 +190,5 @@ def test_run_jobs_heterogeneous_grippers(tmp_path):
     assert result.status == "done" and result.num_singles == (20, 20)
     data = read_grasp_file(tmp_path / "chair_s0.h5")
     assert data.singles.shape == (40, 4, 4)
+    assert data.singles_arm.tolist() == [0] * 20 + [1] * 20
     assert result.num_pairs <= 20 * 20

@@ -46,8 +46,13 @@ class GraspDataset:
         contact_points: (N, 4, 3) or None. contact_normals: (N, 4, 3) or None.
         contact_forces: (N, 4, 3) or None. loss_values: (N,) or None.
         singles: (M, 4, 4) single-arm grasps or None (ours only).
+        singles_arm: (M,) 0 for the left gripper's singles, 1 for the right one's, or None
+            (ours only; one set of singles serves both arms when the grippers are equal).
         point_cloud: (P, 3) surface points or None (ours only).
+        category: the object's library category ("mesh" for a mesh file; "" when not stored).
         config: build configuration (ours only), else {}.
+        counts: build counts (ours: ``pairs_labelled``, ``pairs_passing``, ``solver_paths``;
+            files written before the counts were stored, and other layouts: {}).
     """
 
     path: Path
@@ -64,8 +69,11 @@ class GraspDataset:
     contact_forces: np.ndarray | None = None
     loss_values: np.ndarray | None = None
     singles: np.ndarray | None = None
+    singles_arm: np.ndarray | None = None
     point_cloud: np.ndarray | None = None
+    category: str = ""
     config: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.X_WG)
@@ -162,8 +170,11 @@ def read_grasp_file(path: str | os.PathLike) -> GraspDataset:
                 extra = {
                     "contact_normals": _array(f, "grasps/contact_normals"),
                     "singles": _array(f, "singles/transforms"),
+                    "singles_arm": _array(f, "singles/arm"),
                     "point_cloud": _array(f, "object/point_cloud"),
+                    "category": _text(f["object/category"]) if "object/category" in f else "",
                     "config": json.loads(_text(f["meta/config"])) if "meta/config" in f else {},
+                    "counts": json.loads(_text(f["meta/counts"])) if "meta/counts" in f else {},
                 }
             return GraspDataset(
                 X_WG=X_WG,

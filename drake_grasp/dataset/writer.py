@@ -38,6 +38,8 @@ class ObjectRecord:
             singles_arm: (M,) 0 for the left gripper's singles, 1 for the right one's.
         point_cloud: (P, 3) points sampled on the object's surface, m in W.
         config: JSON-serialisable build configuration (preset, parameters, seed, versions).
+        counts: JSON-serialisable counts of the build: ``pairs_labelled`` (all candidate pairs
+            labelled, not only the kept ones), ``pairs_passing`` and ``solver_paths``.
     """
 
     object_file: str
@@ -62,6 +64,7 @@ class ObjectRecord:
     singles_arm: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     point_cloud: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     config: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
 
 
 def _put(group: h5py.Group, name: str, value) -> None:
@@ -124,6 +127,7 @@ def write_object_file(path: str | os.PathLike, record: ObjectRecord) -> Path:
         _put(singles, "arm", np.asarray(record.singles_arm, np.int8))
         meta = f.create_group("meta")
         _put(meta, "config", json.dumps(record.config, sort_keys=True))
+        _put(meta, "counts", json.dumps(record.counts, sort_keys=True))
     with open(partial, "rb+") as handle:
         os.fsync(handle.fileno())
     os.replace(partial, path)

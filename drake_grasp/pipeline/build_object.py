@@ -176,6 +176,11 @@ def _build(
         singles_arm=singles_arm,
         point_cloud=np.asarray(point_cloud),
         config=file_config(job, config),
+        counts={
+            "pairs_labelled": int(labelled.num_labelled),
+            "pairs_passing": int(labelled.num_passing),
+            "solver_paths": labelled.method_counts,
+        },
     )
     write_object_file(job.out_path, record)
     _tick(timings, "writing", t)
