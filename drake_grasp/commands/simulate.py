@@ -106,7 +106,8 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import drake_grasp as dg
-    from drake_grasp.simulation import LiftConfig, LiftSimulator, ShakeConfig
+    from drake_grasp.files import write_text_atomic
+    from drake_grasp.simulation import LiftConfig, LiftSimulator, ShakeConfig, simulate_recorded
 
     obj, gripper_names, X_WG = _pairs_and_object(args)
     if X_WG.ndim != 4 or X_WG.shape[1:] != (2, 4, 4):
@@ -126,17 +127,14 @@ def run(args: argparse.Namespace) -> int:
         from pydrake.geometry import Meshcat, MeshcatParams
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
-    simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
-    visualizer = simulator.lift.visualizer
-    if visualizer is not None:
-        visualizer.StartRecording()
-    from drake_grasp.simulation.simulate_lift import shake_axes
+        result = simulate_recorded(
+            obj, grippers, pair, meshcat, config=config, seed=args.seed, index=args.index
+        )
+    else:
+        from drake_grasp.simulation.simulate_lift import shake_axes
 
-    axes = shake_axes(args.seed, np.array([args.index])) if config.shake is not None else None
-    result = simulator.simulate(pair[None], shake_axes_W=axes)
-    if visualizer is not None:
-        visualizer.StopRecording()
-        visualizer.PublishRecording()
+        axes = shake_axes(args.seed, np.array([args.index])) if config.shake is not None else None
+        result = LiftSimulator(obj, grippers, config).simulate(pair[None], shake_axes_W=axes)
     outcome = {
         "index": args.index,
         "object": obj.name,
@@ -148,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         "simulated_s": float(result.end_time[0]),
     }
     if args.html:
-        Path(args.html).write_text(meshcat.StaticHtml())
+        write_text_atomic(args.html, meshcat.StaticHtml())
         outcome["html"] = str(args.html)
     if args.json:
         print(json.dumps(outcome, indent=2))

@@ -173,6 +173,7 @@ def evaluate_pairs(
     lift_config=None,
     workers: int | None = None,
     seed: int = 0,
+    executor=None,
 ) -> tuple[PairOutcomes, dict[str, Rate]]:
     """Scores dual-arm pairs X_WG (N, 2, 4, 4) on the scene's object.
 
@@ -187,6 +188,8 @@ def evaluate_pairs(
         lift_config: ``LiftConfig`` of the GSR simulation (default protocol when None).
         workers: simulation processes (None: one per core).
         seed: seed of the simulation's per-episode randomness.
+        executor: an executor with ``map`` for the simulation (see ``simulate_lift``); one kept
+            open across calls saves the workers' start-up.
 
     Returns:
         The per-pair outcomes and metric name -> Rate.
@@ -205,7 +208,7 @@ def evaluate_pairs(
             _force_closure_evaluation(out, contacts, scene, preset)
             rates["fce"] = Rate(int(out.fce.sum()), n)
     if "gsr" in metrics:
-        _grasp_success(out, scene, X_WG, lift_config, workers, seed)
+        _grasp_success(out, scene, X_WG, lift_config, workers, seed, executor)
         rates["gsr"] = Rate(int(out.gsr.sum()), n)
     out.p_WT = grasp_centres(X_WG, tuple(g.tcp_offset for g in scene.grippers))
     if "tg" in metrics:
@@ -242,13 +245,13 @@ def _force_closure_evaluation(out: PairOutcomes, contacts, scene: GraspScene, pr
     out.fce_reason = reason.astype(str)
 
 
-def _grasp_success(out, scene, X_WG, lift_config, workers, seed) -> None:
+def _grasp_success(out, scene, X_WG, lift_config, workers, seed, executor) -> None:
     from drake_grasp.simulation import simulate_lift
 
     n = len(X_WG)
     try:
         kwargs = {} if lift_config is None else {"config": lift_config}
-        result = simulate_lift(scene, X_WG, workers=workers, seed=seed, **kwargs)
+        result = simulate_lift(scene, X_WG, workers=workers, seed=seed, executor=executor, **kwargs)
         out.gsr = np.asarray(result.success, bool)
         out.gsr_reason = np.where(out.gsr, "pass", np.asarray(result.reason, str)).astype(str)
     except Exception as error:  # noqa: BLE001 - a simulation failure fails the pairs, not the run

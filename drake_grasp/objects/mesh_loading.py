@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from drake_grasp.files import write_bytes_atomic
 
 from .grasp_object import DEFAULT_FRICTION, GraspObject, MeshError, require_positive_finite
 from .library import build_library_object
@@ -300,8 +301,8 @@ def load_object(
 def export_object(obj: GraspObject | trimesh.Trimesh, path: str | os.PathLike) -> Path:
     """Write an object's mesh (in W, m) to a mesh file, atomically.
 
-    The file is written to a temporary file in the same folder and then moved over ``path``
-    with ``os.replace``, so readers never see a half-written file. Missing folders are created.
+    The file is written atomically (``drake_grasp.files``): readers never see a half-written
+    file. Missing folders are created.
     The formats round coordinates (stl, ply and glb store float32, about 30 nm at 0.5 m; obj and
     off 8 decimals), so a reloaded object is equal to that precision, not bit-identical: its
     ``mesh_hash`` differs.
@@ -326,16 +327,5 @@ def export_object(obj: GraspObject | trimesh.Trimesh, path: str | os.PathLike) -
     mesh = obj.mesh if isinstance(obj, GraspObject) else obj
     data = mesh.export(file_type=suffix[1:])
     payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary_name = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(descriptor, "wb") as temporary_file:
-            temporary_file.write(payload)
-        os.chmod(temporary_name, 0o644)  # mkstemp creates files readable by the owner only
-        os.replace(temporary_name, path)
-    except BaseException:
-        Path(temporary_name).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(path, payload)
     return path

@@ -8,8 +8,14 @@ from drake_grasp.simulation.lift_protocol import (
     ShakeConfig,
     reference_lift_config,
 )
+from drake_grasp.simulation.lift_recording import simulate_recorded, write_lift_html
 from drake_grasp.simulation.lift_simulator import LiftSimulator
-from drake_grasp.simulation.simulate_lift import LiftTask, run_lift_task, simulate_lift
+from drake_grasp.simulation.simulate_lift import (
+    LiftTask,
+    lift_worker_pool,
+    run_lift_task,
+    simulate_lift,
+)
 
 __all__ = [
     "REASONS",
@@ -19,7 +25,10 @@ __all__ = [
     "LiftTask",
     "MountGains",
     "ShakeConfig",
+    "lift_worker_pool",
     "reference_lift_config",
     "run_lift_task",
     "simulate_lift",
+    "simulate_recorded",
+    "write_lift_html",
 ]

@@ -16,6 +16,7 @@ is drawn from ``(seed, i)``.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
 import os
 from collections import OrderedDict
@@ -197,13 +198,33 @@ def _run_tasks(tasks: list[LiftTask], *, workers: int, executor) -> list[LiftRes
         return []
     if executor is not None:
         return list(executor.map(run_lift_task, tasks))
-    workers = min(workers, len(tasks))
+    with lift_worker_pool(min(workers, len(tasks))) as pool:
+        if pool is None:
+            return [run_lift_task(task) for task in tasks]
+        return list(pool.map(run_lift_task, tasks))
+
+
+@contextlib.contextmanager
+def lift_worker_pool(workers: int | None = None):
+    """A process pool to pass as ``simulate_lift(..., executor=pool)`` over many calls.
+
+    Its workers stay alive between calls and keep their cached diagrams, so a loop over objects
+    or batches pays the workers' start-up once.
+
+    Args:
+        workers: processes; None for one per core.
+
+    Yields:
+        The pool, or None for a single worker (``simulate_lift`` then runs in this process).
+    """
+    workers = (os.cpu_count() or 1) if workers is None else max(int(workers), 1)
     if workers == 1:
-        return [run_lift_task(task) for task in tasks]
+        yield None
+        return
     # "spawn": Drake is not fork-safe once it has started threads.
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        return list(pool.map(run_lift_task, tasks))
+        yield pool
 
 
 def _run_on_ray(tasks: list[LiftTask], address: str, workers: int) -> list[LiftResult]:

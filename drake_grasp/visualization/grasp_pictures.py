@@ -48,6 +48,78 @@ def gripper_outline_segments_W(spec: GripperSpec, X_WG: np.ndarray) -> np.ndarra
     return np.array(segments)
 
 
+def draw_grasp_pairs(
+    axes,
+    mesh,
+    grippers: Sequence[GripperSpec],
+    X_WG: np.ndarray,
+    *,
+    labels: Sequence[str] | None = None,
+    contact_points_W: np.ndarray | None = None,
+    view: tuple[float, float] = (25.0, -60.0),
+    axis_labels: bool = True,
+) -> None:
+    """Draws an object and dual-arm grasp pairs on one matplotlib 3D axes.
+
+    Args:
+        axes: a 3D axes (``projection="3d"``).
+        mesh: the object's trimesh (metres, in W).
+        grippers: (left, right) gripper specs.
+        X_WG: (N, 2, 4, 4) gripper poses in W.
+        labels: per pair, one of ``LABEL_COLOURS`` (default: all "stable").
+        contact_points_W: optional (N, 4, 3) contact points to mark, metres.
+        view: (elevation, azimuth) in degrees.
+        axis_labels: label the axes in metres (off for small gallery panels).
+
+    Raises:
+        ValueError: a label is not one of ``LABEL_COLOURS``, or labels and pairs differ in number.
+    """
+    X_WG = np.asarray(X_WG, dtype=float).reshape(-1, 2, 4, 4)
+    labels = list(labels) if labels is not None else ["stable"] * len(X_WG)
+    if len(labels) != len(X_WG):
+        raise ValueError(f"labels: {len(labels)} labels for {len(X_WG)} pairs")
+    unknown = sorted(set(labels) - set(LABEL_COLOURS))
+    if unknown:
+        raise ValueError(f"labels: unknown {unknown}; choose from {sorted(LABEL_COLOURS)}")
+    faces = mesh.faces
+    normals = mesh.face_normals
+    if len(faces) > MAX_DRAWN_FACES:
+        keep = np.random.default_rng(0).choice(len(faces), MAX_DRAWN_FACES, replace=False)
+        faces, normals = faces[keep], normals[keep]
+    shading = 0.45 + 0.5 * np.abs(normals @ np.array([0.3, -0.4, 0.85]))
+    colours = np.clip(shading[:, None] * np.array([[0.75, 0.7, 0.6]]), 0, 1)
+    axes.add_collection3d(
+        Poly3DCollection(mesh.vertices[faces], facecolors=colours, alpha=0.35, linewidths=0)
+    )
+    everything = [mesh.vertices]
+    for pair, label in zip(X_WG, labels, strict=True):
+        for spec, pose in zip(grippers, pair, strict=True):
+            segments = gripper_outline_segments_W(spec, pose)
+            everything.append(segments.reshape(-1, 3))
+            axes.add_collection3d(
+                Line3DCollection(segments, colors=LABEL_COLOURS[label], linewidths=1.4)
+            )
+    if contact_points_W is not None:
+        points = np.asarray(contact_points_W).reshape(-1, 3)
+        points = points[np.isfinite(points).all(axis=1)]
+        axes.scatter(*points.T, color="k", s=12, depthshade=False, label="contacts")
+    _set_equal_axes(axes, np.concatenate(everything))
+    axes.view_init(elev=view[0], azim=view[1])
+    if axis_labels:
+        axes.set_xlabel("x (m)")
+        axes.set_ylabel("y (m)")
+        axes.set_zlabel("z (m)")
+    else:
+        axes.set_xticklabels([])
+        axes.set_yticklabels([])
+        axes.set_zticklabels([])
+
+
+def label_legend_handles(labels: Sequence[str]) -> list:
+    """Legend lines for the labels in use, in ``LABEL_COLOURS`` order."""
+    return [plt.Line2D([], [], color=c, label=n) for n, c in LABEL_COLOURS.items() if n in labels]
+
+
 def render_grasp_pairs(
     mesh,
     grippers: Sequence[GripperSpec],
@@ -78,40 +150,19 @@ def render_grasp_pairs(
     labels = list(labels) if labels is not None else ["stable"] * len(X_WG)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    faces = mesh.faces
-    if len(faces) > MAX_DRAWN_FACES:
-        keep = np.random.default_rng(0).choice(len(faces), MAX_DRAWN_FACES, replace=False)
-        faces = faces[keep]
-    triangles = mesh.vertices[faces]
-    shading = 0.45 + 0.5 * np.abs(mesh.face_normals[: len(faces)] @ np.array([0.3, -0.4, 0.85]))
     figure = plt.figure(figsize=(6 * len(views), 6))
-    for panel, (elevation, azimuth) in enumerate(views):
+    for panel, view in enumerate(views):
         axes = figure.add_subplot(1, len(views), panel + 1, projection="3d")
-        colours = np.clip(shading[:, None] * np.array([[0.75, 0.7, 0.6]]), 0, 1)
-        axes.add_collection3d(
-            Poly3DCollection(triangles, facecolors=colours, alpha=0.35, linewidths=0)
+        draw_grasp_pairs(
+            axes,
+            mesh,
+            grippers,
+            X_WG,
+            labels=labels,
+            contact_points_W=contact_points_W,
+            view=view,
         )
-        everything = [mesh.vertices]
-        for pair, label in zip(X_WG, labels, strict=True):
-            for spec, pose in zip(grippers, pair, strict=True):
-                segments = gripper_outline_segments_W(spec, pose)
-                everything.append(segments.reshape(-1, 3))
-                axes.add_collection3d(
-                    Line3DCollection(segments, colors=LABEL_COLOURS[label], linewidths=1.4)
-                )
-        if contact_points_W is not None:
-            points = np.asarray(contact_points_W).reshape(-1, 3)
-            points = points[np.isfinite(points).all(axis=1)]
-            axes.scatter(*points.T, color="k", s=12, depthshade=False, label="contacts")
-        _set_equal_axes(axes, np.concatenate(everything))
-        axes.view_init(elev=elevation, azim=azimuth)
-        axes.set_xlabel("x (m)")
-        axes.set_ylabel("y (m)")
-        axes.set_zlabel("z (m)")
-    handles = [
-        plt.Line2D([], [], color=c, label=n) for n, c in LABEL_COLOURS.items() if n in labels
-    ]
-    figure.legend(handles=handles, loc="upper right")
+    figure.legend(handles=label_legend_handles(labels), loc="upper right")
     if title:
         figure.suptitle(title)
     figure.tight_layout()

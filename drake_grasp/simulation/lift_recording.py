@@ -1,0 +1,78 @@
+"""One lift episode drawn in Meshcat and recorded: replayable in the browser, or saved as HTML."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from drake_grasp.files import write_text_atomic
+from drake_grasp.grippers import GripperSpec
+from drake_grasp.simulation.lift_protocol import LiftConfig, LiftResult
+from drake_grasp.simulation.lift_simulator import LiftSimulator
+from drake_grasp.simulation.simulate_lift import shake_axes
+
+
+def simulate_recorded(
+    obj,
+    grippers: tuple[GripperSpec, GripperSpec],
+    X_WG: np.ndarray,
+    meshcat,
+    *,
+    config: LiftConfig | None = None,
+    seed: int = 0,
+    index: int = 0,
+) -> LiftResult:
+    """Lifts one pair with the episode drawn in ``meshcat`` and recorded there.
+
+    The episode is the one ``simulate_lift(scene, X_WG_all, seed=seed)`` runs for pair
+    ``index`` of ``X_WG_all`` (the index seeds the optional shake axis), so its outcome is the
+    same.
+
+    Args:
+        obj: the object (``GraspObject``).
+        grippers: (left, right) gripper specs.
+        X_WG: (2, 4, 4) poses of the left and right gripper frames G in W.
+        meshcat: a ``pydrake.geometry.Meshcat``; its recording replays the episode.
+        config: the lift protocol (``LiftConfig()`` by default).
+        seed: the batch seed of the episode.
+        index: the pair's index in its batch.
+
+    Returns:
+        The episode's ``LiftResult`` (one entry).
+    """
+    config = config or LiftConfig()
+    simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
+    visualizer = simulator.lift.visualizer
+    visualizer.StartRecording()
+    axes = shake_axes(seed, np.array([index])) if config.shake is not None else None
+    result = simulator.simulate(np.asarray(X_WG, float)[None], shake_axes_W=axes)
+    visualizer.StopRecording()
+    visualizer.PublishRecording()
+    return result
+
+
+def write_lift_html(
+    obj,
+    grippers: tuple[GripperSpec, GripperSpec],
+    X_WG: np.ndarray,
+    path: str | os.PathLike,
+    *,
+    config: LiftConfig | None = None,
+    seed: int = 0,
+    index: int = 0,
+) -> LiftResult:
+    """Lifts one pair and writes the recording as a self-contained Meshcat HTML file.
+
+    Args: as ``simulate_recorded``, and ``path``, the HTML file (written atomically).
+
+    Returns:
+        The episode's ``LiftResult`` (one entry).
+    """
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    result = simulate_recorded(obj, grippers, X_WG, meshcat, config=config, seed=seed, index=index)
+    write_text_atomic(Path(path), meshcat.StaticHtml())
+    return result
