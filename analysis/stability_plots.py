@@ -1,0 +1,134 @@
+"""Stability plots of a folder of data set files (ours), without running any simulation.
+
+Pools the labelled pairs of every ``*.h5`` file in DATA_DIR into ``PairRecords`` (sim_success
+from ``grasps/qualities/sim_success`` where a file has it, NaN otherwise), counts each category's
+labelled and passing candidate pairs, and writes the plots of
+``drake_grasp.reporting.stability_plots`` into --out, with their numbers in
+``stability_plots.json``.
+
+Category counts (every candidate pair labelled, not only the kept ones) come from each file's
+``meta/counts``, else from the build's ``build_log.jsonl`` in DATA_DIR (older files), else from
+the pairs the file kept, whose passing fraction is not the true one (a file keeps up to
+max_passing passing pairs and about as many failing ones); the script then says so, on screen
+and in the picture.
+
+Usage: python analysis/stability_plots.py DATA_DIR --out DIR [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from drake_grasp.dataset import read_grasp_file
+from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
+from drake_grasp.reporting.stability_plots import write_stability_plots
+from drake_grasp.stability.presets import get_preset
+
+
+def build_log_counts(data_dir: Path) -> dict[str, tuple[int, int]]:
+    """Object name -> (labelled, passing) from DATA_DIR/build_log.jsonl (last "done" line)."""
+    path = data_dir / "build_log.jsonl"
+    out: dict[str, tuple[int, int]] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            entry = json.loads(line) if line.strip() else {}
+            if entry.get("status") == "done":
+                out[entry["name"]] = (int(entry["num_pairs"]), int(entry["num_passing"]))
+    return out
+
+
+def file_records(path: Path) -> tuple[PairRecords, str, tuple[int, int] | None]:
+    """The labelled pairs of one file, its category and the (labelled, passing) counts of its
+    build from ``meta/counts`` (None for files written before the counts were stored)."""
+    data = read_grasp_file(path)
+    if data.format != "drake_grasp":
+        raise ValueError(f"{str(path)!r} is a {data.format} file; this script reads ours")
+    labels = data.config.get("build", {}).get("labels", {})
+    preset = labels.get("preset", "physical")
+    n = len(data)
+    sim = data.qualities.get("sim_success")
+    records = PairRecords(
+        object_name=np.full(n, path.stem, dtype=object),
+        category=np.full(n, data.category or "mesh", dtype=object),
+        fc_stable=np.asarray(data.labels, bool),
+        residual=np.asarray(data.loss_values, float),
+        qualities={
+            k: np.asarray(data.qualities[k], float) for k in QUALITY_NAMES if k in data.qualities
+        },
+        sim_success=None if sim is None else np.asarray(sim, float),
+        threshold=float(labels.get("threshold", get_preset(preset).threshold)),
+        preset=preset,
+    )
+    counts = None
+    if "pairs_labelled" in data.counts and "pairs_passing" in data.counts:
+        counts = (int(data.counts["pairs_labelled"]), int(data.counts["pairs_passing"]))
+    return records, data.category or "mesh", counts
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("data_dir", type=Path, help="folder of data set files (*.h5)")
+    parser.add_argument("--out", type=Path, required=True, help="folder for the PNGs")
+    parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    args = parser.parse_args(argv)
+    files = sorted(args.data_dir.glob("*.h5"))
+    if not files:
+        parser.error(f"no *.h5 files in {str(args.data_dir)!r}")
+
+    logged = build_log_counts(args.data_dir)
+    parts, per_category, kept_only = [], {}, []
+    for path in files:
+        records, category, counts = file_records(path)
+        counts = counts or logged.get(path.stem)
+        if counts is None:
+            counts = (len(records), int(records.fc_stable.sum()))
+            kept_only.append(path.stem)
+        objects, labelled, passing = per_category.get(category, (0, 0, 0))
+        per_category[category] = (objects + 1, labelled + counts[0], passing + counts[1])
+        parts.append(records)
+    if len({(p.preset, p.threshold) for p in parts}) > 1:
+        raise ValueError("the files were labelled with different presets or thresholds")
+    records = PairRecords.concatenate(parts)
+    categories = [CategoryCounts(c, *v) for c, v in sorted(per_category.items())]
+    note = ""
+    if kept_only:
+        note = (
+            f"{len(kept_only)} of {len(files)} files: fractions of the kept pairs only "
+            "(no meta/counts in the file, no build log)"
+        )
+        print(f"note: {note}: {', '.join(kept_only)}")
+
+    plots = write_stability_plots(records, categories, args.out, category_note=note)
+    summary = plots.to_dict()
+    (args.out / "stability_plots.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(
+        f"{len(records)} pairs from {len(files)} files, {int(records.simulated.sum())} "
+        f"simulated; preset {records.preset}, threshold {records.threshold:g} N"
+    )
+    print(f"{'quality':14s} {'AUC sim':>8s} {'AUC fc':>8s} {'med held':>10s} {'med failed':>10s}")
+    for name, s in plots.separation.items():
+        print(
+            f"{name:14s} {s.auc:8.3f} {s.auc_force_closure:8.3f} {s.median_success:10.3g} "
+            f"{s.median_failure:10.3g}"
+        )
+    r = plots.residuals
+    print(
+        f"residual medians (N): passing {r.median_passing:.3g}, failing {r.median_failing:.3g}"
+        f"; {r.n_clipped} below {r.floor:g}"
+    )
+    for c in categories:
+        print(f"  {c.category:14s} {c.passing:>8d}/{c.labelled:<8d} {100 * c.fraction:6.1f} %")
+    print("confusion (force closure x simulation):", plots.confusion.to_dict())
+    print(f"wrote {len(plots.paths)} PNGs to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
