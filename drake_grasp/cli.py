@@ -6,10 +6,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from drake_grasp.commands import build, demo, evaluate, grippers, objects, simulate
+from drake_grasp.commands import build, demo, evaluate, grippers, objects, report, simulate
 
 # Each module registers one sub-command (drake_grasp/commands/); add new ones here.
-COMMAND_MODULES = (objects, grippers, build, evaluate, simulate, demo)
+COMMAND_MODULES = (objects, grippers, build, evaluate, simulate, report, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

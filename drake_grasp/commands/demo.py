@@ -1,4 +1,4 @@
-"""``drake-grasp demo``: the README's main job."""
+"""``drake-grasp demo``: the README's main job (a small data set and its report)."""
 
 from __future__ import annotations
 
@@ -6,22 +6,38 @@ import argparse
 
 
 def register(subparsers) -> None:
-    demo = subparsers.add_parser("demo", help="scene, one dual-arm pair, contacts and a picture")
+    from drake_grasp.demo import DEMO_GRIPPERS, DEMO_OBJECTS
+
+    demo = subparsers.add_parser(
+        "demo",
+        help="build a data set of a few embedded objects, lift a subset, write the report",
+    )
     demo.add_argument("--out", default="demo_output", help="output folder")
-    demo.add_argument("--object", default="bucket", help="library object")
+    demo.add_argument(
+        "--objects", nargs="+", default=list(DEMO_OBJECTS), metavar="NAME", help="library objects"
+    )
     demo.add_argument(
         "--gripper",
         nargs=2,
-        default=["panda_hand", "robotiq_2f85"],
+        default=list(DEMO_GRIPPERS),
         metavar=("LEFT", "RIGHT"),
         help="left and right gripper models",
     )
+    demo.add_argument("--singles", type=int, default=120, help="single-arm grasps per gripper")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--workers", type=int, help="processes (default: CPUs)")
     demo.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from drake_grasp.demo import run_demo
 
-    run_demo(args.out, object_name=args.object, grippers=tuple(args.gripper), seed=args.seed)
+    run_demo(
+        args.out,
+        objects=tuple(args.objects),
+        grippers=tuple(args.gripper),
+        singles=args.singles,
+        seed=args.seed,
+        workers=args.workers,
+    )
     return 0

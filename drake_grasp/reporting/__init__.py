@@ -1,5 +1,54 @@
-"""Stability plots, the thesis' tables, grasp pictures and the one-folder report of a data set."""
+"""Stability plots, the thesis' tables, grasp pictures and the one-folder report of a data set.
 
+``write_report(data_dir, out_dir)`` (``drake-grasp report``) runs everything; the modules can be
+used alone: ``stability_plots`` (plots from ``PairRecords``), ``tables`` (the thesis' tables from
+evaluation JSON), ``pictures`` (an object's pairs by label, the gallery).
+"""
+
+from drake_grasp.reporting.object_analysis import (
+    METHODS,
+    ObjectAnalysis,
+    ReportConfig,
+    analyse_object,
+    pair_records,
+)
 from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
+from drake_grasp.reporting.report import Report, print_headline, write_report
+from drake_grasp.reporting.stability_plots import StabilityPlots, roc_auc, write_stability_plots
+from drake_grasp.reporting.tables import (
+    Table,
+    method_table,
+    per_object_table,
+    table_3_1,
+    table_4_2,
+    table_4_3,
+    table_5_1,
+    table_5_2,
+    write_table,
+)
 
-__all__ = ["QUALITY_NAMES", "CategoryCounts", "PairRecords"]
+__all__ = [
+    "METHODS",
+    "QUALITY_NAMES",
+    "CategoryCounts",
+    "ObjectAnalysis",
+    "PairRecords",
+    "Report",
+    "ReportConfig",
+    "StabilityPlots",
+    "Table",
+    "analyse_object",
+    "method_table",
+    "pair_records",
+    "per_object_table",
+    "print_headline",
+    "roc_auc",
+    "table_3_1",
+    "table_4_2",
+    "table_4_3",
+    "table_5_1",
+    "table_5_2",
+    "write_report",
+    "write_stability_plots",
+    "write_table",
+]

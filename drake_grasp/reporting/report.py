@@ -1,0 +1,578 @@
+"""``write_report``: a data set folder in, one report folder out (index.html and index.md).
+
+The report folder::
+
+    index.html, index.md       every table inline, every plot and picture linked, headline numbers
+    summary.json               the headline numbers and per-object measurements (a program's view)
+    tables/                    Table 4.3, per-object evaluation, data set summary (.md, .tex)
+    evaluation/                evaluation JSON of each Table 4.3 pairing and of the lifted pairs
+                               (the schema of ``drake-grasp evaluate --json``; analysis/tables.py
+                               reads them)
+    plots/                     stability plots (``drake_grasp.reporting.stability_plots``)
+    pictures/                  one picture per object and the gallery
+    html/                      Meshcat recordings of a few lifts (open in a browser)
+    objects/                   per-object measurements; a rerun with the same files and settings
+                               reads them instead of simulating again
+    report_log.jsonl           one line per object: done / cached / failed and why
+
+A file that cannot be analysed (not ours, unreadable, its object cannot be rebuilt) is logged
+and listed in the report; the others are still analysed.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_grasp.evaluation import Rate
+from drake_grasp.evaluation.evaluate import grasp_files
+from drake_grasp.files import write_text_atomic
+from drake_grasp.reporting.object_analysis import (
+    METHOD_TITLES,
+    METHODS,
+    ObjectAnalysis,
+    ReportConfig,
+    analyse_object,
+    pair_records,
+)
+from drake_grasp.reporting.pictures import (
+    LabelledPairs,
+    choose_pairs_to_draw,
+    write_gallery,
+    write_object_picture,
+)
+from drake_grasp.reporting.records import CategoryCounts, PairRecords
+from drake_grasp.reporting.stability_plots import write_stability_plots
+from drake_grasp.reporting.tables import Table, per_object_table, table_4_3, write_table
+
+
+@dataclass
+class Report:
+    """What ``write_report`` wrote and found.
+
+    Attributes:
+        out_dir: the report folder. index_html, index_md, summary: its main files.
+        headline: the headline numbers (also in summary.json).
+        objects: the analysed objects.
+        errors: (file, message) of the files that could not be analysed.
+    """
+
+    out_dir: Path
+    index_html: Path
+    index_md: Path
+    summary: Path
+    headline: dict
+    objects: list[ObjectAnalysis] = field(default_factory=list)
+    errors: list[tuple[str, str]] = field(default_factory=list)
+
+
+def write_report(
+    data_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    config: ReportConfig | None = None,
+    *,
+    progress: Callable[[str], None] | None = print,
+) -> Report:
+    """Analyses every data set file of ``data_dir`` and writes the report into ``out_dir``.
+
+    Args:
+        data_dir: a folder of our data set files (``drake-grasp build --out``), or one file.
+        out_dir: the report folder (created; files in it are replaced atomically).
+        config: what to measure (``ReportConfig()``).
+        progress: called with one line per object and stage (None: silent).
+
+    Returns:
+        The written report.
+
+    Raises:
+        FileNotFoundError: no such folder, or a folder without data set files.
+        RuntimeError: no file of the folder could be analysed (each one's reason is logged).
+    """
+    from drake_grasp.simulation import lift_worker_pool
+
+    config = config or ReportConfig()
+    say = progress or (lambda _: None)
+    data_dir, out = Path(data_dir), Path(out_dir)
+    files = _data_set_files(data_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    analyses, errors = [], []
+    with lift_worker_pool(config.workers) as pool, open(out / "report_log.jsonl", "a") as log:
+        for k, path in enumerate(files):
+            begin = time.perf_counter()
+            try:
+                analysis, cached = analyse_object(
+                    path, config, cache_dir=out / "objects", executor=pool
+                )
+            except (OSError, ValueError, KeyError, RuntimeError) as error:
+                message = f"{type(error).__name__}: {error}"
+                errors.append((str(path), message))
+                log.write(json.dumps({"file": str(path), "status": "failed", "reason": message}))
+                log.write("\n")
+                say(f"[{k + 1}/{len(files)}] {path.name}: failed: {message}")
+                continue
+            analyses.append(analysis)
+            status = "cached" if cached else "done"
+            log.write(json.dumps({"file": str(path), "status": status, "object": analysis.name}))
+            log.write("\n")
+            log.flush()
+            gsr = Rate(int(analysis.sim_gsr.sum()), len(analysis.sim_gsr)).value
+            say(
+                f"[{k + 1}/{len(files)}] {analysis.name}: {status}, {len(analysis.sim_gsr)} "
+                f"pairs lifted (held {_percent(gsr)}), {time.perf_counter() - begin:.1f} s"
+            )
+    if not analyses:
+        raise RuntimeError(
+            f"no data set file of '{data_dir}' could be analysed; see {out / 'report_log.jsonl'}"
+        )
+    evaluations = _write_evaluations(analyses, out / "evaluation")
+    say("tables")
+    tables = _write_tables(analyses, evaluations, out / "tables")
+    say("stability plots")
+    records = PairRecords.concatenate([pair_records(a) for a in analyses])
+    plots = write_stability_plots(records, category_counts(analyses), out / "plots")
+    say("pictures")
+    pictures = _write_pictures(analyses, config, out / "pictures")
+    say("Meshcat recordings")
+    recordings = _write_recordings(analyses, config, out / "html")
+    headline = _headline(analyses, evaluations, plots, time.perf_counter() - start)
+    summary = {
+        "headline": headline,
+        "config": {k: v for k, v in config.measurement_key().items() if k != "lift"},
+        "plots": plots.to_dict(),
+        "objects": [
+            {
+                "name": a.name,
+                "category": a.category,
+                "file": a.file,
+                "pairs_labelled": a.pairs_labelled,
+                "pairs_passing": a.pairs_passing,
+                "pairs_lifted": len(a.sim_gsr),
+                "held": int(a.sim_gsr.sum()),
+                "seconds": a.seconds,
+            }
+            for a in analyses
+        ],
+        "errors": [{"file": f, "error": e} for f, e in errors],
+    }
+    summary_path = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
+    page = _Page(headline, tables, plots, pictures, recordings, errors, out)
+    index_md = write_text_atomic(out / "index.md", page.markdown())
+    index_html = write_text_atomic(out / "index.html", page.html())
+    return Report(out, index_html, index_md, summary_path, headline, analyses, errors)
+
+
+def _data_set_files(data_dir: Path) -> list[Path]:
+    if data_dir.is_file():
+        return [data_dir]
+    if not data_dir.is_dir():
+        raise FileNotFoundError(f"no data set folder or file '{data_dir}'")
+    files = grasp_files(data_dir)
+    if not files:
+        raise FileNotFoundError(
+            f"folder '{data_dir}' holds no data set files (.h5); build one with "
+            "'drake-grasp build --out DIR'"
+        )
+    return files
+
+
+def category_counts(analyses: list[ObjectAnalysis]) -> list[CategoryCounts]:
+    """Labelled and passing candidate pairs per category, summed over its objects."""
+    by_category: dict[str, list[ObjectAnalysis]] = {}
+    for a in analyses:
+        by_category.setdefault(a.category, []).append(a)
+    return [
+        CategoryCounts(
+            category=c,
+            objects=len(group),
+            labelled=sum(a.pairs_labelled for a in group),
+            passing=sum(a.pairs_passing for a in group),
+        )
+        for c, group in sorted(by_category.items())
+    ]
+
+
+def _object_entry(a: ObjectAnalysis, rates: dict[str, Rate], failures: dict, pairs: int) -> dict:
+    """One object's entry in the schema of ``drake-grasp evaluate --json``."""
+    missing = Rate.missing("not measured by the report")
+    return {
+        "object": a.name,
+        "file": a.file,
+        "format": "drake_grasp",
+        "grippers": list(a.grippers),
+        "preset": a.preset,
+        "pairs_in_file": a.pairs_kept,
+        "pairs": pairs,
+        **{m: rates.get(m, missing).to_dict() for m in ("fce", "gcr", "gsr", "tg")},
+        "failures": failures,
+        "notes": [],
+    }
+
+
+def _evaluation(entries: list[dict], rates: list[dict[str, Rate]]) -> dict:
+    """An evaluation JSON (``drake-grasp evaluate --json`` schema) from per-object entries."""
+    out = {}
+    for m in ("fce", "gcr", "gsr", "tg"):
+        parts = [r[m] for r in rates if m in r]
+        out[m] = (Rate.pooled(parts) if parts else Rate.missing("not measured")).to_dict()
+    out["pairs"] = sum(e["pairs"] for e in entries)
+    out["objects"] = entries
+    out["errors"] = []
+    return out
+
+
+def _write_evaluations(analyses: list[ObjectAnalysis], folder: Path) -> dict[str, dict]:
+    """Writes evaluation/<pairing>.json and evaluation/lifted.json; returns them by name."""
+    evaluations = {}
+    for m in METHODS:
+        entries = [
+            _object_entry(a, a.methods[m], a.method_failures[m], a.methods[m]["fce"].total)
+            for a in analyses
+        ]
+        evaluations[m] = _evaluation(entries, [a.methods[m] for a in analyses])
+    entries, rates = [], []
+    for a in analyses:
+        n = len(a.sim_gsr)
+        r = {
+            "fce": Rate(int(a.sim_fce.sum()), n),
+            "gcr": Rate(int(a.sim_collision.sum()), n),
+            "gsr": Rate(int(a.sim_gsr.sum()), n),
+        }
+        failed = a.sim_reason[~a.sim_gsr]
+        reasons, counts = np.unique(failed, return_counts=True)
+        failures = {"gsr": {str(k): int(v) for k, v in zip(reasons, counts, strict=True)}}
+        entries.append(_object_entry(a, r, failures, n))
+        rates.append(r)
+    evaluations["lifted"] = _evaluation(entries, rates)
+    for name, evaluation in evaluations.items():
+        write_text_atomic(folder / f"{name}.json", json.dumps(evaluation, indent=2))
+    return evaluations
+
+
+def dataset_summary_table(analyses: list[ObjectAnalysis]) -> Table:
+    """The data set's objects: category, mass, labelled pairs and the fraction that passed."""
+    from drake_grasp.reporting.tables import Cell, Column, Row
+
+    rows = []
+    for a in analyses:
+        cells = (Cell("fce", a.pairs_passing, a.pairs_labelled, _fraction(a)),)
+        labels = (a.name, a.category, f"{a.mass:.2f}", str(a.pairs_kept))
+        rows.append(Row(a.name, labels, cells, a.file))
+    labelled = sum(a.pairs_labelled for a in analyses)
+    passing = sum(a.pairs_passing for a in analyses)
+    total = (Cell("fce", passing, labelled, passing / labelled if labelled else None),)
+    rows.append(Row("all", ("All objects", "", "", ""), total, ranked=False, group="total"))
+    notes = [
+        f"{a.name}: the file predates the build counts; its kept pairs are counted"
+        for a in analyses
+        if not a.counts_complete
+    ]
+    return Table.build(
+        "Data set",
+        f"The {len(analyses)} objects of the data set: candidate pairs labelled by the build "
+        f"and the fraction passing force closure (preset {analyses[0].preset}).",
+        ("Object", "Category", "Mass (kg)", "Pairs kept"),
+        (Column("Passing (%)", None),),
+        rows,
+        notes=notes,
+        bold_best=False,
+    )
+
+
+def _write_tables(analyses, evaluations, folder: Path) -> dict[str, tuple[Table, Path, Path]]:
+    tables = {
+        "table_4_3": table_4_3(
+            random=evaluations["random"],
+            farthest=evaluations["farthest"],
+            fc_selected=evaluations["fc_selected"],
+            metrics=("fce", "gsr", "gcr"),
+        ),
+        "lifted_per_object": per_object_table(
+            evaluations["lifted"],
+            ("fce", "gsr", "gcr"),
+            title="Lifted pairs",
+            caption="A seeded random subset of each file's kept pairs (passing and failing), "
+            "scored again by the evaluator and lifted in the Drake simulation.",
+        ),
+        "dataset": dataset_summary_table(analyses),
+    }
+    return {k: (t, *write_table(t, folder, k)) for k, t in tables.items()}
+
+
+def _write_pictures(analyses, config: ReportConfig, folder: Path) -> dict[str, Path]:
+    """pictures/<object>.png for every object and pictures/gallery.png; name -> path."""
+    from drake_grasp.dataset import read_grasp_file
+    from drake_grasp.evaluation import load_source
+    from drake_grasp.grippers import load_gripper
+
+    pictures, panels = {}, []
+    for a in analyses:
+        source = load_source(a.file)
+        data = read_grasp_file(a.file)
+        grippers = tuple(load_gripper(g) for g in a.grippers)
+        X_WG, labels = choose_pairs_to_draw(
+            data.X_WG,
+            data.labels,
+            a.colliding_pairs,
+            per_label=config.picture_pairs,
+            seed=config.seed,
+        )
+        title = (
+            f"{a.name} ({a.category}, {a.mass:.2f} kg): {a.pairs_passing} of "
+            f"{a.pairs_labelled} pairs in force closure"
+        )
+        entry = LabelledPairs(title, source.obj.mesh, grippers, X_WG, labels)
+        pictures[a.name] = write_object_picture(entry, folder / f"{a.name}.png")
+        if len(panels) < config.gallery_objects:
+            one_each = _one_per_label(X_WG, labels)
+            panels.append(LabelledPairs(a.name, source.obj.mesh, grippers, *one_each))
+    if panels:
+        pictures["gallery"] = write_gallery(panels, folder / "gallery.png")
+    return pictures
+
+
+def _one_per_label(X_WG: np.ndarray, labels: tuple[str, ...]) -> tuple[np.ndarray, tuple]:
+    first = {}
+    for k, label in enumerate(labels):
+        first.setdefault(label, k)
+    index = sorted(first.values())
+    return X_WG[index], tuple(labels[k] for k in index)
+
+
+def _write_recordings(analyses, config: ReportConfig, folder: Path) -> list[dict]:
+    """Meshcat HTML of up to ``html_pairs`` lifted pairs: held ones and failed ones alternately.
+
+    Each recording re-runs its pair's episode (the same protocol and seed), so its outcome is
+    the measured one; a pair whose recording disagrees says so.
+    """
+    from drake_grasp.dataset import read_grasp_file
+    from drake_grasp.evaluation import load_source
+    from drake_grasp.grippers import load_gripper
+    from drake_grasp.simulation import write_lift_html
+
+    wanted = [True, False] * config.html_pairs
+    chosen = []
+    for held in wanted[: config.html_pairs]:
+        for a in analyses:
+            ok = a.sim_gsr == held
+            if not held:  # a failure worth watching: it was simulated, not rejected up front
+                ok &= a.sim_reason != "initial_penetration"
+            index = [i for i in np.flatnonzero(ok) if (a.name, i) not in {c[:2] for c in chosen}]
+            if index:
+                chosen.append((a.name, index[0], a))
+                break
+    recordings = []
+    for name, k, a in chosen:
+        source = load_source(a.file)
+        X_WG = read_grasp_file(a.file).X_WG[a.sim_index[k]]
+        grippers = tuple(load_gripper(g) for g in a.grippers)
+        path = folder / f"{name}_pair{int(a.sim_index[k])}.html"
+        result = write_lift_html(source.obj, grippers, X_WG, path, config=config.lift)
+        recordings.append(
+            {
+                "object": name,
+                "pair": int(a.sim_index[k]),
+                "path": path,
+                "reason": str(result.reason[0]),
+                "measured_held": bool(a.sim_gsr[k]),
+                "recorded_held": bool(result.success[0]),
+            }
+        )
+    return recordings
+
+
+def _headline(analyses, evaluations, plots, seconds: float) -> dict:
+    rates = {m: {k: evaluations[m][k] for k in ("fce", "gsr", "gcr")} for m in (*METHODS, "lifted")}
+    summary = plots.to_dict()
+    return {
+        "objects": len(analyses),
+        "pairs_labelled": sum(a.pairs_labelled for a in analyses),
+        "pairs_lifted": sum(len(a.sim_gsr) for a in analyses)
+        + sum(a.methods[m]["gsr"].total for a in analyses for m in METHODS),
+        "table_4_3": {m: rates[m] for m in METHODS},
+        "lifted": rates["lifted"],
+        "auc": summary.get("roc_auc", {}),
+        "confusion": summary.get("confusion", {}),
+        "seconds": seconds,
+    }
+
+
+def headline_lines(headline: dict) -> list[str]:
+    """The headline numbers as sentences (the index page's list and the command's output)."""
+    h = headline
+    lines = [
+        f"{h['objects']} objects, {h['pairs_labelled']:,} candidate pairs labelled, "
+        f"{h['pairs_lifted']} pairs lifted in the Drake simulation ({h['seconds']:.0f} s)."
+    ]
+    for m in METHODS:
+        r = h["table_4_3"][m]
+        lines.append(f"{METHOD_TITLES[m]}: FCE {_rate_text(r['fce'])}, GSR {_rate_text(r['gsr'])}")
+    for name, value in h["auc"].items():
+        lines.append(f"ROC AUC of {name} as a predictor of a held lift: {_number(value)}")
+    confusion = h.get("confusion") or {}
+    if confusion.get("agreement") is not None:
+        lines.append(
+            f"force-closure label and lift outcome agree on {_number(confusion['agreement'])} "
+            "of the lifted pairs"
+        )
+    return lines
+
+
+def print_headline(report: Report) -> None:
+    """Prints where the report is and its headline numbers."""
+    print(f"report: {report.index_html} (and {report.index_md.name})")
+    for line in headline_lines(report.headline):
+        print(f"  {line}")
+    for file, error in report.errors:
+        print(f"  not analysed: {file}: {error}")
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.0f} %"
+
+
+def _fraction(a: ObjectAnalysis) -> float | None:
+    return a.pairs_passing / a.pairs_labelled if a.pairs_labelled else None
+
+
+@dataclass
+class _Page:
+    """The report's index page, as Markdown and as HTML (same content, links relative)."""
+
+    headline: dict
+    tables: dict
+    plots: object
+    pictures: dict[str, Path]
+    recordings: list[dict]
+    errors: list[tuple[str, str]]
+    out: Path
+
+    def _relative(self, path: Path) -> str:
+        return Path(os.path.relpath(path, self.out)).as_posix()
+
+    def markdown(self) -> str:
+        lines = ["# drake-grasp report", ""]
+        lines += [f"- {line}" for line in headline_lines(self.headline)] + [""]
+        for table, md, tex in self.tables.values():
+            lines += [
+                table.to_markdown(),
+                f"Files: [{md.name}]({self._relative(md)}), [{tex.name}]({self._relative(tex)})",
+                "",
+            ]
+        lines += ["## Stability plots", ""]
+        for path in self.plots.paths:
+            lines += [f"![{path.stem}]({self._relative(path)})", ""]
+        lines += ["## Pictures", ""]
+        for name, path in self.pictures.items():
+            lines += [f"![{name}]({self._relative(path)})", ""]
+        if self.recordings:
+            lines += ["## Lift recordings (Meshcat)", ""]
+            for r in self.recordings:
+                lines.append(
+                    f"- [{r['object']} pair {r['pair']}]({self._relative(r['path'])}): "
+                    f"{r['reason']}{_disagreement(r)}"
+                )
+            lines.append("")
+        if self.errors:
+            lines += ["## Files not analysed", ""]
+            lines += [f"- {f}: {e}" for f, e in self.errors] + [""]
+        return "\n".join(lines)
+
+    def html(self) -> str:
+        body = ["<h1>drake-grasp report</h1>", "<ul>"]
+        body += [f"<li>{html.escape(line)}</li>" for line in headline_lines(self.headline)]
+        body.append("</ul>")
+        for table, md, tex in self.tables.values():
+            body.append(table_html(table))
+            body.append(
+                f'<p class="files">Files: <a href="{self._relative(md)}">{md.name}</a>, '
+                f'<a href="{self._relative(tex)}">{tex.name}</a></p>'
+            )
+        body.append("<h2>Stability plots</h2>")
+        for path in self.plots.paths:
+            body.append(_image(self._relative(path), path.stem))
+        body.append("<h2>Pictures</h2>")
+        for name, path in self.pictures.items():
+            body.append(_image(self._relative(path), name))
+        if self.recordings:
+            body.append("<h2>Lift recordings (Meshcat)</h2><ul>")
+            for r in self.recordings:
+                body.append(
+                    f'<li><a href="{self._relative(r["path"])}">{html.escape(r["object"])} pair '
+                    f"{r['pair']}</a>: {html.escape(r['reason'] + _disagreement(r))}</li>"
+                )
+            body.append("</ul>")
+        if self.errors:
+            body.append("<h2>Files not analysed</h2><ul>")
+            body += [f"<li>{html.escape(f)}: {html.escape(e)}</li>" for f, e in self.errors]
+            body.append("</ul>")
+        return _HTML_PAGE.format(body="\n".join(body))
+
+
+def table_html(table: Table) -> str:
+    """A result table as an HTML ``<table>`` with its caption, legend and notes."""
+    from drake_grasp.reporting.tables import arrow
+
+    head = [html.escape(h) for h in table.label_headers]
+    head += [html.escape(f"{c.header} {arrow(c.metric)}".strip()) for c in table.columns]
+    rows = []
+    for row in table.rows:
+        cells = [f"<td>{html.escape(label)}</td>" for label in row.labels]
+        for cell in row.cells:
+            text = html.escape(cell.text(table.decimals))
+            cells.append(f'<td class="num">{"<b>" + text + "</b>" if cell.bold else text}</td>')
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    notes = "".join(f"<li>{html.escape(n)}</li>" for n in table.notes)
+    return (
+        f"<h2>{html.escape(table.title)}</h2><p>{html.escape(table.caption)}</p>"
+        "<table><thead><tr>"
+        + "".join(f"<th>{h}</th>" for h in head)
+        + "</tr></thead><tbody>"
+        + "".join(rows)
+        + "</tbody></table>"
+        f'<p class="legend">{html.escape(table.legend())}</p>'
+        + (f'<ul class="notes">{notes}</ul>' if notes else "")
+    )
+
+
+def _image(src: str, alt: str) -> str:
+    return f'<figure><a href="{src}"><img src="{src}" alt="{html.escape(alt)}"></a></figure>'
+
+
+def _rate_text(rate: dict) -> str:
+    if rate.get("value") is None:
+        return "-"
+    return f"{100 * rate['value']:.1f} % ({rate['count']}/{rate['total']})"
+
+
+def _number(value) -> str:
+    return "-" if value is None or not np.isfinite(value) else f"{value:.3f}"
+
+
+def _disagreement(recording: dict) -> str:
+    if recording["measured_held"] == recording["recorded_held"]:
+        return ""
+    return " (the report's batch measured the other outcome)"
+
+
+_HTML_PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>drake-grasp report</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; line-height: 1.4; }}
+table {{ border-collapse: collapse; margin: 0.5em 0; }}
+th, td {{ border-bottom: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; }}
+td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
+img {{ max-width: 100%; }}
+.legend, .notes, .files {{ font-size: 0.85em; color: #444; }}
+</style></head>
+<body>
+{body}
+</body></html>
+"""
