@@ -1,13 +1,10 @@
-"""The drake-grasp command line and the demo."""
+"""The drake-grasp command line (the demo: tests/test_reporting_report.py)."""
 
 import json
 
-import numpy as np
 import pytest
-from matplotlib.image import imread
 
 from drake_grasp.cli import main
-from drake_grasp.demo import run_demo
 
 
 def test_objects_list_json(capsys):
@@ -37,17 +34,3 @@ def test_grippers_list(capsys):
     rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
     assert rows["panda_hand"]["max_width_m"] == pytest.approx(0.08)
     assert rows["robotiq_2f85"]["grip_force_N"] == pytest.approx(100.0)
-
-
-def test_demo_finds_a_collision_free_heterogeneous_pair_and_draws_it(tmp_path):
-    result = run_demo(tmp_path)
-    c = result.contacts
-    assert c.graspable.all()
-    assert np.isfinite(c.points).all()
-    assert (c.widths <= [[0.08, 0.085]]).all()
-    summary = json.loads(result.summary.read_text())
-    assert summary["grippers"] == ["panda_hand", "robotiq_2f85"]
-    image = imread(result.picture)
-    assert image.shape[0] > 300 and image.shape[1] > 600
-    # Not blank: the mesh and outlines put many non-white pixels on the page.
-    assert (image[..., :3].mean(axis=2) < 0.9).mean() > 0.02
