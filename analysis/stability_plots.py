@@ -21,12 +21,9 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from drake_grasp.dataset import read_grasp_file
-from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
+from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.stability_plots import write_stability_plots
-from drake_grasp.stability.presets import get_preset
 
 
 def build_log_counts(data_dir: Path) -> dict[str, tuple[int, int]]:
@@ -45,24 +42,7 @@ def file_records(path: Path) -> tuple[PairRecords, str, tuple[int, int] | None]:
     """The labelled pairs of one file, its category and the (labelled, passing) counts of its
     build from ``meta/counts`` (None for files written before the counts were stored)."""
     data = read_grasp_file(path)
-    if data.format != "drake_grasp":
-        raise ValueError(f"{str(path)!r} is a {data.format} file; this script reads ours")
-    labels = data.config.get("build", {}).get("labels", {})
-    preset = labels.get("preset", "physical")
-    n = len(data)
-    sim = data.qualities.get("sim_success")
-    records = PairRecords(
-        object_name=np.full(n, path.stem, dtype=object),
-        category=np.full(n, data.category or "mesh", dtype=object),
-        fc_stable=np.asarray(data.labels, bool),
-        residual=np.asarray(data.loss_values, float),
-        qualities={
-            k: np.asarray(data.qualities[k], float) for k in QUALITY_NAMES if k in data.qualities
-        },
-        sim_success=None if sim is None else np.asarray(sim, float),
-        threshold=float(labels.get("threshold", get_preset(preset).threshold)),
-        preset=preset,
-    )
+    records = PairRecords.from_dataset(data, object_name=path.stem)
     counts = None
     if "pairs_labelled" in data.counts and "pairs_passing" in data.counts:
         counts = (int(data.counts["pairs_labelled"]), int(data.counts["pairs_passing"]))

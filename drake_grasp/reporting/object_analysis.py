@@ -29,10 +29,9 @@ import numpy as np
 from drake_grasp.evaluation import Rate, evaluate_pairs, load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.pairing import farthest_pairs, random_pairs
-from drake_grasp.reporting.records import QUALITY_NAMES, PairRecords
+from drake_grasp.reporting.records import PairRecords
 from drake_grasp.scene import GraspScene
 from drake_grasp.simulation import LiftConfig
-from drake_grasp.stability.presets import get_preset
 
 # Table 4.3's pairings, in the thesis' row order.
 METHODS = ("random", "farthest", "fc_selected")
@@ -331,23 +330,9 @@ def pair_records(analysis: ObjectAnalysis) -> PairRecords:
     from drake_grasp.dataset import read_grasp_file
 
     data = read_grasp_file(analysis.file)
-    n = len(data)
-    sim_success = np.full(n, np.nan)
+    sim_success = np.full(len(data), np.nan)
     sim_success[analysis.sim_index] = analysis.sim_gsr.astype(float)
-    residual = data.loss_values if data.loss_values is not None else np.full(n, np.nan)
-    threshold = get_preset(analysis.preset).threshold
-    return PairRecords(
-        object_name=np.full(n, analysis.name, dtype=object).astype(str),
-        category=np.full(n, analysis.category, dtype=object).astype(str),
-        fc_stable=np.asarray(data.labels, bool),
-        residual=np.asarray(residual, float),
-        qualities={
-            q: np.asarray(data.qualities[q], float) for q in QUALITY_NAMES if q in data.qualities
-        },
-        sim_success=sim_success,
-        threshold=threshold,
-        preset=analysis.preset,
-    )
+    return PairRecords.from_dataset(data, object_name=analysis.name, sim_success=sim_success)
 
 
 def _reason_counts(reasons: np.ndarray, passing: str) -> dict[str, int]:

@@ -79,6 +79,42 @@ class PairRecords:
         )
 
     @staticmethod
+    def from_dataset(
+        data, *, object_name: str, sim_success: np.ndarray | None = None
+    ) -> PairRecords:
+        """The kept pairs of one of our data set files (a ``GraspDataset``).
+
+        Args:
+            data: the file's contents (``drake_grasp.dataset.read_grasp_file``).
+            object_name: the rows' object name.
+            sim_success: (N,) lift outcomes (1.0, 0.0, NaN not simulated); by default the
+                file's ``grasps/qualities/sim_success`` where it has one, else all NaN.
+
+        Raises:
+            ValueError: the file is not one of ours (no labels' preset, residuals or qualities).
+        """
+        from drake_grasp.stability.presets import get_preset
+
+        if data.format != "drake_grasp" or data.loss_values is None:
+            raise ValueError(f"'{data.path}' is a {data.format} file, not a drake-grasp data set")
+        preset = data.config.get("build", {}).get("labels", {}).get("preset", "physical")
+        n = len(data)
+        if sim_success is None and "sim_success" in data.qualities:
+            sim_success = data.qualities["sim_success"]
+        return PairRecords(
+            object_name=np.full(n, object_name, dtype=object).astype(str),
+            category=np.full(n, data.category or "mesh", dtype=object).astype(str),
+            fc_stable=np.asarray(data.labels, bool),
+            residual=np.asarray(data.loss_values, float),
+            qualities={
+                q: np.asarray(v, float) for q, v in data.qualities.items() if q in QUALITY_NAMES
+            },
+            sim_success=None if sim_success is None else np.asarray(sim_success, float),
+            threshold=get_preset(preset).threshold,
+            preset=preset,
+        )
+
+    @staticmethod
     def concatenate(parts: list[PairRecords]) -> PairRecords:
         """The rows of several records (same preset and threshold) one after the other."""
         if not parts:

@@ -25,10 +25,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+from drake_grasp.files import write_text_atomic
 
 METRIC_NAMES = {"fce": "FCE", "gcr": "GCR", "gsr": "GSR", "tg": "TG"}
 LOWER_IS_BETTER = frozenset({"gcr"})
@@ -692,17 +693,6 @@ def per_object_table(
     )
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def write_table(table: Table, out_dir: str | os.PathLike, stem: str) -> tuple[Path, Path]:
     """Writes ``out_dir/stem.md`` and ``out_dir/stem.tex``, each atomically (temp + rename).
 
@@ -714,8 +704,8 @@ def write_table(table: Table, out_dir: str | os.PathLike, stem: str) -> tuple[Pa
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md_path, tex_path = out / f"{stem}.md", out / f"{stem}.tex"
-    _write_atomic(md_path, table.to_markdown())
-    _write_atomic(tex_path, table.to_latex())
+    write_text_atomic(md_path, table.to_markdown())
+    write_text_atomic(tex_path, table.to_latex())
     return md_path, tex_path
 
 
