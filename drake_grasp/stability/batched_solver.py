@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_grasp.stability._batched_linalg import cholesky, cholesky_solve
+from drake_grasp.stability._batched_linalg import BlockCholesky, GramPlusBlocks, cholesky
 from drake_grasp.stability._second_order_cone import (
     NTScaling,
     jdot,
@@ -64,15 +64,16 @@ from drake_grasp.stability.certificates import (
 __all__ = ["BatchedSolution", "solve_force_closure_batched"]
 
 # The dual start z = INITIAL_DUAL * e (see the module docstring). When only labels are asked
-# for (an infinite gap tolerance) a larger start, LABELS_INITIAL_DUAL, proves "unstable" sooner:
-# 1.77 instead of 2.03 iterations per library pair (flat from 0.01 to 0.1), while it would cost
-# exact residuals 0.3 iterations more. Speed only, as for the rest of the start.
+# for (an infinite gap tolerance) LABELS_INITIAL_DUAL proves "unstable" sooner. Speed only, as
+# for the rest of the start.
 INITIAL_DUAL = 0.003
-LABELS_INITIAL_DUAL = 0.03
+LABELS_INITIAL_DUAL = 0.001
 # The correction toward zero residual is tried once a pair's residual is below this fraction of
 # the largest force bound; above it the pair is far from balanced and the correction cannot
 # produce a stable certificate.
 CORRECTION_BELOW = 1e-2
+# Labels only, the first pass iterates in float32 for at most this many iterations.
+FLOAT32_ITERATIONS = 4
 
 
 @dataclass
@@ -97,16 +98,55 @@ class BatchedSolution:
     iterations: np.ndarray
 
 
+@dataclass
+class _Handover:
+    """Pairs a pass left uncertified, and their last iterates (batch last, in units of the
+    largest force bound): resume says whether the iterate is usable (its iteration did not
+    break down)."""
+
+    index: np.ndarray
+    resume: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+    iterations: np.ndarray
+
+    @staticmethod
+    def concatenate(parts: list[_Handover]) -> _Handover:
+        if not parts:
+            no = np.zeros(0, dtype=np.int64)
+            return _Handover(no, no.astype(bool), np.zeros((4, 3, 0)), np.zeros((4, 8, 0)), no)
+        return _Handover(
+            index=np.concatenate([p.index for p in parts]),
+            resume=np.concatenate([p.resume for p in parts]),
+            x=np.concatenate([p.x for p in parts], axis=-1),
+            z=np.concatenate([p.z for p in parts], axis=-1),
+            iterations=np.concatenate([p.iterations for p in parts]),
+        )
+
+    def take(self, mask: np.ndarray, resume: np.ndarray) -> _Handover:
+        """Returns the pairs in `mask`, with `resume` (over them) replacing the flags."""
+        return _Handover(
+            index=self.index[mask],
+            resume=resume,
+            x=_select(self.x, mask),
+            z=_select(self.z, mask),
+            iterations=self.iterations[mask],
+        )
+
+    def slice(self, first: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Returns (resume, x, z) of pairs first:stop."""
+        return self.resume[first:stop], self.x[..., first:stop], self.z[..., first:stop]
+
+
 def _select(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Returns a[..., mask] (np.compress is several times faster along the last axis)."""
     return np.compress(mask, a, axis=-1)
 
 
-def _gram_inverse(G_last: np.ndarray) -> np.ndarray:
-    """Returns (G G^T)^-1, (6, 6, M), for grasp matrices G (6, 12, M) (needed by few pairs, so
-    computed where needed rather than kept for every pair)."""
-    gram = np.einsum("aim,bim->mab", G_last, G_last)
-    return np.ascontiguousarray(np.moveaxis(np.linalg.inv(gram), 0, -1))
+def _gram_factor(G_last: np.ndarray) -> np.ndarray:
+    """Returns the lower Cholesky factor of G G^T, (6, 6, M), for grasp matrices G (6, 12, M)
+    (needed by few pairs, so computed where needed rather than kept for every pair)."""
+    return cholesky(np.einsum("aim,bim->abm", G_last, G_last))[0]
 
 
 class _Problem:
@@ -116,9 +156,12 @@ class _Problem:
     cones s = (mu x_n, x_t1, x_t2, 0) of the four contacts (3-dimensional, padded with a
     coordinate that stays exactly zero), cones 4-7 their force balls s = (f_max, x_t1, x_t2, x_n).
     In the conic form s = h + E x, s in cones, the dual variables z live in the same cones.
+
+    The iteration runs in `dtype` (float32 for the labels-only first pass); the grasp matrices
+    the bounds are computed from, and the bounds, are always float64.
     """
 
-    _STATE = ("G_last", "P", "x", "s", "z", "e", "ub", "lb", "f_best")
+    _STATE = ("G_last", "x", "s", "z", "e", "e_full", "ub", "lb", "f_best")
 
     def __init__(
         self,
@@ -127,102 +170,128 @@ class _Problem:
         mu: float,
         f_max: np.ndarray,
         index: np.ndarray,
-        initial_dual: float = INITIAL_DUAL,
+        initial_dual: float,
+        *,
+        woodbury: bool,
+        dtype: type = np.float64,
+        start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         n = G.shape[0]
         self.scale = float(np.max(f_max))  # forces are solved in units of the largest bound
-        self.mu = mu
-        self.w = w / self.scale
+        self.mu = float(mu)
+        self.w = (w / self.scale).astype(dtype)
         self.index = index
         self.iterations = np.zeros(n, dtype=np.int64)
-        self.G_last = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N)
-        self.P = np.einsum("aim,ajm->ijm", self.G_last, self.G_last)  # G^T G, (12, 12, N)
-        self.h = np.zeros((4, 8, 1))
+        self.G_last = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N), float64
+        self.G_ipm = self.G_last if dtype == np.float64 else self.G_last.astype(dtype)
+        # G^T G (12, 12, N), kept for the Newton matrix unless it is factorised by Woodbury.
+        self.P = None if woodbury else np.einsum("aim,ajm->ijm", self.G_ipm, self.G_ipm)
+        self.h = np.zeros((4, 8, 1), dtype=dtype)
         self.h[0, 4:, 0] = np.asarray(f_max, dtype=float) / self.scale
         # Start each contact halfway between a mid-range squeeze, (0, 0, f_max_i / 2), and its
         # strongest push against the external wrench, the support point of K_i in the
         # direction -G_i^T w (a point of the boundary): strictly inside both cones.
         r = np.broadcast_to(self.h[0, 4:], (4, n))
-        x_squeeze = np.zeros((4, 3, n))
+        x_squeeze = np.zeros((4, 3, n), dtype=dtype)
         x_squeeze[:, 2] = 0.5 * r
         w_norm = np.linalg.norm(self.w)
         if w_norm > 0:
-            up = -np.einsum("ajn,a->jn", self.G_last, self.w / w_norm)
-            x_push = bounded_cone_support_point(up.reshape(4, 3, n), mu, r, axis=1)
-            self.x = 0.5 * (x_squeeze + x_push)
+            up = -np.einsum("ajn,a->jn", self.G_ipm, self.w / w_norm)
+            x_push = bounded_cone_support_point(up.reshape(4, 3, n), self.mu, r, axis=1)
+            self.x = (0.5 * (x_squeeze + x_push)).astype(dtype)
         else:
             self.x = x_squeeze
         self.s = self.E(self.x) + self.h
-        self.z = np.zeros((4, 8, n))
+        self.z = np.zeros((4, 8, n), dtype=dtype)
         self.z[0] = initial_dual
+        if start is not None:
+            # Resume the pairs of a previous pass where `resume` holds (iterates in units of
+            # the largest force bound), the others from the start above.
+            resume, x, z = start
+            self.x[..., resume] = x[..., resume]
+            self.z[..., resume] = z[..., resume]
+            self.s = self.E(self.x) + self.h
         self.e = self.wrench_error()
+        self.e_full = self.e  # the wrench error of the last full Newton step
         # Certified bounds lb <= r* <= ub (N) and the admissible forces achieving ub (N).
         self.ub = np.full(n, np.inf)
         self.lb = np.full(n, -np.inf)
         self.f_best = np.zeros((4, 3, n))
 
-    def update_bounds(
-        self,
-        mask: np.ndarray,
-        w_ext: np.ndarray,
-        f_max: np.ndarray,
-        *,
-        correct: bool,
-        dual: bool | np.ndarray,
+    def tighten_upper(
+        self, mask: np.ndarray, w_ext: np.ndarray, f_max: np.ndarray, *, correct: bool
     ) -> None:
-        """Tightens the certified bounds of the pairs in `mask` from their current iterates.
+        """Tightens the upper bounds of the pairs in `mask` from their current iterates.
 
-        The upper bound comes from the iterate made exactly admissible (it is strictly inside
-        its cones up to rounding; the projection settles that exactly) and, with `correct`,
-        also corrected toward zero residual; the lower bound, for the pairs where `dual` holds
-        (a bool or a mask over the selected pairs), from the dual direction y = G f + w at the
-        admissible forces.
+        The iterate is made exactly admissible (it is strictly inside its cones up to rounding;
+        the projection settles that exactly) and, with `correct`, also corrected toward zero
+        residual.
         """
         if not mask.any():
             return
         sel = np.flatnonzero(mask)
         G = _select(self.G_last, mask)
-        ub, f, e = upper_bound_last(
+        ub, f, _ = upper_bound_last(
             G,
             w_ext,
-            _select(self.x, mask) * self.scale,
+            _select(self.x, mask).astype(float) * self.scale,
             self.mu,
             f_max,
-            _gram_inverse(G) if correct else None,
+            gram_factor=_gram_factor(G) if correct else None,
         )
         better = ub < self.ub[sel]
         self.ub[sel[better]] = ub[better]
         self.f_best[..., sel[better]] = f[..., better]
-        dual = np.broadcast_to(dual, sel.shape)
-        if dual.any():
-            lb = lower_bound_last(_select(G, dual), w_ext, _select(e, dual), self.mu, f_max)
-            self.lb[sel[dual]] = np.fmax(self.lb[sel[dual]], lb)  # fmax: ignore a NaN bound
+
+    def tighten_lower(self, mask: np.ndarray, w_ext: np.ndarray, f_max: np.ndarray) -> None:
+        """Tightens the lower bounds of the pairs in `mask` by the dual direction of their last
+        full Newton step, y = G (x + dx) + w."""
+        if not mask.any():
+            return
+        sel = np.flatnonzero(mask)
+        y = _select(self.e_full, mask).astype(float)
+        lb = lower_bound_last(_select(self.G_last, mask), w_ext, y, self.mu, f_max)
+        self.lb[sel] = np.fmax(self.lb[sel], lb)  # fmax: ignore a NaN bound
 
     def wrench_error(self) -> np.ndarray:
         """Returns G x + w, (6, N), in units of the largest force bound."""
         n = self.x.shape[-1]
-        return np.einsum("ajm,jm->am", self.G_last, self.x.reshape(12, n)) + self.w[:, None]
+        return np.einsum("ajm,jm->am", self.G_ipm, self.x.reshape(12, n)) + self.w[:, None]
 
     def __len__(self) -> int:
         return self.index.shape[0]
+
+    def _state(self) -> list[str]:
+        names = list(self._STATE)
+        if self.G_ipm is not self.G_last:
+            names.append("G_ipm")
+        if self.P is not None:
+            names.append("P")
+        return names
 
     def keep(self, mask: np.ndarray) -> None:
         """Drops the pairs where `mask` is False."""
         self.index = self.index[mask]
         self.iterations = self.iterations[mask]
-        for name in self._STATE:
+        shared = self.G_ipm is self.G_last
+        for name in self._state():
             setattr(self, name, _select(getattr(self, name), mask))
+        if shared:
+            self.G_ipm = self.G_last
 
     def extend(self, other: _Problem) -> None:
         """Appends the pairs of another problem with the same physics."""
         self.index = np.concatenate([self.index, other.index])
         self.iterations = np.concatenate([self.iterations, other.iterations])
-        for name in self._STATE:
+        shared = self.G_ipm is self.G_last
+        for name in self._state():
             setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)], -1))
+        if shared:
+            self.G_ipm = self.G_last
 
     def E(self, x: np.ndarray) -> np.ndarray:
         """Returns E x, (4, 8, N), for contact-frame forces x (4, 3, N)."""
-        out = np.zeros((4, 8) + x.shape[2:])
+        out = np.zeros((4, 8) + x.shape[2:], dtype=x.dtype)
         out[0, :4] = self.mu * x[:, 2]
         out[1, :4] = out[1, 4:] = x[:, 0]
         out[2, :4] = out[2, 4:] = x[:, 1]
@@ -236,11 +305,11 @@ class _Problem:
         )
 
     def newton_blocks(self, W: NTScaling) -> np.ndarray:
-        """Returns the 3 x 3 diagonal blocks of E^T W^-2 E, (4, 3, 3, N)."""
+        """Returns the 3 x 3 diagonal blocks of E^T W^-2 E, (3, 3, 4, N), one per contact."""
         mu = self.mu
         w = W.w
         # E_k^T W_k^-2 E_k = (2 a a^T + diag) / beta^2 with a = E_k^T J w for each cone.
-        a = np.empty((3,) + w.shape[1:])
+        a = np.empty((3,) + w.shape[1:], dtype=w.dtype)
         a[0, :4], a[1, :4], a[2, :4] = -w[1, :4], -w[2, :4], mu * w[0, :4]
         a[:, 4:] = w[1:, 4:]
         inv_beta2 = 1.0 / W.beta**2
@@ -251,10 +320,10 @@ class _Problem:
         D[0, 0] += both
         D[1, 1] += both
         D[2, 2] += inv_beta2[4:] - mu * mu * inv_beta2[:4]
-        return np.moveaxis(D, 2, 0)
+        return D
 
 
-def _newton_step(problem, L, W, r_x, u):
+def _newton_step(problem, K, W, r_x, u):
     """Solves the Newton system for the scaled target ds~ + dz~ = u, keeping s = h + E x.
 
     In the scaled variables ds~ = W^-1 ds, dz~ = W dz, with t = W^-1 u:
@@ -263,9 +332,7 @@ def _newton_step(problem, L, W, r_x, u):
     Returns:
         (dx (4, 3, N), ds~ (4, 8, N), dz~ (4, 8, N)).
     """
-    n = r_x.shape[-1]
-    rhs = (problem.E_T(W.apply_inverse(u)) - r_x).reshape(12, n)
-    dx = cholesky_solve(L, rhs).reshape(4, 3, n)
+    dx = K.solve(problem.E_T(W.apply_inverse(u)) - r_x)
     ds = W.apply_inverse(problem.E(dx))
     return dx, ds, u - ds
 
@@ -278,32 +345,155 @@ def _step_bound(lam, lam_jdot, ds, dz) -> np.ndarray:
 
 
 def _interior_point_iteration(problem: _Problem) -> np.ndarray:
-    """Advances every pair by one predictor-corrector step; returns (N,) whether it could."""
+    """Advances every pair by one predictor-corrector step; returns (N,) whether it could.
+
+    Also sets problem.e_full, the wrench error G (x + dx) + w of the full (undamped) Newton
+    step: a dual direction that often proves "unstable" an iteration before the iterate does.
+    """
     n = problem.x.shape[-1]
     W = nt_scaling(problem.s, problem.z)
     lam = W.lam
     lam_jdot = jdot(lam)
-    r_x = np.einsum("ajm,am->jm", problem.G_last, problem.e).reshape(4, 3, n)
+    G = problem.G_ipm
+    r_x = np.einsum("ajm,am->jm", G, problem.e).reshape(4, 3, n)
     r_x -= problem.E_T(problem.z)
     gap = np.einsum("kcn,kcn->n", lam, lam) / 8.0  # s . z / 8, the mean complementarity
-    L, ok = cholesky(problem.P, problem.newton_blocks(W))
+    # The Newton matrix G^T G + E^T W^-2 E.
+    D = problem.newton_blocks(W)
+    if problem.P is None:
+        K = GramPlusBlocks(G.reshape(6, 4, 3, n), D)
+    else:
+        K = BlockCholesky(problem.P, D)
     # Predictor (affine scaling): ds~ + dz~ = -lambda.
-    _, ds_a, dz_a = _newton_step(problem, L, W, r_x, -lam)
+    _, ds_a, dz_a = _newton_step(problem, K, W, r_x, -lam)
     sigma = (1.0 - np.minimum(1.0, _step_bound(lam, lam_jdot, ds_a, dz_a))) ** 3
     # Corrector: lambda o (ds~ + dz~) = -lambda o lambda - ds~_a o dz~_a + sigma * gap * e.
     r_c = jordan_product(lam, lam)
     r_c += jordan_product(ds_a, dz_a)
     r_c *= -1.0
     r_c[0] += sigma * gap
-    dx, ds, dz = _newton_step(problem, L, W, r_x, jordan_inverse_product(lam, r_c))
+    dx, ds, dz = _newton_step(problem, K, W, r_x, jordan_inverse_product(lam, r_c))
     alpha = np.minimum(1.0, 0.99 * _step_bound(lam, lam_jdot, ds, dz))
-    ok &= np.isfinite(alpha) & np.isfinite(dx).all(axis=(0, 1))
+    ok = K.ok & np.isfinite(alpha) & np.isfinite(dx).all(axis=(0, 1))
     alpha = np.where(ok, alpha, 0.0)
+    G_dx = np.einsum("ajm,jm->am", G, dx.reshape(12, n))
+    problem.e_full = problem.e + G_dx
     problem.x += alpha * dx
     problem.s = problem.E(problem.x) + problem.h
     problem.z += alpha * W.apply_inverse(dz)
     problem.e = problem.wrench_error()
     return ok
+
+
+def _stream(
+    G: np.ndarray,
+    pairs: np.ndarray,
+    out: BatchedSolution,
+    *,
+    w_ext: np.ndarray,
+    mu: float,
+    f_max: np.ndarray,
+    threshold: float,
+    stable_below: float,
+    gap_atol: float,
+    gap_rtol: float,
+    max_iterations: int,
+    window: int,
+    dtype: type,
+    start: _Handover | None = None,
+) -> _Handover:
+    """Streams the pairs `pairs` (indices into G) through the interior-point method.
+
+    Writes every pair's answer into `out` and returns the pairs left uncertified with their
+    last iterates. With `start` (aligned with `pairs`), the pairs resume from its iterates
+    where it says so, and their iterations count on from its counts.
+    """
+    labels_only = bool(np.isinf(gap_atol))
+    initial_dual = LABELS_INITIAL_DUAL if labels_only else INITIAL_DUAL
+
+    def admit(first: int, stop: int) -> _Problem:
+        chosen = pairs[first:stop]
+        problem = _Problem(
+            G[chosen],
+            w_ext,
+            mu,
+            f_max,
+            chosen,
+            initial_dual,
+            woodbury=labels_only,
+            dtype=dtype,
+            start=None if start is None else start.slice(first, stop),
+        )
+        if start is not None:
+            problem.iterations = start.iterations[first:stop].copy()
+        return problem
+
+    n = pairs.shape[0]
+    left = []
+    problem = admit(0, min(window, n))
+    queued = len(problem)
+    while len(problem):
+        # A pair whose iteration breaks down numerically (a non-positive pivot, an iterate
+        # leaving its cone by rounding) gets non-finite values: it is flagged and dropped below,
+        # uncertified, so the floating-point warnings are expected and silenced.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            ok = _interior_point_iteration(problem)
+        problem.iterations += 1
+        scale = problem.scale
+        # Bounds are computed only where they may certify this iteration. The upper bound by
+        # the correction toward zero residual for the pairs whose iterate nearly balances the
+        # wrench (it may prove "stable"); the lower bound, by the full Newton step's wrench
+        # error, for the pairs not proven stable. With exact residuals, unstable pairs also
+        # need an upper bound within the gap tolerance, and both are computed only once the
+        # complementarity s . z (times f_max^2, in N^2, an estimate of the squared objective's
+        # suboptimality: the residual is about s . z / r from its optimum) says that the
+        # residual may be accurate enough. That test is only a filter (a pair it holds back is
+        # checked again after the next iteration), so it is generous by a factor of 100.
+        r = np.sqrt(np.einsum("an,an->n", problem.e, problem.e)) * scale
+        near = r <= CORRECTION_BELOW * scale
+        problem.tighten_upper(near, w_ext, f_max, correct=True)
+        hopeful = ~(problem.ub <= stable_below)
+        if not labels_only:
+            suboptimality = np.einsum("kcn,kcn->n", problem.s, problem.z) * scale**2
+            hopeful &= (r > stable_below) & (
+                suboptimality <= 100.0 * (gap_atol + gap_rtol * r) * np.maximum(r, threshold)
+            )
+            problem.tighten_upper(hopeful & ~near, w_ext, f_max, correct=False)
+        problem.tighten_lower(hopeful, w_ext, f_max)
+        stable = problem.ub <= stable_below
+        unstable = (problem.lb > threshold) & (
+            problem.ub - problem.lb <= gap_atol + gap_rtol * problem.ub
+        )
+        done = stable | unstable
+        running = ~done & ok & (problem.iterations < max_iterations)
+        if not running.all():
+            # Pairs leaving keep the best upper bound found, their iterate's included (labels
+            # only, that of a pair proven unstable is computed here, once).
+            problem.tighten_upper(~running & ~stable, w_ext, f_max, correct=False)
+            leaving = ~running
+            idx = problem.index[leaving]
+            out.certified[idx] = done[leaving]
+            out.stable[idx] = stable[leaving]
+            out.residual[idx] = problem.ub[leaving]
+            out.lower_bound[idx] = problem.lb[leaving]
+            out.f_C[idx] = np.moveaxis(_select(problem.f_best, leaving), -1, 0)
+            out.iterations[idx] = problem.iterations[leaving]
+            given_up = ~running & ~done
+            left.append(
+                _Handover(
+                    index=problem.index[given_up],
+                    resume=ok[given_up],
+                    x=_select(problem.x, given_up),
+                    z=_select(problem.z, given_up),
+                    iterations=problem.iterations[given_up],
+                )
+            )
+            problem.keep(running)
+        if queued < n and len(problem) < 0.75 * window:
+            stop = min(n, queued + window - len(problem))
+            problem.extend(admit(queued, stop))
+            queued = stop
+    return _Handover.concatenate(left)
 
 
 def solve_force_closure_batched(
@@ -323,7 +513,8 @@ def solve_force_closure_batched(
 
     The pairs stream through a rolling window: ``window`` pairs iterate together, and pairs
     that finish are replaced by new ones, so every numpy operation works on arrays of about the
-    same, cache-friendly size.
+    same, cache-friendly size. Labels only, a first pass iterates in float32 (see the module
+    docstring) and the pairs it leaves uncertified are solved again from the start in float64.
 
     Args:
         G: (N, 6, 12) grasp matrices of full row rank (run the rank filter first).
@@ -336,18 +527,18 @@ def solve_force_closure_batched(
         gap_atol: Absolute accuracy (N) required of the residual of a certified unstable pair;
             np.inf certifies the label only (lb > threshold), leaving the residual an upper bound.
         gap_rtol: Relative accuracy required of the residual of a certified unstable pair.
-        max_iterations: Interior-point iterations before a pair is given up as uncertified.
+        max_iterations: Interior-point iterations (in float64) before a pair is given up as
+            uncertified.
         window: Number of pairs iterated together (1024: the arrays of a window stay small
             enough to be reused by the allocator instead of being mapped afresh each
             iteration, 7% faster than 2048 per CPU second).
 
     Returns:
-        The BatchedSolution; uncertified pairs carry the best bounds found.
+        The BatchedSolution; uncertified pairs carry the best bounds found. Its iterations
+        count those of both passes.
     """
     G = np.asarray(G, dtype=float)
     n = G.shape[0]
-    w_ext = np.asarray(w_ext, dtype=float)
-    f_max = np.asarray(f_max, dtype=float)
     out = BatchedSolution(
         certified=np.zeros(n, dtype=bool),
         stable=np.zeros(n, dtype=bool),
@@ -356,60 +547,41 @@ def solve_force_closure_batched(
         f_C=np.zeros((n, 4, 3)),
         iterations=np.zeros(n, dtype=np.int64),
     )
-    stable_below = (1.0 - stable_margin) * threshold
     if n == 0:
         return out
-
-    initial_dual = LABELS_INITIAL_DUAL if np.isinf(gap_atol) else INITIAL_DUAL
-
-    def admit(start: int, stop: int) -> _Problem:
-        return _Problem(G[start:stop], w_ext, mu, f_max, np.arange(start, stop), initial_dual)
-
-    problem = admit(0, min(window, n))
-    queued = len(problem)
-    while len(problem):
-        # A pair whose iteration breaks down numerically (a non-positive pivot, an iterate
-        # leaving its cone by rounding) gets non-finite values: it is flagged and dropped below,
-        # uncertified, so the floating-point warnings are expected and silenced.
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            ok = _interior_point_iteration(problem)
-        problem.iterations += 1
-        scale = problem.scale
-        # Bounds are computed only where they may certify this iteration: for the pairs whose
-        # iterate nearly balances the wrench (the correction may prove "stable") and for those
-        # whose complementarity s . z (times f_max^2, in N^2, an estimate of the squared
-        # objective's suboptimality: the residual is about s . z / r from its optimum) says
-        # the residual may be accurate enough to prove "unstable". The latter test is only a
-        # filter (a pair it holds back is checked again after the next iteration), so it is
-        # generous by a factor of 100.
-        r = np.sqrt(np.einsum("an,an->n", problem.e, problem.e)) * scale
-        suboptimality = np.einsum("kcn,kcn->n", problem.s, problem.z) * scale**2
-        near = r <= CORRECTION_BELOW * scale
-        hopeful = (r > stable_below) & (
-            suboptimality <= 100.0 * (gap_atol + gap_rtol * r) * np.maximum(r, threshold)
+    kwargs = {
+        "w_ext": np.asarray(w_ext, dtype=float),
+        "mu": mu,
+        "f_max": np.asarray(f_max, dtype=float),
+        "threshold": threshold,
+        "stable_below": (1.0 - stable_margin) * threshold,
+        "gap_atol": gap_atol,
+        "gap_rtol": gap_rtol,
+        "window": window,
+    }
+    if np.isinf(gap_atol):
+        left = _stream(
+            G,
+            np.arange(n),
+            out,
+            max_iterations=min(FLOAT32_ITERATIONS, max_iterations),
+            dtype=np.float32,
+            **kwargs,
         )
-        problem.update_bounds(hopeful & ~near, w_ext, f_max, correct=False, dual=True)
-        problem.update_bounds(near, w_ext, f_max, correct=True, dual=hopeful[near])
-        stable = problem.ub <= stable_below
-        unstable = (problem.lb > threshold) & (
-            problem.ub - problem.lb <= gap_atol + gap_rtol * problem.ub
-        )
-        done = stable | unstable
-        running = ~done & ok & (problem.iterations < max_iterations)
-        if not running.all():
-            # Pairs given up uncertified keep the best bound found, their iterate's included.
-            problem.update_bounds(~running & ~done, w_ext, f_max, correct=False, dual=False)
-            leaving = ~running
-            idx = problem.index[leaving]
-            out.certified[idx] = done[leaving]
-            out.stable[idx] = stable[leaving]
-            out.residual[idx] = problem.ub[leaving]
-            out.lower_bound[idx] = problem.lb[leaving]
-            out.f_C[idx] = np.moveaxis(_select(problem.f_best, leaving), -1, 0)
-            out.iterations[idx] = problem.iterations[leaving]
-            problem.keep(running)
-        if queued < n and len(problem) < 0.75 * window:
-            stop = min(n, queued + window - len(problem))
-            problem.extend(admit(queued, stop))
-            queued = stop
+        # Pairs still running go on in float64 from their iterates; pairs whose float32
+        # iteration broke down start afresh. Both keep counting their iterations.
+        resume = left.resume & (left.iterations < max_iterations)
+        if resume.any() or (~left.resume).any():
+            keep = resume | ~left.resume
+            _stream(
+                G,
+                left.index[keep],
+                out,
+                max_iterations=max_iterations,
+                dtype=np.float64,
+                start=left.take(keep, resume[keep]),
+                **kwargs,
+            )
+    else:
+        _stream(G, np.arange(n), out, max_iterations=max_iterations, dtype=np.float64, **kwargs)
     return out

@@ -32,7 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_grasp.stability.bounded_cone import bounded_cone_project, bounded_cone_support
+from drake_grasp.stability._batched_linalg import cholesky_solve
+from drake_grasp.stability.bounded_cone import (
+    bounded_cone_contains,
+    bounded_cone_project,
+    bounded_cone_support,
+)
 
 __all__ = [
     "UpperBound",
@@ -68,6 +73,17 @@ def right_inverse_gram(G: np.ndarray) -> np.ndarray:
 # faster in numpy); the public functions below take and return the usual batch-first arrays.
 
 
+def _admissible(f: np.ndarray, mu: float, r: np.ndarray) -> np.ndarray:
+    """Returns f (4, 3, N) with every pair that is not exactly admissible projected onto the K_i
+    (an interior-point iterate usually is admissible: checking is cheaper than projecting)."""
+    inside = bounded_cone_contains(f, mu, r, axis=1).all(axis=0)
+    if inside.all():
+        return f
+    out = f.copy()
+    out[..., ~inside] = bounded_cone_project(f[..., ~inside], mu, r, axis=1)
+    return out
+
+
 def upper_bound_last(
     G: np.ndarray,
     w: np.ndarray,
@@ -75,6 +91,8 @@ def upper_bound_last(
     mu: float,
     f_max: np.ndarray,
     gram_inverse: np.ndarray | None = None,
+    *,
+    gram_factor: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batch-last :func:`residual_upper_bound`.
 
@@ -85,18 +103,25 @@ def upper_bound_last(
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
         gram_inverse: Optional (6, 6, N) (G G^T)^-1.
+        gram_factor: Optional (6, 6, N) lower Cholesky factor of G G^T, an alternative to
+            `gram_inverse` (cheaper to compute; the same correction).
 
     Returns:
         (residual (N,), admissible forces (4, 3, N), wrench error (6, N)).
     """
     n = f.shape[-1]
+    f = np.asarray(f, dtype=float)
     r = np.asarray(f_max, dtype=float)[:, None]
-    f_a = bounded_cone_project(f, mu, r, axis=1)
+    f_a = _admissible(f, mu, r)
     e_a = np.einsum("ajn,jn->an", G, f_a.reshape(12, n)) + w[:, None]
     r_a = np.sqrt(np.einsum("an,an->n", e_a, e_a))
-    if gram_inverse is None:
+    if gram_factor is not None:
+        v = cholesky_solve(gram_factor, e_a)
+    elif gram_inverse is not None:
+        v = np.einsum("abn,bn->an", gram_inverse, e_a)
+    else:
         return r_a, f_a, e_a
-    step = np.einsum("ajn,an->jn", G, np.einsum("abn,bn->an", gram_inverse, e_a))
+    step = np.einsum("ajn,an->jn", G, v)
     f_b = bounded_cone_project(f_a - step.reshape(4, 3, n), mu, r, axis=1)
     e_b = np.einsum("ajn,jn->an", G, f_b.reshape(12, n)) + w[:, None]
     r_b = np.sqrt(np.einsum("an,an->n", e_b, e_b))
@@ -109,6 +134,7 @@ def lower_bound_last(
 ) -> np.ndarray:
     """Batch-last :func:`residual_lower_bound`: G (6, 12, N), y (6, N); returns (N,)."""
     n = y.shape[-1]
+    y = np.asarray(y, dtype=float)  # normalised in float64: ||y|| <= 1 up to its rounding
     norm = np.sqrt(np.einsum("an,an->n", y, y))
     y = y / np.where(norm > 0, norm, np.inf)  # a zero direction gives the bound 0
     d = -np.einsum("ajn,an->jn", G, y).reshape(4, 3, n)  # -G_i^T y for each contact
