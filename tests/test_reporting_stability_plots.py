@@ -186,6 +186,14 @@ def test_quality_separation_equals_recomputed(records, plots):
             records.fc_stable.sum(),
             (~records.fc_stable).sum(),
         )
+        stable = simulated & records.fc_stable
+        given_stable = brute_force_auc(q[stable], held[stable])
+        assert s.auc_given_stable == pytest.approx(given_stable, abs=1e-12)
+        assert plots.roc_auc_given_stable[name] == s.auc_given_stable
+        assert (s.n_stable_success, s.n_stable_failure) == (
+            (held & records.fc_stable).sum(),
+            (failed & records.fc_stable).sum(),
+        )
     # The known separation: Q(G) predicts success, and the robust margin is 1 for the label.
     assert plots.separation["q_volume"].auc > 0.7
     assert plots.roc_auc_force_closure["robust_margin"] == 1.0

@@ -399,8 +399,10 @@ def _headline(analyses, evaluations, plots, seconds: float) -> dict:
         "table_4_3": {m: rates[m] for m in METHODS},
         "lifted": rates["lifted"],
         "auc": summary.get("roc_auc", {}),
+        "auc_given_stable": summary.get("roc_auc_given_stable", {}),
         "confusion": summary.get("confusion", {}),
         "seconds": seconds,
+        "measurement_seconds": sum(a.seconds for a in analyses),
     }
 
 
@@ -409,13 +411,17 @@ def headline_lines(headline: dict) -> list[str]:
     h = headline
     lines = [
         f"{h['objects']} objects, {h['pairs_labelled']:,} candidate pairs labelled, "
-        f"{h['pairs_lifted']} pairs lifted in the Drake simulation ({h['seconds']:.0f} s)."
+        f"{h['pairs_lifted']} pairs lifted in the Drake simulation (measured in "
+        f"{h['measurement_seconds']:.0f} s; this run {h['seconds']:.0f} s)."
     ]
     for m in METHODS:
         r = h["table_4_3"][m]
         lines.append(f"{METHOD_TITLES[m]}: FCE {_rate_text(r['fce'])}, GSR {_rate_text(r['gsr'])}")
     for name, value in h["auc"].items():
-        lines.append(f"ROC AUC of {name} as a predictor of a held lift: {_number(value)}")
+        lines.append(
+            f"ROC AUC of {name} as a predictor of a held lift: {_number(value)} over the lifted "
+            f"pairs, {_number(h['auc_given_stable'].get(name))} over those in force closure"
+        )
     confusion = h.get("confusion") or {}
     if confusion.get("agreement") is not None:
         lines.append(

@@ -61,6 +61,7 @@ DEFAULT_PREDICTORS = ("q_volume", "robust_margin", "ferrari_canny", "min_singula
 FILE_NAMES = {
     "roc": "roc.png",
     "roc_force_closure": "roc_force_closure.png",
+    "roc_given_stable": "roc_given_stable.png",
     "residuals": "residuals.png",
     "category_passing": "category_passing.png",
     "confusion": "confusion.png",
@@ -100,6 +101,11 @@ class QualitySeparation:
             all pairs (simulated or not) with a finite value.
         n_fc_passing: pairs passing force closure (finite value).
         n_fc_failing: pairs failing force closure (finite value).
+        auc_given_stable: ROC AUC for simulated success among the simulated pairs that pass
+            force closure (the data set's positives, as in the thesis' Fig. 4.4): whether the
+            metric ranks stable pairs by how well they execute. NaN without both outcomes.
+        n_stable_success: simulated force-closure pairs that held (finite value).
+        n_stable_failure: simulated force-closure pairs that failed (finite value).
     """
 
     quality: str
@@ -111,6 +117,9 @@ class QualitySeparation:
     auc_force_closure: float
     n_fc_passing: int
     n_fc_failing: int
+    auc_given_stable: float = float("nan")
+    n_stable_success: int = 0
+    n_stable_failure: int = 0
 
 
 @dataclass(frozen=True)
@@ -197,10 +206,12 @@ class StabilityPlots:
     Attributes:
         out_dir: the folder written.
         quality_paths: metric name -> its distribution plot (quality_<name>.png).
-        roc_path, roc_force_closure_path, residuals_path, category_path, confusion_path: the
-            other PNGs (names in FILE_NAMES).
+        roc_path, roc_given_stable_path, roc_force_closure_path, residuals_path,
+            category_path, confusion_path: the other PNGs (names in FILE_NAMES).
         separation: metric name -> its QualitySeparation.
         roc_auc: metric name -> ROC AUC for simulated success (NaN where undefined).
+        roc_auc_given_stable: metric name -> ROC AUC for simulated success among the
+            simulated pairs that pass force closure.
         roc_auc_force_closure: metric name -> ROC AUC for the force-closure label.
         residuals: the residual plot's numbers.
         category_fraction: category -> passing fraction (NaN when nothing was labelled).
@@ -210,12 +221,14 @@ class StabilityPlots:
     out_dir: Path
     quality_paths: dict[str, Path]
     roc_path: Path
+    roc_given_stable_path: Path
     roc_force_closure_path: Path
     residuals_path: Path
     category_path: Path
     confusion_path: Path
     separation: dict[str, QualitySeparation]
     roc_auc: dict[str, float]
+    roc_auc_given_stable: dict[str, float]
     roc_auc_force_closure: dict[str, float]
     residuals: ResidualSummary
     category_fraction: dict[str, float]
@@ -227,6 +240,7 @@ class StabilityPlots:
         return [
             *self.quality_paths.values(),
             self.roc_path,
+            self.roc_given_stable_path,
             self.roc_force_closure_path,
             self.residuals_path,
             self.category_path,
@@ -245,6 +259,7 @@ class StabilityPlots:
                 "files": {
                     **{f"quality_{k}": name(p) for k, p in self.quality_paths.items()},
                     "roc": name(self.roc_path),
+                    "roc_given_stable": name(self.roc_given_stable_path),
                     "roc_force_closure": name(self.roc_force_closure_path),
                     "residuals": name(self.residuals_path),
                     "category_passing": name(self.category_path),
@@ -252,6 +267,7 @@ class StabilityPlots:
                 },
                 "separation": {k: asdict(v) for k, v in self.separation.items()},
                 "roc_auc": self.roc_auc,
+                "roc_auc_given_stable": self.roc_auc_given_stable,
                 "roc_auc_force_closure": self.roc_auc_force_closure,
                 "residuals": asdict(self.residuals),
                 "category_fraction": self.category_fraction,
@@ -471,8 +487,9 @@ def plot_quality_distributions(
 ) -> QualitySeparation:
     """Writes thesis Fig. 4.4: a quality metric for simulated successes vs failures.
 
-    Left panel: simulated pairs that held vs failed (or a note when there are none); right
-    panel: the same metric for pairs passing vs failing force closure. Histograms show the
+    Left panel: simulated pairs that held vs failed (or a note when there are none); middle
+    panel: the same among the simulated pairs that pass force closure; right panel: the metric
+    for pairs passing vs failing force closure. Histograms show the
     fraction of each group's pairs per bin (the groups are of very different sizes), on common
     bins; the x axis is logarithmic when the values span more than two decades. Pairs whose
     value is NaN are left out.
@@ -506,13 +523,24 @@ def plot_quality_distributions(
         auc_force_closure=roc_auc(values[finite], stable[finite]),
         n_fc_passing=int(passing.sum()),
         n_fc_failing=int(failing.sum()),
+        auc_given_stable=roc_auc(values[simulated & stable], success[simulated & stable]),
+        n_stable_success=int((success & stable).sum()),
+        n_stable_failure=int((failure & stable).sum()),
     )
     label, unit, axis_unit = _QUALITY_AXES.get(quality, (quality, "", "as stored"))
     edges, log = _bins(values, bins)
-    fig = _new_figure(12.0, 4.8)
-    left, right = fig.subplots(1, 2)
+    fig = _new_figure(18.0, 4.8)
+    left, middle, right = fig.subplots(1, 3)
     panels = (
         (left, "lift simulation", success, failure, ("held", "failed"), result.auc),
+        (
+            middle,
+            "force-closure pairs in the lift",
+            success & stable,
+            failure & stable,
+            ("held", "failed"),
+            result.auc_given_stable,
+        ),
         (
             right,
             "force-closure label",
@@ -527,7 +555,7 @@ def plot_quality_distributions(
         ax.set_title(f"{title}: {n} pairs, ROC AUC {_fmt(auc)}")
         if n == 0:
             empty = "no pairs" if not len(records) else f"no finite {quality} values"
-            _message(ax, "no simulated pairs" if ax is left else empty)
+            _message(ax, "no simulated pairs" if ax is not right else empty)
             continue
         _histogram(ax, values[good], edges, log, label=names[0], color=_GOOD, unit=unit)
         _histogram(ax, values[bad], edges, log, label=names[1], color=_BAD, unit=unit)
@@ -557,8 +585,9 @@ def plot_roc_curves(
         records: the labelled pairs.
         path: the PNG to write.
         predictors: keys of ``records.qualities`` to compare (may be empty: the picture says so).
-        against: "simulation" (simulated success, over simulated pairs only) or
-            "force_closure" (the force-closure label, over all pairs).
+        against: "simulation" (simulated success, over simulated pairs only),
+            "simulation_given_stable" (simulated success, over the simulated pairs that pass
+            force closure) or "force_closure" (the force-closure label, over all pairs).
 
     Returns:
         predictor -> ROC AUC (NaN without both classes, or where the metric has no values).
@@ -566,13 +595,19 @@ def plot_roc_curves(
     Raises:
         ValueError: ``against`` unknown, or a predictor not in the records.
     """
-    if against not in ("simulation", "force_closure"):
-        raise ValueError(f"against={against!r}; choose 'simulation' or 'force_closure'")
+    if against not in ("simulation", "simulation_given_stable", "force_closure"):
+        raise ValueError(
+            f"against={against!r}; choose 'simulation', 'simulation_given_stable' or "
+            "'force_closure'"
+        )
     columns = {name: _quality(records, name, "predictors") for name in predictors}
-    if against == "simulation":
+    if against in ("simulation", "simulation_given_stable"):
         success, failure = _outcomes(records)
         rows, positive = success | failure, success
         target, names = "simulated success", ("held", "failed")
+        if against == "simulation_given_stable":
+            rows = rows & np.asarray(records.fc_stable, dtype=bool)
+            target = "simulated success of force-closure pairs"
     else:
         rows = np.ones(len(records), dtype=bool)
         positive = np.asarray(records.fc_stable, dtype=bool)
@@ -590,7 +625,7 @@ def plot_roc_curves(
     elif n_pos == 0 or n_neg == 0:
         what = (
             "no simulated pairs"
-            if rows.sum() == 0 and against == "simulation"
+            if rows.sum() == 0 and against != "force_closure"
             else (f"only one class ({n_pos} {names[0]}, {n_neg} {names[1]}): ROC undefined")
         )
         _message(ax, what)
@@ -842,7 +877,8 @@ def write_stability_plots(
 
     quality_<name>.png for each predictor (a picture saying the metric is missing where the
     records do not hold it), then the files of FILE_NAMES: roc.png (simulated success),
-    roc_force_closure.png, residuals.png, category_passing.png and confusion.png.
+    roc_given_stable.png (simulated success of force-closure pairs), roc_force_closure.png,
+    residuals.png, category_passing.png and confusion.png.
 
     Args:
         records: the labelled pairs (sim_success NaN where not simulated).
@@ -874,8 +910,12 @@ def write_stability_plots(
         quality_paths[name] = path
     nan_aucs = {name: float("nan") for name in predictors}
     roc_path = out_dir / FILE_NAMES["roc"]
+    roc_stable_path = out_dir / FILE_NAMES["roc_given_stable"]
     roc_fc_path = out_dir / FILE_NAMES["roc_force_closure"]
     aucs = nan_aucs | plot_roc_curves(records, roc_path, present)
+    aucs_stable = nan_aucs | plot_roc_curves(
+        records, roc_stable_path, present, against="simulation_given_stable"
+    )
     aucs_fc = nan_aucs | plot_roc_curves(records, roc_fc_path, present, against="force_closure")
     residuals_path = out_dir / FILE_NAMES["residuals"]
     category_path = out_dir / FILE_NAMES["category_passing"]
@@ -884,12 +924,14 @@ def write_stability_plots(
         out_dir=out_dir,
         quality_paths=quality_paths,
         roc_path=roc_path,
+        roc_given_stable_path=roc_stable_path,
         roc_force_closure_path=roc_fc_path,
         residuals_path=residuals_path,
         category_path=category_path,
         confusion_path=confusion_path,
         separation=separation,
         roc_auc=aucs,
+        roc_auc_given_stable=aucs_stable,
         roc_auc_force_closure=aucs_fc,
         residuals=plot_residual_distributions(records, residuals_path),
         category_fraction=plot_category_passing(category_counts, category_path, note=category_note),
