@@ -21,6 +21,7 @@ and listed in the report; the others are still analysed.
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import os
@@ -41,6 +42,7 @@ from drake_grasp.reporting.object_analysis import (
     ReportConfig,
     analyse_object,
     pair_records,
+    table_pairs,
 )
 from drake_grasp.reporting.pictures import (
     LabelledPairs,
@@ -134,7 +136,7 @@ def write_report(
         )
     evaluations = _write_evaluations(analyses, out / "evaluation")
     say("tables")
-    tables = _write_tables(analyses, evaluations, out / "tables")
+    tables = _write_tables(analyses, evaluations, config, out / "tables")
     say("stability plots")
     records = PairRecords.concatenate([pair_records(a) for a in analyses])
     plots = write_stability_plots(records, category_counts(analyses), out / "plots")
@@ -286,14 +288,53 @@ def dataset_summary_table(analyses: list[ObjectAnalysis]) -> Table:
     )
 
 
-def _write_tables(analyses, evaluations, folder: Path) -> dict[str, tuple[Table, Path, Path]]:
-    tables = {
-        "table_4_3": table_4_3(
-            random=evaluations["random"],
-            farthest=evaluations["farthest"],
-            fc_selected=evaluations["fc_selected"],
-            metrics=("fce", "gsr", "gcr"),
+def distinct_singles(analyses: list[ObjectAnalysis], config: ReportConfig) -> dict[str, int]:
+    """Pairing -> distinct single-arm grasps its pairs use (both arms, summed over objects).
+
+    Farthest pairs reuse the few grasps at an object's extremes, so their GSR rests on fewer
+    independent grasps than the number of pairs suggests.
+    """
+    from drake_grasp.dataset import read_grasp_file
+    from drake_grasp.grippers import load_gripper
+
+    counts = dict.fromkeys(METHODS, 0)
+    for a in analyses:
+        grippers = tuple(load_gripper(g) for g in a.grippers)
+        for m, X_WG in table_pairs(read_grasp_file(a.file), grippers, config).items():
+            for arm in (0, 1):
+                counts[m] += len(np.unique(X_WG[:, arm].reshape(len(X_WG), 16), axis=0))
+    return counts
+
+
+def _write_tables(
+    analyses, evaluations, config: ReportConfig, folder: Path
+) -> dict[str, tuple[Table, Path, Path]]:
+    pairing = table_4_3(
+        random=evaluations["random"],
+        farthest=evaluations["farthest"],
+        fc_selected=evaluations["fc_selected"],
+        metrics=("fce", "gsr", "gcr"),
+    )
+    singles = distinct_singles(analyses, config)
+    lifted = {m: sum(a.methods[m]["gsr"].total for a in analyses) for m in METHODS}
+    pairing = dataclasses.replace(
+        pairing,
+        notes=(
+            *pairing.notes,
+            f"Per object: {config.table_pairs} pairs of each pairing scored for FCE and GCR, "
+            f"{config.table_sim_pairs} of them (seeded) lifted for GSR.",
+            "Distinct single-arm grasps in each pairing's pairs (both arms, all objects): "
+            + ", ".join(f"{METHOD_TITLES[m]} {singles[m]}" for m in METHODS)
+            + f"; lifted pairs: {', '.join(str(lifted[m]) for m in METHODS)}.",
+            *(
+                [f"No pair passes force closure on {', '.join(none)}: no selected pairs there."]
+                if (none := [a.name for a in analyses if a.pairs_passing == 0])
+                else []
+            ),
         ),
+    )
+    tables = {
+        "table_4_3": pairing,
         "lifted_per_object": per_object_table(
             evaluations["lifted"],
             ("fce", "gsr", "gcr"),
