@@ -63,11 +63,23 @@ from drake_grasp.stability.certificates import (
 
 __all__ = ["BatchedSolution", "solve_force_closure_batched"]
 
-# The dual start z = INITIAL_DUAL * e (see the module docstring). When only labels are asked
-# for (an infinite gap tolerance) LABELS_INITIAL_DUAL proves "unstable" sooner. Speed only, as
-# for the rest of the start.
-INITIAL_DUAL = 0.003
-LABELS_INITIAL_DUAL = 0.001
+
+@dataclass(frozen=True)
+class _Start:
+    """The interior-point start: each contact force (1 - push) * (0, 0, squeeze * f_max_i) +
+    push * its strongest push against the external wrench, and z = dual * e (see the module
+    docstring). Speed only: labels are certified whatever the start."""
+
+    squeeze: float
+    push: float
+    dual: float
+
+
+# Tuned on library pairs: with exact residuals 6.9 iterations per pair; labels only, a smaller
+# dual start and a start nearer the squeeze prove "unstable" sooner: 1.23 iterations per pair
+# instead of 1.31 from the exact-residual start with z = 0.001 e (flat from 0.0005 to 0.003).
+EXACT_START = _Start(squeeze=0.5, push=0.5, dual=0.003)
+LABELS_START = _Start(squeeze=0.7, push=0.2, dual=0.001)
 # The correction toward zero residual is tried once a pair's residual is below this fraction of
 # the largest force bound; above it the pair is far from balanced and the correction cannot
 # produce a stable certificate.
@@ -161,7 +173,9 @@ class _Problem:
     the bounds are computed from, and the bounds, are always float64.
     """
 
-    _STATE = ("G_last", "x", "s", "z", "e", "e_full", "ub", "lb", "f_best")
+    # What keep and extend carry (s = h + E x is recomputed, and e_full is set by every
+    # iteration before the bounds read it).
+    _STATE = ("G_last", "x", "z", "e", "ub", "lb", "f_best")
 
     def __init__(
         self,
@@ -170,7 +184,7 @@ class _Problem:
         mu: float,
         f_max: np.ndarray,
         index: np.ndarray,
-        initial_dual: float,
+        start_point: _Start,
         *,
         woodbury: bool,
         dtype: type = np.float64,
@@ -188,29 +202,28 @@ class _Problem:
         self.P = None if woodbury else np.einsum("aim,ajm->ijm", self.G_ipm, self.G_ipm)
         self.h = np.zeros((4, 8, 1), dtype=dtype)
         self.h[0, 4:, 0] = np.asarray(f_max, dtype=float) / self.scale
-        # Start each contact halfway between a mid-range squeeze, (0, 0, f_max_i / 2), and its
-        # strongest push against the external wrench, the support point of K_i in the
-        # direction -G_i^T w (a point of the boundary): strictly inside both cones.
+        # Start each contact between a squeeze along its normal and its strongest push against
+        # the external wrench, the support point of K_i in the direction -G_i^T w (a point of
+        # the boundary): strictly inside both cones.
         r = np.broadcast_to(self.h[0, 4:], (4, n))
         x_squeeze = np.zeros((4, 3, n), dtype=dtype)
-        x_squeeze[:, 2] = 0.5 * r
+        x_squeeze[:, 2] = start_point.squeeze * r
         w_norm = np.linalg.norm(self.w)
         if w_norm > 0:
             up = -np.einsum("ajn,a->jn", self.G_ipm, self.w / w_norm)
             x_push = bounded_cone_support_point(up.reshape(4, 3, n), self.mu, r, axis=1)
-            self.x = (0.5 * (x_squeeze + x_push)).astype(dtype)
+            push = start_point.push
+            self.x = ((1.0 - push) * x_squeeze + push * x_push).astype(dtype)
         else:
             self.x = x_squeeze
-        self.s = self.E(self.x) + self.h
         self.z = np.zeros((4, 8, n), dtype=dtype)
-        self.z[0] = initial_dual
+        self.z[0] = start_point.dual
         if start is not None:
             # Resume the pairs of a previous pass where `resume` holds (iterates in units of
             # the largest force bound), the others from the start above.
             resume, x, z = start
             self.x[..., resume] = x[..., resume]
             self.z[..., resume] = z[..., resume]
-            self.s = self.E(self.x) + self.h
         self.e = self.wrench_error()
         self.e_full = self.e  # the wrench error of the last full Newton step
         # Certified bounds lb <= r* <= ub (N) and the admissible forces achieving ub (N).
@@ -220,18 +233,22 @@ class _Problem:
 
     def tighten_upper(
         self, mask: np.ndarray, w_ext: np.ndarray, f_max: np.ndarray, *, correct: bool
-    ) -> None:
+    ) -> np.ndarray | None:
         """Tightens the upper bounds of the pairs in `mask` from their current iterates.
 
         The iterate is made exactly admissible (it is strictly inside its cones up to rounding;
         the projection settles that exactly) and, with `correct`, also corrected toward zero
         residual.
+
+        Returns:
+            (6, M) the wrench errors G f + w (N) at the admissible forces found for the M pairs
+            in `mask` (dual directions for their lower bounds), None if it selects none.
         """
         if not mask.any():
-            return
+            return None
         sel = np.flatnonzero(mask)
         G = _select(self.G_last, mask)
-        ub, f, _ = upper_bound_last(
+        ub, f, e = upper_bound_last(
             G,
             w_ext,
             _select(self.x, mask).astype(float) * self.scale,
@@ -242,16 +259,28 @@ class _Problem:
         better = ub < self.ub[sel]
         self.ub[sel[better]] = ub[better]
         self.f_best[..., sel[better]] = f[..., better]
+        return e
 
-    def tighten_lower(self, mask: np.ndarray, w_ext: np.ndarray, f_max: np.ndarray) -> None:
-        """Tightens the lower bounds of the pairs in `mask` by the dual direction of their last
-        full Newton step, y = G (x + dx) + w."""
+    def tighten_lower(
+        self,
+        mask: np.ndarray | None,
+        w_ext: np.ndarray,
+        f_max: np.ndarray,
+        y: np.ndarray | None = None,
+    ) -> None:
+        """Tightens the lower bounds of the pairs in `mask` (None: all) by the dual directions
+        y (6, M), by default those of their last full Newton step, y = G (x + dx) + w."""
+        if mask is None:
+            y = self.e_full if y is None else y
+            lb = lower_bound_last(self.G_last, w_ext, y, self.mu, f_max)
+            np.fmax(self.lb, lb, out=self.lb)  # fmax: ignore a NaN bound
+            return
         if not mask.any():
             return
         sel = np.flatnonzero(mask)
-        y = _select(self.e_full, mask).astype(float)
+        y = _select(self.e_full, mask) if y is None else y
         lb = lower_bound_last(_select(self.G_last, mask), w_ext, y, self.mu, f_max)
-        self.lb[sel] = np.fmax(self.lb[sel], lb)  # fmax: ignore a NaN bound
+        self.lb[sel] = np.fmax(self.lb[sel], lb)
 
     def wrench_error(self) -> np.ndarray:
         """Returns G x + w, (6, N), in units of the largest force bound."""
@@ -288,6 +317,10 @@ class _Problem:
             setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)], -1))
         if shared:
             self.G_ipm = self.G_last
+
+    def slack(self) -> np.ndarray:
+        """Returns s = h + E x, (4, 8, N)."""
+        return self.E(self.x) + self.h
 
     def E(self, x: np.ndarray) -> np.ndarray:
         """Returns E x, (4, 8, N), for contact-frame forces x (4, 3, N)."""
@@ -351,7 +384,7 @@ def _interior_point_iteration(problem: _Problem) -> np.ndarray:
     step: a dual direction that often proves "unstable" an iteration before the iterate does.
     """
     n = problem.x.shape[-1]
-    W = nt_scaling(problem.s, problem.z)
+    W = nt_scaling(problem.slack(), problem.z)
     lam = W.lam
     lam_jdot = jdot(lam)
     G = problem.G_ipm
@@ -379,7 +412,6 @@ def _interior_point_iteration(problem: _Problem) -> np.ndarray:
     G_dx = np.einsum("ajm,jm->am", G, dx.reshape(12, n))
     problem.e_full = problem.e + G_dx
     problem.x += alpha * dx
-    problem.s = problem.E(problem.x) + problem.h
     problem.z += alpha * W.apply_inverse(dz)
     problem.e = problem.wrench_error()
     return ok
@@ -409,7 +441,7 @@ def _stream(
     where it says so, and their iterations count on from its counts.
     """
     labels_only = bool(np.isinf(gap_atol))
-    initial_dual = LABELS_INITIAL_DUAL if labels_only else INITIAL_DUAL
+    start_point = LABELS_START if labels_only else EXACT_START
 
     def admit(first: int, stop: int) -> _Problem:
         chosen = pairs[first:stop]
@@ -419,7 +451,7 @@ def _stream(
             mu,
             f_max,
             chosen,
-            initial_dual,
+            start_point,
             woodbury=labels_only,
             dtype=dtype,
             start=None if start is None else start.slice(first, stop),
@@ -440,26 +472,34 @@ def _stream(
             ok = _interior_point_iteration(problem)
         problem.iterations += 1
         scale = problem.scale
-        # Bounds are computed only where they may certify this iteration. The upper bound by
+        # Bounds are computed only where they may certify this iteration: the upper bound by
         # the correction toward zero residual for the pairs whose iterate nearly balances the
-        # wrench (it may prove "stable"); the lower bound, by the full Newton step's wrench
-        # error, for the pairs not proven stable. With exact residuals, unstable pairs also
-        # need an upper bound within the gap tolerance, and both are computed only once the
-        # complementarity s . z (times f_max^2, in N^2, an estimate of the squared objective's
-        # suboptimality: the residual is about s . z / r from its optimum) says that the
-        # residual may be accurate enough. That test is only a filter (a pair it holds back is
-        # checked again after the next iteration), so it is generous by a factor of 100.
+        # wrench (it may prove "stable"). Labels only, the lower bound of every pair comes
+        # from the dual direction of the full Newton step (a better direction than the
+        # damped iterate's: 1.2 instead of 1.6 iterations per library pair). With exact
+        # residuals, both bounds come from the admissible iterate (its upper bound must be
+        # within the gap tolerance of the lower one, and a direction from the same forces
+        # closes the gap), and only once the complementarity s . z (times f_max^2, in N^2, an
+        # estimate of the squared objective's suboptimality: the residual is about s . z / r
+        # from its optimum) says that the residual may be accurate enough. That test is only
+        # a filter (a pair it holds back is checked again after the next iteration), so it is
+        # generous by a factor of 100.
         r = np.sqrt(np.einsum("an,an->n", problem.e, problem.e)) * scale
         near = r <= CORRECTION_BELOW * scale
-        problem.tighten_upper(near, w_ext, f_max, correct=True)
-        hopeful = ~(problem.ub <= stable_below)
-        if not labels_only:
-            suboptimality = np.einsum("kcn,kcn->n", problem.s, problem.z) * scale**2
-            hopeful &= (r > stable_below) & (
+        if labels_only:
+            # The dual bound first: a pair it proves unstable needs no correction.
+            problem.tighten_lower(None, w_ext, f_max)
+            problem.tighten_upper(near & ~(problem.lb > threshold), w_ext, f_max, correct=True)
+        else:
+            suboptimality = np.einsum("kcn,kcn->n", problem.slack(), problem.z) * scale**2
+            hopeful = (r > stable_below) & (
                 suboptimality <= 100.0 * (gap_atol + gap_rtol * r) * np.maximum(r, threshold)
             )
-            problem.tighten_upper(hopeful & ~near, w_ext, f_max, correct=False)
-        problem.tighten_lower(hopeful, w_ext, f_max)
+            e = problem.tighten_upper(hopeful & ~near, w_ext, f_max, correct=False)
+            problem.tighten_lower(hopeful & ~near, w_ext, f_max, e)
+            e = problem.tighten_upper(near, w_ext, f_max, correct=True)
+            if e is not None:
+                problem.tighten_lower(near & hopeful, w_ext, f_max, _select(e, hopeful[near]))
         stable = problem.ub <= stable_below
         unstable = (problem.lb > threshold) & (
             problem.ub - problem.lb <= gap_atol + gap_rtol * problem.ub
