@@ -11,6 +11,7 @@ from matplotlib.image import imread
 from scipy.stats import mannwhitneyu
 
 from drake_grasp.reporting import CategoryCounts, PairRecords
+from drake_grasp.reporting.roc import roc_auc, roc_curve
 from drake_grasp.reporting.stability_plots import (
     DEFAULT_PREDICTORS,
     FILE_NAMES,
@@ -19,8 +20,6 @@ from drake_grasp.reporting.stability_plots import (
     plot_quality_distributions,
     plot_residual_distributions,
     plot_roc_curves,
-    roc_auc,
-    roc_curve,
     write_stability_plots,
 )
 

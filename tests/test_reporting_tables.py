@@ -15,8 +15,8 @@ from conftest import fingertip_pose
 
 import drake_grasp as dg
 from drake_grasp.evaluation import evaluate_path, report_to_json
+from drake_grasp.reporting.table_format import escape_latex
 from drake_grasp.reporting.tables import (
-    escape_latex,
     method_table,
     per_object_table,
     table_3_1,

@@ -1,8 +1,10 @@
 """Stability plots, the thesis' tables, grasp pictures and the one-folder report of a data set.
 
 ``write_report(data_dir, out_dir)`` (``drake-grasp report``) runs everything; the modules can be
-used alone: ``stability_plots`` (plots from ``PairRecords``), ``tables`` (the thesis' tables from
-evaluation JSON), ``pictures`` (an object's pairs by label, the gallery).
+used alone: ``stability_plots`` (plots from ``PairRecords``; their numbers in
+``stability_numbers``, the ROC AUC in ``roc``), ``tables`` (the thesis' tables from evaluation
+JSON; the table model and its Markdown/LaTeX in ``table_format``), ``pictures`` (an object's pairs
+by label, the gallery).
 """
 
 from drake_grasp.reporting.object_analysis import (
@@ -14,9 +16,11 @@ from drake_grasp.reporting.object_analysis import (
 )
 from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
 from drake_grasp.reporting.report import Report, print_headline, write_report
-from drake_grasp.reporting.stability_plots import StabilityPlots, roc_auc, write_stability_plots
+from drake_grasp.reporting.roc import roc_auc
+from drake_grasp.reporting.stability_numbers import StabilityPlots
+from drake_grasp.reporting.stability_plots import write_stability_plots
+from drake_grasp.reporting.table_format import Table
 from drake_grasp.reporting.tables import (
-    Table,
     method_table,
     per_object_table,
     table_3_1,

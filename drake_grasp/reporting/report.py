@@ -52,7 +52,8 @@ from drake_grasp.reporting.pictures import (
 )
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.stability_plots import write_stability_plots
-from drake_grasp.reporting.tables import Table, per_object_table, table_4_3, write_table
+from drake_grasp.reporting.table_format import Table
+from drake_grasp.reporting.tables import per_object_table, table_4_3, write_table
 
 
 @dataclass
@@ -260,7 +261,7 @@ def _write_evaluations(analyses: list[ObjectAnalysis], folder: Path) -> dict[str
 
 def dataset_summary_table(analyses: list[ObjectAnalysis]) -> Table:
     """The data set's objects: category, mass, labelled pairs and the fraction that passed."""
-    from drake_grasp.reporting.tables import Cell, Column, Row
+    from drake_grasp.reporting.table_format import Cell, Column, Row
 
     rows = []
     for a in analyses:
@@ -565,7 +566,7 @@ class _Page:
 
 def table_html(table: Table) -> str:
     """A result table as an HTML ``<table>`` with its caption, legend and notes."""
-    from drake_grasp.reporting.tables import arrow
+    from drake_grasp.reporting.table_format import arrow
 
     head = [html.escape(h) for h in table.label_headers]
     head += [html.escape(f"{c.header} {arrow(c.metric)}".strip()) for c in table.columns]

@@ -18,40 +18,39 @@ Each ``plot_*`` function writes one PNG and returns the numbers it shows:
 input (no simulated pairs, one class only, no categories) still gives a picture that says what is
 missing, and NaN (``None`` in :meth:`StabilityPlots.to_dict`) for the numbers it cannot have.
 
-The ROC AUC is the Mann-Whitney statistic: the probability that a random positive scores higher
-than a random negative, ties counted one half. Figures are ``matplotlib.figure.Figure`` objects
-rendered by Agg; pyplot's global figure registry is never touched.
+The ROC AUC (Mann-Whitney) is computed in ``drake_grasp.reporting.roc``; the returned numbers are
+the dataclasses of ``drake_grasp.reporting.stability_numbers``. Figures are
+``matplotlib.figure.Figure`` objects rendered by Agg; pyplot's global figure registry is never
+touched.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
-from scipy.stats import rankdata
 
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
+from drake_grasp.reporting.roc import roc_auc, roc_curve
+from drake_grasp.reporting.stability_numbers import (
+    ConfusionCounts,
+    QualitySeparation,
+    ResidualSummary,
+    StabilityPlots,
+)
 
 __all__ = [
     "DEFAULT_PREDICTORS",
     "FILE_NAMES",
-    "ConfusionCounts",
-    "QualitySeparation",
-    "ResidualSummary",
-    "StabilityPlots",
     "plot_category_passing",
     "plot_confusion_matrix",
     "plot_quality_distributions",
     "plot_residual_distributions",
     "plot_roc_curves",
-    "roc_auc",
-    "roc_curve",
     "write_stability_plots",
 ]
 
@@ -85,293 +84,8 @@ _QUALITY_AXES = {
 }
 
 
-@dataclass(frozen=True)
-class QualitySeparation:
-    """How one quality metric separates the outcomes (the numbers of Fig. 4.4).
-
-    Attributes:
-        quality: the metric's name (a key of ``PairRecords.qualities``).
-        auc: ROC AUC of the metric as a predictor of simulated success, over simulated pairs
-            with a finite value; NaN without both successes and failures.
-        n_success: simulated pairs that held (with a finite value).
-        n_failure: simulated pairs that failed (with a finite value).
-        median_success: median of the metric over ``n_success`` pairs (NaN when none).
-        median_failure: median over ``n_failure`` pairs (NaN when none).
-        auc_force_closure: ROC AUC of the metric as a predictor of the force-closure label, over
-            all pairs (simulated or not) with a finite value.
-        n_fc_passing: pairs passing force closure (finite value).
-        n_fc_failing: pairs failing force closure (finite value).
-        auc_given_stable: ROC AUC for simulated success among the simulated pairs that pass
-            force closure (the data set's positives, as in the thesis' Fig. 4.4): whether the
-            metric ranks stable pairs by how well they execute. NaN without both outcomes.
-        n_stable_success: simulated force-closure pairs that held (finite value).
-        n_stable_failure: simulated force-closure pairs that failed (finite value).
-    """
-
-    quality: str
-    auc: float
-    n_success: int
-    n_failure: int
-    median_success: float
-    median_failure: float
-    auc_force_closure: float
-    n_fc_passing: int
-    n_fc_failing: int
-    auc_given_stable: float = float("nan")
-    n_stable_success: int = 0
-    n_stable_failure: int = 0
-
-
-@dataclass(frozen=True)
-class ResidualSummary:
-    """The numbers of the residual plot (residuals in N, wrench rows N and N·m together).
-
-    Attributes:
-        threshold: the force-closure threshold of the labels (N).
-        floor: residuals below it are drawn at it (N); medians use the unclipped values.
-        n_passing: pairs passing force closure. n_failing: pairs failing it.
-        median_passing: median residual of passing pairs (NaN when none).
-        median_failing: median residual of failing pairs (NaN when none).
-        n_clipped: pairs whose residual lies below ``floor``.
-        n_success: simulated pairs that held. n_failure: simulated pairs that failed.
-        median_success: median residual of simulated successes (NaN when none).
-        median_failure: median residual of simulated failures (NaN when none).
-    """
-
-    threshold: float
-    floor: float
-    n_passing: int
-    n_failing: int
-    median_passing: float
-    median_failing: float
-    n_clipped: int
-    n_success: int
-    n_failure: int
-    median_success: float
-    median_failure: float
-
-
-@dataclass(frozen=True)
-class ConfusionCounts:
-    """Force-closure label (the prediction) against the lift simulation (the truth).
-
-    "Positive" means stable by force closure (predicted) or held in the lift (actual):
-
-    Attributes:
-        tp: stable by force closure and held in simulation.
-        fp: stable by force closure, failed in simulation (force closure over-promises).
-        fn: not stable by force closure, held in simulation anyway.
-        tn: not stable by force closure, failed in simulation.
-    """
-
-    tp: int
-    fp: int
-    fn: int
-    tn: int
-
-    @property
-    def n(self) -> int:
-        """Simulated pairs counted."""
-        return self.tp + self.fp + self.fn + self.tn
-
-    @property
-    def agreement(self) -> float:
-        """(tp + tn) / n: fraction of simulated pairs where label and outcome agree; NaN if n=0."""
-        return (self.tp + self.tn) / self.n if self.n else float("nan")
-
-    @property
-    def success_given_stable(self) -> float:
-        """tp / (tp + fp): the lift success rate of force-closure pairs; NaN when there are none."""
-        return self.tp / (self.tp + self.fp) if self.tp + self.fp else float("nan")
-
-    @property
-    def success_given_unstable(self) -> float:
-        """fn / (fn + tn): the lift success rate of pairs failing force closure; NaN if none."""
-        return self.fn / (self.fn + self.tn) if self.fn + self.tn else float("nan")
-
-    def to_dict(self) -> dict[str, Any]:
-        """The counts and the derived rates."""
-        return asdict(self) | {
-            "n": self.n,
-            "agreement": self.agreement,
-            "success_given_stable": self.success_given_stable,
-            "success_given_unstable": self.success_given_unstable,
-        }
-
-
-@dataclass(frozen=True)
-class StabilityPlots:
-    """What :func:`write_stability_plots` wrote, and the numbers in the pictures.
-
-    Attributes:
-        out_dir: the folder written.
-        quality_paths: metric name -> its distribution plot (quality_<name>.png).
-        roc_path, roc_given_stable_path, roc_force_closure_path, residuals_path,
-            category_path, confusion_path: the other PNGs (names in FILE_NAMES).
-        separation: metric name -> its QualitySeparation.
-        roc_auc: metric name -> ROC AUC for simulated success (NaN where undefined).
-        roc_auc_given_stable: metric name -> ROC AUC for simulated success among the
-            simulated pairs that pass force closure.
-        roc_auc_force_closure: metric name -> ROC AUC for the force-closure label.
-        residuals: the residual plot's numbers.
-        category_fraction: category -> passing fraction (NaN when nothing was labelled).
-        confusion: force-closure label against simulated outcome.
-    """
-
-    out_dir: Path
-    quality_paths: dict[str, Path]
-    roc_path: Path
-    roc_given_stable_path: Path
-    roc_force_closure_path: Path
-    residuals_path: Path
-    category_path: Path
-    confusion_path: Path
-    separation: dict[str, QualitySeparation]
-    roc_auc: dict[str, float]
-    roc_auc_given_stable: dict[str, float]
-    roc_auc_force_closure: dict[str, float]
-    residuals: ResidualSummary
-    category_fraction: dict[str, float]
-    confusion: ConfusionCounts
-
-    @property
-    def paths(self) -> list[Path]:
-        """Every PNG written."""
-        return [
-            *self.quality_paths.values(),
-            self.roc_path,
-            self.roc_given_stable_path,
-            self.roc_force_closure_path,
-            self.residuals_path,
-            self.category_path,
-            self.confusion_path,
-        ]
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-serialisable summary: file names relative to ``out_dir``, NaN as None."""
-
-        def name(path: Path) -> str:
-            return str(Path(path).relative_to(self.out_dir))
-
-        return _json_safe(
-            {
-                "out_dir": str(self.out_dir),
-                "files": {
-                    **{f"quality_{k}": name(p) for k, p in self.quality_paths.items()},
-                    "roc": name(self.roc_path),
-                    "roc_given_stable": name(self.roc_given_stable_path),
-                    "roc_force_closure": name(self.roc_force_closure_path),
-                    "residuals": name(self.residuals_path),
-                    "category_passing": name(self.category_path),
-                    "confusion": name(self.confusion_path),
-                },
-                "separation": {k: asdict(v) for k, v in self.separation.items()},
-                "roc_auc": self.roc_auc,
-                "roc_auc_given_stable": self.roc_auc_given_stable,
-                "roc_auc_force_closure": self.roc_auc_force_closure,
-                "residuals": asdict(self.residuals),
-                "category_fraction": self.category_fraction,
-                "confusion": self.confusion.to_dict(),
-            }
-        )
-
-
-# ---------------------------------------------------------------------------------------------
-# ROC
-
-
-def _scores_and_labels(scores: Any, positive: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Validated 1-D scores and boolean labels, pairs with a NaN score dropped."""
-    s = np.asarray(scores, dtype=float)
-    if s.ndim != 1:
-        raise ValueError(f"scores must be one-dimensional, got shape {s.shape}")
-    p = np.asarray(positive)
-    if p.shape != s.shape:
-        raise ValueError(
-            f"positive has shape {p.shape} but scores has {s.shape}; pass one label per score"
-        )
-    if p.dtype != bool:
-        if p.size and not np.all(np.isin(p, (0, 1))):
-            raise ValueError(
-                "positive must be boolean or 0/1 (mask out pairs that were not simulated, whose "
-                "sim_success is NaN, before passing it)"
-            )
-        p = p.astype(bool)
-    keep = ~np.isnan(s)
-    return s[keep], p[keep]
-
-
-def roc_auc(scores: Any, positive: Any) -> float:
-    """Returns the area under the ROC curve of ``scores`` predicting ``positive``.
-
-    The Mann-Whitney statistic: P(score of a random positive > score of a random negative), ties
-    counted one half, from average ranks in O(N log N).
-
-    Args:
-        scores: (N,) predictor values, higher meaning "more likely positive"; pairs with a NaN
-            score are left out.
-        positive: (N,) bool (or 0/1) labels.
-
-    Returns:
-        The AUC in [0, 1]; NaN when either class is empty.
-
-    Raises:
-        ValueError: ``scores`` not 1-D, ``positive`` of another shape or not boolean.
-    """
-    s, p = _scores_and_labels(scores, positive)
-    n_pos, n_neg = int(p.sum()), int((~p).sum())
-    if n_pos == 0 or n_neg == 0:
-        return float("nan")
-    ranks = rankdata(s)  # average ranks of ties
-    return float((ranks[p].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
-
-
-def roc_curve(scores: Any, positive: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Returns the ROC curve of ``scores`` predicting ``positive``.
-
-    One point per distinct score (thresholds from high to low) plus (0, 0): a group of tied
-    scores is one diagonal step, so the trapezoidal area under the curve equals :func:`roc_auc`.
-
-    Args:
-        scores: (N,) predictor values; pairs with a NaN score are left out.
-        positive: (N,) bool (or 0/1) labels.
-
-    Returns:
-        (fpr, tpr): (K + 1,) false and true positive rates, from (0, 0) to (1, 1); two empty
-        arrays when either class is empty.
-
-    Raises:
-        ValueError: as :func:`roc_auc`.
-    """
-    s, p = _scores_and_labels(scores, positive)
-    n_pos, n_neg = int(p.sum()), int((~p).sum())
-    if n_pos == 0 or n_neg == 0:
-        return np.zeros(0), np.zeros(0)
-    order = np.argsort(-s, kind="stable")
-    s, p = s[order], p[order]
-    ends = np.flatnonzero(np.append(s[1:] != s[:-1], True))  # last index of each tie group
-    tps = np.cumsum(p)[ends]
-    fps = ends + 1 - tps
-    return np.concatenate([[0.0], fps / n_neg]), np.concatenate([[0.0], tps / n_pos])
-
-
 # ---------------------------------------------------------------------------------------------
 # Helpers
-
-
-def _json_safe(value: Any) -> Any:
-    """``value`` with NaN/inf floats as None, numpy scalars as Python ones, Paths as str."""
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def _median(x: np.ndarray) -> float:
