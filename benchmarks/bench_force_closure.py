@@ -292,6 +292,14 @@ def main() -> None:
         f"{batched2_rate / mp_rate:7.1f}x (2 processes); labels only "
         f"{rates[False, 1][0] / mp_rate:.1f}x, {rates[False, 2][0] / mp_rate:.1f}x"
     )
+    goal_rate = rates[False, 2][0]
+    print(
+        f"goal (issue 3), labels only with 2 workers: {goal_rate:,.0f} pairs/s "
+        f"({'meets' if goal_rate >= 100_000 else 'misses'} 100,000), "
+        f"{goal_rate / mp_rate:.1f}x the reused MathematicalProgram "
+        f"({'meets' if goal_rate > 40 * mp_rate else 'misses'} 40x), load average now "
+        f"{os.getloadavg()[0]:.1f}"
+    )
     print(
         f"batched / DG16M CVXPY:         {batched_rate / cvxpy_rate:7.0f}x (1 process), "
         f"{batched2_rate / cvxpy_rate:7.0f}x (2 processes)"

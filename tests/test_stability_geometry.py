@@ -6,7 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drake_grasp.stability._batched_linalg import cholesky, cholesky_solve
+from drake_grasp.stability._batched_linalg import (
+    BlockCholesky,
+    GramPlusBlocks,
+    cholesky,
+    cholesky_solve,
+)
 from drake_grasp.stability._second_order_cone import (
     jordan_inverse_product,
     jordan_product,
@@ -172,3 +177,29 @@ def test_batched_cholesky_with_block_diagonal():
     np.testing.assert_allclose(np.einsum("ijn,jn->in", H, x), rhs, atol=1e-8)
     _, ok = cholesky(-H)
     assert not ok.any()
+
+
+@pytest.mark.parametrize("dtype, atol", [(np.float64, 1e-8), (np.float32, 1e-3)])
+def test_woodbury_and_block_cholesky_solve_the_newton_system(dtype, atol):
+    # (G^T G + blockdiag(D)) x = b with G 6 x 12 and four 3 x 3 blocks, the force-closure Newton
+    # system, by the Woodbury identity and by the Cholesky factor of the sum.
+    rng = np.random.default_rng(7)
+    G = rng.normal(size=(6, 12, 300))
+    B = rng.normal(size=(3, 3, 4, 300))
+    D = np.einsum("ikbn,jkbn->ijbn", B, B) + 0.1 * np.eye(3)[:, :, None, None]
+    H = np.einsum("aim,ajm->ijm", G, G)
+    for b in range(4):
+        H[3 * b : 3 * b + 3, 3 * b : 3 * b + 3] += D[:, :, b]
+    rhs = rng.normal(size=(4, 3, 300))
+    woodbury = GramPlusBlocks(G.reshape(6, 4, 3, 300).astype(dtype), D.astype(dtype))
+    full = BlockCholesky(np.einsum("aim,ajm->ijm", G, G), D)
+    assert woodbury.ok.all() and full.ok.all()
+    for x in (woodbury.solve(rhs.astype(dtype)), full.solve(rhs)):
+        assert x.shape == (4, 3, 300)
+        residual = np.einsum("ijn,jn->in", H, x.reshape(12, 300).astype(float))
+        np.testing.assert_allclose(residual, rhs.reshape(12, 300), atol=atol * np.abs(H).max())
+    assert woodbury.solve(rhs.astype(dtype)).dtype == dtype
+    # An indefinite block is reported per entry, not raised.
+    D[2, 2, 1, :5] = -1e3
+    with np.errstate(invalid="ignore"):
+        assert not GramPlusBlocks(G.reshape(6, 4, 3, 300), D).ok[:5].any()

@@ -27,6 +27,7 @@ from drake_grasp.stability._synthetic import (
     sample_antipodal_pairs,
     sample_library_pairs,
 )
+from drake_grasp.stability.batched_solver import FLOAT32_ITERATIONS
 from drake_grasp.stability.bounded_cone import bounded_cone_contains
 from drake_grasp.stability.presets import replace_preset
 
@@ -64,6 +65,8 @@ def test_label_certificates_bracket_the_reference():
     )
     unstable = labels.certified & ~labels.stable
     assert unstable.sum() > 200 and (labels.certified & labels.stable).sum() > 10
+    # Some pairs went on from their float32 iterates in float64: they are checked below too.
+    assert (labels.certified & (labels.iterations > FLOAT32_ITERATIONS)).sum() > 5
     # The dual certificate: proven above the threshold, never above the reference optimum.
     assert np.all(labels.lower_bound[unstable] > THRESHOLD)
     assert np.all(labels.lower_bound[unstable] <= reference.residual[unstable] + 1e-9)

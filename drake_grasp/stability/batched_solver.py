@@ -10,25 +10,34 @@ method with Nesterov-Todd scaling and Mehrotra's predictor-corrector (the algori
   s_f = (mu x_n, x_t1, x_t2) in Q^3 and a force-ball cone s_b = (f_max, x) in Q^4, kept exactly
   as s = h + E x, so the iterates are primal feasible throughout;
 * the Newton system (G^T G + E^T W^-2 E) dx = E^T t - G^T (G x + w) is 12 x 12, the sum of the
-  per-pair G^T G and one 3 x 3 block per contact, solved by a vectorised Cholesky factorisation;
-* the start: each contact force halfway between a mid-range squeeze and its strongest push
+  per-pair G^T G and one 3 x 3 block per contact, solved by a vectorised Cholesky factorisation
+  (labels only, through the Woodbury identity: four 3 x 3 factorisations and one 6 x 6, without
+  G^T G; see :class:`~drake_grasp.stability._batched_linalg.GramPlusBlocks`);
+* the start: each contact force between a squeeze along its normal and its strongest push
   against the external wrench, and z = 0.003 e, of the order of the optimal multipliers
   (forces are in units of f_max, residual gradients a few percent of it). Both are tuned for
   speed only (labels are certified whatever the start): on the library pairs they cut the mean
   iteration count from 8.8 (x_i = f_max n_i / 2, z = e) to 6.9 (2.6 for stable pairs, 7.3 for
-  unstable ones, whose residuals must be accurate).
+  unstable ones, whose residuals must be accurate); labels only, see LABELS_START.
 
 The interior-point iterates are never trusted as such. After each iteration every pair still
 running that may be certified (its iterate nearly balances the wrench, or its complementarity
 says the residual may be accurate enough) is given certified bounds lb <= r* <= ub
-(:mod:`certificates`): ub from the iterate made exactly admissible (and, once its residual is
-small, corrected toward zero residual), lb from the dual direction y = (G f + w) / ||G f + w||.
-A pair stops as soon as
+(:mod:`certificates`), always in float64: ub from the iterate made exactly admissible (and,
+once its residual is small, corrected toward zero residual), lb from a dual direction
+y / ||y||, y = G f + w at the admissible forces (labels only: at the full Newton step, which
+proves "unstable" sooner). A pair stops as soon as
 
 * ub <= (1 - stable_margin) * threshold: certified stable, or
 * lb > threshold and ub - lb <= gap_atol + gap_rtol * ub: certified unstable, residual accurate
-  (with gap_atol = inf, labels only: lb > threshold suffices, 1.8 iterations per library pair
-  instead of 6.9 from a larger dual start, and the residual returned is only an upper bound).
+  (with gap_atol = inf, labels only: lb > threshold suffices, 1.23 iterations per library pair
+  instead of 6.9, and the residual returned is only an upper bound).
+
+Labels only, the iterations run in float32 (twice as fast in numpy) for up to
+FLOAT32_ITERATIONS, which certify 98.6 % of the library pairs; the others go on in float64 from
+their iterates (or afresh, where the float32 iteration broke down). The precision of the
+iteration only decides how soon a pair is certified, never its label: the bounds are computed
+in float64 from the float64 grasp matrices, whatever iterate they start from.
 
 Pairs not certified within ``max_iterations`` (optimum within the margin of the threshold, or
 numerically hard) are returned uncertified; :func:`force_closure` sends them to the

@@ -29,11 +29,12 @@ reference path, by the same rule. Residuals of unstable pairs are certified to w
 1e-7 N + 1e-6 r of the optimum.
 
 Labels only. With ``exact_residuals=False`` the batched path stops an unstable pair as soon as
-its dual bound exceeds the threshold, without refining the residual (1.8 instead of 6.9
-interior-point iterations per pair on library pairs): labels are certified exactly as above and
-agree with the reference, but the residual of an unstable pair is only an upper bound on r*
-(the residual of the returned admissible forces, proven > threshold), not the optimum. Stable
-pairs and pairs answered by the reference path are unaffected.
+its dual bound exceeds the threshold, without refining the residual (1.2 instead of 6.9
+interior-point iterations per pair on library pairs, the first ones in float32): labels are
+certified exactly as above and agree with the reference, but the residual of an unstable pair
+is only an upper bound on r* (the residual of the returned admissible forces, proven >
+threshold), not the optimum. Stable pairs and pairs answered by the reference path are
+unaffected.
 
 Large inputs are processed in chunks (65,536 pairs by default) so that memory stays bounded, and
 chunks can be spread over worker processes.
@@ -236,8 +237,8 @@ def force_closure(
             solved in this process. Use more than 1 only when the caller is not already
             parallel (the data set pipeline runs one process per object).
         exact_residuals: True (default): every residual is the optimum (certified to
-            1e-7 N + 1e-6 r for batched unstable pairs). False: labels only, about 3x faster on
-            the batched path; an unstable pair's residual is then an upper bound above the
+            1e-7 N + 1e-6 r for batched unstable pairs). False: labels only, about 4.5x faster
+            on the batched path; an unstable pair's residual is then an upper bound above the
             threshold (see the module docstring). Labels are certified either way.
 
     Returns:
