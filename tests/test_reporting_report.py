@@ -176,3 +176,17 @@ def test_demo_builds_labels_lifts_and_reports(tmp_path, capsys):
     assert "force-closure selected (DG16M): FCE" in printed and "ROC AUC of q_volume" in printed
     data = read_grasp_file(result.dataset_dir / "crate_s0.h5")
     assert data.counts["pairs_labelled"] == result.builds[0].num_pairs > 0
+
+
+def test_build_failures_come_from_the_last_log_entry_of_each_object(tmp_path):
+    from drake_grasp.reporting.report import build_failures
+
+    lines = [
+        {"name": "tyre_s0", "status": "failed", "reason": "too wide"},
+        {"name": "bar_s0", "status": "failed", "reason": "interrupted"},
+        {"name": "bar_s0", "status": "done", "reason": ""},
+    ]
+    text = "\n".join(json.dumps(line) for line in lines) + '\n{"name": "cut'
+    (tmp_path / "build_log.jsonl").write_text(text)
+    assert build_failures(tmp_path) == [("tyre_s0", "too wide")]
+    assert build_failures(tmp_path / "no_log_here") == []

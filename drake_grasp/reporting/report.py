@@ -22,7 +22,6 @@ and listed in the report; the others are still analysed.
 from __future__ import annotations
 
 import dataclasses
-import html
 import json
 import os
 import time
@@ -51,6 +50,15 @@ from drake_grasp.reporting.pictures import (
     write_object_picture,
 )
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
+from drake_grasp.reporting.report_page import (
+    Bullets,
+    Heading,
+    Images,
+    Links,
+    TableBlock,
+    page_html,
+    page_markdown,
+)
 from drake_grasp.reporting.stability_plots import write_stability_plots
 from drake_grasp.reporting.table_format import Table
 from drake_grasp.reporting.tables import per_object_table, table_4_3, write_table
@@ -166,9 +174,10 @@ def write_report(
         "errors": [{"file": f, "error": e} for f, e in errors],
     }
     summary_path = write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
-    page = _Page(headline, tables, plots, pictures, recordings, errors, out)
-    index_md = write_text_atomic(out / "index.md", page.markdown())
-    index_html = write_text_atomic(out / "index.html", page.html())
+    failures = build_failures(data_dir if data_dir.is_dir() else data_dir.parent)
+    blocks = page_blocks(headline, tables, plots, pictures, recordings, errors, failures)
+    index_md = write_text_atomic(out / "index.md", page_markdown(blocks, out))
+    index_html = write_text_atomic(out / "index.html", page_html(blocks, out))
     return Report(out, index_html, index_md, summary_path, headline, analyses, errors)
 
 
@@ -490,110 +499,6 @@ def _fraction(a: ObjectAnalysis) -> float | None:
     return a.pairs_passing / a.pairs_labelled if a.pairs_labelled else None
 
 
-@dataclass
-class _Page:
-    """The report's index page, as Markdown and as HTML (same content, links relative)."""
-
-    headline: dict
-    tables: dict
-    plots: object
-    pictures: dict[str, Path]
-    recordings: list[dict]
-    errors: list[tuple[str, str]]
-    out: Path
-
-    def _relative(self, path: Path) -> str:
-        return Path(os.path.relpath(path, self.out)).as_posix()
-
-    def markdown(self) -> str:
-        lines = ["# drake-grasp report", ""]
-        lines += [f"- {line}" for line in headline_lines(self.headline)] + [""]
-        for table, md, tex in self.tables.values():
-            lines += [
-                table.to_markdown(),
-                f"Files: [{md.name}]({self._relative(md)}), [{tex.name}]({self._relative(tex)})",
-                "",
-            ]
-        lines += ["## Stability plots", ""]
-        for path in self.plots.paths:
-            lines += [f"![{path.stem}]({self._relative(path)})", ""]
-        lines += ["## Pictures", ""]
-        for name, path in self.pictures.items():
-            lines += [f"![{name}]({self._relative(path)})", ""]
-        if self.recordings:
-            lines += ["## Lift recordings (Meshcat)", ""]
-            for r in self.recordings:
-                lines.append(
-                    f"- [{r['object']} pair {r['pair']}]({self._relative(r['path'])}): "
-                    f"{r['reason']}{_disagreement(r)}"
-                )
-            lines.append("")
-        if self.errors:
-            lines += ["## Files not analysed", ""]
-            lines += [f"- {f}: {e}" for f, e in self.errors] + [""]
-        return "\n".join(lines)
-
-    def html(self) -> str:
-        body = ["<h1>drake-grasp report</h1>", "<ul>"]
-        body += [f"<li>{html.escape(line)}</li>" for line in headline_lines(self.headline)]
-        body.append("</ul>")
-        for table, md, tex in self.tables.values():
-            body.append(table_html(table))
-            body.append(
-                f'<p class="files">Files: <a href="{self._relative(md)}">{md.name}</a>, '
-                f'<a href="{self._relative(tex)}">{tex.name}</a></p>'
-            )
-        body.append("<h2>Stability plots</h2>")
-        for path in self.plots.paths:
-            body.append(_image(self._relative(path), path.stem))
-        body.append("<h2>Pictures</h2>")
-        for name, path in self.pictures.items():
-            body.append(_image(self._relative(path), name))
-        if self.recordings:
-            body.append("<h2>Lift recordings (Meshcat)</h2><ul>")
-            for r in self.recordings:
-                body.append(
-                    f'<li><a href="{self._relative(r["path"])}">{html.escape(r["object"])} pair '
-                    f"{r['pair']}</a>: {html.escape(r['reason'] + _disagreement(r))}</li>"
-                )
-            body.append("</ul>")
-        if self.errors:
-            body.append("<h2>Files not analysed</h2><ul>")
-            body += [f"<li>{html.escape(f)}: {html.escape(e)}</li>" for f, e in self.errors]
-            body.append("</ul>")
-        return _HTML_PAGE.format(body="\n".join(body))
-
-
-def table_html(table: Table) -> str:
-    """A result table as an HTML ``<table>`` with its caption, legend and notes."""
-    from drake_grasp.reporting.table_format import arrow
-
-    head = [html.escape(h) for h in table.label_headers]
-    head += [html.escape(f"{c.header} {arrow(c.metric)}".strip()) for c in table.columns]
-    rows = []
-    for row in table.rows:
-        cells = [f"<td>{html.escape(label)}</td>" for label in row.labels]
-        for cell in row.cells:
-            text = html.escape(cell.text(table.decimals))
-            cells.append(f'<td class="num">{"<b>" + text + "</b>" if cell.bold else text}</td>')
-        rows.append("<tr>" + "".join(cells) + "</tr>")
-    notes = "".join(f"<li>{html.escape(n)}</li>" for n in table.notes)
-    return (
-        f"<h2>{html.escape(table.title)}</h2><p>{html.escape(table.caption)}</p>"
-        "<table><thead><tr>"
-        + "".join(f"<th>{h}</th>" for h in head)
-        + "</tr></thead><tbody>"
-        + "".join(rows)
-        + "</tbody></table>"
-        f'<p class="legend">{html.escape(table.legend())}</p>'
-        + (f'<ul class="notes">{notes}</ul>' if notes else "")
-    )
-
-
-def _image(src: str, alt: str) -> str:
-    return f'<figure><a href="{src}"><img src="{src}" alt="{html.escape(alt)}"></a></figure>'
-
-
 def _rate_text(rate: dict) -> str:
     if rate.get("value") is None:
         return "-"
@@ -604,23 +509,53 @@ def _number(value) -> str:
     return "-" if value is None or not np.isfinite(value) else f"{value:.3f}"
 
 
+def build_failures(data_dir: Path) -> list[tuple[str, str]]:
+    """(object, reason) of the objects the build could not make (DATA_DIR/build_log.jsonl,
+    the last entry of each object); [] without a log."""
+    log = data_dir / "build_log.jsonl"
+    if not log.is_file():
+        return []
+    last: dict[str, dict] = {}
+    for line in log.read_text().splitlines():
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut by an interrupted build
+        if isinstance(entry, dict) and "name" in entry:
+            last[entry["name"]] = entry
+    return [
+        (n, str(e.get("reason", "")))
+        for n, e in sorted(last.items())
+        if e.get("status") == "failed"
+    ]
+
+
+def page_blocks(headline, tables, plots, pictures, recordings, errors, failures) -> list:
+    """The index page's content, in reading order."""
+    blocks = [Heading("drake-grasp report", 1), Bullets(tuple(headline_lines(headline)))]
+    table, *files = tables["table_4_3"]
+    blocks += [TableBlock(table, tuple(files)), Heading("Stability plots")]
+    blocks.append(Images(tuple((p.stem, p) for p in plots.paths)))
+    table, *files = tables["lifted_per_object"]
+    blocks.append(TableBlock(table, tuple(files)))
+    table, *files = tables["dataset"]
+    blocks += [Heading("Data set"), TableBlock(table, tuple(files))]
+    if failures:
+        blocks.append(Bullets(tuple(f"not built: {n}: {r}" for n, r in failures)))
+    blocks.append(Images(tuple(pictures.items())))
+    if recordings:
+        blocks.append(Heading("Lift recordings (Meshcat)"))
+        links = [
+            (f"{r['object']} pair {r['pair']}", r["path"], f": {r['reason']}{_disagreement(r)}")
+            for r in recordings
+        ]
+        blocks.append(Links(tuple(links)))
+    if errors:
+        blocks += [Heading("Files not analysed"), Bullets(tuple(f"{f}: {e}" for f, e in errors))]
+    return blocks
+
+
 def _disagreement(recording: dict) -> str:
     if recording["measured_held"] == recording["recorded_held"]:
         return ""
     return " (the report's batch measured the other outcome)"
-
-
-_HTML_PAGE = """<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>drake-grasp report</title>
-<style>
-body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; line-height: 1.4; }}
-table {{ border-collapse: collapse; margin: 0.5em 0; }}
-th, td {{ border-bottom: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; }}
-td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
-img {{ max-width: 100%; }}
-.legend, .notes, .files {{ font-size: 0.85em; color: #444; }}
-</style></head>
-<body>
-{body}
-</body></html>
-"""
