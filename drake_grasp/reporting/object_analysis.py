@@ -324,12 +324,17 @@ def table_pairs(data, grippers, config: ReportConfig) -> dict[str, np.ndarray]:
     return out
 
 
-def pair_records(analysis: ObjectAnalysis) -> PairRecords:
+def pair_records(analysis: ObjectAnalysis, data=None) -> PairRecords:
     """The file's kept pairs with their labels and qualities, and the lift outcome of the
-    simulated ones (NaN for the others)."""
+    simulated ones (NaN for the others).
+
+    Args:
+        analysis: the file's analysis.
+        data: the file's contents when already read (``GraspDataset``); read otherwise.
+    """
     from drake_grasp.dataset import read_grasp_file
 
-    data = read_grasp_file(analysis.file)
+    data = data if data is not None else read_grasp_file(analysis.file)
     sim_success = np.full(len(data), np.nan)
     sim_success[analysis.sim_index] = analysis.sim_gsr.astype(float)
     return PairRecords.from_dataset(data, object_name=analysis.name, sim_success=sim_success)

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_grasp.evaluation import Rate
+from drake_grasp.evaluation import Rate, load_source
 from drake_grasp.evaluation.evaluate import grasp_files
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.object_analysis import (
@@ -145,14 +145,16 @@ def write_report(
         )
     evaluations = _write_evaluations(analyses, out / "evaluation")
     say("tables")
-    tables = _write_tables(analyses, evaluations, config, out / "tables")
+    # Each file and its object are read once for everything below.
+    sources = {a.file: load_source(a.file) for a in analyses}
+    tables = _write_tables(analyses, sources, evaluations, config, out / "tables")
     say("stability plots")
-    records = PairRecords.concatenate([pair_records(a) for a in analyses])
+    records = PairRecords.concatenate([pair_records(a, sources[a.file].data) for a in analyses])
     plots = write_stability_plots(records, category_counts(analyses), out / "plots")
     say("pictures")
-    pictures = _write_pictures(analyses, config, out / "pictures")
+    pictures = _write_pictures(analyses, sources, config, out / "pictures")
     say("Meshcat recordings")
-    recordings = _write_recordings(analyses, config, out / "html")
+    recordings = _write_recordings(analyses, sources, config, out / "html")
     headline = _headline(analyses, evaluations, plots, time.perf_counter() - start)
     summary = {
         "headline": headline,
@@ -298,26 +300,27 @@ def dataset_summary_table(analyses: list[ObjectAnalysis]) -> Table:
     )
 
 
-def distinct_singles(analyses: list[ObjectAnalysis], config: ReportConfig) -> dict[str, int]:
+def distinct_singles(
+    analyses: list[ObjectAnalysis], sources: dict, config: ReportConfig
+) -> dict[str, int]:
     """Pairing -> distinct single-arm grasps its pairs use (both arms, summed over objects).
 
     Farthest pairs reuse the few grasps at an object's extremes, so their GSR rests on fewer
     independent grasps than the number of pairs suggests.
     """
-    from drake_grasp.dataset import read_grasp_file
     from drake_grasp.grippers import load_gripper
 
     counts = dict.fromkeys(METHODS, 0)
     for a in analyses:
         grippers = tuple(load_gripper(g) for g in a.grippers)
-        for m, X_WG in table_pairs(read_grasp_file(a.file), grippers, config).items():
+        for m, X_WG in table_pairs(sources[a.file].data, grippers, config).items():
             for arm in (0, 1):
                 counts[m] += len(np.unique(X_WG[:, arm].reshape(len(X_WG), 16), axis=0))
     return counts
 
 
 def _write_tables(
-    analyses, evaluations, config: ReportConfig, folder: Path
+    analyses, sources, evaluations, config: ReportConfig, folder: Path
 ) -> dict[str, tuple[Table, Path, Path]]:
     pairing = table_4_3(
         random=evaluations["random"],
@@ -325,7 +328,7 @@ def _write_tables(
         fc_selected=evaluations["fc_selected"],
         metrics=("fce", "gsr", "gcr"),
     )
-    singles = distinct_singles(analyses, config)
+    singles = distinct_singles(analyses, sources, config)
     lifted = {m: sum(a.methods[m]["gsr"].total for a in analyses) for m in METHODS}
     pairing = dataclasses.replace(
         pairing,
@@ -357,16 +360,14 @@ def _write_tables(
     return {k: (t, *write_table(t, folder, k)) for k, t in tables.items()}
 
 
-def _write_pictures(analyses, config: ReportConfig, folder: Path) -> dict[str, Path]:
+def _write_pictures(analyses, sources, config: ReportConfig, folder: Path) -> dict[str, Path]:
     """pictures/<object>.png for every object and pictures/gallery.png; name -> path."""
-    from drake_grasp.dataset import read_grasp_file
-    from drake_grasp.evaluation import load_source
     from drake_grasp.grippers import load_gripper
 
     pictures, panels = {}, []
     for a in analyses:
-        source = load_source(a.file)
-        data = read_grasp_file(a.file)
+        source = sources[a.file]
+        data = source.data
         grippers = tuple(load_gripper(g) for g in a.grippers)
         X_WG, labels = choose_pairs_to_draw(
             data.X_WG,
@@ -397,14 +398,12 @@ def _one_per_label(X_WG: np.ndarray, labels: tuple[str, ...]) -> tuple[np.ndarra
     return X_WG[index], tuple(labels[k] for k in index)
 
 
-def _write_recordings(analyses, config: ReportConfig, folder: Path) -> list[dict]:
+def _write_recordings(analyses, sources, config: ReportConfig, folder: Path) -> list[dict]:
     """Meshcat HTML of up to ``html_pairs`` lifted pairs: held ones and failed ones alternately.
 
     Each recording re-runs its pair's episode (the same protocol and seed), so its outcome is
     the measured one; a pair whose recording disagrees says so.
     """
-    from drake_grasp.dataset import read_grasp_file
-    from drake_grasp.evaluation import load_source
     from drake_grasp.grippers import load_gripper
     from drake_grasp.simulation import write_lift_html
 
@@ -421,8 +420,8 @@ def _write_recordings(analyses, config: ReportConfig, folder: Path) -> list[dict
                 break
     recordings = []
     for name, k, a in chosen:
-        source = load_source(a.file)
-        X_WG = read_grasp_file(a.file).X_WG[a.sim_index[k]]
+        source = sources[a.file]
+        X_WG = source.data.X_WG[a.sim_index[k]]
         grippers = tuple(load_gripper(g) for g in a.grippers)
         path = folder / f"{name}_pair{int(a.sim_index[k])}.html"
         result = write_lift_html(source.obj, grippers, X_WG, path, config=config.lift)
