@@ -22,20 +22,17 @@ import json
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
+from drake_grasp.pipeline.build_log import read_build_log
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.stability_plots import write_stability_plots
 
 
 def build_log_counts(data_dir: Path) -> dict[str, tuple[int, int]]:
-    """Object name -> (labelled, passing) from DATA_DIR/build_log.jsonl (last "done" line)."""
-    path = data_dir / "build_log.jsonl"
-    out: dict[str, tuple[int, int]] = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            entry = json.loads(line) if line.strip() else {}
-            if entry.get("status") == "done":
-                out[entry["name"]] = (int(entry["num_pairs"]), int(entry["num_passing"]))
-    return out
+    """Object name -> (labelled, passing) from each object's last "done" build log entry."""
+    return {
+        name: (int(entry["num_pairs"]), int(entry["num_passing"]))
+        for name, entry in read_build_log(data_dir, status="done").items()
+    }
 
 
 def file_records(path: Path) -> tuple[PairRecords, str, tuple[int, int] | None]:

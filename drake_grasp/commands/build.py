@@ -12,7 +12,6 @@ The exit status is 0 when every object was built (or skipped by --resume), 1 whe
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -150,12 +149,13 @@ def run_build(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from drake_grasp.pipeline import run_jobs
+    from drake_grasp.pipeline.build_log import BUILD_LOG_NAME, append_result
 
     config = make_config(args)
     jobs = make_jobs(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    log_path = out / "build_log.jsonl"
+    log_path = out / BUILD_LOG_NAME
     start = time.perf_counter()
     objects_bar = tqdm(
         total=len(jobs), desc="objects", unit="obj", disable=args.no_progress, file=sys.stderr
@@ -166,8 +166,7 @@ def run_build(args: argparse.Namespace) -> int:
 
         def on_result(result) -> None:
             objects_bar.update(1)
-            log.write(json.dumps(dataclasses.asdict(result), sort_keys=True) + "\n")
-            log.flush()
+            append_result(log, result)
             if result.status == "failed":
                 tqdm.write(f"failed: {result.name}: {result.reason}", file=sys.stderr)
 

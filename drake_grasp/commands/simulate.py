@@ -107,7 +107,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import drake_grasp as dg
     from drake_grasp.files import write_text_atomic
-    from drake_grasp.simulation import LiftConfig, LiftSimulator, ShakeConfig, simulate_recorded
+    from drake_grasp.simulation import LiftConfig, ShakeConfig, simulate_pair
 
     obj, gripper_names, X_WG = _pairs_and_object(args)
     if X_WG.ndim != 4 or X_WG.shape[1:] != (2, 4, 4):
@@ -127,14 +127,9 @@ def run(args: argparse.Namespace) -> int:
         from pydrake.geometry import Meshcat, MeshcatParams
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
-        result = simulate_recorded(
-            obj, grippers, pair, meshcat, config=config, seed=args.seed, index=args.index
-        )
-    else:
-        from drake_grasp.simulation.simulate_lift import shake_axes
-
-        axes = shake_axes(args.seed, np.array([args.index])) if config.shake is not None else None
-        result = LiftSimulator(obj, grippers, config).simulate(pair[None], shake_axes_W=axes)
+    result = simulate_pair(
+        obj, grippers, pair, meshcat=meshcat, config=config, seed=args.seed, index=args.index
+    )
     outcome = {
         "index": args.index,
         "object": obj.name,

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_grasp.evaluation import Rate, evaluate_pairs, load_source
+from drake_grasp.evaluation import PairOutcomes, Rate, evaluate_pairs, load_source
+from drake_grasp.evaluation.metrics import failure_counts
 from drake_grasp.files import write_text_atomic
 from drake_grasp.pairing import farthest_pairs, random_pairs
 from drake_grasp.reporting.records import PairRecords
@@ -261,10 +262,9 @@ def analyse_object(
             "gcr": Rate(int(outcomes.collision[rows].sum()), len(rows)),
             "gsr": Rate(int(gsr[subset].sum()), len(subset)),
         }
-        failures[m] = {
-            "fce": _reason_counts(outcomes.fce_reason[rows], "pass"),
-            "gsr": _reason_counts(gsr_reason[subset], "pass"),
-        }
+        failures[m] = failure_counts(
+            PairOutcomes(index=rows, fce_reason=outcomes.fce_reason[rows])
+        ) | failure_counts(PairOutcomes(index=subset, gsr_reason=gsr_reason[subset].astype(str)))
     random_rows = np.arange(len(sim_index), len(sim_index) + len(pairs["random"]))
     colliding = random_rows[outcomes.collision[random_rows]][:2]
     counts = data.counts
@@ -338,8 +338,3 @@ def pair_records(analysis: ObjectAnalysis, data=None) -> PairRecords:
     sim_success = np.full(len(data), np.nan)
     sim_success[analysis.sim_index] = analysis.sim_gsr.astype(float)
     return PairRecords.from_dataset(data, object_name=analysis.name, sim_success=sim_success)
-
-
-def _reason_counts(reasons: np.ndarray, passing: str) -> dict[str, int]:
-    values, counts = np.unique(np.asarray(reasons, str), return_counts=True)
-    return {str(v): int(c) for v, c in zip(values, counts, strict=True) if v != passing}

@@ -23,7 +23,6 @@ from drake_grasp.grippers import GripperSpec  # noqa: E402
 from drake_grasp.visualization.grasp_pictures import (  # noqa: E402
     draw_grasp_pairs,
     label_legend_handles,
-    render_grasp_pairs,
 )
 
 
@@ -76,21 +75,6 @@ def choose_pairs_to_draw(
     chosen.append(np.asarray(colliding_X_WG).reshape(-1, 2, 4, 4)[:1])
     labels += ["colliding"] * len(chosen[-1])
     return np.concatenate(chosen), tuple(labels)
-
-
-def write_object_picture(pairs: LabelledPairs, path: str | os.PathLike) -> Path:
-    """Writes one object's picture (two views) with its pairs coloured by label."""
-    path = Path(path)
-    with atomic_output(path) as temporary:
-        render_grasp_pairs(
-            pairs.mesh,
-            pairs.grippers,
-            pairs.X_WG,
-            temporary,
-            labels=pairs.labels,
-            title=pairs.title,
-        )
-    return path
 
 
 def write_gallery(

@@ -31,9 +31,19 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_grasp.evaluation import Rate, load_source
+from drake_grasp.evaluation import (
+    METRICS,
+    EvaluationReport,
+    FileEvaluation,
+    PairOutcomes,
+    Rate,
+    load_source,
+    report_to_json,
+)
 from drake_grasp.evaluation.evaluate import grasp_files
+from drake_grasp.evaluation.metrics import failure_counts
 from drake_grasp.files import write_text_atomic
+from drake_grasp.pipeline.build_log import read_build_log
 from drake_grasp.reporting.object_analysis import (
     METHOD_TITLES,
     METHODS,
@@ -47,7 +57,6 @@ from drake_grasp.reporting.pictures import (
     LabelledPairs,
     choose_pairs_to_draw,
     write_gallery,
-    write_object_picture,
 )
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.report_page import (
@@ -62,6 +71,7 @@ from drake_grasp.reporting.report_page import (
 from drake_grasp.reporting.stability_plots import write_stability_plots
 from drake_grasp.reporting.table_format import Table
 from drake_grasp.reporting.tables import per_object_table, table_4_3, write_table
+from drake_grasp.visualization.grasp_pictures import render_grasp_pairs
 
 
 @dataclass
@@ -213,58 +223,50 @@ def category_counts(analyses: list[ObjectAnalysis]) -> list[CategoryCounts]:
     ]
 
 
-def _object_entry(a: ObjectAnalysis, rates: dict[str, Rate], failures: dict, pairs: int) -> dict:
-    """One object's entry in the schema of ``drake-grasp evaluate --json``."""
+def _file_row(a: ObjectAnalysis, rates: dict[str, Rate], failures: dict, pairs: int):
+    """One object's row of an evaluation, as ``drake-grasp evaluate`` makes them."""
     missing = Rate.missing("not measured by the report")
-    return {
-        "object": a.name,
-        "file": a.file,
-        "format": "drake_grasp",
-        "grippers": list(a.grippers),
-        "preset": a.preset,
-        "pairs_in_file": a.pairs_kept,
-        "pairs": pairs,
-        **{m: rates.get(m, missing).to_dict() for m in ("fce", "gcr", "gsr", "tg")},
-        "failures": failures,
-        "notes": [],
-    }
+    return FileEvaluation(
+        name=a.name,
+        file=a.file,
+        format="drake_grasp",
+        grippers=a.grippers,
+        preset=a.preset,
+        pairs_in_file=a.pairs_kept,
+        outcomes=PairOutcomes(index=np.arange(pairs)),
+        rates={m: rates.get(m, missing) for m in METRICS},
+        failures=failures,
+    )
 
 
-def _evaluation(entries: list[dict], rates: list[dict[str, Rate]]) -> dict:
-    """An evaluation JSON (``drake-grasp evaluate --json`` schema) from per-object entries."""
-    out = {}
-    for m in ("fce", "gcr", "gsr", "tg"):
-        parts = [r[m] for r in rates if m in r]
-        out[m] = (Rate.pooled(parts) if parts else Rate.missing("not measured")).to_dict()
-    out["pairs"] = sum(e["pairs"] for e in entries)
-    out["objects"] = entries
-    out["errors"] = []
-    return out
+def _evaluation(rows: list) -> dict:
+    """The evaluation JSON (``drake-grasp evaluate --json`` schema) of per-object rows."""
+    overall = {m: Rate.pooled([row.rates[m] for row in rows]) for m in METRICS}
+    return report_to_json(EvaluationReport(rows, overall))
 
 
 def _write_evaluations(analyses: list[ObjectAnalysis], folder: Path) -> dict[str, dict]:
     """Writes evaluation/<pairing>.json and evaluation/lifted.json; returns them by name."""
-    evaluations = {}
-    for m in METHODS:
-        entries = [
-            _object_entry(a, a.methods[m], a.method_failures[m], a.methods[m]["fce"].total)
-            for a in analyses
-        ]
-        evaluations[m] = _evaluation(entries, [a.methods[m] for a in analyses])
-    entries, rates = [], []
+    evaluations = {
+        m: _evaluation(
+            [
+                _file_row(a, a.methods[m], a.method_failures[m], a.methods[m]["fce"].total)
+                for a in analyses
+            ]
+        )
+        for m in METHODS
+    }
+    rows = []
     for a in analyses:
         n = len(a.sim_gsr)
-        r = {
+        rates = {
             "fce": Rate(int(a.sim_fce.sum()), n),
             "gcr": Rate(int(a.sim_collision.sum()), n),
             "gsr": Rate(int(a.sim_gsr.sum()), n),
         }
-        failed = a.sim_reason[~a.sim_gsr]
-        reasons, counts = np.unique(failed, return_counts=True)
-        failures = {"gsr": {str(k): int(v) for k, v in zip(reasons, counts, strict=True)}}
-        entries.append(_object_entry(a, r, failures, n))
-        rates.append(r)
-    evaluations["lifted"] = _evaluation(entries, rates)
+        failures = failure_counts(PairOutcomes(index=a.sim_index, gsr_reason=a.sim_reason))
+        rows.append(_file_row(a, rates, failures, n))
+    evaluations["lifted"] = _evaluation(rows)
     for name, evaluation in evaluations.items():
         write_text_atomic(folder / f"{name}.json", json.dumps(evaluation, indent=2))
     return evaluations
@@ -380,8 +382,9 @@ def _write_pictures(analyses, sources, config: ReportConfig, folder: Path) -> di
             f"{a.name} ({a.category}, {a.mass:.2f} kg): {a.pairs_passing} of "
             f"{a.pairs_labelled} pairs in force closure"
         )
-        entry = LabelledPairs(title, source.obj.mesh, grippers, X_WG, labels)
-        pictures[a.name] = write_object_picture(entry, folder / f"{a.name}.png")
+        pictures[a.name] = render_grasp_pairs(
+            source.obj.mesh, grippers, X_WG, folder / f"{a.name}.png", labels=labels, title=title
+        )
         if len(panels) < config.gallery_objects:
             one_each = _one_per_label(X_WG, labels)
             panels.append(LabelledPairs(a.name, source.obj.mesh, grippers, *one_each))
@@ -407,17 +410,23 @@ def _write_recordings(analyses, sources, config: ReportConfig, folder: Path) -> 
     from drake_grasp.grippers import load_gripper
     from drake_grasp.simulation import write_lift_html
 
-    wanted = [True, False] * config.html_pairs
+    # Candidates in report order: held pairs, and failures worth watching (simulated, not
+    # rejected up front for starting in collision); then alternate between the two.
+    candidates = {
+        held: [
+            (a.name, int(k), a)
+            for a in analyses
+            for k in np.flatnonzero(
+                (a.sim_gsr == held) & (held | (a.sim_reason != "initial_penetration"))
+            )
+        ]
+        for held in (True, False)
+    }
     chosen = []
-    for held in wanted[: config.html_pairs]:
-        for a in analyses:
-            ok = a.sim_gsr == held
-            if not held:  # a failure worth watching: it was simulated, not rejected up front
-                ok &= a.sim_reason != "initial_penetration"
-            index = [i for i in np.flatnonzero(ok) if (a.name, i) not in {c[:2] for c in chosen}]
-            if index:
-                chosen.append((a.name, index[0], a))
-                break
+    for k in range(config.html_pairs):
+        pool = candidates[k % 2 == 0]
+        if pool:
+            chosen.append(pool.pop(0))
     recordings = []
     for name, k, a in chosen:
         source = sources[a.file]
@@ -509,22 +518,12 @@ def _number(value) -> str:
 
 
 def build_failures(data_dir: Path) -> list[tuple[str, str]]:
-    """(object, reason) of the objects the build could not make (DATA_DIR/build_log.jsonl,
-    the last entry of each object); [] without a log."""
-    log = data_dir / "build_log.jsonl"
-    if not log.is_file():
-        return []
-    last: dict[str, dict] = {}
-    for line in log.read_text().splitlines():
-        try:
-            entry = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by an interrupted build
-        if isinstance(entry, dict) and "name" in entry:
-            last[entry["name"]] = entry
+    """(object, reason) of the objects the build could not make (their last build log entry);
+    [] without a log."""
+    entries = read_build_log(data_dir)
     return [
         (n, str(e.get("reason", "")))
-        for n, e in sorted(last.items())
+        for n, e in sorted(entries.items())
         if e.get("status") == "failed"
     ]
 

@@ -34,6 +34,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from drake_grasp.files import atomic_output
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.roc import roc_auc, roc_curve
 from drake_grasp.reporting.stability_numbers import (
@@ -106,8 +107,8 @@ def _new_figure(width: float, height: float) -> Figure:
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, facecolor="white")
+    with atomic_output(path) as temporary:
+        fig.savefig(temporary, dpi=DPI, facecolor="white")
     return path
 
 

@@ -8,7 +8,7 @@ from drake_grasp.simulation.lift_protocol import (
     ShakeConfig,
     reference_lift_config,
 )
-from drake_grasp.simulation.lift_recording import simulate_recorded, write_lift_html
+from drake_grasp.simulation.lift_recording import simulate_pair, write_lift_html
 from drake_grasp.simulation.lift_simulator import LiftSimulator
 from drake_grasp.simulation.simulate_lift import (
     LiftTask,
@@ -29,6 +29,6 @@ __all__ = [
     "reference_lift_config",
     "run_lift_task",
     "simulate_lift",
-    "simulate_recorded",
+    "simulate_pair",
     "write_lift_html",
 ]

@@ -1,4 +1,4 @@
-"""One lift episode drawn in Meshcat and recorded: replayable in the browser, or saved as HTML."""
+"""One pair's lift episode, optionally drawn in Meshcat and recorded (replayable, or as HTML)."""
 
 from __future__ import annotations
 
@@ -14,17 +14,17 @@ from drake_grasp.simulation.lift_simulator import LiftSimulator
 from drake_grasp.simulation.simulate_lift import shake_axes
 
 
-def simulate_recorded(
+def simulate_pair(
     obj,
     grippers: tuple[GripperSpec, GripperSpec],
     X_WG: np.ndarray,
-    meshcat,
     *,
+    meshcat=None,
     config: LiftConfig | None = None,
     seed: int = 0,
     index: int = 0,
 ) -> LiftResult:
-    """Lifts one pair with the episode drawn in ``meshcat`` and recorded there.
+    """Lifts one pair; with ``meshcat`` the episode is drawn there and recorded.
 
     The episode is the one ``simulate_lift(scene, X_WG_all, seed=seed)`` runs for pair
     ``index`` of ``X_WG_all`` (the index seeds the optional shake axis), so its outcome is the
@@ -34,7 +34,7 @@ def simulate_recorded(
         obj: the object (``GraspObject``).
         grippers: (left, right) gripper specs.
         X_WG: (2, 4, 4) poses of the left and right gripper frames G in W.
-        meshcat: a ``pydrake.geometry.Meshcat``; its recording replays the episode.
+        meshcat: a ``pydrake.geometry.Meshcat`` whose recording replays the episode, or None.
         config: the lift protocol (``LiftConfig()`` by default).
         seed: the batch seed of the episode.
         index: the pair's index in its batch.
@@ -45,11 +45,13 @@ def simulate_recorded(
     config = config or LiftConfig()
     simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
     visualizer = simulator.lift.visualizer
-    visualizer.StartRecording()
+    if visualizer is not None:
+        visualizer.StartRecording()
     axes = shake_axes(seed, np.array([index])) if config.shake is not None else None
     result = simulator.simulate(np.asarray(X_WG, float)[None], shake_axes_W=axes)
-    visualizer.StopRecording()
-    visualizer.PublishRecording()
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
     return result
 
 
@@ -65,7 +67,7 @@ def write_lift_html(
 ) -> LiftResult:
     """Lifts one pair and writes the recording as a self-contained Meshcat HTML file.
 
-    Args: as ``simulate_recorded``, and ``path``, the HTML file (written atomically).
+    Args: as ``simulate_pair``, and ``path``, the HTML file (written atomically).
 
     Returns:
         The episode's ``LiftResult`` (one entry).
@@ -73,6 +75,8 @@ def write_lift_html(
     from pydrake.geometry import Meshcat, MeshcatParams
 
     meshcat = Meshcat(MeshcatParams(host="localhost"))
-    result = simulate_recorded(obj, grippers, X_WG, meshcat, config=config, seed=seed, index=index)
+    result = simulate_pair(
+        obj, grippers, X_WG, meshcat=meshcat, config=config, seed=seed, index=index
+    )
     write_text_atomic(Path(path), meshcat.StaticHtml())
     return result

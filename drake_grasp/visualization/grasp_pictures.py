@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
+from drake_grasp.files import atomic_output  # noqa: E402
 from drake_grasp.grippers import GripperSpec  # noqa: E402
 
 # Edges of a box as pairs of corner indices, corners ordered as GripperBox.corners_G.
@@ -137,7 +138,7 @@ def render_grasp_pairs(
         mesh: the object's trimesh (metres, in W).
         grippers: (left, right) gripper specs.
         X_WG: (N, 2, 4, 4) gripper poses in W.
-        path: output file (.png or .svg); its folder is created.
+        path: output file (.png or .svg), written atomically; its folder is created.
         labels: per pair, one of ``LABEL_COLOURS`` (default: all "stable").
         contact_points_W: optional (N, 4, 3) contact points to mark, metres.
         title: figure title.
@@ -166,7 +167,8 @@ def render_grasp_pairs(
     if title:
         figure.suptitle(title)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    with atomic_output(path) as temporary:
+        figure.savefig(temporary, dpi=110)
     plt.close(figure)
     return path
 
