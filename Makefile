@@ -1,6 +1,7 @@
 # Set-up and entry points. `make demo` and `make test` create the virtual environment on first
 # use: the CPU build of torch first (pinned, so that pip does not pull a CUDA build), then this
-# package with its development extras.
+# package with its development extras and the learners' extra (torch, already satisfied by the
+# pin). The Drake core alone needs neither: pip install -e .
 VENV ?= .venv
 PYTHON := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
@@ -11,7 +12,7 @@ TORCH_CPU_PIN ?= torch==2.13.0
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PYTHON) -m pip install --quiet --disable-pip-version-check "$(TORCH_CPU_PIN)"
-	$(PYTHON) -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+	$(PYTHON) -m pip install --quiet --disable-pip-version-check -e ".[dev,learning]"
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
-from drake_grasp.pipeline.build_log import read_build_log
+from drake_grasp.dataset.build_log import read_build_log
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.stability_plots import write_stability_plots
 

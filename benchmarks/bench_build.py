@@ -1,15 +1,24 @@
 """End-to-end build time of library objects (sampling, pairing, labelling, writing).
 
-Runs ``drake-grasp build`` in-process on N library objects (categories x seeds, files
-``<name>_s<seed>.h5``) with the given workers, and prints per-object stage timings, the wall time
-per object (the goal: under 30 s with both cores of a 2-core machine), and the share of pairs
-labelled by the batched solver.
+Runs the build (``run_jobs``, as ``drake-grasp build`` does) on N library objects (categories x
+seeds, files ``<name>_s<seed>.h5``) with the given workers, once per residual mode on the same
+objects in one run:
+
+* ``all`` (before): every candidate pair solved with exact residuals;
+* ``kept`` (after, the default): every candidate labelled labels-only, then the kept pairs
+  solved exactly (``LabelConfig.residuals``).
+
+It prints per-object stage timings, the wall time per object of each mode (the goal: at most
+8 s per object with both cores of the 2-core machine, 500 singles, 2 workers), the ratio, the
+share of pairs labelled by the batched solver, and asserts that both modes wrote the same labels
+and kept pairs (and the same residuals and forces, to rounding).
 
 With ``--sampling-ablation NAME ...`` it instead times single-arm sampling on those objects
 with and without the one-sided collision prefilter, and the exact approach check as one swept
 query against DG16M's 11 back-off queries, and prints the ratios.
 
 Usage: python benchmarks/bench_build.py [--count 20] [--singles 500] [--workers 2] [--out DIR]
+           [--modes all kept]
        python benchmarks/bench_build.py --sampling-ablation chair shelf tray
 """
 
@@ -21,11 +30,12 @@ import tempfile
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 import drake_grasp as dg
 from drake_grasp.objects import library_names
-from drake_grasp.pipeline import BuildConfig, LabelConfig, library_jobs, run_jobs
+from drake_grasp.pipeline import RESIDUAL_MODES, BuildConfig, LabelConfig, library_jobs, run_jobs
 from drake_grasp.sampling import SamplingConfig, antipodal_candidates, sample_single_grasps
 from drake_grasp.scene import SceneConfig
 
@@ -86,12 +96,94 @@ def sampling_ablation(names: list[str], singles: int) -> None:
     )
 
 
+STAGES = ("load", "sampling", "pairing", "labelling", "exact", "qualities", "writing")
+
+
+def print_results(mode: str, results, wall: float, workers: int) -> None:
+    """The per-object table and the medians of one mode."""
+    print(f"\n== residuals={mode!r} ==")
+    print(
+        f"{'object':14s} {'status':7s} {'pairs':>7s} {'pass':>6s} "
+        + " ".join(f"{s[:9]:>9s}" for s in STAGES)
+        + f" {'total':>7s}"
+    )
+    for r in results:
+        frac = r.num_passing / r.num_pairs if r.num_pairs else 0.0
+        print(
+            f"{r.name:14s} {r.status:7s} {r.num_pairs:7d} {frac:6.1%} "
+            + " ".join(f"{r.timings.get(s, 0.0):9.2f}" for s in STAGES)
+            + f" {r.seconds:7.1f}"
+        )
+        if r.status == "failed":
+            print(f"    reason: {r.reason}")
+        for warning in r.warnings:
+            print(f"    warning: {warning}")
+    done = [r for r in results if r.status == "done"]
+    print(f"objects {len(results)}, done {len(done)}, failed {len(results) - len(done)}")
+    print(f"wall time {wall:.1f} s with {workers} workers: {wall / len(results):.2f} s per object")
+    if not done:
+        return
+    print(
+        f"median job time {statistics.median(r.seconds for r in done):.2f} s per object per worker"
+    )
+    for s in STAGES:
+        print(f"  median {s:10s} {statistics.median(r.timings.get(s, 0.0) for r in done):6.2f} s")
+    pairs = sum(r.num_pairs for r in done)
+    paths = {
+        k: sum(r.method_counts.get(k, 0) for r in done)
+        for k in ("batched", "rank_filter", "mathematicalprogram")
+    }
+    print(
+        f"pairs labelled {pairs}: batched {paths['batched'] / pairs:.2%}, rank filter "
+        f"{paths['rank_filter'] / pairs:.2%}, MathematicalProgram "
+        f"{paths['mathematicalprogram'] / pairs:.3%}"
+    )
+
+
+def _read(path: Path) -> dict[str, np.ndarray]:
+    with h5py.File(path, "r") as f:
+        return {
+            k: f["grasps"][k][()] for k in f["grasps"] if isinstance(f["grasps"][k], h5py.Dataset)
+        }
+
+
+def compare_files(folders: dict[str, Path], names: list[str]) -> None:
+    """Asserts that every mode wrote the same labels and kept pairs; prints the largest gaps."""
+    first, *others = folders
+    worst = {"loss_values": 0.0, "contact_forces": 0.0}
+    differing = 0
+    for name in names:
+        a = _read(folders[first] / f"{name}.h5")
+        for mode in others:
+            b = _read(folders[mode] / f"{name}.h5")
+            for key in (
+                "grasps",
+                "contact_points",
+                "contact_normals",
+                "fc_passing_indices",
+                "fc_failed_indices",
+            ):
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name} {key} ({mode})")
+            for key in worst:
+                gap = np.abs(a[key] - b[key])
+                worst[key] = max(worst[key], float(np.nanmax(gap, initial=0.0)))
+                assert np.array_equal(np.isnan(a[key]), np.isnan(b[key])), (name, key)
+            differing += int(np.sum(a["loss_values"] != b["loss_values"]))
+    assert worst["loss_values"] <= 1e-9 and worst["contact_forces"] <= 1e-6, worst
+    print(
+        f"\nidentical labels, kept pairs and contacts in {len(names)} files of modes "
+        f"{list(folders)}; loss_values differ on {differing} kept pairs, by at most "
+        f"{worst['loss_values']:.1e} N; contact forces by at most {worst['contact_forces']:.1e} N"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=20)
     parser.add_argument("--singles", type=int, default=500)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--preset", default="physical")
+    parser.add_argument("--modes", nargs="+", default=["all", "kept"], choices=RESIDUAL_MODES)
     parser.add_argument("--out", default=None)
     parser.add_argument("--sampling-ablation", nargs="+", default=None, metavar="NAME")
     args = parser.parse_args()
@@ -99,49 +191,29 @@ def main() -> None:
         sampling_ablation(args.sampling_ablation, args.singles)
         return
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_build_"))
-    config = BuildConfig(
-        sampling=SamplingConfig(num_grasps=args.singles),
-        labels=LabelConfig(preset=args.preset),
-    )
-    jobs = benchmark_jobs(args.count, out)
-    start = time.perf_counter()
-    results = run_jobs(jobs, config, workers=args.workers)
-    wall = time.perf_counter() - start
-    stages = ("load", "sampling", "pairing", "labelling", "writing")
-    print(
-        f"{'object':14s} {'status':7s} {'pairs':>7s} {'pass':>6s} "
-        + " ".join(f"{s:>9s}" for s in stages)
-        + f" {'total':>7s}"
-    )
-    for r in results:
-        frac = r.num_passing / r.num_pairs if r.num_pairs else 0.0
-        print(
-            f"{r.name:14s} {r.status:7s} {r.num_pairs:7d} {frac:6.1%} "
-            + " ".join(f"{r.timings.get(s, 0.0):9.1f}" for s in stages)
-            + f" {r.seconds:7.1f}"
+    walls, folders, names = {}, {}, None
+    for mode in args.modes:
+        config = BuildConfig(
+            sampling=SamplingConfig(num_grasps=args.singles),
+            labels=LabelConfig(preset=args.preset, residuals=mode),
         )
-        if r.status == "failed":
-            print(f"    reason: {r.reason}")
-    done = [r for r in results if r.status == "done"]
-    pairs = sum(r.num_pairs for r in done)
-    batched = sum(r.method_counts.get("batched", 0) for r in done)
-    rank_filter = sum(r.method_counts.get("rank_filter", 0) for r in done)
-    reference = sum(r.method_counts.get("mathematicalprogram", 0) for r in done)
-    print(f"objects {len(results)}, done {len(done)}, failed {len(results) - len(done)}")
-    print(
-        f"wall time {wall:.1f} s with {args.workers} workers: {wall / len(results):.1f} s per "
-        f"object (goal < 30 s)"
-    )
-    print(
-        f"median job time {statistics.median(r.seconds for r in results):.1f} s per object per "
-        "worker"
-    )
-    for s in stages:
-        print(f"  median {s:10s} {statistics.median(r.timings.get(s, 0.0) for r in done):6.2f} s")
-    print(
-        f"pairs labelled {pairs}: batched {batched / pairs:.2%}, rank filter "
-        f"{rank_filter / pairs:.2%}, MathematicalProgram {reference / pairs:.3%}"
-    )
+        folders[mode] = out / mode
+        jobs = benchmark_jobs(args.count, folders[mode])
+        start = time.perf_counter()
+        results = run_jobs(jobs, config, workers=args.workers)
+        walls[mode] = time.perf_counter() - start
+        print_results(mode, results, walls[mode], args.workers)
+        done = {r.name for r in results if r.status == "done"}
+        names = done if names is None else names & done
+    if len(folders) > 1:
+        compare_files(folders, sorted(names))
+        base = args.modes[0]
+        for mode in args.modes[1:]:
+            print(
+                f"wall per object: {base} {walls[base] / args.count:.2f} s, {mode} "
+                f"{walls[mode] / args.count:.2f} s: {walls[base] / walls[mode]:.2f}x "
+                "(goal: at most 8 s per object at 500 singles, 2 workers)"
+            )
     print(f"files in {out}")
 
 

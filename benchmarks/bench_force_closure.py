@@ -1,7 +1,8 @@
 """Benchmark: force-closure labels per second, batched vs MathematicalProgram vs released DG16M.
 
 On the same pairs (antipodal grasps sampled on every library object, paired at random, the
-`dg16m` preset), in one run:
+`dg16m` preset, ||f|| <= 60 N; ``--preset physical`` for the normal bound f_n <= 70 N with each
+object's mass and mu), in one run:
 
 1. the batched certified solver through ``force_closure(method="batched")`` (grasp matrices,
    rank filter, certificates and any MathematicalProgram fallback included), in this process and
@@ -45,8 +46,8 @@ from drake_grasp.stability import (
     resolve_physics,
     solve_force_closure_batched,
 )
-from drake_grasp.stability._synthetic import sample_library_pairs
 from drake_grasp.stability.grasp_matrix import grasp_matrix_rank
+from drake_grasp.testing import sample_library_pairs
 
 
 def sample_pairs(num_pairs: int, seed: int):
@@ -60,11 +61,15 @@ def sample_pairs(num_pairs: int, seed: int):
 
 
 FIELDS = ("residual", "rank", "stable", "status", "method")
+PRESETS = {
+    "dg16m": {"preset": "dg16m"},  # ||f|| <= 60 N, 6 kg, g = 10
+    "physical": {"preset": "physical", "f_max": 70.0},  # f_n <= 70 N, the object's mass, mu
+}
 
 
 def _label_object(job):
-    p, n, com, kwargs = job
-    fc = force_closure(p, n, SimpleNamespace(com=com), preset="dg16m", **kwargs)
+    p, n, obj, kwargs = job
+    fc = force_closure(p, n, SimpleNamespace(**obj), **kwargs)
     return {name: getattr(fc, name) for name in FIELDS}
 
 
@@ -84,11 +89,11 @@ def timed_median(repeats: int, *args, **kwargs):
     )
 
 
-def stage_counts(p, n, which, objects, exact_residuals: bool) -> dict[str, float]:
+def stage_counts(p, n, which, objects, exact_residuals: bool, preset: dict) -> dict[str, float]:
     """Which stage certified the batched labels: interior-point iterations used, fallback."""
     iterations, certified = [], []
     for k, obj in enumerate(objects):
-        physics = resolve_physics(obj, "dg16m")
+        physics = resolve_physics(obj, **preset)
         G = grasp_matrix(p[which == k], n[which == k], np.asarray(obj.com))
         G = G[grasp_matrix_rank(G) == 6]
         solution = solve_force_closure_batched(
@@ -97,6 +102,7 @@ def stage_counts(p, n, which, objects, exact_residuals: bool) -> dict[str, float
             mu=physics.mu,
             f_max=physics.f_max,
             threshold=physics.threshold,
+            force_bound=physics.force_bound,
             gap_atol=1e-7 if exact_residuals else np.inf,
         )
         iterations.append(solution.iterations)
@@ -113,6 +119,11 @@ def stage_counts(p, n, which, objects, exact_residuals: bool) -> dict[str, float
     }
 
 
+def _fields(obj) -> dict:
+    """What force_closure reads of an object, as plain values (cheap to send to a worker)."""
+    return {"com": np.asarray(obj.com), "mass": float(obj.mass), "friction": float(obj.friction)}
+
+
 def label_all(p, n, which, objects, *, processes: int = 1, **kwargs):
     """Runs force_closure object by object (each has its own centre of mass), optionally with a
     process pool over the objects as the data set pipeline does.
@@ -121,9 +132,7 @@ def label_all(p, n, which, objects, *, processes: int = 1, **kwargs):
         (fields of the concatenated results, wall seconds, CPU seconds of this process and of
         its worker processes).
     """
-    jobs = [
-        (p[which == k], n[which == k], np.asarray(o.com), kwargs) for k, o in enumerate(objects)
-    ]
+    jobs = [(p[which == k], n[which == k], _fields(o), kwargs) for k, o in enumerate(objects)]
     wall, cpu = time.perf_counter(), _cpu_seconds()
     if processes > 1:
         context = multiprocessing.get_context("fork")
@@ -223,6 +232,12 @@ def main() -> None:
     parser.add_argument("--memory-pairs", type=int, default=1_000_000, help="0 to skip")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=3, help="batched runs (median)")
+    parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="dg16m",
+        help="physics of the batched and MathematicalProgram paths (the CVXPY rows are DG16M's)",
+    )
     parser.add_argument("--memory-run", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_run:
@@ -230,8 +245,9 @@ def main() -> None:
         return
 
     p, n, which, objects = sample_pairs(args.pairs, args.seed)
+    preset = PRESETS[args.preset]
     print(
-        f"{len(p)} pairs on {len(objects)} objects (dg16m preset), {os.cpu_count()} CPUs, "
+        f"{len(p)} pairs on {len(objects)} objects ({preset}), {os.cpu_count()} CPUs, "
         f"load average before {os.getloadavg()[0]:.1f}"
     )
 
@@ -248,12 +264,13 @@ def main() -> None:
                 processes=processes,
                 method="batched",
                 exact_residuals=exact,
+                **preset,
             )
             rates[exact, processes] = (len(p) / wall, len(p) / cpu)
     batched, labels_only = results[True, 1], results[False, 1]
     batched_rate, batched_cpu_rate = rates[True, 1]
     batched2_rate = rates[True, 2][0]
-    reference, wall, cpu = label_all(p, n, which, objects, method="mathematicalprogram")
+    reference, wall, cpu = label_all(p, n, which, objects, method="mathematicalprogram", **preset)
     mp_rate, mp_cpu_rate = len(p) / wall, len(p) / cpu
 
     m = min(args.cvxpy_pairs, len(p))
@@ -265,7 +282,7 @@ def main() -> None:
 
     agree = batched["status"] == reference["status"]
     agree_labels = labels_only["status"] == reference["status"]
-    stages = {exact: stage_counts(p, n, which, objects, exact) for exact in (True, False)}
+    stages = {exact: stage_counts(p, n, which, objects, exact, preset) for exact in (True, False)}
     solved = reference["status"] != "rank_deficient"
     diff = np.abs(batched["residual"] - reference["residual"])[solved]
     fallback = int((batched["method"] == "mathematicalprogram").sum())
@@ -332,6 +349,8 @@ def main() -> None:
         f"residual |batched - MP|: max {diff.max():.2e} N, max relative "
         f"{np.max(diff / np.maximum(reference['residual'][solved], 1.0)):.2e}"
     )
+    if args.preset != "dg16m":
+        print("(the CVXPY rows solve DG16M's physics, the MP path --preset; labels may differ)")
     print(
         f"labels, DG16M CVXPY (norm, loss < 1e-5) vs MP: "
         f"{int((cvx_stable == reference['stable'][rows]).sum())} / {m} agree"

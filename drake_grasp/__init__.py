@@ -1,6 +1,6 @@
 """drake-grasp: physically stable dual-arm grasping on Drake.
 
-The public API (DESIGN.md)::
+The public API (docs/design.md)::
 
     import drake_grasp as dg
     obj = dg.load_object("bucket", seed=0)

@@ -57,6 +57,7 @@ def run_demo(
     report_config: ReportConfig | None = None,
     seed: int = 0,
     workers: int | None = None,
+    overwrite: bool = False,
 ) -> DemoResult:
     """Builds a data set of ``objects`` into ``out_dir/dataset`` and its report into
     ``out_dir/report``.
@@ -70,8 +71,11 @@ def run_demo(
             per object, 6 per Table 4.3 pairing) so the demo takes a few minutes on 2 cores.
         seed: seed of the build and the report.
         workers: processes for the build and the simulation (None: one per core).
+        overwrite: replace data set files of ``out_dir`` built with other settings (otherwise
+            the demo refuses before any work).
 
     Raises:
+        FileExistsError: without ``overwrite``, a data set file was built with other settings.
         RuntimeError: no object could be built.
     """
     # Imported here: the command line reads this module's defaults at start-up.
@@ -107,6 +111,7 @@ def run_demo(
         config,
         workers=workers or os.cpu_count() or 1,
         resume=True,
+        overwrite=overwrite,
         on_result=on_result,
     )
     if not any(r.status in ("done", "skipped") for r in builds):

@@ -1,6 +1,6 @@
 """Parallel-jaw gripper specifications, read from the SDFormat models in ``models/sdf/``.
 
-The SDF file is the one source of truth for a gripper (DESIGN.md): its geometry, finger joint
+The SDF file is the one source of truth for a gripper (docs/design.md): its geometry, finger joint
 limits and effort limits. This module parses the file with Drake and derives the few numbers the
 rest of the toolkit needs (opening, grip force, fingertip depth, the collision boxes at the open
 configuration and the closing region between the open pads). No gripper constant is written in
@@ -86,6 +86,13 @@ class GripperSpec:
     boxes_open: tuple[GripperBox, ...]
     closing_region_center_G: np.ndarray
     closing_region_size: np.ndarray
+
+    def __repr__(self) -> str:
+        # Short: the dataclass default would print every collision box and array.
+        return (
+            f"GripperSpec({self.name!r}, max_width={self.max_width:.4g} m, "
+            f"grip_force={self.grip_force:.4g} N, tcp_offset={self.tcp_offset:.4g} m)"
+        )
 
     @property
     def finger_pads(self) -> tuple[GripperBox, GripperBox]:

@@ -1,4 +1,4 @@
-"""Validation of rigid-transform arrays (4x4 homogeneous poses) passed into the toolkit."""
+"""Rigid-transform arrays (4x4 homogeneous poses): validation of inputs, and grasp centres."""
 
 from __future__ import annotations
 
@@ -53,3 +53,24 @@ def validate_poses(X: np.ndarray, name: str, *, trailing_shape: tuple[int, ...])
     flat = flat.copy()
     flat[:, :3, :3] = U @ Vt
     return flat.reshape(X.shape)
+
+
+def grasp_centers(X_WG: np.ndarray, tcp_offset: float | np.ndarray) -> np.ndarray:
+    """Fingertip centres p_WT = p_WG + tcp_offset z_WG of gripper poses, metres.
+
+    The grasp centre T of a parallel-jaw gripper lies on its approach axis +z_G, ``tcp_offset``
+    from G's origin (``GripperSpec.tcp_offset``): DG16M's grasp distance, the pair distance and
+    the target grasp rate all measure between these points.
+
+    Args:
+        X_WG: (..., 4, 4) poses of the gripper frame G in W, e.g. (M, 4, 4) single grasps or
+            (N, 2, 4, 4) dual-arm pairs.
+        tcp_offset: fingertip depth along +z_G, metres: a float, or an array broadcasting
+            against X_WG's leading axes, e.g. (2,) [left, right] for pairs.
+
+    Returns:
+        (..., 3) points p_WT in W, metres.
+    """
+    X_WG = np.asarray(X_WG, dtype=float)
+    offset = np.asarray(tcp_offset, dtype=float)[..., None]
+    return X_WG[..., :3, 3] + offset * X_WG[..., :3, 2]

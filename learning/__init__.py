@@ -1,6 +1,27 @@
-"""Torch learners trained on drake-grasp's labels: SE(3) and SE(3)xSE(3) diffusion, CGDF, DAGDiff.
+"""Torch learners trained on drake-grasp's labels: SE(3) diffusion and CGDF (thesis chapter 3).
 
-Their samples go back through ``drake_grasp``'s evaluator. The learners arrive with their own
-issue; this package is part of the distribution from the start so that the layout of DESIGN.md
-holds.
+Their samples go back through ``drake_grasp``'s evaluator. The package's split follows
+grasp_diffusion's: ``data`` (learning data set over data set folders), ``se3`` (exp/log, the
+diffusion coordinates), ``encoders`` (VN-PointNet, tri-planes, U-Net), ``models`` (CGDF),
+``losses``, ``samplers`` (Langevin, part guidance, pairs), ``trainer`` and ``generation``;
+``configs`` holds the ``tiny``/``small``/``paper`` presets. Python API::
+
+    import learning
+    result = learning.train("dataset/", out="runs/cgdf", config="small", minutes=30)
+    learning.generate(result.checkpoint, object="bucket", n=64, out="g.h5")
 """
+
+from learning.configs import CGDFConfig, load_config, preset_config
+from learning.generation import GenerationResult, generate
+from learning.trainer import TrainResult, load_checkpoint, train
+
+__all__ = [
+    "CGDFConfig",
+    "GenerationResult",
+    "TrainResult",
+    "generate",
+    "load_checkpoint",
+    "load_config",
+    "preset_config",
+    "train",
+]

@@ -15,13 +15,13 @@ from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation import (
     evaluate_file,
     evaluate_path,
-    grasp_centres,
     parse_target_region,
     report_to_json,
     select_pairs,
     target_distances,
 )
 from drake_grasp.objects import export_object
+from drake_grasp.poses import grasp_centers
 from drake_grasp.simulation import REASONS as LIFT_REASONS
 from drake_grasp.stability import force_closure
 
@@ -191,7 +191,7 @@ def test_da2_defaults_and_acronym_single_arm(published):
 def test_target_grasp_rate_uses_the_fingertip_centres(built, tmp_path, capsys):
     data = read_grasp_file(built / "bar_s0.h5")
     tcp = dg.load_gripper("panda_hand").tcp_offset
-    p_WT = grasp_centres(data.X_WG[:10], (tcp, tcp))
+    p_WT = grasp_centers(data.X_WG[:10], (tcp, tcp))
     np.testing.assert_allclose(
         p_WT[:, 0], data.X_WG[:10, 0, :3, 3] + tcp * data.X_WG[:10, 0, :3, 2]
     )

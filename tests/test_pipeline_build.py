@@ -1,8 +1,12 @@
-"""The build pipeline end to end: CLI, seeds, pool, Ray, SIGKILL + resume, bad meshes."""
+"""The build pipeline end to end: CLI, seeds, pool, Ray, SIGKILL + resume, bad meshes, the
+config a file stores, the residual modes, one physics resolution, the mass warning."""
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -10,13 +14,14 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import trimesh
 
 from drake_grasp.cli import main
 from drake_grasp.dataset import PARTIAL_SUFFIX, read_grasp_file
-from drake_grasp.pipeline import BuildConfig, LabelConfig, library_jobs, run_jobs
+from drake_grasp.pipeline import BuildConfig, LabelConfig, library_jobs, mesh_jobs, run_jobs
 from drake_grasp.sampling import SamplingConfig
 
 OBJECTS = ["chair", "bar"]
@@ -192,3 +197,102 @@ def test_run_jobs_heterogeneous_grippers(tmp_path):
     assert data.singles.shape == (40, 4, 4)
     assert data.singles_arm.tolist() == [0] * 20 + [1] * 20
     assert result.num_pairs <= 20 * 20
+
+
+def _reference_config() -> BuildConfig:
+    """What the reference's command line asks for, everything else the dataclass defaults."""
+    return BuildConfig(
+        sampling=SamplingConfig(num_grasps=SINGLES), labels=LabelConfig(max_passing=100)
+    )
+
+
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(
+            lambda name, item: (
+                out.__setitem__(name, item[()]) if isinstance(item, h5py.Dataset) else None
+            )
+        )
+    return out
+
+
+def test_meta_config_loads_back_and_rebuilds_the_same_file(reference, tmp_path):
+    config = BuildConfig.from_data_file(reference / "chair_s0.h5")
+    assert config == _reference_config()
+    # Written as YAML and read again, then built: the same bytes.
+    path = tmp_path / "build.yaml"
+    config.to_yaml(path)
+    loaded = BuildConfig.from_yaml(path)
+    assert loaded == config
+    out = tmp_path / "again"
+    (result,) = run_jobs(library_jobs(["chair"], [0], out), loaded)
+    assert result.status == "done"
+    assert (out / "chair_s0.h5").read_bytes() == (reference / "chair_s0.h5").read_bytes()
+
+
+def test_exact_residuals_on_every_candidate_change_only_meta(reference, tmp_path):
+    config = _reference_config()
+    config.labels.residuals = "all"
+    (result,) = run_jobs(library_jobs(["chair"], [0], tmp_path), config)
+    assert result.status == "done"
+    kept, every = _datasets(reference / "chair_s0.h5"), _datasets(tmp_path / "chair_s0.h5")
+    assert kept.keys() == every.keys()
+    rounding = {"grasps/loss_values": 1e-12, "grasps/contact_forces": 1e-9}
+    for name in sorted(kept):
+        if name.startswith("meta/"):
+            continue
+        if name in rounding:  # the same optimum, to the solver's rounding
+            np.testing.assert_allclose(kept[name], every[name], rtol=0, atol=rounding[name])
+        else:
+            np.testing.assert_array_equal(kept[name], every[name], err_msg=name)
+    meta_kept = json.loads(kept["meta/config"])
+    meta_every = json.loads(every["meta/config"])
+    assert meta_kept["build"]["labels"].pop("residuals") == "kept"
+    assert meta_every["build"]["labels"].pop("residuals") == "all"
+    assert meta_kept == meta_every
+    counts = json.loads(kept["meta/counts"]), json.loads(every["meta/counts"])
+    assert [{k: v for k, v in c.items() if k != "solver_paths"} for c in counts] == [
+        {k: v for k, v in counts[1].items() if k != "solver_paths"}
+    ] * 2
+
+
+def test_the_preset_is_resolved_once_per_object(tmp_path, monkeypatch):
+    from drake_grasp.stability import resolve_physics
+
+    # By module name: the packages re-export functions of the same names as the modules.
+    modules = [
+        importlib.import_module(f"drake_grasp.{name}")
+        for name in ("pipeline.build_object", "pipeline.labelling", "stability.force_closure")
+    ]
+
+    calls = []
+
+    def counting(*args, **kwargs):
+        calls.append(args[1:2] or kwargs.get("preset"))
+        return resolve_physics(*args, **kwargs)
+
+    for module in modules:
+        monkeypatch.setattr(module, "resolve_physics", counting)
+    config = BuildConfig(sampling=SamplingConfig(num_grasps=20))
+    (result,) = run_jobs(library_jobs(["chair"], [0], tmp_path), config)
+    assert result.status == "done" and result.num_passing > 0
+    assert len(calls) == 1
+
+
+def test_an_object_too_heavy_for_the_grippers_is_built_with_a_warning(tmp_path, caplog):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box((0.3, 0.05, 0.05)).export(meshes / "bar.obj")
+    (job,) = mesh_jobs(meshes, tmp_path / "out")
+    config = BuildConfig(sampling=SamplingConfig(num_grasps=20))
+    heavy = dataclasses.replace(job, mass=30.0)  # 294 N > 4 mu F = 112 N (two Franka hands)
+    with caplog.at_level(logging.WARNING, logger="drake_grasp.pipeline.build_object"):
+        (result,) = run_jobs([heavy], config)
+    assert result.status == "done"
+    assert len(result.warnings) == 1 and "294.3 N" in result.warnings[0]
+    assert [r.getMessage() for r in caplog.records] == result.warnings
+    assert dataclasses.asdict(result)["warnings"] == result.warnings  # the build log's entry
+    light_job = dataclasses.replace(job, mass=1.0, out_path=tmp_path / "light" / "bar.h5")
+    (light,) = run_jobs([light_job], config)
+    assert light.status == "done" and light.warnings == []

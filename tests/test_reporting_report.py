@@ -6,6 +6,7 @@ import json
 import re
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from matplotlib.image import imread
@@ -13,8 +14,10 @@ from matplotlib.image import imread
 from drake_grasp.cli import main
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.demo import run_demo
+from drake_grasp.evaluation.measurements import ObjectMeasurements
+from drake_grasp.evaluation.pairings import PAIRING_TITLES, PAIRINGS
 from drake_grasp.pipeline import BuildConfig, LabelConfig, library_jobs, run_jobs
-from drake_grasp.reporting import METHODS, ObjectAnalysis, ReportConfig, write_report
+from drake_grasp.reporting import ReportConfig, write_report
 from drake_grasp.sampling import SamplingConfig
 
 SMALL = ReportConfig(sim_pairs=6, table_pairs=40, table_sim_pairs=2, html_pairs=1, workers=1)
@@ -89,24 +92,27 @@ def test_table_4_3_cells_equal_the_counts_recomputed_from_the_measurements(repor
     markdown = (report.out_dir / "tables" / "table_4_3.md").read_text()
     latex = (report.out_dir / "tables" / "table_4_3.tex").read_text()
     rows = [line for line in markdown.splitlines() if line.startswith("| ")][1:]
-    assert [r.split("|")[1].strip() for r in rows] == [
-        "Random pairs",
-        "Farthest pairs",
-        "Force-closure selected (DG16M)",
-    ]
-    for row, method in zip(rows, METHODS, strict=True):
+    assert [r.split("|")[1].strip() for r in rows] == [PAIRING_TITLES[p] for p in PAIRINGS]
+    for row, method in zip(rows, PAIRINGS, strict=True):
         for k, metric in enumerate(("fce", "gsr", "gcr")):
-            count = sum(a.methods[method][metric].count for a in report.objects)
-            total = sum(a.methods[method][metric].total for a in report.objects)
-            expected = f"{100 * count / total:.1f} ({count}/{total})"
+            count = sum(a.pairings[method].rates[metric].count for a in report.objects)
+            total = sum(a.pairings[method].rates[metric].total for a in report.objects)
+            expected = f"{100 * count / total:.1f} ({count}/{total}) ["
             assert expected in row.split("|")[2 + k], (method, metric, row)
             assert expected in latex
-    # Each object scored table_pairs pairs per pairing and lifted table_sim_pairs of them.
     for a in report.objects:
-        assert {a.methods[m]["fce"].total for m in METHODS} == {SMALL.table_pairs}
-        assert {a.methods[m]["gsr"].total for m in METHODS} == {SMALL.table_sim_pairs}
-    # Force-closure-selected pairs pass the evaluator's force-closure test by construction.
-    assert all(a.methods["fc_selected"]["fce"].count == SMALL.table_pairs for a in report.objects)
+        rates = {m: a.pairings[m].rates for m in PAIRINGS}
+        # table_pairs pairs per pairing, but farthest pairs never reuse a single: each of its
+        # pairs brings two singles of its own, so there are at most as many as the smaller arm.
+        for m in ("random", "fc_selected", "margin_selected"):
+            assert rates[m]["fce"].total == SMALL.table_pairs
+        farthest = rates["farthest"]["fce"].total
+        assert 0 < farthest <= SMALL.table_pairs
+        assert a.pairings["farthest"].distinct_singles == 2 * farthest
+        assert {rates[m]["gsr"].total for m in PAIRINGS} == {SMALL.table_sim_pairs}
+        # Selected pairs pass the evaluator's force-closure test by construction.
+        for m in ("fc_selected", "margin_selected"):
+            assert rates[m]["fce"].count == SMALL.table_pairs
 
 
 def test_lifted_pairs_join_the_files_labels_and_the_summary(report):
@@ -137,11 +143,12 @@ def test_rerun_reads_the_measurements_back_without_simulating(report, dataset, c
         ["report", str(dataset), "--out", str(out), "--sim-pairs", "6", "--table-pairs", "40",
          "--table-sim-pairs", "2", "--html-pairs", "0", "--workers", "1"]
     )  # fmt: skip
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out + captured.err  # progress goes to stderr
     assert status == 1  # broken.h5 is still there
-    assert printed.count(": cached,") == 2 and "report:" in printed
+    assert printed.count(": cached,") == 2 and "report:" in captured.out
     assert {p.name: p.read_text() for p in (out / "objects").glob("*.json")} == before
-    analysis = ObjectAnalysis.from_json(json.loads(before["crate_s0.json"]))
+    analysis = ObjectMeasurements.from_json(json.loads(before["crate_s0.json"]))
     assert analysis.to_json() == json.loads(before["crate_s0.json"])
 
 
@@ -153,7 +160,7 @@ def test_other_settings_are_measured_again(report, dataset, tmp_path):
     changed = ReportConfig(sim_pairs=3, table_pairs=10, table_sim_pairs=1, html_pairs=0, workers=1)
     again = write_report(dataset / "bar_s0.h5", tmp_path, changed, progress=None)
     (analysis,) = again.objects
-    assert len(analysis.sim_index) == 3 and analysis.methods["random"]["fce"].total == 10
+    assert len(analysis.sim_index) == 3 and analysis.pairings["random"].rates["fce"].total == 10
 
 
 def test_bad_report_input_names_it(tmp_path):
@@ -173,13 +180,13 @@ def test_demo_builds_labels_lifts_and_reports(tmp_path, capsys):
     assert [r.status for r in result.builds] == ["done"]
     assert result.report.index_html.is_file()
     assert f"report: {result.report.index_html}" in printed
-    assert "force-closure selected (DG16M): FCE" in printed and "ROC AUC of q_volume" in printed
+    assert "Force-closure selected (DG16M): FCE" in printed and "ROC AUC of q_volume" in printed
     data = read_grasp_file(result.dataset_dir / "crate_s0.h5")
     assert data.counts["pairs_labelled"] == result.builds[0].num_pairs > 0
 
 
 def test_build_failures_come_from_the_last_log_entry_of_each_object(tmp_path):
-    from drake_grasp.reporting.report import build_failures
+    from drake_grasp.reporting.report_content import build_failures
 
     lines = [
         {"name": "tyre_s0", "status": "failed", "reason": "too wide"},
@@ -190,3 +197,60 @@ def test_build_failures_come_from_the_last_log_entry_of_each_object(tmp_path):
     (tmp_path / "build_log.jsonl").write_text(text)
     assert build_failures(tmp_path) == [("tyre_s0", "too wide")]
     assert build_failures(tmp_path / "no_log_here") == []
+
+
+def _strict_json(text: str):
+    """JSON that a strict parser reads: NaN or Infinity in it fails the test."""
+
+    def refuse(constant):
+        raise AssertionError(f"non-JSON constant {constant} in the output")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_headline_and_evaluations_carry_wilson_intervals(report):
+    from scipy.stats import binomtest
+
+    summary = _strict_json(report.summary.read_text())
+    for pairing, rates in summary["headline"]["table_4_3"].items():
+        for metric, rate in rates.items():
+            ci = binomtest(rate["count"], rate["total"]).proportion_ci(method="wilson")
+            assert rate["interval"] == pytest.approx([ci.low, ci.high], abs=1e-12), pairing
+    auc = summary["headline"]["auc"]["q_volume"]
+    assert auc["n_positive"] + auc["n_negative"] <= 2 * SMALL.sim_pairs
+    assert "Hanley-McNeil" in auc["method"]
+    agreement = summary["headline"]["confusion"]["agreement"]
+    assert agreement["total"] == summary["headline"]["confusion"]["n"]
+    page = report.index_md.read_text()
+    assert "[95 % Wilson interval]" in page and "ROC AUC of q_volume" in page
+    random = _strict_json((report.out_dir / "evaluation" / "random.json").read_text())
+    assert len(random["fce"]["interval"]) == 2
+
+
+def test_nan_poses_are_invalid_pose_and_the_file_is_still_reported(dataset, tmp_path):
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    path = data_dir / "crate_s0.h5"
+    path.write_bytes((dataset / "crate_s0.h5").read_bytes())
+    with h5py.File(path, "r+") as f:
+        X_WG = f["grasps/grasps"][()]
+        X_WG[::2] = np.nan  # every other kept pair: some are lifted, some are selected
+        f["grasps/grasps"][...] = X_WG
+    config = ReportConfig(sim_pairs=6, table_pairs=10, table_sim_pairs=1, html_pairs=0, workers=1)
+    report = write_report(data_dir, tmp_path / "report", config, progress=None)
+    assert report.errors == []
+    (measured,) = report.objects
+    invalid = measured.sim_index % 2 == 0
+    assert invalid.any() and (~invalid).any()
+    np.testing.assert_array_equal(measured.sim_reason[invalid], "invalid_pose")
+    assert not measured.sim_gsr[invalid].any() and not measured.sim_fce[invalid].any()
+    assert measured.sim_collision[invalid].all()  # not collision-free
+    lifted = _strict_json((report.out_dir / "evaluation" / "lifted.json").read_text())
+    (row,) = lifted["objects"]
+    assert row["failures"]["gsr"]["invalid_pose"] == int(invalid.sum())
+    assert lifted["gcr"]["count"] >= int(invalid.sum())
+    _strict_json(report.summary.read_text())
+    # The agreement leaves the invalid pairs out; the plots treat them as never simulated.
+    confusion = report.headline["confusion"]
+    assert confusion["invalid"] == int(invalid.sum())
+    assert confusion["n"] == len(invalid) - int(invalid.sum())

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 import trimesh
 from conftest import fingertip_pose
+from scipy.stats import binomtest
 
 import drake_grasp as dg
 from drake_grasp.evaluation import evaluate_path, report_to_json
-from drake_grasp.reporting.table_format import escape_latex
+from drake_grasp.reporting.table_format import Cell, escape_latex
 from drake_grasp.reporting.tables import (
     method_table,
     per_object_table,
@@ -66,10 +67,27 @@ def write_json(tmp_path: Path, name: str, data: dict) -> Path:
     return path
 
 
+INTERVAL = re.compile(r" \[(\d+\.\d), (\d+\.\d)\]")
+
+
 def cell_texts(markdown: str) -> list[list[str]]:
-    """The body cells of the Markdown table, bold markers removed."""
+    """The body cells of the Markdown table, bold markers and the intervals removed."""
     rows = [line for line in markdown.splitlines() if line.startswith("| ")][1:]
-    return [[c.strip().strip("*") for c in row.strip("|").split(" | ")] for row in rows]
+    return [
+        [INTERVAL.sub("", c.strip().strip("*")) for c in row.strip("|").split(" | ")]
+        for row in rows
+    ]
+
+
+def plain(text: str) -> str:
+    """A table's text without the intervals (the counts are checked here, intervals above)."""
+    return INTERVAL.sub("", text)
+
+
+def wilson_text(count: int, total: int) -> str:
+    """The interval as a cell prints it, from scipy's Wilson score interval."""
+    ci = binomtest(count, total).proportion_ci(confidence_level=0.95, method="wilson")
+    return f"[{100 * ci.low:.1f}, {100 * ci.high:.1f}]"
 
 
 @pytest.fixture
@@ -104,18 +122,35 @@ def test_cells_are_count_over_total_of_each_row_json(methods):
     assert cell_texts(markdown)[0] == ["DAGDiff", "91.2 (73/80)", "72.5 (29/40)", "15.0 (12/80)"]
 
 
-def test_best_is_bold_gcr_lower_is_better_and_missing_is_a_dash(methods):
+def test_every_cell_carries_its_wilson_interval(methods):
+    table = table_5_1(methods)
+    markdown, latex = table.to_markdown(), table.to_latex()
+    for count, total in ((73, 80), (29, 40), (12, 80), (28, 80), (24, 80), (13, 80), (9, 40)):
+        text = f"({count}/{total}) {wilson_text(count, total)}"
+        assert text in markdown and text in latex, text
+    assert "95 % Wilson interval" in table.legend()
+    # A computed cell's interval holds its value; 0 and all of n stay inside [0, 100] %.
+    zero, full = Cell("fce", 0, 7, 0.0), Cell("fce", 7, 7, 1.0)
+    assert zero.text() == f"0.0 (0/7) {wilson_text(0, 7)}" and zero.interval[0] == 0.0
+    assert full.text() == f"100.0 (7/7) {wilson_text(7, 7)}" and full.interval[1] == 1.0
+
+
+def test_best_is_bold_only_when_resolved_gcr_lower_is_better_missing_is_a_dash(methods):
     table = table_5_1(methods)
     bold = [[c.bold for c in row.cells] for row in table.rows]
-    assert bold == [[True, True, True], [False, False, False], [False, False, False]]
+    # DAGDiff's FCE and GSR intervals are clear of the others'; its GCR 12/80 [8.8, 24.4] is
+    # lowest but overlaps CGDF's 24/80 [21.1, 40.8]: not resolved, not bold.
+    assert bold == [[True, True, False], [False, False, False], [False, False, False]]
     markdown, latex = table.to_markdown(), table.to_latex()
-    assert "| DAGDiff | **91.2 (73/80)** | **72.5 (29/40)** | **15.0 (12/80)** |" in markdown
-    assert "| CGDF_v2 & co | 35.0 (28/80) | - | 30.0 (24/80) |" in markdown
+    fce, gsr = f"91.2 (73/80) {wilson_text(73, 80)}", f"72.5 (29/40) {wilson_text(29, 40)}"
+    gcr = f"15.0 (12/80) {wilson_text(12, 80)}"
+    assert f"| DAGDiff | **{fce}** | **{gsr}** | {gcr} |" in markdown
+    assert f"| CGDF_v2 & co | 35.0 (28/80) {wilson_text(28, 80)} | - |" in markdown
     assert "GCR (%) ↓" in markdown and "FCE (%) ↑" in markdown
     assert r"GCR (\%) $\downarrow$" in latex and r"FCE (\%) $\uparrow$" in latex
-    assert r"\textbf{15.0 (12/80)}" in latex and r"\textbf{30.0" not in latex
+    assert r"\textbf{91.2 (73/80)" in latex and r"\textbf{15.0" not in latex
     assert "GSR not computed for CGDF_v2 & co: not requested" in markdown
-    # The lowest GCR wins even when it is not the first row; one row: nothing bold.
+    # The lowest GCR wins even when it is not the first row, when resolved; one row: no bold.
     swapped = table_5_2({"w/o FC head": methods["VCGS"], "full": methods["DAGDiff"]})
     assert [r.cells[2].bold for r in swapped.rows] == [False, True]
     assert [r.name for r in swapped.rows] == ["w/o FC head", "full"]
@@ -123,12 +158,26 @@ def test_best_is_bold_gcr_lower_is_better_and_missing_is_a_dash(methods):
     assert not any(c.bold for c in single.rows[0].cells)
 
 
-def test_ties_are_all_bold_and_values_come_from_counts(tmp_path):
+def test_ties_and_leads_within_the_noise_are_not_bold(tmp_path):
     a = evaluation({"x": {"fce": (1, 2)}})
     b = evaluation({"x": {"fce": (20, 40)}})
     table = method_table({"a": a, "b": b}, ("fce",))
-    assert [r.cells[0].bold for r in table.rows] == [True, True]
-    assert [r.cells[0].text() for r in table.rows] == ["50.0 (1/2)", "50.0 (20/40)"]
+    assert [r.cells[0].bold for r in table.rows] == [False, False]
+    assert [INTERVAL.sub("", r.cells[0].text()) for r in table.rows] == [
+        "50.0 (1/2)",
+        "50.0 (20/40)",
+    ]
+    # 9 of 10 against 5 of 10: a lead of 40 points whose intervals still overlap.
+    close = method_table(
+        {"a": evaluation({"x": {"fce": (9, 10)}}), "b": evaluation({"x": {"fce": (5, 10)}})},
+        ("fce",),
+    )
+    assert not any(r.cells[0].bold for r in close.rows)
+    far = method_table(
+        {"a": evaluation({"x": {"fce": (90, 100)}}), "b": evaluation({"x": {"fce": (50, 100)}})},
+        ("fce",),
+    )
+    assert [r.cells[0].bold for r in far.rows] == [True, False]
 
 
 def test_latex_escapes_specials_and_uses_booktabs(methods):
@@ -136,7 +185,7 @@ def test_latex_escapes_specials_and_uses_booktabs(methods):
         r"50\% a\_b \& \{c\} \#1 \$x\$ \textasciitilde{}\textasciicircum{}\textbackslash{} "
     )
     latex = table_5_1(methods).to_latex()
-    assert r"CGDF\_v2 \& co & 35.0 (28/80) & -- & 30.0 (24/80) \\" in latex
+    assert r"CGDF\_v2 \& co & 35.0 (28/80) & -- & 30.0 (24/80) \\" in plain(latex)
     for command in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{lrrr}"):
         assert command in latex
     # No unescaped % outside comments, no bare _ or & in text.
@@ -202,11 +251,13 @@ def test_table_3_1_groups_metrics_and_settings(tmp_path):
             rate = data[row.metric]
             assert (cell.count, cell.total) == (rate["count"], rate["total"])
             assert cell.value == (rate["count"] / rate["total"] if rate["total"] else None)
-    # Best per metric group and setting: CGDF's FC, both unconstrained TGs (tie).
+    # Best per metric group and setting, resolved: CGDF's FC; the unconstrained TGs tie (both
+    # 100 %): neither is bold; constrained, CGDF's 92/100 is clear of VCGS's 76/100.
     fc_bold = [[c.bold for c in r.cells] for r in table.rows[:3]]
     assert fc_bold == [[False, False], [False, False], [True, True]]
-    assert [c.bold for c in table.rows[6].cells] == [True, False]
-    markdown = table.to_markdown()
+    assert [c.bold for c in table.rows[6].cells] == [False, False]
+    assert [c.bold for c in table.rows[7].cells] == [False, True]
+    markdown = plain(table.to_markdown())
     assert "| FC (%) ↑ | VCGS | 3.3 (3/91) | 4.0 (4/101) |" in markdown
     assert "|  | SE(3)-DiF | 14.3 (14/98) | - |" in markdown
     assert "| GSR (%) ↑ | VCGS | 41.0 (41/100) | - |" in markdown  # constrained: no GSR
@@ -316,12 +367,12 @@ def test_script_builds_each_table_from_row_arguments(tmp_path, capsys):
     argv = ["--table", "5.1", "--row", f"DAGDiff={one}", "--row", f"DA2={two}", "--out", str(out)]
     assert script.main(argv) == 0
     printed = capsys.readouterr().out
-    assert "| DAGDiff | **75.0 (3/4)** | 25.0 (1/4) | - |" in printed
+    assert "| DAGDiff | 75.0 (3/4) | 25.0 (1/4) | - |" in plain(printed)  # 4 lifts: no best
     assert (out / "table_5_1.md").read_text() == printed.rstrip("\n") + "\n"
     assert (out / "table_5_1.tex").is_file()
     rows = ["--row", f"CGDF:unconstrained={one}", "--row", f"CGDF:constrained={two}"]
     assert script.main(["--table", "3.1", *rows, "--out", str(out)]) == 0
-    assert "| FC (%) ↑ | CGDF | 75.0 (3/4) | 25.0 (1/4) |" in capsys.readouterr().out
+    assert "| FC (%) ↑ | CGDF | 75.0 (3/4) | 25.0 (1/4) |" in plain(capsys.readouterr().out)
     rows = ["--row", f"CGDF-Classifier:DG16M={one}", "--row", f"CGDF-Classifier:DA2={two}"]
     assert script.main(["--table", "4.2", *rows, "--out", str(out), "--stem", "t42"]) == 0
     assert (out / "t42.tex").is_file()

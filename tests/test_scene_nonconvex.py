@@ -38,6 +38,40 @@ def reference_closing_extremes(mesh, spec, X_WG):
     return x.max(), x.min()
 
 
+def reference_patch(mesh, spec, X_WG, finger_sign, band):
+    """The contact point and inward normal of a finger's patch, from trimesh plane cuts of the
+    object's mesh in G: the region, then the band below the extreme; None if nothing is in it.
+
+    The point is the patch's point nearest to its area-weighted centroid, the normal minus the
+    area-weighted mean outward normal of the faces that face the finger.
+    """
+    extremes = reference_closing_extremes(mesh, spec, X_WG)
+    if extremes is None:
+        return None
+    local = mesh.copy()
+    local.apply_transform(np.linalg.inv(X_WG))
+    low = spec.closing_region_center_G - 0.5 * spec.closing_region_size
+    high = spec.closing_region_center_G + 0.5 * spec.closing_region_size
+    if finger_sign > 0:
+        low[0] = extremes[0] - band
+    else:
+        high[0] = extremes[1] + band
+    facing = local.face_normals[:, 0] * finger_sign > 1e-6
+    local = trimesh.Trimesh(local.vertices, local.faces[facing], process=False)
+    for axis in range(3):
+        normal = np.eye(3)[axis]
+        for n, origin in ((normal, low[axis] * normal), (-normal, high[axis] * normal)):
+            local = trimesh.intersections.slice_mesh_plane(local, n, origin)
+            if len(local.faces) == 0:
+                return None
+    areas = local.area_faces
+    centroid = (areas[:, None] * local.triangles_center).sum(axis=0) / areas.sum()
+    point, _, _ = trimesh.proximity.closest_point(local, centroid[None])
+    outward = (areas[:, None] * local.face_normals).sum(axis=0)
+    R_WG, p_WG = X_WG[:3, :3], X_WG[:3, 3]
+    return R_WG @ point[0] + p_WG, -R_WG @ (outward / np.linalg.norm(outward))
+
+
 def reference_collisions(mesh, spec, X_WG):
     """Returns (palm, finger) collision flags from python-fcl and a point-in-mesh test."""
     model = fcl.BVHModel()
@@ -168,10 +202,19 @@ def test_sampled_poses_agree_with_independent_references(name, grippers):
             assert c.found[i, arm] == (expected is not None)
             if expected is not None:
                 assert c.widths[i, arm] == pytest.approx(expected[0] - expected[1], abs=1e-6)
-                # A contact is its patch's centre, within the contact band of the extreme.
+                # A contact lies within the contact band of its finger's first touch (to the
+                # 1e-6 m that Drake's and the reference's extremes share), at the patch's point
+                # nearest to its centroid, with the patch's mean normal.
                 p_GC = (c.points[i, 2 * arm : 2 * arm + 2] - X_WG[:3, 3]) @ X_WG[:3, :3]
                 band = scene.config.contact_band
-                np.testing.assert_allclose(p_GC[:, 0], expected, atol=band + 1e-9)
+                np.testing.assert_allclose(p_GC[:, 0], expected, atol=band + 1e-6)
+                for finger, sign in enumerate((1.0, -1.0)):
+                    ref = reference_patch(obj.mesh, spec, X_WG, sign, band)
+                    if ref is not None:
+                        np.testing.assert_allclose(c.points[i, 2 * arm + finger], ref[0], atol=1e-5)
+                        np.testing.assert_allclose(
+                            c.normals[i, 2 * arm + finger], ref[1], atol=1e-4
+                        )
             palm, finger = reference_collisions(obj.mesh, spec, X_WG)
             assert c.palm_collision[i, arm] == palm
             assert c.finger_collision[i, arm] == finger

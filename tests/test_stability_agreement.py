@@ -1,7 +1,9 @@
 """The batched path against the MathematicalProgram reference, and Clarabel against SCS.
 
-Pairs come from antipodal grasps sampled on every library object (:mod:`_synthetic`), tested
-with both presets. Labels must agree on every pair; residuals within the solvers' tolerance:
+Pairs come from antipodal grasps sampled on every library object (:mod:`drake_grasp.testing`),
+tested with both force bounds: `dg16m` (||f|| <= 60 N) on every other object, `physical` with
+f_max = 70 N (f_n <= 70 N) on the others. Labels must agree on every pair; residuals within the
+solvers' tolerance:
 the batched residual is certified to within 1e-7 N + 1e-6 of itself of the optimum, Clarabel's
 (at its default tolerances) measured within about 2e-7 relative, so the test allows
 1e-7 N + 2e-6 r.
@@ -13,7 +15,7 @@ import numpy as np
 import pytest
 
 from drake_grasp.stability import force_closure
-from drake_grasp.stability._synthetic import (
+from drake_grasp.testing import (
     sample_antipodal_pairs,
     sample_library_pairs,
     validation_objects,
@@ -27,7 +29,7 @@ def residual_tolerance(r: np.ndarray) -> np.ndarray:
 
 
 def run_agreement(num_pairs: int, seed: int) -> dict[str, int]:
-    counts = {"pairs": 0, "stable": 0, "rank_deficient": 0, "fallback": 0}
+    counts = {"pairs": 0, "stable": 0, "rank_deficient": 0, "fallback": 0, "normal": 0, "norm": 0}
     for k, (obj, p_WC, n_WC) in enumerate(sample_library_pairs(num_pairs, seed=seed)):
         kwargs = {"preset": "dg16m"} if k % 2 == 0 else {"f_max": F_MAX_PHYSICAL}
         batched = force_closure(p_WC, n_WC, obj, method="batched", **kwargs)
@@ -42,12 +44,14 @@ def run_agreement(num_pairs: int, seed: int) -> dict[str, int]:
         counts["stable"] += int(batched.stable.sum())
         counts["rank_deficient"] += int((~solved).sum())
         counts["fallback"] += int((batched.method == "mathematicalprogram").sum())
+        counts[batched.physics.force_bound] += len(batched)
     return counts
 
 
 def test_batched_labels_agree_with_mathematicalprogram_on_20k_pairs():
     counts = run_agreement(20_000, seed=11)
     assert counts["pairs"] >= 20_000
+    assert min(counts["normal"], counts["norm"]) > 5000  # both force bounds
     assert counts["stable"] > 500  # both labels are well represented
 
 

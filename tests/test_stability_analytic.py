@@ -113,10 +113,12 @@ def test_contacts_on_the_top_face_pushing_down_cannot_hold(box, method):
     assert force_closure(p, -down, box, preset="dg16m", method=method).stable[0]
 
 
-@pytest.mark.parametrize("mass, holds", [(2.9, True), (3.1, False)])
+@pytest.mark.parametrize("mass, holds", [(3.2, True), (3.3, False)])
 def test_physical_preset_uses_the_object_and_each_grippers_force(mass, holds):
     # Grasps symmetric about the centre of mass must lift equal shares (moment balance), so the
-    # weaker arm limits: 4 * 20 N * sin(atan 0.4) = 29.7 N, between 2.9 and 3.1 kg at g = 9.81.
+    # weaker arm limits. `physical` bounds the normal force by the grip force, so each contact
+    # lifts up to mu * 20 N: 4 * 0.4 * 20 N = 32 N, 3.26 kg at g = 9.81, between 3.2 and 3.3 kg
+    # (a norm bound would give 4 * 20 N * sin(atan 0.4) = 29.7 N, 3.03 kg: both would fail).
     obj = SimpleNamespace(com=np.zeros(3), mass=mass, friction=0.4)
     p, n = pair(squeeze(0.2), squeeze(-0.2))
     grippers = (SimpleNamespace(grip_force=70.0), SimpleNamespace(grip_force=20.0))

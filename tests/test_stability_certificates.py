@@ -13,9 +13,9 @@ from drake_grasp.stability import (
     residual_upper_bound,
     solve_force_closure_batched,
 )
-from drake_grasp.stability._synthetic import library_like_objects, sample_antipodal_pairs
 from drake_grasp.stability.bounded_cone import bounded_cone_contains
 from drake_grasp.stability.certificates import right_inverse_gram
+from drake_grasp.testing import library_like_objects, sample_antipodal_pairs
 
 MU = 0.4
 F_MAX = np.full(4, 60.0)

@@ -12,6 +12,7 @@ from drake_grasp.stability import (
     force_closure,
     get_preset,
     grasp_matrix,
+    replace_preset,
     resolve_physics,
 )
 
@@ -151,3 +152,35 @@ def test_presets_load_from_yaml_and_constants_stay_unchanged():
     changed.gravity = 1.0
     assert get_preset("dg16m").mass == 6.0 and get_preset("dg16m").gravity == 10.0
     assert StabilityPreset(f_max=40).f_max == [40.0]
+
+
+def test_a_preset_that_fixes_f_max_is_never_overridden_by_the_grippers():
+    # DESIGN.md, "Physics presets": explicit f_max= first, then a preset that fixes f_max, then
+    # the grippers.
+    grippers = (SimpleNamespace(grip_force=70.0), SimpleNamespace(grip_force=100.0))
+    for name in ("dg16m", "dg16m_released"):
+        obj = SimpleNamespace(com=np.zeros(3), mesh=SimpleNamespace(centroid=np.zeros(3)))
+        physics = resolve_physics(obj, name, grippers=grippers)
+        np.testing.assert_array_equal(physics.f_max, [60.0] * 4)
+        assert physics.force_bound == "norm"
+        explicit = resolve_physics(obj, name, grippers=grippers, f_max=(50.0, 40.0))
+        np.testing.assert_array_equal(explicit.f_max, [50.0, 50.0, 40.0, 40.0])
+        assert explicit.force_bound == "norm"  # f_max= changes the value, not what it bounds
+    physical = resolve_physics(OBJ, "physical", grippers=grippers)
+    np.testing.assert_array_equal(physical.f_max, [70.0, 70.0, 100.0, 100.0])
+    assert physical.force_bound == "normal"
+    assert (
+        resolve_physics(OBJ, "physical", grippers=grippers, f_max=30.0).f_max.tolist() == [30.0] * 4
+    )
+
+
+def test_preset_choices_are_validated_and_recorded():
+    with pytest.raises(ValueError, match="force_bound='ball' is not known"):
+        resolve_physics(OBJ, replace_preset("dg16m", force_bound="ball"))
+    with pytest.raises(ValueError, match="normals='up' is not known"):
+        resolve_physics(OBJ, replace_preset("dg16m", normals="up"))
+    with pytest.raises(ValueError, match="moment_point='origin' is not known"):
+        resolve_physics(OBJ, replace_preset("dg16m", moment_point="origin"))
+    record = resolve_physics(OBJ, "dg16m").to_dict()
+    assert record["force_bound"] == "norm" and record["normals"] == "inward"
+    assert record["moment_point"] == "com" and record["f_max"] == [60.0] * 4

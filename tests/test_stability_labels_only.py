@@ -22,14 +22,14 @@ from drake_grasp.stability import (
     residual_upper_bound,
     solve_force_closure_batched,
 )
-from drake_grasp.stability._synthetic import (
+from drake_grasp.stability.batched_solver import FLOAT32_ITERATIONS
+from drake_grasp.stability.bounded_cone import bounded_cone_contains
+from drake_grasp.stability.presets import replace_preset
+from drake_grasp.testing import (
     library_like_objects,
     sample_antipodal_pairs,
     sample_library_pairs,
 )
-from drake_grasp.stability.batched_solver import FLOAT32_ITERATIONS
-from drake_grasp.stability.bounded_cone import bounded_cone_contains
-from drake_grasp.stability.presets import replace_preset
 
 MU = 0.4
 F_MAX = np.full(4, 60.0)

@@ -14,8 +14,8 @@ from drake_grasp.stability import (
     grasp_quality_volume,
     robust_margin,
 )
-from drake_grasp.stability._synthetic import library_like_objects, sample_antipodal_pairs
 from drake_grasp.stability.metrics import primitive_wrenches
+from drake_grasp.testing import library_like_objects, sample_antipodal_pairs
 
 MU = 0.4
 

@@ -9,8 +9,10 @@ a folder could not be evaluated (listed), 2 for bad input.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+from pathlib import Path
+
+from drake_grasp.commands.common import positive_float, positive_int, print_json
 
 METRIC_CHOICES = ("fce", "gcr", "gsr", "tg")
 
@@ -32,8 +34,19 @@ def register(subparsers) -> None:
         "target regions (TG)",
         description=__doc__.splitlines()[0],
     )
+    evaluate.set_defaults(handler=run, configure=add_options)
+
+
+def add_options(evaluate: argparse.ArgumentParser) -> None:
+    """Adds the options of ``evaluate`` (defaults from ``evaluate_file``'s)."""
+    from drake_grasp.evaluation import TG_THRESHOLD_M
+
     evaluate.add_argument("file", help="grasp file (ours, DG16M, DA2, ACRONYM) or a folder")
     evaluate.add_argument("--mesh", help="object mesh, for files whose object/file is not here")
+    mesh = evaluate.add_argument_group("with --mesh (overrides of the file's object values)")
+    mesh.add_argument("--scale", type=positive_float, help="mesh scale (0.001 for mm files)")
+    mesh.add_argument("--mass", type=positive_float, help="object mass, kg")
+    mesh.add_argument("--friction", type=positive_float, help="Coulomb friction coefficient")
     evaluate.add_argument(
         "--gripper",
         nargs="+",
@@ -60,9 +73,14 @@ def register(subparsers) -> None:
         "text rows); give it twice for one region per arm (matched in either order)",
     )
     evaluate.add_argument(
-        "--tg-threshold", type=float, default=0.06, help="TG distance threshold, m (thesis: 0.06)"
+        "--tg-threshold",
+        type=positive_float,
+        default=TG_THRESHOLD_M,
+        help="TG distance threshold, m (thesis: 0.06)",
     )
-    evaluate.add_argument("--limit", type=int, help="evaluate only N pairs per file")
+    evaluate.add_argument(
+        "--limit", type=positive_int, help="evaluate only N pairs per file (default: all)"
+    )
     evaluate.add_argument(
         "--subset",
         choices=("first", "random"),
@@ -70,20 +88,23 @@ def register(subparsers) -> None:
         help="with --limit: the first N pairs, or N drawn with --seed",
     )
     evaluate.add_argument("--seed", type=int, default=0, help="subset and simulation seed")
-    evaluate.add_argument("--workers", type=int, help="simulation processes (default: CPUs)")
+    evaluate.add_argument(
+        "--config", metavar="FILE", help="LiftConfig YAML of GSR's lift (default: LiftConfig())"
+    )
+    evaluate.add_argument(
+        "--workers", type=positive_int, help="simulation processes (default: CPUs)"
+    )
     evaluate.add_argument("--per-pair", action="store_true", help="per-pair results in --json")
     evaluate.add_argument("--no-progress", action="store_true", help="no progress output")
     evaluate.add_argument("--json", action="store_true", help="print the report as JSON")
-    evaluate.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from drake_grasp.evaluation import (
-        evaluate_path,
-        format_report,
-        parse_target_region,
-        report_to_json,
-    )
+    from tqdm import tqdm
+
+    from drake_grasp.evaluation import evaluate_path, format_report, parse_target_region
+    from drake_grasp.evaluation.evaluate import grasp_files
+    from drake_grasp.evaluation.report import report_to_json
 
     if args.gripper is not None and len(args.gripper) not in (1, 2):
         raise ValueError(f"--gripper takes one or two names, got {len(args.gripper)}")
@@ -95,27 +116,48 @@ def run(args: argparse.Namespace) -> int:
         if len(args.target_region) > 2:
             raise ValueError("--target-region is given once, or twice (one region per arm)")
         regions = [parse_target_region(r) for r in args.target_region]
+    overrides = {k: getattr(args, k) for k in ("scale", "mass", "friction")}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    if overrides and args.mesh is None:
+        given = ", ".join(f"--{k}" for k in overrides)
+        raise ValueError(f"{given} apply with --mesh only; pass the object's mesh with --mesh")
+    lift_config = None
+    if args.config is not None:
+        from drake_grasp.simulation import LiftConfig
+
+        if not Path(args.config).is_file():
+            raise FileNotFoundError(f"--config '{args.config}' does not exist")
+        lift_config = LiftConfig.from_yaml(args.config)
+
+    path = Path(args.file)
+    total = len(grasp_files(path)) if path.is_dir() else 1
+    bar = tqdm(total=total, desc="files", unit="file", disable=args.no_progress, file=sys.stderr)
 
     def progress(name: str) -> None:
-        if not args.no_progress:
-            print(f"evaluated {name}", file=sys.stderr)
+        bar.set_postfix_str(name)
+        bar.update(1)
 
-    report = evaluate_path(
-        args.file,
-        progress=progress,
-        metrics=args.metrics,
-        mesh=args.mesh,
-        grippers=grippers,
-        preset=args.preset,
-        target_regions=regions,
-        tg_threshold=args.tg_threshold,
-        limit=args.limit,
-        subset=args.subset,
-        seed=args.seed,
-        workers=args.workers,
-    )
+    try:
+        report = evaluate_path(
+            args.file,
+            progress=progress,
+            metrics=args.metrics,
+            mesh=args.mesh,
+            grippers=grippers,
+            preset=args.preset,
+            target_regions=regions,
+            tg_threshold=args.tg_threshold,
+            limit=args.limit,
+            subset=args.subset,
+            seed=args.seed,
+            workers=args.workers,
+            lift_config=lift_config,
+            mesh_overrides=overrides or None,
+        )
+    finally:
+        bar.close()
     if args.json:
-        print(json.dumps(report_to_json(report, per_pair=args.per_pair), indent=2))
+        print_json(report_to_json(report, per_pair=args.per_pair))
     else:
         print(format_report(report, args.metrics))
     return 1 if report.errors else 0

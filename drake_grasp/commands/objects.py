@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from drake_grasp.commands.common import non_negative_int
+
 
 def register(subparsers) -> None:
     objects = subparsers.add_parser("objects", help="the built-in object library")
@@ -15,7 +17,9 @@ def register(subparsers) -> None:
     export = commands.add_parser("export", help="write a library object as a mesh file")
     export.add_argument("name", help="library name, e.g. bucket")
     export.add_argument("--out", required=True, help="output file (.obj, .stl, .ply, .off, .glb)")
-    export.add_argument("--seed", type=int, default=0, help="seed of the object's dimensions")
+    export.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of the object's dimensions"
+    )
     export.set_defaults(handler=export_object)
 
 
@@ -34,8 +38,10 @@ def list_objects(args: argparse.Namespace) -> int:
 
 
 def export_object(args: argparse.Namespace) -> int:
+    from drake_grasp.files import writable_file
     from drake_grasp.objects import export_object, load_object
 
+    writable_file(args.out, flag="--out")
     obj = load_object(args.name, seed=args.seed)
     path = export_object(obj, args.out)
     print(

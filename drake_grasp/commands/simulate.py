@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_grasp.commands.common import non_negative_int, positive_float, print_json
+
 
 def read_npz_pairs(path: Path) -> np.ndarray:
     """Reads the array ``X_WG`` (N, 2, 4, 4) of an ``.npz`` file."""
@@ -62,33 +64,48 @@ def _pairs_and_object(args: argparse.Namespace):
 
         if args.object is not None:
             raise ValueError(f"'{path}' names its object: drop --object (or pass --mesh)")
+        if args.scale is not None or args.friction is not None:
+            raise ValueError(
+                f"'{path}' gives its object's scale and friction: --scale and --friction apply "
+                "to .npz/.json pairs"
+            )
         source = load_source(path, mesh=args.mesh, grippers=args.gripper and tuple(args.gripper))
         if source.data.X_WG.ndim != 4:
             raise ValueError(f"'{path}' holds single-arm grasps; simulate lifts dual-arm pairs")
         return source.obj, source.gripper_names, source.data.X_WG
     if args.object is None and args.mesh is None:
         raise ValueError(f"'{path}' does not name its object: pass --object NAME or --mesh PATH")
+    overrides = {"scale": args.scale, "friction": args.friction}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
     obj = (
-        dg.load_object(args.object, seed=args.seed)
+        dg.load_object(args.object, seed=args.seed, **overrides)
         if args.object is not None
-        else dg.load_object(args.mesh)
+        else dg.load_object(args.mesh, **overrides)
     )
     return obj, tuple(args.gripper or ("panda_hand", "panda_hand")), read_pairs(path)
 
 
 def register(subparsers) -> None:
     simulate = subparsers.add_parser(
-        "simulate", help="lift one grasp pair in Drake; show it in Meshcat or write HTML"
+        "simulate",
+        help="lift one grasp pair in Drake; show it in Meshcat or write HTML",
+        description=__doc__.splitlines()[0],
     )
     simulate.add_argument(
         "file", help="grasp file (.h5: ours, DG16M, DA2), or .npz/.json with X_WG (N, 2, 4, 4)"
     )
-    simulate.add_argument("--index", type=int, default=0, help="pair to simulate")
+    simulate.add_argument("--index", type=non_negative_int, default=0, help="pair to simulate")
     source = simulate.add_mutually_exclusive_group()
     source.add_argument("--object", help="library object the pairs were made for (.npz/.json)")
     source.add_argument("--mesh", help="mesh file the pairs were made for")
     simulate.add_argument("--seed", type=int, default=0, help="library object's seed")
-    simulate.add_argument("--mass", type=float, default=None, help="object mass override, kg")
+    simulate.add_argument("--mass", type=positive_float, help="object mass override, kg")
+    simulate.add_argument(
+        "--scale", type=positive_float, help="mesh scale, .npz/.json pairs (0.001 for mm files)"
+    )
+    simulate.add_argument(
+        "--friction", type=positive_float, help="friction coefficient, .npz/.json pairs"
+    )
     simulate.add_argument(
         "--gripper",
         nargs=2,
@@ -96,7 +113,9 @@ def register(subparsers) -> None:
         metavar=("LEFT", "RIGHT"),
         help="left and right gripper models (default: the grasp file's, else panda_hand)",
     )
-    simulate.add_argument("--config", help="LiftConfig YAML file")
+    simulate.add_argument(
+        "--config", metavar="FILE", help="LiftConfig YAML file (default: LiftConfig())"
+    )
     simulate.add_argument("--shake", action="store_true", help="add the default shake phase")
     simulate.add_argument("--meshcat", action="store_true", help="show it in Meshcat (localhost)")
     simulate.add_argument("--html", help="write the recording as a self-contained HTML file")
@@ -106,9 +125,15 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import drake_grasp as dg
-    from drake_grasp.files import write_text_atomic
+    from drake_grasp.evaluation import rigid_pose_mask
+    from drake_grasp.files import writable_file, write_text_atomic
     from drake_grasp.simulation import LiftConfig, ShakeConfig, simulate_pair
 
+    # Every input is checked before the (slow) simulation.
+    if args.html:
+        writable_file(args.html, flag="--html")
+    if args.config and not Path(args.config).is_file():
+        raise FileNotFoundError(f"--config '{args.config}' does not exist")
     obj, gripper_names, X_WG = _pairs_and_object(args)
     if X_WG.ndim != 4 or X_WG.shape[1:] != (2, 4, 4):
         raise ValueError(f"'{args.file}': X_WG must have shape (N, 2, 4, 4), got {X_WG.shape}")
@@ -121,6 +146,21 @@ def run(args: argparse.Namespace) -> int:
     if args.shake and config.shake is None:
         config.shake = ShakeConfig()
     pair = X_WG[args.index]
+    outcome = {
+        "index": args.index,
+        "object": obj.name,
+        "grippers": [g.name for g in grippers],
+    }
+    if not rigid_pose_mask(pair[None])[0]:
+        # The evaluator's rule and reason: a pose that is not a rigid transform is not lifted.
+        outcome |= {
+            "success": False,
+            "reason": "invalid_pose",
+            "displacement_m": None,
+            "rotation_rad": None,
+            "simulated_s": 0.0,
+        }
+        return _print_outcome(args, outcome, note="not simulated: a gripper pose is not rigid")
 
     meshcat = None
     if args.meshcat or args.html:
@@ -130,10 +170,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate_pair(
         obj, grippers, pair, meshcat=meshcat, config=config, seed=args.seed, index=args.index
     )
-    outcome = {
-        "index": args.index,
-        "object": obj.name,
-        "grippers": [g.name for g in grippers],
+    outcome |= {
         "success": bool(result.success[0]),
         "reason": str(result.reason[0]),
         "displacement_m": float(result.displacement[0]),
@@ -143,19 +180,28 @@ def run(args: argparse.Namespace) -> int:
     if args.html:
         write_text_atomic(args.html, meshcat.StaticHtml())
         outcome["html"] = str(args.html)
+    _print_outcome(args, outcome)
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()} (the recording replays there)", flush=True)
+        if sys.stdin.isatty():
+            input("press Enter to quit ")
+    return 0
+
+
+def _print_outcome(args: argparse.Namespace, outcome: dict, *, note: str = "") -> int:
     if args.json:
-        print(json.dumps(outcome, indent=2))
-    else:
-        print(
-            f"pair {args.index} on {obj.name}: {outcome['reason']} (object moved "
-            f"{1e3 * outcome['displacement_m']:.1f} mm, rotated "
+        print_json(outcome)
+        return 0
+    moved = ""
+    if outcome["displacement_m"] is not None and np.isfinite(outcome["displacement_m"]):
+        moved = (
+            f" (object moved {1e3 * outcome['displacement_m']:.1f} mm, rotated "
             f"{np.degrees(outcome['rotation_rad']):.2f} deg relative to the grippers; "
             f"{outcome['simulated_s']:.2f} s simulated)"
         )
-        if args.html:
-            print(f"wrote {args.html}")
-    if args.meshcat:
-        print(f"Meshcat: {meshcat.web_url()} (the recording replays there)")
-        if sys.stdin.isatty():
-            input("press Enter to quit ")
+    print(f"pair {args.index} on {outcome['object']}: {outcome['reason']}{moved}")
+    if note:
+        print(note)
+    if "html" in outcome:
+        print(f"wrote {outcome['html']}")
     return 0

@@ -2,7 +2,7 @@
 
 Layouts (one HDF5 file per object):
 
-* ``drake_grasp`` (ours, DESIGN.md): DG16M's keys plus ``grasps/contact_normals``,
+* ``drake_grasp`` (ours, docs/design.md): DG16M's keys plus ``grasps/contact_normals``,
   ``grasps/qualities/*``, ``singles/*``, ``gripper/*``, ``meta/config``; root attribute
   ``format = "drake_grasp"``.
 * ``dg16m``: ``grasps/grasps`` (N, 2, 4, 4), ``grasps/contact_points``,
@@ -13,6 +13,9 @@ Layouts (one HDF5 file per object):
   Force_closure is positive.
 * ``acronym``: single-arm ``grasps/transforms`` (N, 4, 4),
   ``grasps/qualities/flex/object_in_gripper``, ``object/{file, scale, mass}``.
+* ``generated``: a learner's (or any method's) grasps, ``drake_grasp.dataset.generated``:
+  ``grasps/grasps`` (N, 2, 4, 4) and/or ``singles/transforms`` (M, 4, 4), optional energies, no
+  labels; root attribute ``format = "drake_grasp_generated"``.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-FORMATS = ("drake_grasp", "dg16m", "da2", "acronym")
+FORMATS = ("drake_grasp", "dg16m", "da2", "acronym", "generated")
 
 
 @dataclass
@@ -91,6 +94,8 @@ def detect_format(f: h5py.File) -> str:
     """
     if f.attrs.get("format") == "drake_grasp":
         return "drake_grasp"
+    if f.attrs.get("format") == "drake_grasp_generated":
+        return "generated"  # drake_grasp.dataset.generated
     if "grasps/grasps" in f and "grasps/fc_passing_indices" in f:
         return "dg16m"
     if "grasps/transforms" in f:
@@ -160,6 +165,8 @@ def read_grasp_file(path: str | os.PathLike) -> GraspDataset:
             "mass": _scalar(f, "object/mass"),
             "com": np.full(3, np.nan) if com is None else np.asarray(com, float).reshape(3),
         }
+        if fmt == "generated":
+            return _read_generated(f, common)
         qualities = _qualities(f["grasps/qualities"]) if "grasps/qualities" in f else {}
         if fmt in ("drake_grasp", "dg16m"):
             X_WG = np.asarray(f["grasps/grasps"][()], float)
@@ -192,6 +199,23 @@ def read_grasp_file(path: str | os.PathLike) -> GraspDataset:
         else:
             labels = qualities["flex/object_in_gripper"].reshape(-1) > 0
         return GraspDataset(X_WG=X_WG, labels=labels, qualities=qualities, **common)
+
+
+def _read_generated(f: h5py.File, common: dict) -> GraspDataset:
+    """A generated-grasps file: pairs where stored, else singles; no labels (all False)."""
+    singles = _array(f, "singles/transforms")
+    dual = "grasps/grasps" in f
+    X_WG = np.asarray(f["grasps/grasps"][()] if dual else singles, float)
+    energy = _array(f, "grasps/energy" if dual else "singles/energy")
+    return GraspDataset(
+        X_WG=X_WG,
+        labels=np.zeros(len(X_WG), bool),
+        qualities={} if energy is None else {"energy": np.asarray(energy, float)},
+        singles=singles,
+        category=_text(f["object/category"]) if "object/category" in f else "",
+        config=json.loads(_text(f["meta/config"])) if "meta/config" in f else {},
+        **common,
+    )
 
 
 def is_complete_file(path: str | os.PathLike) -> bool:

@@ -1,4 +1,4 @@
-"""Writes one object's data set file (DESIGN.md layout, a superset of DG16M's), atomically.
+"""Writes one object's data set file (docs/design.md layout, a superset of DG16M's), atomically.
 
 The file is first written under a temporary name in the same folder, flushed to disk, then
 renamed over the final name (``os.replace`` is atomic on POSIX), so a reader or a resumed build
@@ -23,7 +23,7 @@ FORMAT_VERSION = 1
 
 @dataclass
 class ObjectRecord:
-    """Everything one data set file holds (shapes as in DESIGN.md).
+    """Everything one data set file holds (shapes as in docs/design.md).
 
     Attributes:
         object_file: library name (e.g. "bucket") or mesh path of the object.

@@ -19,6 +19,7 @@ import numpy as np
 
 from drake_grasp.dataset import PARTIAL_SUFFIX
 from drake_grasp.evaluation.metrics import (
+    INVALID_POSE,
     METRICS,
     TG_THRESHOLD_M,
     FileEvaluation,
@@ -26,9 +27,9 @@ from drake_grasp.evaluation.metrics import (
     evaluate_pairs,
     evaluate_single_arm,
     failure_counts,
+    rigid_pose_mask,
 )
 from drake_grasp.evaluation.sources import load_source
-from drake_grasp.poses import ROTATION_TOLERANCE
 from drake_grasp.scene import GraspScene
 
 GRASP_FILE_SUFFIXES = (".h5", ".hdf5")
@@ -115,6 +116,7 @@ def evaluate_file(
     seed: int = 0,
     workers: int | None = None,
     lift_config=None,
+    mesh_overrides: dict[str, float] | None = None,
 ) -> FileEvaluation:
     """Evaluates one grasp file (ours, DG16M, DA2 or ACRONYM); see ``metrics`` for the rules.
 
@@ -131,10 +133,12 @@ def evaluate_file(
         seed: seed of the random subset and of the simulation.
         workers: simulation processes (None: one per core).
         lift_config: ``LiftConfig`` of GSR.
+        mesh_overrides: with ``mesh``: scale=, mass=, friction= of the mesh object.
 
     Returns:
         The file's row. A pose that is not a rigid transform (non-finite, bad bottom row,
-        improper rotation) fails every computed metric with the reason "invalid_pose".
+        improper rotation) fails every computed metric with the reason "invalid_pose" (GCR:
+        counted as not collision-free).
 
     Raises:
         FileNotFoundError, ValueError: the file or its object cannot be read (naming them).
@@ -142,7 +146,7 @@ def evaluate_file(
     unknown = sorted(set(metrics) - set(METRICS))
     if unknown:
         raise ValueError(f"unknown metrics {unknown}; choose from {', '.join(METRICS)}")
-    source = load_source(path, mesh=mesh, grippers=grippers)
+    source = load_source(path, mesh=mesh, grippers=grippers, mesh_overrides=mesh_overrides)
     preset = preset or source.preset
     data = source.data
     index = select_pairs(len(data), limit, subset=subset, seed=seed)
@@ -153,8 +157,7 @@ def evaluate_file(
     X_WG = data.X_WG[index]
     valid = rigid_pose_mask(X_WG)
     if not valid.all():
-        notes.append(f"{int((~valid).sum())} pairs are not rigid transforms: invalid_pose")
-    X_WG = X_WG[valid]
+        notes.append(f"{int((~valid).sum())} pairs are not rigid transforms: {INVALID_POSE}")
     if data.dual_arm:
         outcomes, rates = evaluate_pairs(
             scene,
@@ -179,8 +182,6 @@ def evaluate_file(
             f"single-arm {data.format} file: grasps of the left gripper "
             f"({source.gripper_names[0]}) alone; FCE and GSR not applicable"
         )
-    if not valid.all():
-        outcomes, rates = _with_invalid_poses(outcomes, rates, valid)
     outcomes.index = index
     return FileEvaluation(
         name=source.name,
@@ -194,43 +195,6 @@ def evaluate_file(
         failures=failure_counts(outcomes),
         notes=notes,
     )
-
-
-def rigid_pose_mask(X: np.ndarray) -> np.ndarray:
-    """(N,) whether each item of X (N, ..., 4, 4) holds only finite rigid transforms."""
-    flat = np.asarray(X, float).reshape(len(X), -1, 4, 4)
-    with np.errstate(invalid="ignore"):
-        finite = np.isfinite(flat).all(axis=(1, 2, 3))
-        safe = np.where(np.isfinite(flat), flat, 0.0)
-        bottom = np.abs(safe[:, :, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=(1, 2)) <= ROTATION_TOLERANCE
-        R = safe[:, :, :3, :3]
-        orthonormality = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2, 3))
-        determinant = np.abs(np.linalg.det(R) - 1.0).max(axis=1)
-    return (
-        finite
-        & bottom
-        & (orthonormality <= ROTATION_TOLERANCE)
-        & (determinant <= ROTATION_TOLERANCE)
-    )
-
-
-def _with_invalid_poses(outcomes, rates: dict[str, Rate], valid: np.ndarray):
-    """Outcomes over all pairs: the invalid ones fail every computed metric ("invalid_pose")."""
-    n = len(valid)
-    for name, value in vars(outcomes).items():
-        if value is None or name == "index":
-            continue
-        value = np.asarray(value)
-        if value.dtype.kind in "US":
-            full = np.full((n, *value.shape[1:]), "invalid_pose", dtype=object)
-        elif value.dtype == bool:
-            full = np.zeros((n, *value.shape[1:]), bool)
-        else:
-            full = np.full((n, *value.shape[1:]), np.nan)
-        full[valid] = value
-        setattr(outcomes, name, full.astype(str) if value.dtype.kind in "US" else full)
-    rates = {m: Rate(r.count, n, r.note) if r.computed else r for m, r in rates.items()}
-    return outcomes, rates
 
 
 def grasp_files(folder: Path) -> list[Path]:

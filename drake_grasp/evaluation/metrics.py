@@ -19,6 +19,10 @@ grasps (a data set, a learner's samples) are scored by the same rules:
   arm is "left" is arbitrary in generated pairs).
 
 A failing pair never stops the evaluation: it fails its metric with a reason (see ``REASONS``).
+A pose that is not a finite rigid transform (``rigid_pose_mask``: NaN, a bad bottom row, an
+improper rotation) is never scored: it fails every computed metric with the one reason
+``INVALID_POSE`` ("invalid_pose"), and for GCR it counts as not collision-free (in ``count``).
+Every rate carries its 95 % Wilson interval (``Rate.interval``).
 Single-arm files (ACRONYM) have GCR and TG only: FCE and GSR are dual-arm metrics (two
 contacts of one parallel-jaw gripper cannot resist a torque about the line through them, and
 the lift test is dual-arm), so they are reported as not applicable.
@@ -30,6 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_grasp.evaluation.statistics import wilson_interval
+from drake_grasp.poses import ROTATION_TOLERANCE, grasp_centers
 from drake_grasp.scene import GraspScene
 from drake_grasp.stability import force_closure
 
@@ -38,7 +44,9 @@ TG_THRESHOLD_M = 0.06  # thesis 3.5.3: "6 cm in our setup"
 # FCE failure reasons, in the order they are checked (the first that applies is reported); the
 # force-closure solver's own statuses ("unstable", "rank_deficient", "solver_failed") follow.
 REASONS = ("object_collision", "gripper_collision", "empty_grasp")
-# evaluate_file adds "invalid_pose" (not a rigid transform) for every metric of such a pair.
+# The reason of every metric of a pair whose pose is not a finite rigid transform, in every
+# command (evaluate, report, simulate): such a pair is never handed to the scene or the solver.
+INVALID_POSE = "invalid_pose"
 
 
 @dataclass
@@ -46,9 +54,10 @@ class Rate:
     """A pass rate: ``count`` of ``total`` pairs passed; ``value`` is None when not computed.
 
     Attributes:
-        count: pairs that passed.
+        count: pairs that passed (GCR: pairs not collision-free).
         total: pairs evaluated for this metric.
         note: why the metric is missing or how it was computed, or "".
+        computed: False when the metric was not computed (``value`` and ``interval`` None).
     """
 
     count: int = 0
@@ -61,8 +70,16 @@ class Rate:
         """count / total; None when not computed or nothing was evaluated."""
         return self.count / self.total if self.computed and self.total else None
 
+    @property
+    def interval(self) -> tuple[float, float] | None:
+        """The 95 % Wilson score interval of ``value``; None when ``value`` is None."""
+        return wilson_interval(self.count, self.total) if self.value is not None else None
+
     def to_dict(self) -> dict:
+        """{"value", "count", "total", "interval": [low, high] or null, maybe "note"}."""
+        interval = self.interval
         out = {"value": self.value, "count": self.count, "total": self.total}
+        out["interval"] = None if interval is None else [interval[0], interval[1]]
         if self.note:
             out["note"] = self.note
         return out
@@ -86,10 +103,11 @@ class PairOutcomes:
 
     Attributes:
         index: (N,) indices of the evaluated pairs in the file.
+        valid: (N,) bool the pose is a finite rigid transform (the others: ``INVALID_POSE``).
         fce: (N,) bool passes FCE, or None when not computed.
         fce_reason: (N,) str "pass" or the failure reason (``REASONS`` or a solver status).
         residual: (N,) SOCP residual (N, N*m); NaN where the solver did not run.
-        collision: (N,) bool in collision (GCR), or None.
+        collision: (N,) bool not collision-free (GCR): in collision, or an invalid pose; or None.
         object_collision: (N, 2) bool per gripper; gripper_collision: (N,) bool.
         gsr: (N,) bool held in the lift simulation, or None; gsr_reason: (N,) str.
         tg: (N,) bool on target, or None; tg_distance: (N, 2) m from each grasp centre to
@@ -98,6 +116,7 @@ class PairOutcomes:
     """
 
     index: np.ndarray
+    valid: np.ndarray | None = None
     fce: np.ndarray | None = None
     fce_reason: np.ndarray | None = None
     residual: np.ndarray | None = None
@@ -134,12 +153,6 @@ class FileEvaluation:
     rates: dict[str, Rate]
     failures: dict[str, dict[str, int]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-
-
-def grasp_centres(X_WG: np.ndarray, tcp_offsets: tuple[float, float]) -> np.ndarray:
-    """(N, 2, 3) fingertip centres p_WT = p_WG + tcp_offset z_WG of pairs X_WG (N, 2, 4, 4), m."""
-    offsets = np.asarray(tcp_offsets, float)[None, :, None]
-    return X_WG[:, :, :3, 3] + offsets * X_WG[:, :, :3, 2]
 
 
 def target_distances(p_WT: np.ndarray, regions: list[np.ndarray]) -> np.ndarray:
@@ -192,11 +205,47 @@ def evaluate_pairs(
             open across calls saves the workers' start-up.
 
     Returns:
-        The per-pair outcomes and metric name -> Rate.
+        The per-pair outcomes and metric name -> Rate. A pose that is not a finite rigid
+        transform fails every computed metric with the reason ``INVALID_POSE``.
     """
+    valid = rigid_pose_mask(X_WG)
+    out, rates = _score_pairs(
+        scene,
+        X_WG[valid],
+        metrics=metrics,
+        preset=preset,
+        target_regions=target_regions,
+        tg_threshold=tg_threshold,
+        lift_config=lift_config,
+        workers=workers,
+        seed=seed,
+        executor=executor,
+    )
+    if not valid.all():
+        out, rates = _with_invalid_poses(out, rates, valid)
+    out.valid = valid
+    return out, rates
+
+
+def _score_pairs(
+    scene: GraspScene,
+    X_WG: np.ndarray,
+    *,
+    metrics: tuple[str, ...],
+    preset: str,
+    target_regions: list[np.ndarray] | None,
+    tg_threshold: float,
+    lift_config,
+    workers: int | None,
+    seed: int,
+    executor,
+) -> tuple[PairOutcomes, dict[str, Rate]]:
+    """``evaluate_pairs`` on valid poses only."""
     n = len(X_WG)
     out = PairOutcomes(index=np.arange(n))
     rates: dict[str, Rate] = {m: Rate.missing("not requested") for m in METRICS}
+    if n == 0:
+        return _no_pairs(out, rates, metrics, target_regions, dual_arm=True)
     if {"fce", "gcr"} & set(metrics):
         contacts = scene.contacts(X_WG)
         out.object_collision = contacts.object_collision
@@ -210,7 +259,7 @@ def evaluate_pairs(
     if "gsr" in metrics:
         _grasp_success(out, scene, X_WG, lift_config, workers, seed, executor)
         rates["gsr"] = Rate(int(out.gsr.sum()), n)
-    out.p_WT = grasp_centres(X_WG, tuple(g.tcp_offset for g in scene.grippers))
+    out.p_WT = grasp_centers(X_WG, [g.tcp_offset for g in scene.grippers])
     if "tg" in metrics:
         if not target_regions:
             rates["tg"] = Rate.missing("no target region given (--target-region)")
@@ -245,7 +294,9 @@ def _force_closure_evaluation(out: PairOutcomes, contacts, scene: GraspScene, pr
     out.fce_reason = reason.astype(str)
 
 
-def _grasp_success(out, scene, X_WG, lift_config, workers, seed, executor) -> None:
+def _grasp_success(
+    out: PairOutcomes, scene: GraspScene, X_WG: np.ndarray, lift_config, workers, seed, executor
+) -> None:
     from drake_grasp.simulation import simulate_lift
 
     n = len(X_WG)
@@ -270,8 +321,18 @@ def evaluate_single_arm(
     """Scores single-arm grasps X_WG (N, 4, 4) of the scene's left gripper: GCR and TG only.
 
     GCR counts a grasp whose open gripper intersects the object; TG a grasp whose centre is
-    within ``tg_threshold`` of the (first) target region. FCE and GSR are not applicable.
+    within ``tg_threshold`` of the (first) target region. FCE and GSR are not applicable. A
+    pose that is not a finite rigid transform fails GCR and TG with ``INVALID_POSE``.
     """
+    valid = rigid_pose_mask(X_WG)
+    out, rates = _score_single_arm(scene, X_WG[valid], metrics, target_regions, tg_threshold)
+    if not valid.all():
+        out, rates = _with_invalid_poses(out, rates, valid)
+    out.valid = valid
+    return out, rates
+
+
+def _score_single_arm(scene, X_WG, metrics, target_regions, tg_threshold):
     n = len(X_WG)
     out = PairOutcomes(index=np.arange(n))
     note = (
@@ -282,6 +343,8 @@ def evaluate_single_arm(
     for m in ("fce", "gsr"):
         if m in metrics:
             rates[m] = Rate.missing(note)
+    if n == 0:
+        return _no_pairs(out, rates, metrics, target_regions, dual_arm=False)
     if "gcr" in metrics:
         contacts = scene.single_contacts(X_WG, arm=0)
         out.object_collision = contacts.object_collision
@@ -289,7 +352,7 @@ def evaluate_single_arm(
         out.collision = contacts.object_collision[:, 0]
         rates["gcr"] = Rate(int(out.collision.sum()), n)
     pairs = np.stack([X_WG, X_WG], axis=1)
-    out.p_WT = grasp_centres(pairs, tuple(g.tcp_offset for g in scene.grippers))
+    out.p_WT = grasp_centers(pairs, [g.tcp_offset for g in scene.grippers])
     if "tg" in metrics:
         if not target_regions:
             rates["tg"] = Rate.missing("no target region given (--target-region)")
@@ -300,6 +363,29 @@ def evaluate_single_arm(
     return out, rates
 
 
+def _no_pairs(out: PairOutcomes, rates: dict[str, Rate], metrics, target_regions, *, dual_arm):
+    """Empty outcomes (every pose was invalid, or none given) without querying the scene."""
+    empty_bool, empty_text = np.zeros(0, bool), np.zeros(0, str)
+    out.p_WT = np.zeros((0, 2, 3))
+    if "gcr" in metrics or (dual_arm and "fce" in metrics):
+        out.collision, out.gripper_collision = empty_bool, empty_bool
+        out.object_collision = np.zeros((0, 2), bool)
+        if "gcr" in metrics:
+            rates["gcr"] = Rate(0, 0)
+    if dual_arm and "fce" in metrics:
+        out.fce, out.fce_reason, out.residual = empty_bool, empty_text, np.zeros(0)
+        rates["fce"] = Rate(0, 0)
+    if dual_arm and "gsr" in metrics:
+        out.gsr, out.gsr_reason = empty_bool, empty_text
+        rates["gsr"] = Rate(0, 0)
+    if "tg" in metrics and target_regions:
+        out.tg, out.tg_distance = empty_bool, np.zeros((0, 2 if dual_arm else 1))
+        rates["tg"] = Rate(0, 0)
+    elif "tg" in metrics:
+        rates["tg"] = Rate.missing("no target region given (--target-region)")
+    return out, rates
+
+
 def failure_counts(out: PairOutcomes) -> dict[str, dict[str, int]]:
     """metric -> {reason: count} over the failing pairs (GCR: object or gripper collision)."""
     failures: dict[str, dict[str, int]] = {}
@@ -307,11 +393,73 @@ def failure_counts(out: PairOutcomes) -> dict[str, dict[str, int]]:
         if reasons is not None:
             names, counts = np.unique(reasons[reasons != "pass"], return_counts=True)
             failures[metric] = {str(k): int(v) for k, v in zip(names, counts, strict=True)}
+    invalid = 0 if out.valid is None else int((~out.valid).sum())
     if out.collision is not None:
         failures["gcr"] = {
             "object_collision": int(out.object_collision.any(axis=1).sum()),
             "gripper_collision": int(out.gripper_collision.sum()),
         }
+        if invalid:
+            failures["gcr"][INVALID_POSE] = invalid
     if out.tg is not None:
-        failures["tg"] = {"off_target": int((~out.tg).sum())}
+        failures["tg"] = {"off_target": int((~out.tg).sum()) - invalid}
+        if invalid:
+            failures["tg"][INVALID_POSE] = invalid
     return failures
+
+
+def rigid_pose_mask(X: np.ndarray) -> np.ndarray:
+    """(N,) whether each item of X (N, ..., 4, 4) holds only finite rigid transforms.
+
+    The one test of a valid pose for every command: a pose that fails it is reported as
+    ``INVALID_POSE`` (never simulated, never handed to the contact query).
+    """
+    X = np.asarray(X, float)
+    if len(X) == 0:
+        return np.zeros(0, bool)
+    flat = X.reshape(len(X), -1, 4, 4)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(flat).all(axis=(1, 2, 3))
+        safe = np.where(np.isfinite(flat), flat, 0.0)
+        bottom = np.abs(safe[:, :, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=(1, 2)) <= ROTATION_TOLERANCE
+        R = safe[:, :, :3, :3]
+        orthonormality = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2, 3))
+        determinant = np.abs(np.linalg.det(R) - 1.0).max(axis=1)
+    return (
+        finite
+        & bottom
+        & (orthonormality <= ROTATION_TOLERANCE)
+        & (determinant <= ROTATION_TOLERANCE)
+    )
+
+
+def _with_invalid_poses(
+    outcomes: PairOutcomes, rates: dict[str, Rate], valid: np.ndarray
+) -> tuple[PairOutcomes, dict[str, Rate]]:
+    """Outcomes over all pairs: the invalid ones fail every computed metric (``INVALID_POSE``).
+
+    A failing GCR pair is one that is not collision-free, so an invalid pair's ``collision``
+    is True and it is counted in GCR's count; its other booleans are False, numbers NaN.
+    """
+    n = len(valid)
+    invalid = int((~valid).sum())
+    for name, value in vars(outcomes).items():
+        if value is None or name in ("index", "valid"):
+            continue
+        value = np.asarray(value)
+        if value.dtype.kind in "USO":
+            full = np.full((n, *value.shape[1:]), INVALID_POSE, dtype=object)
+        elif value.dtype == bool:
+            full = np.full((n, *value.shape[1:]), name == "collision", bool)
+        else:
+            full = np.full((n, *value.shape[1:]), np.nan)
+        full[valid] = value
+        setattr(outcomes, name, full.astype(str) if value.dtype.kind in "USO" else full)
+    outcomes.index = np.arange(n)
+    out = {}
+    for m, r in rates.items():
+        if not r.computed:
+            out[m] = r
+        else:
+            out[m] = Rate(r.count + (invalid if m == "gcr" else 0), n, r.note)
+    return outcomes, out

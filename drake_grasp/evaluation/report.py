@@ -21,10 +21,17 @@ JSON (``report_to_json``)::
     }
 
 ``value`` is ``count / total``, or null when the metric was not computed (not requested, no
-target region, a single-arm file's FCE/GSR: see ``note``).
+target region, a single-arm file's FCE/GSR: see ``note``); ``interval`` its 95 % Wilson score
+interval [low, high] (null with the value). The text is strict JSON: ``json_text`` writes NaN
+and infinity as null and refuses anything else that JSON cannot hold (``allow_nan=False``).
 """
 
 from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,10 +42,32 @@ from drake_grasp.evaluation.metrics import METRICS, FileEvaluation, Rate
 HEADERS = {"fce": "FCE %", "gcr": "GCR % (lower better)", "gsr": "GSR %", "tg": "TG %"}
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` with NaN/inf floats as None, numpy values as Python ones, Paths as str."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, np.integer | np.bool_ | np.str_):
+        return value.item()
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def json_text(value: Any, *, indent: int | None = 2) -> str:
+    """Strict JSON text of ``value`` (NaN and infinity as null; ``allow_nan=False``)."""
+    return json.dumps(json_safe(value), indent=indent, allow_nan=False)
+
+
 def _per_pair(row: FileEvaluation) -> dict:
     o = row.outcomes
     out: dict = {"index": o.index.tolist()}
-    for key in ("fce", "fce_reason", "collision", "gsr", "gsr_reason", "tg"):
+    for key in ("valid", "fce", "fce_reason", "collision", "gsr", "gsr_reason", "tg"):
         value = getattr(o, key)
         if value is not None:
             out[key] = np.asarray(value).tolist()
@@ -63,7 +92,7 @@ def file_to_json(row: FileEvaluation, *, per_pair: bool = False) -> dict:
     out["notes"] = row.notes
     if per_pair:
         out["per_pair"] = _per_pair(row)
-    return out
+    return json_safe(out)
 
 
 def report_to_json(report: EvaluationReport, *, per_pair: bool = False) -> dict:
@@ -72,17 +101,19 @@ def report_to_json(report: EvaluationReport, *, per_pair: bool = False) -> dict:
     out["pairs"] = sum(len(row.outcomes.index) for row in report.files)
     out["objects"] = [file_to_json(row, per_pair=per_pair) for row in report.files]
     out["errors"] = [{"file": f, "error": e} for f, e in report.errors]
-    return out
+    return json_safe(out)
 
 
 def _cell(rate: Rate) -> str:
     if rate.value is None:
         return "-"
-    return f"{100 * rate.value:.1f} ({rate.count}/{rate.total})"
+    low, high = rate.interval
+    return f"{100 * rate.value:.1f} ({rate.count}/{rate.total}) [{100 * low:.1f}, {100 * high:.1f}]"
 
 
 def format_report(report: EvaluationReport, metrics: tuple[str, ...] = METRICS) -> str:
-    """A Markdown table: one row per object and an overall row, with counts; then notes."""
+    """A Markdown table: one row per object and an overall row, with counts and 95 % Wilson
+    intervals ("41.0 (41/100) [31.9, 50.8]"); then notes."""
     shown = [m for m in METRICS if m in metrics]
     lines = [
         "| object | format | pairs | " + " | ".join(HEADERS[m] for m in shown) + " |",

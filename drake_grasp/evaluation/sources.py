@@ -67,6 +67,7 @@ def load_source(
     *,
     mesh: str | os.PathLike | None = None,
     grippers: tuple[str, str] | None = None,
+    mesh_overrides: dict[str, float] | None = None,
 ) -> EvaluationSource:
     """Reads a grasp file and reloads its object.
 
@@ -74,6 +75,8 @@ def load_source(
         path: the grasp file (ours, DG16M, DA2 or ACRONYM).
         mesh: the object's mesh file, for files whose ``object/file`` is not available here.
         grippers: (left, right) gripper models overriding the file's.
+        mesh_overrides: with ``mesh``, ``load_object`` keywords (scale=, mass=, friction=)
+            overriding the file's values.
 
     Returns:
         The file, its object, grippers and default preset.
@@ -86,8 +89,9 @@ def load_source(
     data = read_grasp_file(path)
     extras = _read_extras(data.path)
     if mesh is not None:
-        obj, source = _load_mesh(Path(mesh), data, extras["friction"]), str(mesh)
-    elif data.format == "drake_grasp":
+        obj = _load_mesh(Path(mesh), data, extras["friction"], overrides=mesh_overrides)
+        source = str(mesh)
+    elif data.format == "drake_grasp" or (data.format == "generated" and data.category != "mesh"):
         obj, source = _load_ours(data, extras["friction"])
     else:
         obj, source = _load_mesh(_find_mesh(data), data, extras["friction"]), data.object_file
@@ -123,7 +127,8 @@ def _load_ours(data: GraspDataset, friction: float | None):
         raise ValueError(f"'{data.path}' names no object (object/file is empty); pass --mesh")
     candidate = _resolve(source, data.path)
     if candidate is not None:
-        return _load_mesh(candidate, data, friction, scale=None), source
+        # The build's --scale, if it gave one (meta/config object.scale), else the file's own.
+        return _load_mesh(candidate, data, friction, scale=info.get("scale")), source
     if Path(source).suffix or os.sep in source:
         raise FileNotFoundError(_missing_mesh_message(data, [source]))
     seed = int(info.get("object_seed", 0))
@@ -164,10 +169,14 @@ def _missing_mesh_message(data: GraspDataset, looked: list[str]) -> str:
     )
 
 
-def _load_mesh(mesh: Path, data: GraspDataset, friction: float | None, *, scale="file"):
+def _load_mesh(
+    mesh: Path, data: GraspDataset, friction: float | None, *, scale="file", overrides=None
+):
     if not mesh.is_file():
         raise FileNotFoundError(f"mesh '{mesh}' given for '{data.path}' does not exist")
     if scale == "file":
         scale = data.scale if np.isfinite(data.scale) and data.scale > 0 else None
     mass = data.mass if np.isfinite(data.mass) and data.mass > 0 else None
-    return load_object(mesh, mass=mass, friction=friction, scale=scale)
+    return load_object(
+        mesh, **({"mass": mass, "friction": friction, "scale": scale} | (overrides or {}))
+    )

@@ -148,6 +148,14 @@ class GraspObject:
         object.__setattr__(self, "inertia", _read_only_copy(self.inertia, (3, 3), "inertia"))
         object.__setattr__(self, "parameters", dict(self.parameters))
 
+    def __repr__(self) -> str:
+        # Short: the dataclass default would print the whole mesh and inertia arrays.
+        size = "x".join(f"{e:.3f}" for e in self.mesh.extents)
+        return (
+            f"GraspObject({self.name!r}, {len(self.mesh.faces)} faces, {size} m, "
+            f"mass={self.mass:.3g} kg, friction={self.friction:.3g}, source={self.source!r})"
+        )
+
     def with_mass(self, mass: float) -> GraspObject:
         """The same object with another mass (kg): the com stays, the inertia scales with it.
 

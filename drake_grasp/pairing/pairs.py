@@ -10,7 +10,8 @@ candidates: random pairs, and farthest pairs (largest distance between the finge
 CGDF pairs grasps from the two farthest regions).
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: Drake's yaml_load_typed reads PairingConfig's field
+# types at run time (a build's config embeds it).
 
 from dataclasses import dataclass
 
@@ -24,7 +25,7 @@ from drake_grasp.sampling.pruning import ANGLE_WEIGHT, grasp_centers, grasp_dist
 PAIR_DISTANCE = 0.1
 
 
-@dataclass(frozen=True)
+@dataclass
 class PairingConfig:
     """Parameters of pairing.
 

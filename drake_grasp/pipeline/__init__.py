@@ -2,17 +2,26 @@
 
 from drake_grasp.pipeline.build_object import ObjectResult, build_object
 from drake_grasp.pipeline.jobs import BuildConfig, ObjectJob, library_jobs, mesh_jobs
-from drake_grasp.pipeline.labelling import ALL_METRICS, LabelConfig, LabelledPairs, label_pairs
+from drake_grasp.pipeline.labelling import (
+    ALL_METRICS,
+    RESIDUAL_MODES,
+    LabelConfig,
+    LabelledPairs,
+    grip_capacity,
+    label_pairs,
+)
 from drake_grasp.pipeline.runner import is_finished, remove_partial_files, run_jobs
 
 __all__ = [
     "ALL_METRICS",
+    "RESIDUAL_MODES",
     "BuildConfig",
     "LabelConfig",
     "LabelledPairs",
     "ObjectJob",
     "ObjectResult",
     "build_object",
+    "grip_capacity",
     "is_finished",
     "label_pairs",
     "library_jobs",

@@ -3,10 +3,17 @@
 This is the unit of work that the process pool and Ray both run; it builds its Drake scene once
 and reuses it for every query of the object, and it catches any error of its object so that one
 bad mesh never stops a build: the error comes back as the result's reason.
+
+The physics preset is resolved once per object, and the resolved physics is passed to the
+labelling; an object heavier than the two grippers can hold in a horizontal squeeze (its weight
+above :func:`~drake_grasp.pipeline.labelling.grip_capacity`, 4 mu F for two equal grippers)
+is built, but with a warning (logged once, and kept in the result and the build log): few or
+none of its pairs can pass.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 import traceback
 from collections.abc import Callable
@@ -21,9 +28,12 @@ from drake_grasp.grippers import load_gripper
 from drake_grasp.objects import load_object
 from drake_grasp.pairing import candidate_pairs
 from drake_grasp.pipeline.jobs import BuildConfig, ObjectJob
-from drake_grasp.pipeline.labelling import label_pairs
+from drake_grasp.pipeline.labelling import grip_capacity, label_pairs
 from drake_grasp.sampling import sample_single_grasps
-from drake_grasp.scene import GraspScene, SceneConfig
+from drake_grasp.scene import GraspScene
+from drake_grasp.stability import ContactPhysics, resolve_physics
+
+LOGGER = logging.getLogger(__name__)
 
 
 @dataclass
@@ -36,7 +46,10 @@ class ObjectResult:
         num_singles: (left, right) single-arm grasps.
         num_pairs: candidate pairs labelled. num_passing: passing among them.
         num_saved: pairs written. method_counts: solver path -> pairs.
-        seconds: wall time of the job; timings: stage -> seconds.
+        seconds: wall time of the job; timings: stage -> seconds ("load", "sampling",
+            "pairing", "labelling" of all candidates, "exact" solve of the kept pairs,
+            "qualities" of the kept pairs, "writing").
+        warnings: what the build of this object warns about (e.g. the mass warning).
     """
 
     name: str
@@ -49,6 +62,30 @@ class ObjectResult:
     method_counts: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def mass_warning(name: str, physics: ContactPhysics) -> str | None:
+    """The warning for an object heavier than a horizontal squeeze of both grippers holds.
+
+    Args:
+        name: the object's name, for the message.
+        physics: the physics its labels are computed with (mass, g, mu, force bounds).
+
+    Returns:
+        The message, or None when m g is within :func:`grip_capacity`.
+    """
+    weight = physics.mass * physics.gravity
+    capacity = grip_capacity(physics)
+    if weight <= capacity:
+        return None
+    forces = "/".join(f"{f:g}" for f in physics.f_max)
+    return (
+        f"{name}: its weight m g = {weight:.1f} N ({physics.mass:g} kg under preset "
+        f"{physics.preset!r}) exceeds the {capacity:.1f} N that friction (mu {physics.mu:g}) can "
+        f"carry when both grippers squeeze it horizontally (contact force bounds {forces} N, "
+        f"{physics.force_bound} bound): only pairs that also push it up from below can pass"
+    )
 
 
 def package_versions() -> dict[str, str]:
@@ -77,8 +114,9 @@ def build_object(
     """
     start = time.perf_counter()
     timings: dict[str, float] = {}
+    warnings: list[str] = []
     try:
-        result = _build(job, config, timings, progress)
+        result = _build(job, config, timings, warnings, progress)
     except Exception as error:  # noqa: BLE001 - one object's failure must not stop the build
         reason = f"{type(error).__name__}: {error}"
         if not isinstance(error, (ValueError, FileNotFoundError, OSError)):
@@ -86,6 +124,7 @@ def build_object(
         result = ObjectResult(job.name, "failed", reason=reason)
     result.seconds = time.perf_counter() - start
     result.timings = timings
+    result.warnings = warnings
     return result
 
 
@@ -99,16 +138,20 @@ def _build(
     job: ObjectJob,
     config: BuildConfig,
     timings: dict[str, float],
+    warnings: list[str],
     progress: Callable[[int], None] | None,
 ) -> ObjectResult:
     t = time.perf_counter()
     seed_sequence = np.random.SeedSequence(job.derived_seed(config.seed))
     seeds = [int(s.generate_state(1)[0] % (2**31)) for s in seed_sequence.spawn(4)]
-    obj = load_object(job.source, seed=job.object_seed)
+    obj = load_object(job.source, seed=job.object_seed, **job.overrides())
     grippers = tuple(load_gripper(name) for name in config.grippers)
-    scene = GraspScene(
-        obj, grippers, config=SceneConfig(approach_sweep=config.sampling.approach_sweep)
-    )
+    scene = GraspScene(obj, grippers, config=config.scene)
+    physics = resolve_physics(obj, config.labels.preset, grippers=grippers)
+    warning = mass_warning(job.name, physics)
+    if warning is not None:
+        LOGGER.warning(warning)
+        warnings.append(warning)
     t = _tick(timings, "load", t)
     same_set = grippers[0].name == grippers[1].name
     left = sample_single_grasps(scene, arm=0, config=config.sampling, seed=seeds[0])
@@ -138,10 +181,12 @@ def _build(
         obj,
         grippers,
         config=config.labels,
+        physics=physics,
         seed=seeds[2],
         progress=progress,
+        timings=timings,
     )
-    t = _tick(timings, "labelling", t)
+    t = time.perf_counter()
     point_cloud, _ = trimesh.sample.sample_surface(
         obj.mesh, config.point_cloud_points, seed=np.random.default_rng(seeds[3])
     )
@@ -199,7 +244,12 @@ def file_config(job: ObjectJob, config: BuildConfig) -> dict:
     """The ``meta/config`` of a job's file: build configuration, object, seeds, versions."""
     return {
         "build": config.to_dict(),
-        "object": {"source": str(job.source), "object_seed": job.object_seed, "name": job.name},
+        "object": {
+            "source": str(job.source),
+            "object_seed": job.object_seed,
+            "name": job.name,
+            **job.overrides(),
+        },
         "object_derived_seed": job.derived_seed(config.seed),
         "versions": package_versions(),
     }

@@ -1,21 +1,17 @@
 """Stability plots, the thesis' tables, grasp pictures and the one-folder report of a data set.
 
-``write_report(data_dir, out_dir)`` (``drake-grasp report``) runs everything; the modules can be
-used alone: ``stability_plots`` (plots from ``PairRecords``; their numbers in
-``stability_numbers``, the ROC AUC in ``roc``), ``tables`` (the thesis' tables from evaluation
-JSON; the table model and its Markdown/LaTeX in ``table_format``), ``pictures`` (an object's pairs
-by label, the gallery).
+Reporting lays out measurements; it does not measure (``drake_grasp.evaluation`` does: the
+lifts, Table 4.3's pairings and their scores). ``write_report(data_dir, out_dir)``
+(``drake-grasp report``) asks the evaluation for the measurements and writes the pages
+(``report_content``); the modules can be used alone: ``stability_plots`` (plots from
+``PairRecords``; their numbers in ``stability_numbers``, the ROC curve in ``roc``), ``tables``
+(the thesis' tables from evaluation JSON; the table model and its Markdown/LaTeX in
+``table_format``), ``pictures`` (an object's pairs by label, the gallery).
 """
 
-from drake_grasp.reporting.object_analysis import (
-    METHODS,
-    ObjectAnalysis,
-    ReportConfig,
-    analyse_object,
-    pair_records,
-)
 from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
-from drake_grasp.reporting.report import Report, print_headline, write_report
+from drake_grasp.reporting.report import Report, pair_records, print_headline, write_report
+from drake_grasp.reporting.report_config import ReportConfig
 from drake_grasp.reporting.roc import roc_auc
 from drake_grasp.reporting.stability_numbers import StabilityPlots
 from drake_grasp.reporting.stability_plots import write_stability_plots
@@ -32,16 +28,13 @@ from drake_grasp.reporting.tables import (
 )
 
 __all__ = [
-    "METHODS",
     "QUALITY_NAMES",
     "CategoryCounts",
-    "ObjectAnalysis",
     "PairRecords",
     "Report",
     "ReportConfig",
     "StabilityPlots",
     "Table",
-    "analyse_object",
     "method_table",
     "pair_records",
     "per_object_table",

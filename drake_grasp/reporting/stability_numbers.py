@@ -8,12 +8,11 @@ plot), ``ConfusionCounts`` (force-closure label against the lift) and ``Stabilit
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from drake_grasp.evaluation.report import json_safe
 
 __all__ = ["ConfusionCounts", "QualitySeparation", "ResidualSummary", "StabilityPlots"]
 
@@ -186,7 +185,7 @@ class StabilityPlots:
         def name(path: Path) -> str:
             return str(Path(path).relative_to(self.out_dir))
 
-        return _json_safe(
+        return json_safe(
             {
                 "out_dir": str(self.out_dir),
                 "files": {
@@ -207,18 +206,3 @@ class StabilityPlots:
                 "confusion": self.confusion.to_dict(),
             }
         )
-
-
-def _json_safe(value: Any) -> Any:
-    """``value`` with NaN/inf floats as None, numpy scalars as Python ones, Paths as str."""
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value

@@ -18,8 +18,12 @@ Each ``plot_*`` function writes one PNG and returns the numbers it shows:
 input (no simulated pairs, one class only, no categories) still gives a picture that says what is
 missing, and NaN (``None`` in :meth:`StabilityPlots.to_dict`) for the numbers it cannot have.
 
-The ROC AUC (Mann-Whitney) is computed in ``drake_grasp.reporting.roc``; the returned numbers are
-the dataclasses of ``drake_grasp.reporting.stability_numbers``. Figures are
+Every rate drawn carries its 95 % Wilson interval (error bars, or "[low, high]" in the text) and
+every ROC AUC its 95 % Hanley-McNeil interval with the class sizes behind it
+(``drake_grasp.evaluation.statistics``).
+
+The ROC AUC (Mann-Whitney) is computed in ``drake_grasp.evaluation.statistics``; the returned
+numbers are the dataclasses of ``drake_grasp.reporting.stability_numbers``. Figures are
 ``matplotlib.figure.Figure`` objects rendered by Agg; pyplot's global figure registry is never
 touched.
 """
@@ -34,6 +38,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from drake_grasp.evaluation.statistics import auc_interval, wilson_interval
 from drake_grasp.files import atomic_output
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.roc import roc_auc, roc_curve
@@ -99,6 +104,23 @@ def _fmt(value: float, spec: str = ".3f") -> str:
 
 def _percent(fraction: float) -> str:
     return "n/a" if not math.isfinite(fraction) else f"{100 * fraction:.1f} %"
+
+
+def _rate(count: int, total: int) -> str:
+    """ "41.0 % (41/100) [31.9, 50.8]", the 95 % Wilson interval; "n/a" when total is 0."""
+    interval = wilson_interval(count, total)
+    if interval is None:
+        return "n/a"
+    low, high = interval
+    return f"{100 * count / total:.1f} % ({count}/{total}) [{100 * low:.1f}, {100 * high:.1f}]"
+
+
+def _auc(auc: float, n_positive: int, n_negative: int) -> str:
+    """ "0.540 [0.470, 0.610]" (Hanley-McNeil 95 %), "n/a" when undefined."""
+    interval = auc_interval(auc, n_positive, n_negative)
+    if interval is None:
+        return "n/a"
+    return f"{auc:.3f} [{interval[0]:.3f}, {interval[1]:.3f}]"
 
 
 def _new_figure(width: float, height: float) -> Figure:
@@ -266,8 +288,13 @@ def plot_quality_distributions(
         ),
     )
     for ax, title, good, bad, names, auc in panels:
-        n = int(good.sum() + bad.sum())
-        ax.set_title(f"{title}: {n} pairs, ROC AUC {_fmt(auc)}")
+        n_good, n_bad = int(good.sum()), int(bad.sum())
+        n = n_good + n_bad
+        ax.set_title(
+            f"{title}: {n_good} {names[0]}, {n_bad} {names[1]}\nROC AUC "
+            f"{_auc(auc, n_good, n_bad)} (95 %)",
+            fontsize=10,
+        )
         if n == 0:
             empty = "no pairs" if not len(records) else f"no finite {quality} values"
             _message(ax, "no simulated pairs" if ax is not right else empty)
@@ -345,14 +372,17 @@ def plot_roc_curves(
         )
         _message(ax, what)
     else:
-        ax.plot([0, 1], [0, 1], ls=":", color="0.5", label="chance (AUC 0.5)")
+        ax.plot([0, 1], [0, 1], ls=":", color="0.5", label="chance (AUC 0.5); [95 % interval]")
         for name, v in columns.items():
             fpr, tpr = roc_curve(v[rows], positive[rows])
             note = ""
             if name == "robust_margin" and against == "force_closure":
                 note = "; 0 for failing pairs by definition"
+            finite = rows & np.isfinite(v)
+            n_p, n_n = int((positive & finite).sum()), int((~positive & finite).sum())
             if fpr.size:
-                ax.plot(fpr, tpr, lw=1.8, label=f"{name} (AUC {_fmt(aucs[name])}{note})")
+                label = f"{name} (AUC {_auc(aucs[name], n_p, n_n)}{note})"
+                ax.plot(fpr, tpr, lw=1.8, label=label)
             else:
                 ax.plot([], [], label=f"{name} (no values)")
         ax.set_xlim(-0.01, 1.01)
@@ -490,14 +520,15 @@ def plot_category_passing(
     else:
         y = np.arange(len(ordered))[::-1]
         percent = np.array([100 * np.nan_to_num(c.fraction) for c in ordered])
+        intervals = [wilson_interval(c.passing, c.labelled) or (0.0, 0.0) for c in ordered]
+        low = np.array([100 * lo for lo, _ in intervals])
+        high = np.array([100 * hi for _, hi in intervals])
+        error = np.stack([percent - low, high - percent], axis=1)
         ax.barh(y, percent, color=_GOOD, alpha=0.8, height=0.7)
+        ax.errorbar(percent, y, xerr=np.clip(error.T, 0, None), fmt="none", ecolor="black", lw=1)
         right = max(float(percent.max()), 1.0) * 1.45
         for yi, c, p in zip(y, ordered, percent, strict=True):
-            text = (
-                f"{c.passing}/{c.labelled} ({100 * c.fraction:.1f} %)"
-                if c.labelled
-                else "none labelled"
-            )
+            text = _rate(c.passing, c.labelled) if c.labelled else "none labelled"
             ax.text(p + 0.01 * right, yi, text, va="center", fontsize=8)
         if math.isfinite(pooled):
             ax.axvline(
@@ -510,7 +541,7 @@ def plot_category_passing(
             ax.legend(loc="lower right", fontsize=8)
         ax.set_yticks(y, [f"{c.category} ({c.objects})" for c in ordered])
         ax.set_xlim(0, min(right, 100 * 1.45))
-        ax.set_xlabel("labelled candidate pairs passing force closure (%)")
+        ax.set_xlabel("labelled candidate pairs passing force closure (%), 95 % Wilson bars")
         ax.set_ylabel("category (objects)")
         ax.grid(axis="x", alpha=0.3)
     _save(fig, path)
@@ -547,8 +578,8 @@ def plot_confusion_matrix(records: PairRecords, path: str | Path) -> ConfusionCo
     ax = fig.subplots()
     ax.set_title(
         f"Force closure vs lift simulation: {result.n} simulated pairs\n"
-        f"agreement {_percent(result.agreement)}, force-closure pairs that held "
-        f"{_percent(result.success_given_stable)}",
+        f"agreement {_rate(result.tp + result.tn, result.n)}\nforce-closure pairs that held "
+        f"{_rate(result.tp, result.tp + result.fp)} (95 % Wilson)",
         fontsize=10,
     )
     if result.n == 0:

@@ -1,11 +1,12 @@
 """The result table model and its rendering: cells, columns, rows, Markdown, LaTeX, JSON.
 
-A ``Table`` holds label columns, rate columns and rows of ``Cell`` rates (a count of a total,
-or "-" with the reason when not computed). ``Table.build`` marks the best value of each column
-bold (GCR lower-is-better, arrow down; the others higher-is-better, arrow up) and lists every
-missing cell in the notes; ``to_markdown``, ``to_latex`` (booktabs, every text escaped) and
-``to_dict`` render it. Loading evaluation JSON and the thesis' tables are in
-``drake_grasp.reporting.tables``.
+A ``Table`` holds label columns, rate columns and rows of ``Cell`` rates (a count of a total
+with its 95 % Wilson interval, or "-" with the reason when not computed). ``Table.build`` marks
+the best value of each column bold (GCR lower-is-better, arrow down; the others
+higher-is-better, arrow up) only when that best is resolved: its interval lies clear of every
+other compared row's interval; and it lists every missing cell in the notes. ``to_markdown``,
+``to_latex`` (booktabs, every text escaped) and ``to_dict`` render it. Loading evaluation JSON
+and the thesis' tables are in ``drake_grasp.reporting.tables``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
+
+from drake_grasp.evaluation.statistics import wilson_interval
 
 METRIC_NAMES = {"fce": "FCE", "gcr": "GCR", "gsr": "GSR", "tg": "TG"}
 LOWER_IS_BETTER = frozenset({"gcr"})
@@ -36,7 +39,10 @@ _LATEX_SPECIALS = {
     "–": "--",
     "—": "---",
 }
-_LEGEND = "Cells: percentage of pairs (count/total); ↑ higher is better, ↓ lower is better"
+_LEGEND = (
+    "Cells: percentage of pairs (count/total) [95 % Wilson interval]; ↑ higher is better, "
+    "↓ lower is better"
+)
 
 
 def arrow(metric: str | None) -> str:
@@ -71,11 +77,21 @@ class Cell:
     note: str = ""
     bold: bool = False
 
+    @property
+    def interval(self) -> tuple[float, float] | None:
+        """The 95 % Wilson interval of the rate, in [0, 1]; None when not computed."""
+        return None if self.value is None else wilson_interval(self.count, self.total)
+
     def text(self, decimals: int = 1) -> str:
-        """The percentage and its counts, "91.2 (73/80)"; "-" when not computed."""
+        """The percentage, its counts and its interval, "91.2 (73/80) [83.0, 95.7]"; "-" when
+        not computed."""
         if self.value is None:
             return "-"
-        return f"{100 * self.value:.{decimals}f} ({self.count}/{self.total})"
+        low, high = self.interval
+        return (
+            f"{100 * self.value:.{decimals}f} ({self.count}/{self.total}) "
+            f"[{100 * low:.{decimals}f}, {100 * high:.{decimals}f}]"
+        )
 
 
 @dataclass(frozen=True)
@@ -191,7 +207,8 @@ class Table:
     def legend(self) -> str:
         """What the cells mean, and what bold marks when a cell is bold."""
         bold = any(cell.bold for row in self.rows for cell in row.cells)
-        return _LEGEND + ("; bold: best per column." if bold else ".")
+        resolved = "; bold: best per column, its interval clear of every other row's"
+        return _LEGEND + (resolved + "." if bold else ".")
 
     def to_markdown(self) -> str:
         """The table in GitHub Markdown: title and caption, the table, the legend and notes."""
@@ -277,7 +294,9 @@ def _column_groups(columns: Sequence[Column]) -> list[tuple[str, int, int]]:
 
 
 def _mark_best(rows: tuple[Row, ...]) -> tuple[Row, ...]:
-    """Rows with the best cell of each column bold, per row group and metric (ties: all)."""
+    """Rows with the best cell of each column bold, per row group and metric, when the best is
+    resolved: its 95 % interval does not overlap any other compared cell's (so a tie, or a
+    lead within the noise of a handful of pairs, is not marked)."""
     bold: set[tuple[int, int]] = set()
     n_columns = len(rows[0].cells) if rows else 0
     for j in range(n_columns):
@@ -289,8 +308,17 @@ def _mark_best(rows: tuple[Row, ...]) -> tuple[Row, ...]:
             if len(members) < 2:
                 continue
             values = [rows[i].cells[j].value for i in members]
-            best = min(values) if metric in LOWER_IS_BETTER else max(values)
-            bold.update((i, j) for i, v in zip(members, values, strict=True) if _same(v, best))
+            lower = metric in LOWER_IS_BETTER
+            best = min(values) if lower else max(values)
+            leaders = [i for i, v in zip(members, values, strict=True) if _same(v, best)]
+            if len(leaders) != 1:
+                continue
+            (leader,) = leaders
+            low, high = rows[leader].cells[j].interval
+            others = [rows[i].cells[j].interval for i in members if i != leader]
+            clear = all((high < o_low) if lower else (low > o_high) for o_low, o_high in others)
+            if clear:
+                bold.add((leader, j))
     return tuple(
         replace(row, cells=tuple(replace(c, bold=(i, j) in bold) for j, c in enumerate(row.cells)))
         for i, row in enumerate(rows)

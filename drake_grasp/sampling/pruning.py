@@ -14,14 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
+# One definition of the grasp centre for sampling, pairing and evaluation (re-exported here).
+from drake_grasp.poses import grasp_centers
+
 # DG16M's weight of the angle term (m per right angle) and its pruning threshold (m).
 ANGLE_WEIGHT = 0.005
 PRUNE_DISTANCE = 0.0025
-
-
-def grasp_centers(X_WG: np.ndarray, tcp_offset: float) -> np.ndarray:
-    """(M, 3) fingertip centres p_WTcp of poses X_WG (M, 4, 4), metres."""
-    return X_WG[:, :3, 3] + tcp_offset * X_WG[:, :3, 2]
 
 
 def grasp_distance(

@@ -7,16 +7,18 @@ The stages, in order (DG16M, thesis 4.3.2.1):
 3. a one-sided prefilter that drops candidates whose swept boxes certainly hit the object
    (:mod:`prefilter`; it never drops a grasp the exact check would keep);
 4. the exact Drake check: the fingers close on the object (contacts found) and neither palm nor
-   fingers touch it anywhere on the last ``approach_sweep`` metres of the approach. The scene
-   must be built with ``SceneConfig(approach_sweep=...)`` so that one query answers the whole
-   approach (DG16M backs off in 11 steps of 5 mm: 11 queries);
+   fingers touch it anywhere on the last ``approach_sweep`` metres of the approach. The sweep
+   is the scene's (``SceneConfig(approach_sweep=0.05)``, its one owner), so that one query
+   answers the whole approach (DG16M backs off in 11 steps of 5 mm: 11 queries);
 5. greedy pruning of near-duplicates with DG16M's distance against all grasps accepted so far
    (:mod:`pruning`).
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: Drake's yaml_load_typed reads SamplingConfig's field
+# types at run time (a build's config embeds it).
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,8 +26,11 @@ from drake_grasp.sampling.antipodal import antipodal_candidates
 from drake_grasp.sampling.prefilter import SurfaceCollisionPrefilter
 from drake_grasp.sampling.pruning import ANGLE_WEIGHT, PRUNE_DISTANCE, prune_near_duplicates
 
+if TYPE_CHECKING:
+    from drake_grasp.scene import GraspScene
 
-@dataclass(frozen=True)
+
+@dataclass
 class SamplingConfig:
     """Parameters of single-arm sampling (defaults: DG16M's released code).
 
@@ -34,7 +39,6 @@ class SamplingConfig:
         num_surface_points: surface points drawn per round of candidates.
         num_approach_angles: approach angles about each grasp axis.
         mu: friction coefficient of the sampling cone.
-        approach_sweep: approach length checked for collisions, metres (DG16M: 0.05).
         prune_distance: pruning threshold of DG16M's distance, metres.
         angle_weight: DG16M's distance weight of a right angle between approach axes, metres.
         query_batch: candidates per exact scene query batch.
@@ -46,7 +50,6 @@ class SamplingConfig:
     num_surface_points: int = 6000
     num_approach_angles: int = 4
     mu: float = 0.4
-    approach_sweep: float = 0.05
     prune_distance: float = PRUNE_DISTANCE
     angle_weight: float = ANGLE_WEIGHT
     query_batch: int = 256
@@ -81,12 +84,13 @@ class SingleGrasps:
 
 
 def sample_single_grasps(
-    scene, *, arm: int = 0, config: SamplingConfig | None = None, seed: int = 0
+    scene: "GraspScene", *, arm: int = 0, config: SamplingConfig | None = None, seed: int = 0
 ) -> SingleGrasps:
     """Samples collision-free antipodal grasps of the scene's gripper ``arm``.
 
     Args:
-        scene: a ``GraspScene`` built with ``SceneConfig(approach_sweep=config.approach_sweep)``.
+        scene: a ``GraspScene`` built with ``SceneConfig(approach_sweep=...)`` (m, DG16M:
+            0.05), the approach length checked for collisions.
         arm: 0 (left gripper) or 1 (right gripper).
         config: sampling parameters.
         seed: random seed; the same seed gives the same grasps.
@@ -95,14 +99,14 @@ def sample_single_grasps(
         Up to ``config.num_grasps`` grasps, in the order they were accepted.
 
     Raises:
-        ValueError: the scene's approach sweep differs from the config's.
+        ValueError: the scene was built without an approach sweep.
     """
     config = config or SamplingConfig()
-    if abs(scene.config.approach_sweep - config.approach_sweep) > 1e-12:
+    sweep = float(scene.config.approach_sweep)
+    if not sweep > 0.0:
         raise ValueError(
-            f"scene approach_sweep {scene.config.approach_sweep} differs from the sampling "
-            f"config's {config.approach_sweep}; build the scene with "
-            "SceneConfig(approach_sweep=config.approach_sweep)"
+            f"the scene's approach_sweep is {sweep} m: sampling checks the approach with the "
+            "scene's swept boxes; build the scene with SceneConfig(approach_sweep=0.05) (DG16M)"
         )
     gripper = scene.grippers[arm]
     mesh = scene.obj.mesh
@@ -112,7 +116,7 @@ def sample_single_grasps(
         prefilter = SurfaceCollisionPrefilter(
             mesh,
             gripper,
-            sweep=config.approach_sweep,
+            sweep=sweep,
             num_surface_points=config.prefilter_points,
             seed=int(rng.integers(2**31)),
         )

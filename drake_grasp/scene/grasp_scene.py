@@ -13,9 +13,17 @@ box and the object's rigid mesh, which Drake computes on the mesh's own triangle
 intersects the object if and only if the object's surface crosses the box, or the box lies wholly
 inside the object; the first is the contact surface, the second a signed distance at the box
 centre.
+
+One definition of "the contacts of a pose": ``contacts`` (pairs) and ``single_contacts`` (one
+gripper, the other parked) both validate their poses once and run the same query, so a single
+grasp's contacts stored by the sampler are, bit for bit, the contacts that a later
+``contacts(X_WG)`` of any pair containing it returns (each arm's closing region sees only the
+object). The patch rule that turns the surface between the pads into a contact point and normal
+is :func:`drake_grasp.scene.contacts.closing_contact_patches`.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: Drake's yaml_load_typed reads SceneConfig's field
+# types at run time (a build's config embeds it).
 
 from dataclasses import dataclass, field
 
@@ -34,8 +42,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_grasp.grippers import GripperSpec, load_gripper
+from drake_grasp.objects import GraspObject
 from drake_grasp.poses import validate_poses
-from drake_grasp.scene.contacts import Contacts, closing_contact_points
+from drake_grasp.scene.contacts import Contacts, ObjectSurface, closing_contact_patches
 from drake_grasp.scene.scene_builder import (
     ARM_NAMES,
     GripperInstance,
@@ -44,11 +53,6 @@ from drake_grasp.scene.scene_builder import (
     collision_geometry_ids_by_name,
 )
 
-# The inward normal is read from the object's signed-distance gradient this far (m) outside the
-# contact point, on the finger's side, where the gradient is well defined.
-NORMAL_PROBE_OFFSET = 1.0e-4
-# A patch centre within this distance (m) of the surface counts as on it.
-ON_SURFACE_TOLERANCE = 1.0e-7
 CLOSING_REGION_NAME = "closing_region"
 # A gripper that takes no part in a single-arm query is parked this far from the origin (m).
 PARKING_DISTANCE = 1.0e3
@@ -69,8 +73,10 @@ class SceneConfig:
 
     Attributes:
         plant: Drake's plant configuration.
-        contact_band: vertices of the object's surface within this distance (m) of a finger's
-            first-touch extreme along the closing axis make up that finger's contact patch.
+        contact_band: depth (m) below a finger's first-touch extreme along the closing axis
+            that its contact patch reaches: the surface facing the finger within this distance
+            of the extreme is what the pressed pad touches (0.1 mm, about a pad's compression
+            under its grip force; see :mod:`drake_grasp.scene.contacts`).
         approach_sweep: when positive, every gripper collision box (not the closing region) is
             replaced by the box it sweeps when the gripper moves this far (m) back along -z_G,
             so that ``palm_collision`` and ``finger_collision`` answer "does the gripper hit the
@@ -80,7 +86,7 @@ class SceneConfig:
     """
 
     plant: MultibodyPlantConfig = field(default_factory=default_plant_config)
-    contact_band: float = 1.0e-5
+    contact_band: float = 1.0e-4
     approach_sweep: float = 0.0
 
 
@@ -89,8 +95,9 @@ class ClosingContact:
     """The two contacts of one gripper closing on the object, in W.
 
     Attributes:
-        p_WC: (2, 3) contact points of finger 1 (+x) and finger 2 (-x), metres.
-        n_WC: (2, 3) unit inward normals.
+        p_WC: (2, 3) contact points of finger 1 (+x) and finger 2 (-x), metres: the point of
+            each finger's contact patch nearest to the patch's centroid.
+        n_WC: (2, 3) unit inward normals (minus each patch's mean outward normal).
         width: distance between the contacts along the closing axis, metres.
     """
 
@@ -124,7 +131,11 @@ class GraspScene:
     """
 
     def __init__(
-        self, obj, grippers=("panda_hand", "panda_hand"), *, config: SceneConfig | None = None
+        self,
+        obj: GraspObject,
+        grippers=("panda_hand", "panda_hand"),
+        *,
+        config: SceneConfig | None = None,
     ):
         if len(grippers) != 2:
             raise ValueError(f"grippers must be a (left, right) pair, got {len(grippers)} items")
@@ -163,11 +174,18 @@ class GraspScene:
         self._open_fingers()
         self._geometry_roles = self._classify_geometries()
         self._object_bounds_W = np.asarray(obj.mesh.bounds, dtype=float)
+        self._object_surface = ObjectSurface(obj.mesh)
         self._pad_names = [{b.name for b in spec.finger_pads} for spec in self.grippers]
         # Box centres in G, for the "wholly inside the object" half of the intersection test.
         self._box_centers_G = [
             {b.name: b.X_GB[:3, 3] for b in spec.boxes_open} for spec in self.grippers
         ]
+
+    def __repr__(self) -> str:
+        return (
+            f"GraspScene(object={self.obj.name!r}, grippers=({self.grippers[0].name!r}, "
+            f"{self.grippers[1].name!r}), approach_sweep={self.config.approach_sweep:g} m)"
+        )
 
     def contacts(self, X_WG: np.ndarray) -> Contacts:
         """Contacts and collisions of dual-arm grasp poses, with the fingers open.
@@ -181,7 +199,12 @@ class GraspScene:
         Raises:
             ValueError: ``X_WG`` has the wrong shape, non-finite entries or a non-rigid pose.
         """
-        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
+        return self._contacts_of_valid_poses(validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4)))
+
+    def _contacts_of_valid_poses(self, X_WG: np.ndarray) -> Contacts:
+        """``contacts`` of (N, 2, 4, 4) poses already validated (validated once: re-projecting a
+        rotation onto SO(3) changes it in the last bits, and a query must see the same pose
+        whether it comes from ``contacts`` or ``single_contacts``)."""
         n = len(X_WG)
         results = Contacts(
             points=np.full((n, 4, 3), np.nan),
@@ -207,14 +230,15 @@ class GraspScene:
 
         Returns:
             ``Contacts`` with the other arm's entries empty (not found, no collision) and
-            ``gripper_collision`` all False.
+            ``gripper_collision`` all False. Arm ``arm``'s entries are identical (bit for bit)
+            to those of ``contacts`` on any pair holding the same pose in that arm.
         """
         if arm not in (0, 1):
             raise ValueError(f"arm must be 0 (left) or 1 (right), got {arm!r}")
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
         pairs = np.repeat(self._parked_poses()[None], len(X_WG), axis=0)
         pairs[:, arm] = X_WG
-        return self.contacts(pairs)
+        return self._contacts_of_valid_poses(pairs)
 
     def _query(self, X_WG_left: np.ndarray, X_WG_right: np.ndarray) -> tuple[list[_ArmQuery], bool]:
         poses = (X_WG_left, X_WG_right)
@@ -255,7 +279,7 @@ class GraspScene:
             pad_names = self._pad_names[arm]
             closing = None
             if closing_surfaces[arm] is not None:
-                closing = self._closing_contact(query_object, closing_surfaces[arm], X_WG)
+                closing = self._closing_contact(closing_surfaces[arm], X_WG, arm)
             arm_queries.append(
                 _ArmQuery(
                     closing=closing,
@@ -274,32 +298,21 @@ class GraspScene:
                 return True
         return False
 
-    def _closing_contact(self, query_object, surface, X_WG: np.ndarray) -> ClosingContact:
-        vertices_W = np.array(surface.tri_mesh_W().vertices())
-        centres_W, nearest_W, width = closing_contact_points(
-            vertices_W, X_WG, contact_band=self.config.contact_band
+    def _closing_contact(self, surface, X_WG: np.ndarray, arm: int) -> ClosingContact:
+        spec = self.grippers[arm]
+        patches, width = closing_contact_patches(
+            self._object_surface,
+            np.array(surface.tri_mesh_W().vertices()),
+            X_WG,
+            region_center_G=spec.closing_region_center_G,
+            region_size=spec.closing_region_size,
+            contact_band=self.config.contact_band,
         )
-        p_WC, n_WC = np.empty((2, 3)), np.empty((2, 3))
-        for finger, towards_finger_W in enumerate((X_WG[:3, 0], -X_WG[:3, 0])):
-            # Just outside the contact on the finger's side the distance is the offset itself
-            # when the patch centre lies on the surface, and larger when it does not.
-            for candidate_W in (centres_W[finger], nearest_W[finger]):
-                p_WQ = candidate_W + NORMAL_PROBE_OFFSET * towards_finger_W
-                distance, gradient_W = self._object_distance(query_object, p_WQ)
-                if abs(distance - NORMAL_PROBE_OFFSET) < ON_SURFACE_TOLERANCE:
-                    break
-            p_WC[finger] = candidate_W
-            n_WC[finger] = -gradient_W if gradient_W is not None else -towards_finger_W
-        return ClosingContact(p_WC=p_WC, n_WC=n_WC, width=width)
-
-    def _object_distance(self, query_object, p_WQ: np.ndarray):
-        """Signed distance (m) from the object to p_WQ and its unit gradient (None if unknown)."""
-        for result in query_object.ComputeSignedDistanceToPoint(p_WQ, 10 * NORMAL_PROBE_OFFSET):
-            if result.id_G == self.object_geometry_id:
-                gradient = np.asarray(result.grad_W)
-                norm = np.linalg.norm(gradient)
-                return result.distance, (gradient / norm if norm > 0.5 else None)
-        return np.inf, None
+        return ClosingContact(
+            p_WC=np.stack([patch.p_WC for patch in patches]),
+            n_WC=np.stack([patch.n_WC for patch in patches]),
+            width=width,
+        )
 
     def _parked_poses(self) -> np.ndarray:
         parked = np.repeat(np.eye(4)[None], 2, axis=0)

@@ -33,6 +33,7 @@ from pydrake.multibody.tree import (
 )
 
 from drake_grasp.grippers import GripperSpec
+from drake_grasp.objects import GraspObject
 
 ARM_NAMES = ("left", "right")
 
@@ -78,7 +79,9 @@ def mesh_as_drake_shape(mesh: trimesh.Trimesh, name: str) -> Mesh:
     return Mesh(InMemoryMesh(mesh_file=MemoryFile(obj_text, ".obj", f"{name}.obj")))
 
 
-def add_object(plant: MultibodyPlant, obj, *, name: str = "object") -> tuple[RigidBody, GeometryId]:
+def add_object(
+    plant: MultibodyPlant, obj: GraspObject, *, name: str = "object"
+) -> tuple[RigidBody, GeometryId]:
     """Adds the object as a free body whose frame coincides with W at the zero pose.
 
     The body carries the object's mass, centre of mass and central inertia (all given in W, so in

@@ -45,6 +45,8 @@ def simulate_pair(
     config = config or LiftConfig()
     simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
     visualizer = simulator.lift.visualizer
+    if meshcat is not None:
+        frame_on_object(meshcat, obj, lift_height=config.lift_height)
     if visualizer is not None:
         visualizer.StartRecording()
     axes = shake_axes(seed, np.array([index])) if config.shake is not None else None
@@ -53,6 +55,26 @@ def simulate_pair(
         visualizer.StopRecording()
         visualizer.PublishRecording()
     return result
+
+
+# Camera distance from the object's centre, in units of its largest extent: the object (and
+# the grippers around it) fill most of the view instead of a few percent of it.
+CAMERA_DISTANCE_PER_EXTENT = 1.8
+
+
+def frame_on_object(meshcat, obj, *, lift_height: float = 0.0) -> None:
+    """Points Meshcat's camera at the object (lifted half-way), from the front and above.
+
+    Args:
+        meshcat: the ``Meshcat`` instance (its static HTML keeps the camera pose).
+        obj: the object (``GraspObject``); its mesh bounds in W, m.
+        lift_height: how far the episode lifts the object, m.
+    """
+    low, high = np.asarray(obj.mesh.bounds, float)
+    p_WT = 0.5 * (low + high) + [0.0, 0.0, 0.5 * lift_height]  # camera target T
+    direction_W = np.array([1.0, -1.0, 0.8]) / np.linalg.norm([1.0, -1.0, 0.8])
+    distance = CAMERA_DISTANCE_PER_EXTENT * max(float(np.max(high - low)), 0.1)
+    meshcat.SetCameraPose(p_WT + distance * direction_W, p_WT)
 
 
 def write_lift_html(

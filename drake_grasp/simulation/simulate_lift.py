@@ -15,9 +15,7 @@ is drawn from ``(seed, i)``.
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
-import multiprocessing
 import os
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -26,6 +24,8 @@ import numpy as np
 
 from drake_grasp.grippers import GripperSpec
 from drake_grasp.poses import validate_poses
+from drake_grasp.processes import process_pool
+from drake_grasp.protocols import ContactScene
 from drake_grasp.ray_session import ray_session
 from drake_grasp.simulation.lift_protocol import (
     REASON_INITIAL_PENETRATION,
@@ -118,7 +118,7 @@ def shake_axes(seed: int, indices: np.ndarray) -> np.ndarray:
 
 
 def simulate_lift(
-    scene,
+    scene: ContactScene,
     X_WG: np.ndarray,
     *,
     config: LiftConfig | None = None,
@@ -221,9 +221,9 @@ def lift_worker_pool(workers: int | None = None):
     if workers == 1:
         yield None
         return
-    # "spawn": Drake is not fork-safe once it has started threads.
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+    # Spawned workers (Drake is not fork-safe once it has started threads) that stop at once on
+    # Ctrl-C or an error and exit when this process dies (drake_grasp.processes).
+    with process_pool(workers) as pool:
         yield pool
 
 

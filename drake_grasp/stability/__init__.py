@@ -5,10 +5,12 @@
 
 Modules, one job each:
 
-* :mod:`presets`: the `dg16m` and `physical` presets and their resolution against an object;
+* :mod:`presets`: the `physical`, `dg16m` and `dg16m_released` presets and their resolution
+  against an object (resolve once, pass ``physics=`` down);
 * :mod:`grasp_matrix`: contact frames, the PCWF grasp matrix, its numerical rank;
-* :mod:`bounded_cone`: the admissible contact forces (friction cone capped by a force ball):
-  support function, projection, membership;
+* :mod:`bounded_cone` and :mod:`truncated_cone`: the admissible contact forces, the friction
+  cone capped by a force ball (``force_bound="norm"``) or cut at f_n = f_max ("normal"):
+  support function, projection, membership; :mod:`force_sets` picks one by the force bound;
 * :mod:`socp_mathematicalprogram`: the SOCP through Drake's MathematicalProgram (reference);
 * :mod:`batched_solver` and :mod:`certificates`: the vectorised, certified solver;
 * :mod:`force_closure`: the public test, choosing the path and falling back;
@@ -40,6 +42,8 @@ from drake_grasp.stability.grasp_matrix import (
 from drake_grasp.stability.metrics import ferrari_canny, grasp_quality_volume, min_singular_value
 from drake_grasp.stability.presets import (
     DG16M,
+    DG16M_RELEASED,
+    FORCE_BOUNDS,
     PHYSICAL,
     PRESETS,
     ContactPhysics,
@@ -51,10 +55,18 @@ from drake_grasp.stability.presets import (
 )
 from drake_grasp.stability.robust_margin import AXIS_DISTURBANCES, robust_margin
 from drake_grasp.stability.socp_mathematicalprogram import ForceClosureProgram
+from drake_grasp.stability.truncated_cone import (
+    truncated_cone_contains,
+    truncated_cone_project,
+    truncated_cone_support,
+    truncated_cone_support_point,
+)
 
 __all__ = [
     "AXIS_DISTURBANCES",
     "DG16M",
+    "DG16M_RELEASED",
+    "FORCE_BOUNDS",
     "METHODS",
     "PHYSICAL",
     "PRESETS",
@@ -85,4 +97,8 @@ __all__ = [
     "robust_margin",
     "solve_force_closure",
     "solve_force_closure_batched",
+    "truncated_cone_contains",
+    "truncated_cone_project",
+    "truncated_cone_support",
+    "truncated_cone_support_point",
 ]

@@ -2,13 +2,17 @@
 
 Every pair is the convex program of :mod:`socp_mathematicalprogram`, here in its squared form
 (thesis eq. 4.4): minimise 1/2 ||G x + w||^2 over contact-frame forces x_i in K_i, the friction
-cone capped by the force ball. All pairs advance together through a primal-dual interior-point
+cone capped by the force ball (``force_bound="norm"``) or cut by the plane x_n = f_max
+(``force_bound="normal"``). All pairs advance together through a primal-dual interior-point
 method with Nesterov-Todd scaling and Mehrotra's predictor-corrector (the algorithm of CVXOPT's
 ``coneqp``, L. Vandenberghe 2010), written as numpy operations over a trailing batch axis:
 
 * x (12) in units of the largest force bound; per contact a friction cone
-  s_f = (mu x_n, x_t1, x_t2) in Q^3 and a force-ball cone s_b = (f_max, x) in Q^4, kept exactly
-  as s = h + E x, so the iterates are primal feasible throughout;
+  s_f = (mu x_n, x_t1, x_t2) in Q^3 and a force-bound cone, kept exactly as s = h + E x, so the
+  iterates are primal feasible throughout: the ball s_b = (f_max, x) in Q^4 for "norm", the
+  linear inequality s_b = f_max - x_n >= 0 for "normal" (stored as (f_max - x_n, 0, 0, 0) in
+  Q^4, whose zero coordinates stay exactly zero: on that subspace the Nesterov-Todd scaling is
+  the scalar sqrt(s_b / z_b) of the nonnegative orthant);
 * the Newton system (G^T G + E^T W^-2 E) dx = E^T t - G^T (G x + w) is 12 x 12, the sum of the
   per-pair G^T G and one 3 x 3 block per contact, solved by a vectorised Cholesky factorisation
   (labels only, through the Woodbury identity: four 3 x 3 factorisations and one 6 x 6, without
@@ -64,11 +68,11 @@ from drake_grasp.stability._second_order_cone import (
     max_step,
     nt_scaling,
 )
-from drake_grasp.stability.bounded_cone import bounded_cone_support_point
 from drake_grasp.stability.certificates import (
     lower_bound_last,
     upper_bound_last,
 )
+from drake_grasp.stability.force_sets import force_set
 
 __all__ = ["BatchedSolution", "solve_force_closure_batched"]
 
@@ -175,7 +179,9 @@ class _Problem:
 
     The eight cones of a pair are stacked as one (4, 8, N) array: cones 0-3 are the friction
     cones s = (mu x_n, x_t1, x_t2, 0) of the four contacts (3-dimensional, padded with a
-    coordinate that stays exactly zero), cones 4-7 their force balls s = (f_max, x_t1, x_t2, x_n).
+    coordinate that stays exactly zero), cones 4-7 their force bounds: the balls
+    s = (f_max, x_t1, x_t2, x_n) under ``force_bound="norm"``, the normal bounds
+    s = (f_max - x_n, 0, 0, 0) (a nonnegative scalar, padded) under "normal".
     In the conic form s = h + E x, s in cones, the dual variables z live in the same cones.
 
     The iteration runs in `dtype` (float32 for the labels-only first pass); the grasp matrices
@@ -196,10 +202,14 @@ class _Problem:
         start_point: _Start,
         *,
         woodbury: bool,
+        force_bound: str = "norm",
         dtype: type = np.float64,
         start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         n = G.shape[0]
+        self.force_bound = force_bound
+        self.normal_bound = force_bound == "normal"
+        K = force_set(force_bound)
         self.scale = float(np.max(f_max))  # forces are solved in units of the largest bound
         self.mu = float(mu)
         self.w = (w / self.scale).astype(dtype)
@@ -220,7 +230,7 @@ class _Problem:
         w_norm = np.linalg.norm(self.w)
         if w_norm > 0:
             up = -np.einsum("ajn,a->jn", self.G_ipm, self.w / w_norm)
-            x_push = bounded_cone_support_point(up.reshape(4, 3, n), self.mu, r, axis=1)
+            x_push = K.support_point(up.reshape(4, 3, n), self.mu, r, axis=1)
             push = start_point.push
             self.x = ((1.0 - push) * x_squeeze + push * x_push).astype(dtype)
         else:
@@ -264,6 +274,7 @@ class _Problem:
             self.mu,
             f_max,
             gram_factor=_gram_factor(G) if correct else None,
+            force_bound=self.force_bound,
         )
         better = ub < self.ub[sel]
         self.ub[sel[better]] = ub[better]
@@ -281,14 +292,16 @@ class _Problem:
         y (6, M), by default those of their last full Newton step, y = G (x + dx) + w."""
         if mask is None:
             y = self.e_full if y is None else y
-            lb = lower_bound_last(self.G_last, w_ext, y, self.mu, f_max)
+            lb = lower_bound_last(self.G_last, w_ext, y, self.mu, f_max, self.force_bound)
             np.fmax(self.lb, lb, out=self.lb)  # fmax: ignore a NaN bound
             return
         if not mask.any():
             return
         sel = np.flatnonzero(mask)
         y = _select(self.e_full, mask) if y is None else y
-        lb = lower_bound_last(_select(self.G_last, mask), w_ext, y, self.mu, f_max)
+        lb = lower_bound_last(
+            _select(self.G_last, mask), w_ext, y, self.mu, f_max, self.force_bound
+        )
         self.lb[sel] = np.fmax(self.lb[sel], lb)
 
     def wrench_error(self) -> np.ndarray:
@@ -335,13 +348,20 @@ class _Problem:
         """Returns E x, (4, 8, N), for contact-frame forces x (4, 3, N)."""
         out = np.zeros((4, 8) + x.shape[2:], dtype=x.dtype)
         out[0, :4] = self.mu * x[:, 2]
-        out[1, :4] = out[1, 4:] = x[:, 0]
-        out[2, :4] = out[2, 4:] = x[:, 1]
-        out[3, 4:] = x[:, 2]
+        out[1, :4] = x[:, 0]
+        out[2, :4] = x[:, 1]
+        if self.normal_bound:
+            out[0, 4:] = -x[:, 2]
+        else:
+            out[1, 4:] = x[:, 0]
+            out[2, 4:] = x[:, 1]
+            out[3, 4:] = x[:, 2]
         return out
 
     def E_T(self, z: np.ndarray) -> np.ndarray:
         """Returns E^T z, (4, 3, N)."""
+        if self.normal_bound:
+            return np.stack([z[1, :4], z[2, :4], self.mu * z[0, :4] - z[0, 4:]], axis=1)
         return np.stack(
             [z[1, :4] + z[1, 4:], z[2, :4] + z[2, 4:], self.mu * z[0, :4] + z[3, 4:]], axis=1
         )
@@ -350,11 +370,23 @@ class _Problem:
         """Returns the 3 x 3 diagonal blocks of E^T W^-2 E, (3, 3, 4, N), one per contact."""
         mu = self.mu
         w = W.w
-        # E_k^T W_k^-2 E_k = (2 a a^T + diag) / beta^2 with a = E_k^T J w for each cone.
+        inv_beta2 = 1.0 / W.beta**2
+        # E_k^T W_k^-2 E_k = (2 a a^T - E_k^T J E_k) / beta^2 with a = E_k^T J w for each cone
+        # (W^-2 u = (2 Jw (Jw . u) - J u) / beta^2).
+        if self.normal_bound:
+            # Friction cones as below; the normal bound's E_k = -e_0 e_n^T adds only
+            # (2 w0^2 - 1) / beta^2 (= z_b / s_b on the zero-padded subspace) to the nn entry.
+            a = np.empty((3, 4) + w.shape[2:], dtype=w.dtype)
+            a[0], a[1], a[2] = -w[1, :4], -w[2, :4], mu * w[0, :4]
+            a *= np.sqrt(2.0 * inv_beta2[:4])
+            D = a[:, None] * a[None, :]  # (3, 3, 4, N)
+            D[0, 0] += inv_beta2[:4]
+            D[1, 1] += inv_beta2[:4]
+            D[2, 2] += (2.0 * w[0, 4:] ** 2 - 1.0) * inv_beta2[4:] - mu * mu * inv_beta2[:4]
+            return D
         a = np.empty((3,) + w.shape[1:], dtype=w.dtype)
         a[0, :4], a[1, :4], a[2, :4] = -w[1, :4], -w[2, :4], mu * w[0, :4]
         a[:, 4:] = w[1:, 4:]
-        inv_beta2 = 1.0 / W.beta**2
         a *= np.sqrt(2.0 * inv_beta2)
         outer = a[:, None] * a[None, :]  # (3, 3, 8, N)
         D = outer[:, :, :4] + outer[:, :, 4:]  # (3, 3, 4, N): friction + ball of each contact
@@ -379,11 +411,27 @@ def _newton_step(problem, K, W, r_x, u):
     return dx, ds, u - ds
 
 
-def _step_bound(lam, lam_jdot, ds, dz) -> np.ndarray:
-    """Returns the largest step keeping lambda + alpha ds~ and lambda + alpha dz~ in the cones."""
-    return np.minimum(
-        max_step(lam, ds, lam_jdot).min(axis=0), max_step(lam, dz, lam_jdot).min(axis=0)
+def _step_bound(lam, lam_jdot, ds, dz, *, normal_bound: bool = False) -> np.ndarray:
+    """Returns the largest step keeping lambda + alpha ds~ and lambda + alpha dz~ in the cones.
+
+    With `normal_bound`, cones 4-7 are scalars (zero-padded): their step is the linear
+    -lambda_0 / d_0 where d_0 < 0. (max_step's quadratic has a double root there, and a
+    discriminant that rounds below zero would report no crossing at all.)"""
+    if not normal_bound:
+        return np.minimum(
+            max_step(lam, ds, lam_jdot).min(axis=0), max_step(lam, dz, lam_jdot).min(axis=0)
+        )
+    f = slice(0, 4)
+    step = np.minimum(
+        max_step(lam[:, f], ds[:, f], lam_jdot[f]).min(axis=0),
+        max_step(lam[:, f], dz[:, f], lam_jdot[f]).min(axis=0),
     )
+    lam_b = lam[0, 4:]
+    for d in (ds[0, 4:], dz[0, 4:]):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            linear = np.where(d < 0.0, -lam_b / np.where(d < 0.0, d, -1.0), np.inf)
+        step = np.minimum(step, linear.min(axis=0))
+    return step
 
 
 def _interior_point_iteration(problem: _Problem) -> np.ndarray:
@@ -408,14 +456,17 @@ def _interior_point_iteration(problem: _Problem) -> np.ndarray:
         K = BlockCholesky(problem.P, D)
     # Predictor (affine scaling): ds~ + dz~ = -lambda.
     _, ds_a, dz_a = _newton_step(problem, K, W, r_x, -lam)
-    sigma = (1.0 - np.minimum(1.0, _step_bound(lam, lam_jdot, ds_a, dz_a))) ** 3
+    linear = problem.normal_bound
+    sigma = (
+        1.0 - np.minimum(1.0, _step_bound(lam, lam_jdot, ds_a, dz_a, normal_bound=linear))
+    ) ** 3
     # Corrector: lambda o (ds~ + dz~) = -lambda o lambda - ds~_a o dz~_a + sigma * gap * e.
     r_c = jordan_product(lam, lam)
     r_c += jordan_product(ds_a, dz_a)
     r_c *= -1.0
     r_c[0] += sigma * gap
     dx, ds, dz = _newton_step(problem, K, W, r_x, jordan_inverse_product(lam, r_c))
-    alpha = np.minimum(1.0, 0.99 * _step_bound(lam, lam_jdot, ds, dz))
+    alpha = np.minimum(1.0, 0.99 * _step_bound(lam, lam_jdot, ds, dz, normal_bound=linear))
     ok = K.ok & np.isfinite(alpha) & np.isfinite(dx).all(axis=(0, 1))
     alpha = np.where(ok, alpha, 0.0)
     G_dx = np.einsum("ajm,jm->am", G, dx.reshape(12, n))
@@ -434,6 +485,7 @@ def _stream(
     w_ext: np.ndarray,
     mu: float,
     f_max: np.ndarray,
+    force_bound: str,
     threshold: float,
     stable_below: float,
     gap_atol: float,
@@ -462,6 +514,7 @@ def _stream(
             chosen,
             start_point,
             woodbury=labels_only,
+            force_bound=force_bound,
             dtype=dtype,
             start=None if start is None else start.slice(first, stop),
         )
@@ -552,6 +605,7 @@ def solve_force_closure_batched(
     mu: float,
     f_max: np.ndarray,
     threshold: float,
+    force_bound: str = "norm",
     stable_margin: float = 0.5,
     gap_atol: float = 1e-7,
     gap_rtol: float = 1e-6,
@@ -571,6 +625,8 @@ def solve_force_closure_batched(
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
         threshold: Stability threshold on the residual norm (N).
+        force_bound: What f_max bounds: "norm" (||f_i|| <= f_max_i, the released DG16M bound)
+            or "normal" (f_i,n <= f_max_i, a jaw squeezing with its grip force).
         stable_margin: A pair is certified stable when its residual is at most
             (1 - stable_margin) * threshold.
         gap_atol: Absolute accuracy (N) required of the residual of a certified unstable pair;
@@ -602,6 +658,7 @@ def solve_force_closure_batched(
         "w_ext": np.asarray(w_ext, dtype=float),
         "mu": mu,
         "f_max": np.asarray(f_max, dtype=float),
+        "force_bound": force_set(force_bound).force_bound,  # validated here
         "threshold": threshold,
         "stable_below": (1.0 - stable_margin) * threshold,
         "gap_atol": gap_atol,

@@ -114,6 +114,24 @@ def bounded_cone_support_point(
     return np.stack(np.broadcast_arrays(*out), axis=axis)
 
 
+def friction_cone_project(
+    x_t1: np.ndarray, x_t2: np.ndarray, x_n: np.ndarray, mu: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Returns the components (y_t1, y_t2, y_n) of the projection of x onto the friction cone
+    ||y_t|| <= mu y_n (uncapped): x itself inside it, else the nearest point of the generator in
+    the plane of n and x (the apex when x is in the polar cone)."""
+    mu = np.asarray(mu, dtype=float)
+    c = _cos_alpha(mu)
+    x_t = np.hypot(x_t1, x_t2)
+    inside = x_t <= mu * x_n
+    along = np.maximum(c * (x_n + mu * x_t), 0.0)
+    to_t = np.where(x_t > 0, along * mu * c / np.where(x_t > 0, x_t, 1.0), 0.0)
+    y_t1 = np.where(inside, x_t1, to_t * x_t1)
+    y_t2 = np.where(inside, x_t2, to_t * x_t2)
+    y_n = np.where(inside, x_n, along * c)
+    return y_t1, y_t2, y_n
+
+
 def bounded_cone_project(
     x_C: np.ndarray, mu: np.ndarray | float, r: np.ndarray | float, *, axis: int = -1
 ) -> np.ndarray:
@@ -129,18 +147,8 @@ def bounded_cone_project(
         The nearest points of K (N), x_C's shape.
     """
     x_t1, x_t2, x_n = _components(x_C, axis)
-    mu = np.asarray(mu, dtype=float)
     r = np.asarray(r, dtype=float)
-    c = _cos_alpha(mu)
-    x_t = np.hypot(x_t1, x_t2)
-    # Onto the cone: x itself inside it, else onto the generator in the plane of n and x (the
-    # apex when that projection has negative length, i.e. x is in the polar cone).
-    inside = x_t <= mu * x_n
-    along = np.maximum(c * (x_n + mu * x_t), 0.0)
-    to_t = np.where(x_t > 0, along * mu * c / np.where(x_t > 0, x_t, 1.0), 0.0)
-    y_t1 = np.where(inside, x_t1, to_t * x_t1)
-    y_t2 = np.where(inside, x_t2, to_t * x_t2)
-    y_n = np.where(inside, x_n, along * c)
+    y_t1, y_t2, y_n = friction_cone_project(x_t1, x_t2, x_n, mu)
     # Onto the ball centred on the apex.
     norm = np.sqrt(y_t1 * y_t1 + y_t2 * y_t2 + y_n * y_n)
     scale = np.where(norm > r, r / np.where(norm > 0, norm, 1.0), 1.0)

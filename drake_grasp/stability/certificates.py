@@ -1,7 +1,9 @@
 """Certified bounds on the optimal residual wrench of the force-closure SOCP.
 
 For a pair with grasp matrix G = [G_1 ... G_4] (6 x 12), external wrench w and admissible sets
-K_i = K(mu, f_max_i) (:mod:`bounded_cone`), the optimal residual is
+K_i = K(mu, f_max_i) (:mod:`force_sets`: the ball-capped cone of :mod:`bounded_cone` under
+``force_bound="norm"``, the truncated cone of :mod:`truncated_cone` under "normal"), the optimal
+residual is
 
     r* = min_{f_i in K_i} ||sum_i G_i f_i + w||.
 
@@ -19,7 +21,9 @@ where h_i is the support function of K_i. Hence
     r* >= phi(y) = y . w - sum_i h_{K_i}(-G_i^T y),
 
 with equality at the optimal y = (G f* + w) / r* when r* > 0 (strong duality holds: the K_i are
-compact). :func:`residual_lower_bound` evaluates phi exactly from the closed-form support function.
+compact). :func:`residual_lower_bound` evaluates phi exactly from the closed-form support function
+(r ||d|| or r max(0, c d_n + s d_t) for the ball-capped cone, F max(0, d_n + mu d_t) for the
+truncated one).
 
 So a candidate with ||G f + w|| <= threshold proves "stable", and a y with phi(y) > threshold
 proves "unstable", whatever solver produced them; only float64 rounding (about 1e-13 N here)
@@ -33,11 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_grasp.stability._batched_linalg import cholesky_solve
-from drake_grasp.stability.bounded_cone import (
-    bounded_cone_contains,
-    bounded_cone_project,
-    bounded_cone_support,
-)
+from drake_grasp.stability.force_sets import ForceSet, force_set
 
 __all__ = [
     "UpperBound",
@@ -73,14 +73,14 @@ def right_inverse_gram(G: np.ndarray) -> np.ndarray:
 # faster in numpy); the public functions below take and return the usual batch-first arrays.
 
 
-def _admissible(f: np.ndarray, mu: float, r: np.ndarray) -> np.ndarray:
+def _admissible(f: np.ndarray, mu: float, r: np.ndarray, K: ForceSet) -> np.ndarray:
     """Returns f (4, 3, N) with every pair that is not exactly admissible projected onto the K_i
     (an interior-point iterate usually is admissible: checking is cheaper than projecting)."""
-    inside = bounded_cone_contains(f, mu, r, axis=1).all(axis=0)
+    inside = K.contains(f, mu, r, axis=1).all(axis=0)
     if inside.all():
         return f
     out = f.copy()
-    out[..., ~inside] = bounded_cone_project(f[..., ~inside], mu, r, axis=1)
+    out[..., ~inside] = K.project(f[..., ~inside], mu, r, axis=1)
     return out
 
 
@@ -93,6 +93,7 @@ def upper_bound_last(
     gram_inverse: np.ndarray | None = None,
     *,
     gram_factor: np.ndarray | None = None,
+    force_bound: str = "norm",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batch-last :func:`residual_upper_bound`.
 
@@ -105,6 +106,7 @@ def upper_bound_last(
         gram_inverse: Optional (6, 6, N) (G G^T)^-1.
         gram_factor: Optional (6, 6, N) lower Cholesky factor of G G^T, an alternative to
             `gram_inverse` (cheaper to compute; the same correction).
+        force_bound: "norm" (||f_i|| <= f_max_i) or "normal" (f_i,n <= f_max_i).
 
     Returns:
         (residual (N,), admissible forces (4, 3, N), wrench error (6, N)).
@@ -112,7 +114,8 @@ def upper_bound_last(
     n = f.shape[-1]
     f = np.asarray(f, dtype=float)
     r = np.asarray(f_max, dtype=float)[:, None]
-    f_a = _admissible(f, mu, r)
+    K = force_set(force_bound)
+    f_a = _admissible(f, mu, r, K)
     e_a = np.einsum("ajn,jn->an", G, f_a.reshape(12, n)) + w[:, None]
     r_a = np.sqrt(np.einsum("an,an->n", e_a, e_a))
     if gram_factor is not None:
@@ -122,7 +125,7 @@ def upper_bound_last(
     else:
         return r_a, f_a, e_a
     step = np.einsum("ajn,an->jn", G, v)
-    f_b = bounded_cone_project(f_a - step.reshape(4, 3, n), mu, r, axis=1)
+    f_b = K.project(f_a - step.reshape(4, 3, n), mu, r, axis=1)
     e_b = np.einsum("ajn,jn->an", G, f_b.reshape(12, n)) + w[:, None]
     r_b = np.sqrt(np.einsum("an,an->n", e_b, e_b))
     better = r_b < r_a
@@ -130,7 +133,12 @@ def upper_bound_last(
 
 
 def lower_bound_last(
-    G: np.ndarray, w: np.ndarray, y: np.ndarray, mu: float, f_max: np.ndarray
+    G: np.ndarray,
+    w: np.ndarray,
+    y: np.ndarray,
+    mu: float,
+    f_max: np.ndarray,
+    force_bound: str = "norm",
 ) -> np.ndarray:
     """Batch-last :func:`residual_lower_bound`: G (6, 12, N), y (6, N); returns (N,)."""
     n = y.shape[-1]
@@ -138,7 +146,7 @@ def lower_bound_last(
     norm = np.sqrt(np.einsum("an,an->n", y, y))
     y = y / np.where(norm > 0, norm, np.inf)  # a zero direction gives the bound 0
     d = -np.einsum("ajn,an->jn", G, y).reshape(4, 3, n)  # -G_i^T y for each contact
-    support = bounded_cone_support(d, mu, np.asarray(f_max, dtype=float)[:, None], axis=1)
+    support = force_set(force_bound).support(d, mu, np.asarray(f_max, dtype=float)[:, None], axis=1)
     return w @ y - support.sum(axis=0)
 
 
@@ -154,6 +162,7 @@ def residual_upper_bound(
     f_max: np.ndarray,
     *,
     gram_inverse: np.ndarray | None = None,
+    force_bound: str = "norm",
 ) -> UpperBound:
     """Returns an admissible force set near `f_C` and the residual it achieves.
 
@@ -165,6 +174,7 @@ def residual_upper_bound(
         f_max: (4,) per-contact force bounds (N).
         gram_inverse: Optional (N, 6, 6) (G G^T)^-1 (:func:`right_inverse_gram`); when given,
             the minimum-norm correction toward zero residual is also tried.
+        force_bound: "norm" (||f_i|| <= f_max_i) or "normal" (f_i,n <= f_max_i).
 
     Returns:
         The UpperBound; its residual is >= the optimal residual up to rounding.
@@ -176,12 +186,19 @@ def residual_upper_bound(
         mu,
         f_max,
         None if gram_inverse is None else _batch_last(gram_inverse),
+        force_bound=force_bound,
     )
     return UpperBound(residual=residual, f_C=np.moveaxis(f, -1, 0), wrench_error=e.T)
 
 
 def residual_lower_bound(
-    G: np.ndarray, w: np.ndarray, y: np.ndarray, mu: float, f_max: np.ndarray
+    G: np.ndarray,
+    w: np.ndarray,
+    y: np.ndarray,
+    mu: float,
+    f_max: np.ndarray,
+    *,
+    force_bound: str = "norm",
 ) -> np.ndarray:
     """Returns phi(y) = y . w - sum_i h_{K_i}(-G_i^T y), a lower bound on the optimal residual.
 
@@ -191,6 +208,7 @@ def residual_lower_bound(
         y: (N, 6) dual directions; rows are normalised here (a zero row gives the bound 0).
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
+        force_bound: "norm" (||f_i|| <= f_max_i) or "normal" (f_i,n <= f_max_i).
 
     Returns:
         (N,) lower bounds (N); a bound <= 0 proves nothing.
@@ -201,4 +219,5 @@ def residual_lower_bound(
         _batch_last(y),
         mu,
         f_max,
+        force_bound,
     )

@@ -5,9 +5,16 @@ right finger 1, right finger 2]) the test is
 
 1. the rank filter: rank(G) = 6 (thesis eq. 4.3, :func:`grasp_matrix_rank`), else the pair is
    "rank_deficient" and unstable, without an optimisation (as in the released DG16M code);
-2. the SOCP: r* = min ||sum_i G_i f_i + w_ext|| over ||f_i|| <= f_max_i and
-   ||f_i^t|| <= mu f_i^n (eqs. 4.4-4.7), with w_ext the gravity wrench about the centre of mass;
-   the pair is stable when r* <= threshold (eq. 4.8).
+2. the SOCP: r* = min ||sum_i G_i f_i + w_ext|| over ||f_i^t|| <= mu f_i^n and the force bound
+   (eqs. 4.4-4.7): f_i^n <= f_max_i under the `physical` preset (the jaw's grip force),
+   ||f_i|| <= f_max_i under `dg16m` (the released DG16M bound), with w_ext the gravity wrench
+   about the centre of mass; the pair is stable when r* <= threshold (eq. 4.8).
+
+The physics comes from a preset resolved against the object and grippers
+(:func:`~drake_grasp.stability.presets.resolve_physics`), or from an already resolved
+``physics=`` (resolve once per object, pass it to every call). Under `dg16m_released` the given
+inward normals are negated and moments are about the mesh centroid, as the released DG16M code
+does (see :mod:`presets`).
 
 Two paths solve step 2 and give the same labels:
 
@@ -50,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from drake_grasp.protocols import PhysicalObject
 from drake_grasp.stability.batched_solver import solve_force_closure_batched
 from drake_grasp.stability.grasp_matrix import (
     RANK_RTOL,
@@ -61,7 +69,14 @@ from drake_grasp.stability.grasp_matrix import (
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset, resolve_physics
 from drake_grasp.stability.socp_mathematicalprogram import SOLVERS, ForceClosureProgram
 
-__all__ = ["METHODS", "STATUSES", "ForceClosureResult", "force_closure", "solve_force_closure"]
+__all__ = [
+    "METHODS",
+    "STATUSES",
+    "ForceClosureResult",
+    "force_closure",
+    "physics_argument",
+    "solve_force_closure",
+]
 
 METHODS = ("batched", "mathematicalprogram")
 PARALLEL_MIN_PAIRS = 8192  # below this, starting worker processes costs more than it saves
@@ -84,8 +99,8 @@ class ForceClosureResult:
         status: (N,) one of "stable", "unstable", "rank_deficient", "solver_failed".
         method: (N,) which path answered: "batched" (certified by the batched solver),
             "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation).
-        physics: The resolved physical parameters (mu, f_max, mass, g, threshold, centre of
-            mass) the pairs were tested with.
+        physics: The resolved physical parameters (mu, f_max and what it bounds, mass, g,
+            threshold, moment point, normal convention) the pairs were tested with.
     """
 
     residual: np.ndarray
@@ -98,6 +113,12 @@ class ForceClosureResult:
 
     def __len__(self) -> int:
         return int(self.residual.shape[0])
+
+    def __repr__(self) -> str:
+        # Counts, not the per-pair arrays the dataclass default would print.
+        statuses = dict(zip(*np.unique(self.status, return_counts=True), strict=True))
+        counts = ", ".join(f"{k}: {int(v)}" for k, v in sorted(statuses.items()))
+        return f"ForceClosureResult({len(self)} pairs, {int(self.stable.sum())} stable; {counts})"
 
 
 def _empty(n: int) -> dict[str, np.ndarray]:
@@ -121,6 +142,7 @@ def _solve_with_program(
         w_ext=physics.w_ext,
         solver=solver,
         solver_options=solver_options,
+        force_bound=physics.force_bound,
     )
     solution = program.solve_batch(G)
     stable = solution.success & (solution.residual <= physics.threshold)
@@ -142,7 +164,8 @@ def solve_force_closure(
 
     Args:
         p_WC: (N, 4, 3) contact points in W (m), validated (:func:`validate_contacts`).
-        n_WC: (N, 4, 3) unit inward normals in W, validated.
+        n_WC: (N, 4, 3) unit inward normals in W, validated (negated here under the
+            released DG16M convention, ``physics.normals == "outward"``).
         physics: The resolved physics.
         method: "batched" or "mathematicalprogram".
         solver: The MathematicalProgram solver, "clarabel" or "scs".
@@ -155,7 +178,7 @@ def solve_force_closure(
     """
     n = p_WC.shape[0]
     out = _empty(n)
-    R_WC = contact_frames(n_WC)
+    R_WC = contact_frames(physics.solver_normals(n_WC))
     G = grasp_matrix_from_frames(p_WC, R_WC, physics.p_WCm)
     out["rank"] = grasp_matrix_rank(G, rtol=rank_rtol)
     full = np.flatnonzero(out["rank"] == 6)
@@ -167,6 +190,7 @@ def solve_force_closure(
             mu=physics.mu,
             f_max=physics.f_max,
             threshold=physics.threshold,
+            force_bound=physics.force_bound,
             # An infinite gap tolerance certifies an unstable pair by its dual bound alone.
             gap_atol=1e-7 if exact_residuals else np.inf,
         )
@@ -199,14 +223,43 @@ def _solve_chunk(args: tuple) -> dict[str, np.ndarray]:
     return solve_force_closure(p_WC, n_WC, physics, **kwargs)
 
 
+def physics_argument(
+    obj: Any,
+    preset: str | StabilityPreset | None,
+    *,
+    grippers: Sequence[Any] | None,
+    f_max: float | Sequence[float] | None,
+    physics: ContactPhysics | None,
+) -> ContactPhysics:
+    """Returns `physics` if given (then preset, grippers and f_max must be None), else the
+    preset (default "physical") resolved against the object and grippers."""
+    if physics is None:
+        return resolve_physics(
+            obj, "physical" if preset is None else preset, grippers=grippers, f_max=f_max
+        )
+    if not isinstance(physics, ContactPhysics):
+        raise ValueError(
+            f"physics must be a ContactPhysics from resolve_physics, got {type(physics).__name__}"
+        )
+    arguments = {"preset": preset, "grippers": grippers, "f_max": f_max}
+    given = [name for name, value in arguments.items() if value is not None]
+    if given:
+        raise ValueError(
+            f"pass either physics= or {', '.join(given)}=, not both: physics is already resolved "
+            "(resolve_physics(obj, preset, grippers=..., f_max=...))"
+        )
+    return physics
+
+
 def force_closure(
     p_WC: np.ndarray,
     n_WC: np.ndarray,
-    obj: Any,
+    obj: PhysicalObject,
     *,
-    preset: str | StabilityPreset = "physical",
+    preset: str | StabilityPreset | None = None,
     grippers: Sequence[Any] | None = None,
     f_max: float | Sequence[float] | None = None,
+    physics: ContactPhysics | None = None,
     method: str = "batched",
     solver: str = "clarabel",
     solver_options: dict | None = None,
@@ -221,12 +274,18 @@ def force_closure(
             a single pair may be given as (4, 3).
         n_WC: (N, 4, 3) inward contact normals in W (pointing into the object), any length.
         obj: The object: ``.com`` (3,) m in W, and ``.mass`` (kg) / ``.friction`` when the
-            preset takes them from the object.
-        preset: "physical" (default: the object's mass and friction, the grippers' force, g =
-            9.81), "dg16m" (mu 0.4, f_max 60 N, 6 kg, g = 10), or a StabilityPreset.
-        grippers: (left, right) grippers with ``.grip_force`` (N), for presets that take f_max
-            from the grippers.
-        f_max: Per-contact force bound (N), a float or (left, right); overrides the preset.
+            preset takes them from the object (``.mesh.centroid`` for `dg16m_released`);
+            unused (may be None) when `physics` is given.
+        preset: "physical" (None, the default: the object's mass and friction, f_n bounded by
+            each gripper's grip force, g = 9.81), "dg16m" (mu 0.4, ||f|| <= 60 N, 6 kg,
+            g = 10), "dg16m_released" (dg16m with the released code's outward normals and
+            mesh centroid), or a StabilityPreset.
+        grippers: (left, right) grippers with ``.grip_force`` (N), used only by presets that
+            leave f_max to the grippers (`physical`); a preset's own f_max wins.
+        f_max: Per-contact force bound (N), a float or (left, right); overrides the preset and
+            the grippers (what it bounds stays the preset's).
+        physics: An already resolved ContactPhysics (:func:`resolve_physics`), instead of
+            preset / grippers / f_max.
         method: "batched" (certified vectorised solver, with the reference path for any pair it
             cannot certify) or "mathematicalprogram" (the reference path for every pair).
         solver: MathematicalProgram solver: "clarabel" (default) or "scs".
@@ -246,7 +305,8 @@ def force_closure(
 
     Raises:
         ValueError: Naming the argument that is malformed (shapes, NaN points, zero normals, a
-            missing or non-finite ``obj.com``, unknown preset or method, ...).
+            missing or non-finite ``obj.com``, unknown preset or method, `physics` given with
+            preset / grippers / f_max, ...).
     """
     if method not in METHODS:
         raise ValueError(f"method={method!r} is not known; choose one of {METHODS}")
@@ -263,7 +323,7 @@ def force_closure(
     p_WC, n_WC = validate_contacts(p_WC, n_WC, num_contacts=4)
     if p_WC.ndim != 3:
         raise ValueError(f"p_WC must have shape (N, 4, 3), got {p_WC.shape}")
-    physics = resolve_physics(obj, preset, grippers=grippers, f_max=f_max)
+    physics = physics_argument(obj, preset, grippers=grippers, f_max=f_max, physics=physics)
     kwargs = {
         "method": method,
         "solver": solver,

@@ -10,6 +10,10 @@ tangent axes in the contact frames (they depend on G G^T, or on the friction con
 * :func:`min_singular_value`: sigma_min(G), the smallest gain from contact forces to a wrench;
   its singular vector is a mix of force (-) and moment (m) directions.
 * :func:`ferrari_canny`: the epsilon metric (thesis eq. 2.3) with polyhedral friction cones.
+  It is normalised by the total normal force (the wrench resisted per N of squeeze), so it has
+  no force bound to choose: the same under `physical` (f_n <= F) and `dg16m` (||f|| <= F).
+  Its contacts and moment point are the caller's; pass ``physics.p_WCm`` and
+  ``physics.solver_normals(n_WC)`` to grade under a preset's convention (`dg16m_released`).
 """
 
 from __future__ import annotations

@@ -1,18 +1,36 @@
 """Physics presets for the force-closure test, and their resolution against an object.
 
-A preset is configuration as data: the friction coefficient, the per-contact force bound, the
-object's mass, gravity and the residual threshold. Two presets ship with the package (DESIGN.md,
-"Physics presets"):
+A preset is configuration as data: the friction coefficient, the per-contact force bound and
+what it bounds, the object's mass, gravity, the residual threshold and the contact convention.
+Three presets ship with the package (docs/design.md, "Physics presets"); all three use the friction
+cone ||f_t|| <= mu f_n and call a pair stable at a residual of at most 1e-5 N:
 
-========== ====================== ============================ ============ ====== =========
-preset     mu                     f_max per contact            mass         g      threshold
-========== ====================== ============================ ============ ====== =========
-`dg16m`    0.4                    60 N (norm bound)            6 kg         10     1e-5 N
-`physical` ``obj.friction``       the arm's gripper grip force ``obj.mass`` 9.81   1e-5 N
-========== ====================== ============================ ============ ====== =========
+================ ================ ============================== ============ ===== ===========
+preset           mu               force bound per contact        mass         g     contacts
+================ ================ ============================== ============ ===== ===========
+`physical`       ``obj.friction`` f_n <= F, the arm's grip force ``obj.mass`` 9.81  inward, com
+`dg16m`          0.4              ||f|| <= 60 N                  6 kg         10    inward, com
+`dg16m_released` 0.4              ||f|| <= 60 N                  6 kg         10    released
+================ ================ ============================== ============ ===== ===========
 
-`dg16m` reproduces the released DG16M labels; `physical` (the default) uses the object's and the
-grippers' own numbers. A field left as ``None`` is taken from the object or the grippers when the
+* `physical` (the default) is the gripper it names: a parallel jaw squeezes with its grip force
+  F along the normal and friction adds up to mu F, so the normal component is bounded
+  (``force_bound="normal"``). Bounding the whole force instead would leave only
+  F mu / sqrt(1 + mu^2) of friction, 7 % less at mu 0.4.
+* `dg16m` is the released DG16M optimiser's physics (mu 0.4, 60 N on the norm of each contact
+  force, ``force_bound="norm"``, 6 kg, g = 10) with physical contacts: inward normals, moments
+  about the centre of mass. Its 60 N are never replaced by the grippers' force.
+* `dg16m_released` reproduces the labels of the published DG16M data set: the released pipeline
+  passes outward face normals to an optimiser that expects inward ones, and takes moments about
+  trimesh's ``mesh.centroid`` (the area-weighted surface centroid, not the centre of mass). The
+  inward normals given to the test are negated before the solve (``normals="outward"``) and
+  moments are taken about ``obj.mesh.centroid`` (``moment_point="mesh_centroid"``). Its labels
+  accept pulling (contacts on a top face "hold" the object): use it only to compare with the
+  published data.
+
+Precedence of the force bound: an explicit ``f_max=`` argument, then a preset that fixes
+``f_max``, then the grippers' ``grip_force``; a preset that fixes a constant is never overridden
+by the grippers. A field left as ``None`` is taken from the object or the grippers when the
 preset is resolved by :func:`resolve_physics`, which also validates those inputs and names the
 attribute that is missing or wrong. A custom preset loads from YAML like Drake's config structs::
 
@@ -30,8 +48,14 @@ from typing import Any
 
 import numpy as np
 
+from drake_grasp.protocols import PhysicalObject
+
 __all__ = [
     "DG16M",
+    "DG16M_RELEASED",
+    "FORCE_BOUNDS",
+    "MOMENT_POINTS",
+    "NORMALS",
     "PHYSICAL",
     "PRESETS",
     "ContactPhysics",
@@ -42,6 +66,13 @@ __all__ = [
     "resolve_physics",
 ]
 
+FORCE_BOUNDS = ("normal", "norm")
+"""What f_max bounds at each contact: the normal component f_n, or the norm ||f||."""
+NORMALS = ("inward", "outward")
+"""How the solve reads the given inward normals: as they are, or negated (released DG16M)."""
+MOMENT_POINTS = ("com", "mesh_centroid")
+"""About which point moments are taken: ``obj.com``, or ``obj.mesh.centroid`` (released)."""
+
 
 @dataclass
 class StabilityPreset:
@@ -50,13 +81,20 @@ class StabilityPreset:
     Attributes:
         name: Preset name, recorded in data set metadata.
         mu: Coulomb friction coefficient (-), or None to use ``obj.friction``.
-        f_max: Bound on the norm of each contact force (N): [both arms] or [left, right] (a
-            number is accepted and stored as [number]); None to use the grippers'
-            ``grip_force``.
+        f_max: Bound on each contact force (N), on the quantity `force_bound` names:
+            [both arms] or [left, right] (a number is accepted and stored as [number]); None to
+            use the grippers' ``grip_force``.
         mass: Object mass (kg), or None to use ``obj.mass``.
         gravity: Magnitude of gravitational acceleration (m/s^2), acting along -z of W.
         threshold: A pair is stable when the optimal residual wrench norm is at most this (N,
             with torque rows in N*m; DG16M's delta, thesis eq. 4.8).
+        force_bound: "normal": f_n <= f_max (a jaw squeezing with its grip force; friction
+            adds up to mu f_max); "norm": ||f|| <= f_max (the released DG16M bound).
+        normals: "inward": the normals given to the test are used as they are (they point into
+            the object); "outward": they are negated before the solve, reproducing the released
+            DG16M pipeline, which passes outward face normals to its optimiser.
+        moment_point: "com": moments about ``obj.com``; "mesh_centroid": about
+            ``obj.mesh.centroid`` (trimesh's area-weighted surface centroid, as released).
     """
 
     name: str = "physical"
@@ -65,15 +103,23 @@ class StabilityPreset:
     mass: float | None = None
     gravity: float = 9.81
     threshold: float = 1e-5
+    force_bound: str = "normal"
+    normals: str = "inward"
+    moment_point: str = "com"
 
     def __post_init__(self) -> None:
         if self.f_max is not None:
             self.f_max = [float(v) for v in np.atleast_1d(np.asarray(self.f_max, dtype=float))]
 
 
-DG16M = StabilityPreset(name="dg16m", mu=0.4, f_max=[60.0], mass=6.0, gravity=10.0)
+DG16M = StabilityPreset(
+    name="dg16m", mu=0.4, f_max=[60.0], mass=6.0, gravity=10.0, force_bound="norm"
+)
+DG16M_RELEASED = dataclasses.replace(
+    DG16M, name="dg16m_released", normals="outward", moment_point="mesh_centroid"
+)
 PHYSICAL = StabilityPreset(name="physical")
-PRESETS: dict[str, StabilityPreset] = {DG16M.name: DG16M, PHYSICAL.name: PHYSICAL}
+PRESETS: dict[str, StabilityPreset] = {p.name: p for p in (DG16M, DG16M_RELEASED, PHYSICAL)}
 
 
 def get_preset(preset: str | StabilityPreset) -> StabilityPreset:
@@ -97,15 +143,22 @@ def get_preset(preset: str | StabilityPreset) -> StabilityPreset:
 class ContactPhysics:
     """A preset resolved to numbers for one object and one pair of grippers.
 
+    Resolve once per object (:func:`resolve_physics`) and pass it to
+    ``force_closure(..., physics=)`` and ``robust_margin(..., physics=)``.
+
     Attributes:
         preset: Name of the preset it came from.
         mu: Friction coefficient (-), the same at the four contacts.
-        f_max: (4,) bound on the norm of each contact force (N), ordered [left finger 1,
-            left finger 2, right finger 1, right finger 2].
+        f_max: (4,) bound on each contact force (N) on the quantity `force_bound` names,
+            ordered [left finger 1, left finger 2, right finger 1, right finger 2].
         mass: Object mass (kg).
         gravity: Gravitational acceleration (m/s^2) along -z of W.
         threshold: Residual threshold (N).
-        p_WCm: (3,) the object's centre of mass in W (m); moments are taken about it.
+        p_WCm: (3,) the point in W (m) moments are taken about: the object's centre of mass,
+            or its mesh centroid under ``moment_point="mesh_centroid"``.
+        force_bound: "normal" (f_n <= f_max) or "norm" (||f|| <= f_max).
+        normals: "inward" (normals used as given) or "outward" (negated before the solve).
+        moment_point: "com" or "mesh_centroid": what p_WCm is.
     """
 
     preset: str
@@ -115,11 +168,38 @@ class ContactPhysics:
     gravity: float
     threshold: float
     p_WCm: np.ndarray
+    force_bound: str = "normal"
+    normals: str = "inward"
+    moment_point: str = "com"
 
     @property
     def w_ext(self) -> np.ndarray:
-        """(6,) the gravity wrench on the object about Cm, [force (N); moment (N*m)] in W."""
+        """(6,) the gravity wrench on the object about p_WCm, [force (N); moment (N*m)] in W.
+
+        Under ``moment_point="mesh_centroid"`` this is the released DG16M wrench, pure force
+        about the mesh centroid, which is not the weight's moment about that point."""
         return gravity_wrench(self.mass, self.gravity)
+
+    def solver_normals(self, n_WC: np.ndarray) -> np.ndarray:
+        """Returns the normals the solve uses for inward normals n_WC: n_WC, or -n_WC under
+        ``normals="outward"`` (the released DG16M convention)."""
+        n_WC = np.asarray(n_WC, dtype=float)
+        return -n_WC if self.normals == "outward" else n_WC
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable record of every number and choice (for data set metadata)."""
+        return {
+            "preset": self.preset,
+            "mu": self.mu,
+            "f_max": [float(v) for v in self.f_max],
+            "force_bound": self.force_bound,
+            "mass": self.mass,
+            "gravity": self.gravity,
+            "threshold": self.threshold,
+            "normals": self.normals,
+            "moment_point": self.moment_point,
+            "p_WCm": [float(v) for v in self.p_WCm],
+        }
 
 
 def gravity_wrench(mass: float, gravity: float) -> np.ndarray:
@@ -154,65 +234,79 @@ def _object_attribute(obj: Any, name: str) -> Any:
     return getattr(obj, name)
 
 
-def _object_com(obj: Any) -> np.ndarray:
-    com = _object_attribute(obj, "com")
+def _point(value: Any, what: str) -> np.ndarray:
     try:
-        p_WCm = np.asarray(com, dtype=float).reshape(-1)
+        p = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ValueError(f"obj.com must be a (3,) array in m, got {com!r}") from None
-    if p_WCm.shape != (3,):
-        raise ValueError(f"obj.com must have shape (3,), got {np.shape(com)}")
-    if not np.all(np.isfinite(p_WCm)):
-        raise ValueError(f"obj.com must be finite, got {p_WCm}")
-    return p_WCm
+        raise ValueError(f"{what} must be a (3,) array in m, got {value!r}") from None
+    if p.shape != (3,):
+        raise ValueError(f"{what} must have shape (3,), got {np.shape(value)}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what} must be finite, got {p}")
+    return p
+
+
+def _moment_point(obj: Any, preset: StabilityPreset) -> np.ndarray:
+    if preset.moment_point == "com":
+        return _point(_object_attribute(obj, "com"), "obj.com")
+    mesh = getattr(obj, "mesh", None)
+    if mesh is None or not hasattr(mesh, "centroid"):
+        raise ValueError(
+            f"preset {preset.name!r} takes moments about obj.mesh.centroid, but the object "
+            f"({type(obj).__name__}) has no trimesh .mesh; pass a GraspObject or use "
+            "preset='dg16m'"
+        )
+    return _point(mesh.centroid, "obj.mesh.centroid")
+
+
+def _choice(value: str, choices: tuple[str, ...], what: str) -> str:
+    if value not in choices:
+        raise ValueError(f"preset {what}={value!r} is not known; choose one of {choices}")
+    return value
+
+
+def _per_arm(values: Any, what: str, fix: str) -> np.ndarray:
+    values = np.atleast_1d(np.asarray(values, dtype=float))
+    if values.shape not in ((1,), (2,)):
+        raise ValueError(f"{what} must be a float or a (left, right) pair in N, got {values}")
+    values = np.broadcast_to(values, (2,)).copy()
+    for v in values:
+        _positive_finite(v, what, fix)
+    return values
 
 
 def _resolve_f_max(
     preset: StabilityPreset, grippers: Sequence[Any] | None, f_max: Any
 ) -> np.ndarray:
-    """Returns the (2,) per-arm force bound in N from, in order, f_max=, grippers=, the preset."""
+    """Returns the (2,) per-arm force bound in N from, in order, f_max=, the preset, grippers=.
+
+    A preset that fixes f_max (dg16m's 60 N) is never overridden by the grippers (docs/design.md,
+    "Physics presets"); only an explicit f_max= is.
+    """
     if f_max is not None:
-        values = np.atleast_1d(np.asarray(f_max, dtype=float))
-        if values.shape not in ((1,), (2,)):
-            raise ValueError(
-                f"f_max must be a float or a (left, right) pair in N, got shape {values.shape}"
-            )
-        per_arm = np.broadcast_to(values, (2,)).copy()
-        for v in per_arm:
-            _positive_finite(v, "f_max", "pass the per-contact force bound in N")
-        return per_arm
-    if grippers is not None:
-        if len(grippers) != 2:
-            raise ValueError(f"grippers must be a (left, right) pair, got {len(grippers)} grippers")
-        forces = []
-        for side, gripper in zip(("left", "right"), grippers, strict=True):
-            if not hasattr(gripper, "grip_force"):
-                raise ValueError(
-                    f"grippers[{side!r}] has no .grip_force (N); pass a gripper from "
-                    "load_gripper or f_max="
-                )
-            forces.append(
-                _positive_finite(gripper.grip_force, f"{side} gripper's grip_force", "in N")
-            )
-        return np.array(forces)
-    if preset.f_max is None:
+        return _per_arm(f_max, "f_max", "pass the per-contact force bound in N")
+    if preset.f_max is not None:
+        return _per_arm(preset.f_max, f"preset {preset.name!r} f_max", "fix the preset")
+    if grippers is None:
         raise ValueError(
             f"preset {preset.name!r} takes the force bound from the grippers: pass "
             "grippers=(left, right) with a .grip_force, or f_max= in N"
         )
-    values = np.atleast_1d(np.asarray(preset.f_max, dtype=float))
-    if values.shape not in ((1,), (2,)):
-        raise ValueError(
-            f"preset {preset.name!r} f_max must hold one value or (left, right), got {values}"
-        )
-    values = np.broadcast_to(values, (2,)).copy()
-    for v in values:
-        _positive_finite(v, f"preset {preset.name!r} f_max", "fix the preset")
-    return values
+    if len(grippers) != 2:
+        raise ValueError(f"grippers must be a (left, right) pair, got {len(grippers)} grippers")
+    forces = []
+    for side, gripper in zip(("left", "right"), grippers, strict=True):
+        if not hasattr(gripper, "grip_force"):
+            raise ValueError(
+                f"grippers[{side!r}] has no .grip_force (N); pass a gripper from "
+                "load_gripper or f_max="
+            )
+        forces.append(_positive_finite(gripper.grip_force, f"{side} gripper's grip_force", "in N"))
+    return np.array(forces)
 
 
 def resolve_physics(
-    obj: Any,
+    obj: PhysicalObject,
     preset: str | StabilityPreset = "physical",
     *,
     grippers: Sequence[Any] | None = None,
@@ -221,13 +315,14 @@ def resolve_physics(
     """Resolves a preset against an object and grippers, validating every number it takes.
 
     Args:
-        obj: The object, duck-typed: ``.com`` (3,) m in W is always needed; ``.mass`` (kg) and
-            ``.friction`` (-) only when the preset leaves them to the object.
-        preset: A preset name ("physical", "dg16m") or a StabilityPreset.
-        grippers: Optional (left, right) grippers with a ``.grip_force`` (N), used when the
-            preset takes f_max from the grippers.
+        obj: The object, duck-typed: ``.com`` (3,) m in W (or ``.mesh.centroid`` for
+            `dg16m_released`); ``.mass`` (kg) and ``.friction`` (-) only when the preset leaves
+            them to the object.
+        preset: A preset name ("physical", "dg16m", "dg16m_released") or a StabilityPreset.
+        grippers: Optional (left, right) grippers with a ``.grip_force`` (N), used only when
+            the preset leaves f_max to the grippers (`physical`).
         f_max: Optional per-contact force bound (N), a float or a (left, right) pair; overrides
-            both the preset and the grippers.
+            both the preset and the grippers (what it bounds stays the preset's force_bound).
 
     Returns:
         The ContactPhysics for this object.
@@ -237,7 +332,10 @@ def resolve_physics(
             non-positive.
     """
     preset = get_preset(preset)
-    p_WCm = _object_com(obj)
+    force_bound = _choice(preset.force_bound, FORCE_BOUNDS, "force_bound")
+    normals = _choice(preset.normals, NORMALS, "normals")
+    moment_point = _choice(preset.moment_point, MOMENT_POINTS, "moment_point")
+    p_WCm = _moment_point(obj, preset)
     if preset.mu is None:
         mu = float(_object_attribute(obj, "friction"))
         if not math.isfinite(mu) or mu <= 0.0:
@@ -260,6 +358,9 @@ def resolve_physics(
         gravity=gravity,
         threshold=threshold,
         p_WCm=p_WCm,
+        force_bound=force_bound,
+        normals=normals,
+        moment_point=moment_point,
     )
 
 

@@ -7,10 +7,11 @@ DG16M code) is
     minimise    t
     over        f_C = [f_C1; f_C2; f_C3; f_C4] (contact-frame forces, N),  t (N)
     subject to  ||G f_C + w_ext|| <= t                      (residual wrench, Lorentz cone)
-                ||f_Ci|| <= f_max_i                         (force bound, Lorentz cone)
                 ||(f_Ci,t1, f_Ci,t2)|| <= mu f_Ci,n          (friction cone, Lorentz cone)
+                ||f_Ci|| <= f_max_i      (force_bound="norm": Lorentz cone, released DG16M)
+             or f_Ci,n <= f_max_i        (force_bound="normal": a linear bound, the grip force)
 
-The friction and force-bound cones are written in contact-frame coordinates, so their
+The friction and force-bound constraints are written in contact-frame coordinates, so their
 coefficients are the same for every pair; only the residual cone's A = [1 0; 0 G] and
 b = [0; w_ext] change, and they are updated in place with ``UpdateCoefficients`` rather than the
 program being rebuilt. The solver is Clarabel by default, SCS as the alternative; Mosek is not
@@ -38,7 +39,7 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-from drake_grasp.stability.bounded_cone import bounded_cone_project
+from drake_grasp.stability.force_sets import force_set
 
 __all__ = ["RETRIES", "SOLVERS", "ForceClosureProgram", "ProgramSolution"]
 
@@ -74,12 +75,13 @@ class ForceClosureProgram:
 
     Args:
         mu: Friction coefficient (-).
-        f_max: (4,) bound on each contact force's norm (N).
+        f_max: (4,) bound on each contact force (N), on its norm or its normal component.
         w_ext: (6,) external wrench about Cm in W ([N; N*m]).
         solver: "clarabel" (default) or "scs".
         solver_options: Optional extra options, a mapping of option name to value passed to the
             chosen solver (e.g. {"tol_gap_abs": 1e-10} for Clarabel, {"eps_abs": 1e-9} for SCS).
         retry: Whether a failed solve is retried with the RETRIES configurations.
+        force_bound: "norm" (||f_i|| <= f_max_i, the default) or "normal" (f_i,n <= f_max_i).
     """
 
     def __init__(
@@ -91,12 +93,15 @@ class ForceClosureProgram:
         solver: str = "clarabel",
         solver_options: dict[str, float | int] | None = None,
         retry: bool = True,
+        force_bound: str = "norm",
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"solver={solver!r} is not supported; choose one of {SOLVERS}")
         self.mu = float(mu)
         self.f_max = np.broadcast_to(np.asarray(f_max, dtype=float), (4,)).copy()
         self.w_ext = np.asarray(w_ext, dtype=float).reshape(6)
+        self._set = force_set(force_bound)
+        self.force_bound = self._set.force_bound
         primary = (
             solver,
             {**({} if solver == "clarabel" else _SCS_TIGHT), **(solver_options or {})},
@@ -116,7 +121,11 @@ class ForceClosureProgram:
         for i in range(4):
             f_i = self._f[3 * i : 3 * i + 3]
             prog.AddLorentzConeConstraint(friction, np.zeros(3), f_i)
-            prog.AddLorentzConeConstraint(bound, np.array([self.f_max[i], 0.0, 0.0, 0.0]), f_i)
+            if self.force_bound == "normal":
+                # f_n >= 0 is implied by the friction cone.
+                prog.AddBoundingBoxConstraint(-np.inf, self.f_max[i], f_i[2])
+            else:
+                prog.AddLorentzConeConstraint(bound, np.array([self.f_max[i], 0.0, 0.0, 0.0]), f_i)
         self._A = np.zeros((7, 13))
         self._A[0, 0] = 1.0
         self._b = np.concatenate([[0.0], self.w_ext])
@@ -167,7 +176,7 @@ class ForceClosureProgram:
             f_k, ok, status = self.solve(G[k])
             solver_status[k] = status
             if ok:
-                f_C[k] = bounded_cone_project(f_k, self.mu, self.f_max)
+                f_C[k] = self._set.project(f_k, self.mu, self.f_max)
                 success[k] = True
         residual = np.linalg.norm(
             np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + self.w_ext, axis=-1

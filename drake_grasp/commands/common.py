@@ -1,0 +1,101 @@
+"""What every sub-command shares: counts checked where parsed, JSON output, config-backed flags.
+
+Config-backed flags: a command whose settings live in a config dataclass (``BuildConfig``,
+``ReportConfig``) declares, for each such flag, the dataclass field it sets (a dotted path such
+as ``"sampling.num_grasps"``), never a default of its own; the parser's defaults are read from
+the dataclass (or from ``--config FILE``), so there is one place for each default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import re
+import sys
+from typing import Any
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows every option's default, except where the help text already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        hidden = action.default is None or action.default is False
+        if "default" in text or hidden or action.default == argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action)
+
+
+def count(minimum: int):
+    """An argparse type: an integer of at least ``minimum`` (argparse's error names the flag)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < minimum:
+            wanted = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {value}")
+        return value
+
+    return parse
+
+
+positive_int = count(1)
+non_negative_int = count(0)
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a positive finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def for_command_line(message: str) -> str:
+    """A library message as a command-line user reads it: keyword arguments become flags."""
+    return re.sub(r"\bscale=([0-9.eE+-]+)", r"--scale \1", message)
+
+
+def print_json(value: Any) -> None:
+    """Prints ``value`` as strict JSON: NaN and infinities as null (``allow_nan=False``)."""
+    from drake_grasp.evaluation.report import json_text  # the evaluator's one JSON writer
+
+    print(json_text(value))
+    sys.stdout.flush()
+
+
+def field_value(config: Any, path: str) -> Any:
+    """The value of the dotted field ``path`` of a (nested) dataclass, lists for tuples."""
+    value = config
+    for name in path.split("."):
+        value = getattr(value, name)
+    return list(value) if isinstance(value, tuple) else value
+
+
+def replace_field(config: Any, path: str, value: Any) -> Any:
+    """A copy of the (nested, frozen) dataclass with the dotted field ``path`` set to ``value``."""
+    head, _, rest = path.partition(".")
+    if rest:
+        value = replace_field(getattr(config, head), rest, value)
+    elif isinstance(getattr(config, head), tuple):
+        value = tuple(value)
+    return dataclasses.replace(config, **{head: value})
+
+
+def config_defaults(config: Any, fields: dict[str, str]) -> dict[str, Any]:
+    """Parser defaults (option dest -> value) of the flags ``fields`` (dest -> field path)."""
+    return {dest: field_value(config, path) for dest, path in fields.items()}
+
+
+def apply_flags(config: Any, args: argparse.Namespace, fields: dict[str, str]) -> Any:
+    """``config`` with every flag of ``fields`` set from the parsed arguments."""
+    for dest, path in fields.items():
+        config = replace_field(config, path, getattr(args, dest))
+    return config

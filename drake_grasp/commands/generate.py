@@ -1,0 +1,64 @@
+"""``drake-grasp generate cgdf --ckpt CKPT --object NAME --n N --out FILE.h5``: sample grasps.
+
+The object is a library object (``--object NAME [--seed S]``), a mesh (``--mesh M [--scale
+K]``) or a bare point cloud (``--points CLOUD.npy``, (P, 3) in m; the evaluator then needs
+``--mesh``). ``--target-region R`` samples with part guidance on a region: "x,y,z" (the nearest
+cloud points, 100 by default), "x,y,z,r" (a ball), "box:x0,y0,z0,x1,y1,z1", or a file of (K, 3)
+points, in metres in the object's frame. ``--pairs`` adds dual-arm pairs by the farthest-region
+heuristic. The output is a generated-grasps file that ``drake-grasp evaluate FILE`` scores.
+torch is imported only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from drake_grasp.commands.common import positive_float, positive_int
+
+
+def register(subparsers) -> None:
+    generate = subparsers.add_parser(
+        "generate",
+        help="sample grasps (and pairs) with a trained learner, written as a grasp file",
+        description=__doc__.splitlines()[0],
+    )
+    generate.add_argument("model", choices=("cgdf",), help="the learner")
+    generate.add_argument("--ckpt", required=True, help="checkpoint (drake-grasp train)")
+    source = generate.add_mutually_exclusive_group(required=True)
+    source.add_argument("--object", help="library object name")
+    source.add_argument("--mesh", help="object mesh file")
+    source.add_argument("--points", help=".npy file of a (P, 3) object cloud, m")
+    generate.add_argument("--seed", type=int, default=0, help="library object's seed")
+    generate.add_argument("--scale", type=positive_float, help="mesh scale (0.001 for mm files)")
+    generate.add_argument("--n", type=positive_int, required=True, help="grasps (or pairs)")
+    generate.add_argument("--target-region", metavar="R", help="part-guided sampling region")
+    generate.add_argument("--pairs", action="store_true", help="also form dual-arm pairs")
+    generate.add_argument("--sample-seed", type=int, default=0, help="cloud and sampler seed")
+    generate.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
+    generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
+    generate.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.scale is not None and args.mesh is None:
+        raise ValueError("--scale applies to --mesh only")
+    import learning  # torch: only when the command runs
+
+    result = learning.generate(
+        args.ckpt,
+        n=args.n,
+        out=args.out,
+        object=args.object,
+        object_seed=args.seed,
+        mesh=args.mesh,
+        scale=args.scale,
+        points=args.points,
+        target_region=args.target_region,
+        pairs=args.pairs,
+        seed=args.sample_seed,
+        device=args.device,
+    )
+    pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
+    print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
+    return 0

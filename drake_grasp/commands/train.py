@@ -1,0 +1,66 @@
+"""``drake-grasp train cgdf --data DIR --out RUN_DIR``: train a learner on a data set folder.
+
+The learner is CGDF (thesis chapter 3) on the single-arm grasps of the data set's
+force-closure pairs. ``--config`` picks a preset (``tiny`` for tests, ``small`` for a CPU,
+``paper`` the released sizes, for a GPU) or a YAML file (``learning.configs``). A checkpoint
+(``RUN_DIR/checkpoint.pt``: weights, optimiser, losses, config, data set hash, seed) is written
+atomically every few minutes and at the end, with ``loss_curve.png``; ``--resume`` continues a
+run that was stopped, even by SIGKILL, with the same losses as an uninterrupted one (CPU).
+Under ``torchrun --nproc-per-node K drake-grasp train ...`` each step's objects are split over
+the K processes. torch is imported only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from drake_grasp.commands.common import positive_float, positive_int
+
+
+def register(subparsers) -> None:
+    train = subparsers.add_parser(
+        "train",
+        help="train a learner (CGDF) on a data set folder",
+        description=__doc__.splitlines()[0],
+    )
+    train.add_argument("model", choices=("cgdf",), help="the learner")
+    train.add_argument("--data", required=True, help="data set folder (drake-grasp build)")
+    train.add_argument("--out", required=True, help="run folder (checkpoint, loss curve)")
+    train.add_argument(
+        "--config",
+        help="tiny, small, paper or a YAML file (default: small; with --resume the run's own)",
+    )
+    budget = train.add_mutually_exclusive_group()
+    budget.add_argument(
+        "--steps", type=positive_int, help="total steps, resumed ones included (default 1000)"
+    )
+    budget.add_argument("--minutes", type=positive_float, help="train for this long instead")
+    train.add_argument("--resume", action="store_true", help="continue from RUN_DIR's checkpoint")
+    train.add_argument("--seed", type=int, default=0, help="seed of every random draw")
+    train.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import learning  # torch: only when the command runs
+
+    result = learning.train(
+        args.data,
+        out=args.out,
+        config=args.config,
+        steps=args.steps,
+        minutes=args.minutes,
+        resume=args.resume,
+        seed=args.seed,
+        device=args.device,
+        progress=not args.no_progress,
+    )
+    last = result.losses[-1, 0] if len(result.losses) else float("nan")
+    print(
+        f"{result.steps} steps, last loss {last:.4f}, {result.seconds:.1f} s; "
+        f"checkpoint {result.checkpoint}",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,279 @@
+"""The learning data set: per object a surface cloud, positive grasps and SDF points.
+
+Data set folders are what ``drake-grasp build`` writes (one HDF5 file per object); they are read
+through ``drake_grasp.dataset.read_grasp_file`` and their object is rebuilt the way the
+evaluator does (``drake_grasp.evaluation.sources.load_source``: a library object from its name
+and dimension seed, or the file's mesh). Per object:
+
+* positives: the learned gripper's poses in the file's force-closure passing pairs (each arm
+  that carries that gripper), duplicates removed;
+* a pool of surface points, and SDF training points near the surface (Gaussian offsets) and
+  uniform in the object's bounds grown by a margin, with their signed distance to the true mesh
+  (m, positive outside); both cached beside the data set in ``.learning_cache/`` (atomic .npz,
+  keyed by the file's bytes and the settings);
+* a draw (``ObjectDataset.draw``): ``num_points`` pool points, grasps and SDF points, all moved
+  so the cloud mean is the origin, then rotated about z through it (or by a uniform rotation
+  with ``augment="so3"``).
+
+Splits are by object: the training split leaves out ``held_out_seeds`` and
+``held_out_categories``; the held-out split is exactly those objects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from drake_grasp.evaluation.sources import load_source
+from drake_grasp.files import atomic_output
+from learning.configs import DataConfig
+
+CACHE_FOLDER = ".learning_cache"
+CACHE_VERSION = 1
+
+
+@dataclass
+class ObjectData:
+    """One object's learning data (metres, in the file's frame W).
+
+    Attributes:
+        name: the build's object name (e.g. "bar_s0"). category: library category or "mesh".
+        object_seed: library dimension seed (-1 for mesh files).
+        path: the data set file.
+        grasps: (G, 4, 4) positive X_WG of the learned gripper.
+        surface: (P, 3) surface point pool. sdf_points: (S, 3). sdf: (S,) m, positive outside.
+    """
+
+    name: str
+    category: str
+    object_seed: int
+    path: Path
+    grasps: np.ndarray
+    surface: np.ndarray
+    sdf_points: np.ndarray
+    sdf: np.ndarray
+
+
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def dataset_hash(paths: list[Path]) -> str:
+    """sha256 over the names and bytes of a data set's files (hex; order independent)."""
+    digest = hashlib.sha256()
+    for path in sorted(paths, key=lambda p: p.name):
+        digest.update(path.name.encode())
+        digest.update(file_digest(path).encode())
+    return digest.hexdigest()
+
+
+def data_files(data: str | os.PathLike | list) -> list[Path]:
+    """The ``.h5`` files of a folder (or the given files), sorted by name.
+
+    Raises:
+        FileNotFoundError: no such folder, or it holds no ``.h5`` file.
+    """
+    if isinstance(data, list | tuple):
+        return sorted((Path(p) for p in data), key=lambda p: p.name)
+    folder = Path(data)
+    if folder.is_file():
+        return [folder]
+    if not folder.is_dir():
+        raise FileNotFoundError(f"--data {str(folder)!r} is neither a folder nor a file")
+    files = sorted(p for p in folder.glob("*.h5") if not p.name.endswith(".partial"))
+    if not files:
+        raise FileNotFoundError(
+            f"data set folder {str(folder)!r} holds no .h5 file; build one with drake-grasp build"
+        )
+    return files
+
+
+def positive_grasps(source, gripper: str) -> np.ndarray:
+    """(G, 4, 4) unique poses of ``gripper`` in the passing pairs of an ``EvaluationSource``."""
+    data = source.data
+    X = np.asarray(data.X_WG, float)
+    if not data.dual_arm:
+        X = X[:, None]
+    X = X[np.asarray(data.labels, bool)]
+    arms = [a for a, name in enumerate(source.gripper_names[: X.shape[1]]) if name == gripper]
+    poses = np.concatenate([X[:, a] for a in arms]) if arms else np.zeros((0, 4, 4))
+    if len(poses) == 0:
+        return poses
+    _, first = np.unique(poses.reshape(len(poses), -1).round(12), axis=0, return_index=True)
+    return poses[np.sort(first)]
+
+
+def signed_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """(S,) signed distance (m) of points to a watertight mesh, positive outside."""
+    # trimesh's convention is the opposite (positive inside).
+    return -trimesh.proximity.signed_distance(mesh, points)
+
+
+def sdf_samples(mesh: trimesh.Trimesh, config: DataConfig, rng: np.random.Generator):
+    """(points (S, 3), sdf (S,)) near the surface and uniform in the grown bounds."""
+    count = config.sdf_cache_points
+    near = int(round(config.sdf_near_fraction * count))
+    surface, _ = trimesh.sample.sample_surface(mesh, near, seed=rng)
+    near_points = surface + rng.normal(0.0, config.sdf_near_std, size=surface.shape)
+    low, high = mesh.bounds[0] - config.sdf_box_margin, mesh.bounds[1] + config.sdf_box_margin
+    far_points = rng.uniform(low, high, size=(count - near, 3))
+    points = np.concatenate([near_points, far_points])
+    return points, signed_distance(mesh, points)
+
+
+def _cache_key(path: Path, config: DataConfig) -> str:
+    settings = {
+        "version": CACHE_VERSION,
+        "file": file_digest(path),
+        "pool": 10 * config.num_points,
+        "sdf": [
+            config.sdf_cache_points,
+            config.sdf_near_fraction,
+            config.sdf_near_std,
+            config.sdf_box_margin,
+        ],
+    }
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_object_data(path: Path, config: DataConfig, gripper: str) -> ObjectData:
+    """One file's ``ObjectData``, from the cache beside it or computed (and cached)."""
+    source = load_source(path)
+    info = source.data.config.get("object", {})
+    category = source.data.category or ("mesh" if Path(source.data.object_file).suffix else "")
+    seed = int(info.get("object_seed", -1)) if category != "mesh" else -1
+    cache = path.parent / CACHE_FOLDER / f"{path.stem}.{_cache_key(path, config)}.npz"
+    if cache.is_file():
+        stored = np.load(cache)
+        surface, sdf_points, sdf = stored["surface"], stored["sdf_points"], stored["sdf"]
+    else:
+        mesh = source.obj.mesh
+        # The cache's content depends only on the file and the settings: seed from the key.
+        rng = np.random.default_rng(int(_cache_key(path, config), 16))
+        surface, _ = trimesh.sample.sample_surface(mesh, 10 * config.num_points, seed=rng)
+        sdf_points, sdf = sdf_samples(mesh, config, rng)
+        with atomic_output(cache) as temporary:
+            np.savez(temporary, surface=surface, sdf_points=sdf_points, sdf=sdf)
+    return ObjectData(
+        name=source.name,
+        category=category,
+        object_seed=seed,
+        path=path,
+        grasps=positive_grasps(source, gripper),
+        surface=np.asarray(surface, float),
+        sdf_points=np.asarray(sdf_points, float),
+        sdf=np.asarray(sdf, float),
+    )
+
+
+def file_gripper(path: Path) -> str:
+    """The left gripper of a data set file."""
+    return load_source(path).gripper_names[0]
+
+
+def is_held_out(obj: ObjectData, config: DataConfig) -> bool:
+    return obj.category in config.held_out_categories or (
+        obj.object_seed >= 0 and obj.object_seed in config.held_out_seeds
+    )
+
+
+class ObjectDataset(torch.utils.data.Dataset):
+    """The objects of a data set with positives of one gripper (a torch ``Dataset``).
+
+    Args:
+        data: a data set folder (or a list of files).
+        config: what to serve.
+        split: "train" (without the held-out objects), "held_out" or "all".
+        seed: of ``__getitem__``'s draws (index i, draw ``seed``).
+
+    Raises:
+        ValueError: the split holds no object with positive grasps of the gripper.
+    """
+
+    def __init__(
+        self,
+        data: str | os.PathLike | list,
+        config: DataConfig,
+        *,
+        split: str = "train",
+        seed: int = 0,
+    ):
+        if split not in ("train", "held_out", "all"):
+            raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
+        self.config, self.seed = config, seed
+        self.files = data_files(data)
+        self.gripper = config.gripper or file_gripper(self.files[0])
+        objects = [load_object_data(p, config, self.gripper) for p in self.files]
+        if split != "all":
+            keep_held_out = split == "held_out"
+            objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
+        self.skipped = [o.name for o in objects if len(o.grasps) == 0]
+        self.objects = [o for o in objects if len(o.grasps)]
+        if not self.objects:
+            raise ValueError(
+                f"data set {str(data)!r}: no {split} object has force-closure pairs with the "
+                f"gripper {self.gripper!r} (objects: {', '.join(o.name for o in objects)})"
+            )
+        self.hash = dataset_hash([o.path for o in self.objects])
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return self.draw(index, np.random.default_rng([self.seed, index]))
+
+    def draw(self, index: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """One object's training example (float32 tensors, metres, cloud mean at the origin).
+
+        Returns:
+            cloud (P, 3), grasps (G, 4, 4) X_OG, sdf_points (S, 3), sdf (S,).
+        """
+        obj, config = self.objects[index], self.config
+        cloud = obj.surface[rng.choice(len(obj.surface), config.num_points, replace=False)]
+        grasps = obj.grasps[rng.integers(0, len(obj.grasps), config.grasps_per_object)].copy()
+        pick = rng.integers(0, len(obj.sdf), config.sdf_points_per_object)
+        sdf_points, sdf = obj.sdf_points[pick], obj.sdf[pick]
+        centre = cloud.mean(0)
+        R = augmentation_rotation(config.augment, rng)
+        cloud = (cloud - centre) @ R.T
+        sdf_points = (sdf_points - centre) @ R.T
+        grasps[:, :3, 3] -= centre
+        grasps[:, :3, :] = R @ grasps[:, :3, :]
+        return {
+            "cloud": torch.as_tensor(cloud, dtype=torch.float32),
+            "grasps": torch.as_tensor(grasps, dtype=torch.float32),
+            "sdf_points": torch.as_tensor(sdf_points, dtype=torch.float32),
+            "sdf": torch.as_tensor(sdf, dtype=torch.float32),
+        }
+
+    def batch(self, indices, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """The draws of several objects stacked along a new first axis."""
+        items = [self.draw(int(i), rng) for i in indices]
+        return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def augmentation_rotation(kind: str, rng: np.random.Generator) -> np.ndarray:
+    """(3, 3): identity ("none"), about z by U(0, 2 pi) ("z"), or uniform on SO(3) ("so3")."""
+    if kind == "none":
+        return np.eye(3)
+    if kind == "z":
+        a = rng.uniform(0, 2 * np.pi)
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    if kind == "so3":
+        from scipy.spatial.transform import Rotation
+
+        return Rotation.random(random_state=int(rng.integers(2**32))).as_matrix()
+    raise ValueError(f"data.augment must be 'z', 'so3' or 'none', got {kind!r}")

@@ -1,0 +1,214 @@
+"""Generating grasps with a trained CGDF checkpoint and writing them as a generated-grasps file.
+
+The object is a library object (name, dimension seed), a mesh file (with a scale), or a bare
+point cloud; its cloud of ``data.num_points`` surface points is drawn with the seed. Sampling
+runs in the object's frame W (the model centres on the cloud mean itself), so the poses written
+are X_WG of the object where it is, and ``drake-grasp evaluate FILE`` scores them as they are.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+import drake_grasp
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from learning.samplers import (
+    TargetRegion,
+    energy_filter,
+    farthest_region_pairs,
+    langevin,
+    max_energy,
+    parse_target_region,
+)
+from learning.se3 import nearest_rotation
+from learning.trainer import load_checkpoint
+
+
+@dataclass
+class GenerationResult:
+    """Generated grasps (W, metres).
+
+    Attributes:
+        singles: (M, 4, 4) X_WG after the energy filter. energy: (M,).
+        pairs: (N, 2, 4, 4) or None. pairs_energy: (N,) or None.
+        cloud: (P, 3) the cloud the model saw. part: (K, 3) the target part or None.
+        path: the file written, or None.
+    """
+
+    singles: np.ndarray
+    energy: np.ndarray
+    pairs: np.ndarray | None
+    pairs_energy: np.ndarray | None
+    cloud: np.ndarray
+    part: np.ndarray | None
+    path: Path | None
+
+
+def _checkpoint_hash(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def sample_grasps(
+    model,
+    cloud: np.ndarray,
+    n: int,
+    *,
+    config,
+    seed: int,
+    part: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """n grasps (X_WG (n, 4, 4), energy (n,)) on a cloud, part-guided where ``part`` is given.
+
+    Args:
+        model: a CGDF in eval mode. cloud: (P, 3) in W, m. config: its ``CGDFConfig``.
+        seed: of the initial poses and the Langevin noise.
+        part: (K, 3) target part in W (eqs. 3.13-3.14: each grasp follows the larger energy).
+    """
+    device = next(model.parameters()).device
+    cloud_t = torch.as_tensor(np.asarray(cloud), dtype=torch.float32, device=device)[None]
+    with torch.no_grad():
+        whole = model.encode(cloud_t)
+        part_context = None
+        if part is not None:
+            part_t = torch.as_tensor(np.asarray(part), dtype=torch.float32, device=device)[None]
+            part_context = model.encode(part_t)
+
+    def energy_in(context):
+        def energy(X, t):
+            return model.energy(context, X[None], t[None])[0]
+
+        return energy
+
+    energy_fn = energy_in(whole)
+    centre = whole.centre[0]
+    if part_context is not None:
+        energy_fn = max_energy(energy_fn, energy_in(part_context))
+        centre = part_context.centre[0]  # start the chains about the part
+    generator = torch.Generator().manual_seed(int(seed))
+    X, energy = langevin(
+        energy_fn,
+        n,
+        sampler=config.sampler,
+        diffusion=config.diffusion,
+        centre=centre,
+        generator=generator,
+    )
+    X = X.cpu().double()
+    # Poses leave in float64 with exact rotations: float32 steps drift by ~1e-7 per step.
+    X[:, :3, :3] = nearest_rotation(X[:, :3, :3])
+    return X.numpy(), energy.cpu().double().numpy()
+
+
+def object_cloud(obj, count: int, seed: int) -> np.ndarray:
+    """(count, 3) points uniform on a ``GraspObject``'s surface (m, W), seeded."""
+    points, _ = trimesh.sample.sample_surface(obj.mesh, count, seed=np.random.default_rng(seed))
+    return np.asarray(points, float)
+
+
+def generate(
+    ckpt: str | os.PathLike,
+    *,
+    n: int,
+    out: str | os.PathLike | None = None,
+    object: str | None = None,  # noqa: A002 (the command line's --object)
+    object_seed: int = 0,
+    mesh: str | os.PathLike | None = None,
+    scale: float | None = None,
+    points: np.ndarray | str | os.PathLike | None = None,
+    target_region: TargetRegion | str | None = None,
+    pairs: bool = False,
+    seed: int = 0,
+    device: str = "cpu",
+) -> GenerationResult:
+    """Generates grasps on one object with a CGDF checkpoint.
+
+    Args:
+        ckpt: the checkpoint (``drake-grasp train cgdf``).
+        n: grasps to sample (pairs: pairs wanted; 2 n singles are sampled for them).
+        out: generated-grasps file to write (``.h5``), or None.
+        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
+            ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
+        target_region: part-guided sampling on this region (``TargetRegion`` or its text).
+        pairs: also form dual-arm pairs by the farthest-region heuristic.
+        seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
+
+    Raises:
+        ValueError: not exactly one of object, mesh and points (naming them).
+    """
+    given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
+    if len(given) != 1:
+        raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
+    ckpt = Path(ckpt)
+    model, config, state = load_checkpoint(ckpt, device=device)
+    gripper = drake_grasp.load_gripper(state["gripper"])
+    num_points = config.data.num_points
+    if points is not None:
+        cloud = np.load(points) if not isinstance(points, np.ndarray) else points
+        cloud = np.asarray(cloud, float)
+        if cloud.ndim != 2 or cloud.shape[1] != 3:
+            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
+        name, object_file, object_seed_out, category, scale_out = "cloud", "", -1, "", 1.0
+    else:
+        if object is not None:
+            obj = drake_grasp.load_object(object, seed=object_seed)
+            name, object_file, object_seed_out = f"{object}_s{object_seed}", object, object_seed
+            category, scale_out = object, 1.0
+        else:
+            obj = drake_grasp.load_object(mesh, scale=scale)
+            name, object_file, object_seed_out = Path(mesh).stem, str(mesh), -1
+            category, scale_out = "mesh", 1.0 if scale is None else float(scale)
+        cloud = object_cloud(obj, num_points, seed)
+    part = None
+    if target_region is not None:
+        region = (
+            parse_target_region(target_region) if isinstance(target_region, str) else target_region
+        )
+        part = region.part(cloud, config.sampler.part_points)
+    count = 2 * n if pairs else n
+    X, energy = sample_grasps(model, cloud, count, config=config, seed=seed, part=part)
+    keep = energy_filter(energy, config.sampler.energy_quantile)
+    X, energy = X[keep], energy[keep]
+    pair_X = pair_energy = None
+    if pairs:
+        pair_X, pair_energy = farthest_region_pairs(
+            X, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
+        )
+    result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
+    if out is not None:
+        meta = {
+            "generator": "cgdf",
+            "checkpoint": str(ckpt),
+            "checkpoint_sha256": _checkpoint_hash(ckpt),
+            "checkpoint_steps": int(state["step"]),
+            "dataset_hash": state["dataset_hash"],
+            "seed": int(seed),
+            "n": int(n),
+            "sampler": dict(vars(config.sampler)),
+            "diffusion": dict(vars(config.diffusion)),
+            "part_guided": part is not None,
+            "pairs": "farthest_regions" if pairs else None,
+            "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
+        }
+        result.path = write_generated_file(
+            out,
+            GeneratedGrasps(
+                object_file=object_file,
+                object_seed=object_seed_out,
+                scale=scale_out,
+                category=category,
+                gripper_names=(gripper.name, gripper.name),
+                singles=X,
+                singles_energy=energy,
+                pairs=pair_X,
+                pairs_energy=pair_energy,
+                config=meta,
+            ),
+        )
+    return result

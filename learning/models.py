@@ -1,0 +1,155 @@
+"""CGDF: an energy over grasp poses from features of the gripper's query points (thesis 3.4.1.3).
+
+A grasp X_WG moves the gripper's 30 query points p_GQ into the object frame; each point's
+feature is the encoder's (tri-plane) feature there, concatenated with the point and a Fourier
+embedding of the diffusion time, through the feature net F (weight-normed MLP with one skip) to
+7 outputs, channel 0 the signed distance of the point to the object. The 30 x 7 outputs are the
+grasp descriptor, and the energy head maps it to one scalar (low energy: a good grasp).
+
+Everything is translation invariant by construction: the model subtracts the cloud mean from the
+cloud, the grasps and the SDF points. Units: metres, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn.utils.parametrizations import weight_norm
+
+from learning.configs import ModelConfig
+from learning.encoders import make_encoder
+
+# Margin around the open gripper's collision boxes, m: docs/design.md's query box
+# (x +-0.0875, y +-0.0625, z -0.025..0.15 for the Robotiq 2F-85) is its bounds grown by ~2.5 cm.
+QUERY_BOX_MARGIN = 0.025
+QUERY_POINTS_SEED = 0
+
+
+def gripper_query_points(gripper, count: int, *, seed: int = QUERY_POINTS_SEED) -> np.ndarray:
+    """(count, 3) points p_GQ uniform in the gripper's query box, metres in G.
+
+    The box is the bounding box of the open gripper's collision boxes (from its SDF file) grown
+    by ``QUERY_BOX_MARGIN`` in x, y and below the base; it ends at the fingertips.
+
+    Args:
+        gripper: a ``drake_grasp.GripperSpec``.
+        count: number of points (CGDF: 30). seed: of the uniform draw (fixed: part of the model).
+    """
+    corners = np.concatenate([box.corners_G() for box in gripper.boxes_open])
+    low, high = corners.min(0), corners.max(0)
+    low = low - QUERY_BOX_MARGIN
+    high = high + np.array([QUERY_BOX_MARGIN, QUERY_BOX_MARGIN, 0.0])
+    return np.random.default_rng(seed).uniform(low, high, size=(count, 3))
+
+
+class FourierTime(nn.Module):
+    """Gaussian Fourier features of t: [sin(2 pi t W), cos(2 pi t W)], W ~ N(0, scale^2)."""
+
+    def __init__(self, dim: int, scale: float):
+        super().__init__()
+        self.register_buffer("W", torch.randn(dim // 2) * scale)
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        angle = 2 * math.pi * t[..., None] * self.W
+        return torch.cat([torch.sin(angle), torch.cos(angle)], -1)
+
+
+class FeatureNet(nn.Module):
+    """Weight-normed MLP with ReLU, dropout and the input concatenated again before ``skip``."""
+
+    def __init__(self, c_in: int, config: ModelConfig):
+        super().__init__()
+        self.skip = config.feature_skip
+        width = config.feature_width
+        layers = []
+        for i in range(config.feature_layers):
+            d_in = c_in if i == 0 else width
+            if i == self.skip and i > 0:
+                d_in = width + c_in
+            layers.append(weight_norm(nn.Linear(d_in, width)))
+        self.layers = nn.ModuleList(layers)
+        self.out = nn.Linear(width, config.feature_out)
+        self.dropout = nn.Dropout(config.dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x
+        for i, layer in enumerate(self.layers):
+            if i == self.skip and i > 0:
+                h = torch.cat([h, x], -1)
+            h = self.dropout(torch.relu(layer(h)))
+        return self.out(h)
+
+
+@dataclass
+class Context:
+    """An encoded cloud: the encoder's latent and the cloud mean (B, 3) it is relative to."""
+
+    latent: torch.Tensor
+    centre: torch.Tensor
+
+    def expand(self, repeats: int) -> Context:
+        """The context repeated along the batch (each cloud ``repeats`` times in a row)."""
+        return Context(
+            self.latent.repeat_interleave(repeats, 0), self.centre.repeat_interleave(repeats, 0)
+        )
+
+
+class CGDF(nn.Module):
+    """Constrained Grasp Diffusion Fields for one gripper.
+
+    Args:
+        config: the sizes.
+        query_points_G: (Q, 3) the gripper's query points in G, metres (``gripper_query_points``).
+    """
+
+    def __init__(self, config: ModelConfig, query_points_G: np.ndarray | torch.Tensor):
+        super().__init__()
+        self.config = config
+        query = torch.as_tensor(np.asarray(query_points_G), dtype=torch.float32)
+        if query.shape != (config.query_points, 3):
+            raise ValueError(
+                f"query_points_G has shape {tuple(query.shape)}, expected "
+                f"({config.query_points}, 3) as model.query_points says"
+            )
+        self.register_buffer("query_points_G", query)
+        self.encoder = make_encoder(config)
+        self.time = FourierTime(config.time_dim, config.time_scale)
+        self.features = FeatureNet(self.encoder.channels + 3 + config.time_dim, config)
+        width = config.query_points * config.feature_out
+        self.energy_head = nn.Sequential(
+            nn.Linear(width, config.energy_width),
+            nn.LayerNorm(config.energy_width),
+            nn.ReLU(),
+            nn.Linear(config.energy_width, 1),
+        )
+
+    def encode(self, cloud: torch.Tensor) -> Context:
+        """(B, N, 3) clouds in W, metres -> their context."""
+        centre = cloud.mean(1)
+        return Context(self.encoder.encode(cloud - centre[:, None]), centre)
+
+    def point_outputs(self, context: Context, p: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
+        q = p - context.centre[:, None]
+        z = self.encoder.query(context.latent, q)
+        return self.features(torch.cat([z, q, self.time(t)], -1))
+
+    def descriptor(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(B, G, Q feature_out) grasp descriptors of (B, G, 4, 4) poses at times (B, G)."""
+        B, G = X_WG.shape[:2]
+        p_WQ = X_WG[..., None, :3, :3] @ self.query_points_G[..., None] + X_WG[..., None, :3, 3:]
+        p_WQ = p_WQ[..., 0].reshape(B, G * self.config.query_points, 3)
+        t_Q = t[..., None].expand(B, G, self.config.query_points).reshape(B, -1)
+        return self.point_outputs(context, p_WQ, t_Q).reshape(B, G, -1)
+
+    def energy(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(B, G) energies of (B, G, 4, 4) poses X_WG (m, in the cloud's frame) at times (B, G)."""
+        return self.energy_head(self.descriptor(context, X_WG, t))[..., 0]
+
+    def sdf(self, context: Context, p: torch.Tensor) -> torch.Tensor:
+        """(B, S) predicted signed distance (m, positive outside) at (B, S, 3) points in W."""
+        return self.point_outputs(context, p, torch.zeros_like(p[..., 0]))[..., 0]

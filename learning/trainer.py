@@ -1,0 +1,332 @@
+"""Training CGDF: the loop, checkpoints, resume, loss curves, DistributedDataParallel.
+
+Every random draw of step k comes from generators seeded by (seed, k) (objects, grasps, noise,
+dropout), and a checkpoint holds the model, the optimiser and the loss history, so a run killed
+at any moment and resumed from its last checkpoint continues with the same losses as a run that
+was never stopped (on the CPU, where torch's kernels are deterministic).
+
+Under ``torchrun`` (environment variable WORLD_SIZE > 1, gloo or NCCL) the objects of each
+step's global batch are split over the processes and their gradients are averaged with an
+all-reduce after every backward pass, which is what DistributedDataParallel does; it is done by
+hand because DDP's reducer does not see the double backward of the denoising loss. Each object
+slot of the global batch draws its data and noise from its own generator (seed, step, slot), so
+the processes together compute exactly the one-process step (dropout masks aside: they come
+from each process's own stream). Rank 0 alone writes checkpoints and plots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import drake_grasp
+from drake_grasp.files import atomic_output
+from learning.configs import CGDFConfig, config_from_dict, load_config
+from learning.data import ObjectDataset
+from learning.losses import denoising_loss, sdf_loss
+from learning.models import CGDF, gripper_query_points
+
+CHECKPOINT_NAME = "checkpoint.pt"
+CURVE_NAME = "loss_curve.png"
+
+
+@dataclass
+class TrainResult:
+    """What a training run leaves behind.
+
+    Attributes:
+        checkpoint: the checkpoint file. steps: total steps done (resumed ones included).
+        losses: (steps, 3) total, denoising and SDF loss of every step.
+        seconds: wall-clock seconds of this invocation. dataset_hash: sha256 of the files.
+    """
+
+    checkpoint: Path
+    steps: int
+    losses: np.ndarray
+    seconds: float
+    dataset_hash: str
+
+
+def resolve_device(device: str) -> torch.device:
+    """ "cpu", "cuda" or "auto" (cuda where available)."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"--device must be cpu, cuda or auto, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available; use --device cpu")
+    return torch.device(device)
+
+
+def build_model(config: CGDFConfig, gripper_name: str) -> CGDF:
+    """A fresh CGDF for a gripper (its query points from the gripper's SDF geometry)."""
+    gripper = drake_grasp.load_gripper(gripper_name)
+    return CGDF(config.model, gripper_query_points(gripper, config.model.query_points))
+
+
+def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, slots) -> dict:
+    """The batch of some object slots of a step: data, diffusion times t and noise z.
+
+    Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
+    """
+    items = []
+    for j in slots:
+        rng = np.random.default_rng([seed, step, int(j)])
+        item = dataset.draw(int(rng.integers(len(dataset))), rng)
+        shape = item["grasps"].shape[0]
+        t_min = config.diffusion.t_min
+        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(shape), dtype=torch.float32)
+        item["z"] = torch.as_tensor(rng.standard_normal((shape, 6)), dtype=torch.float32)
+        items.append(item)
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def step_losses(model, batch: dict, config: CGDFConfig):
+    """(total, denoising, sdf) losses of one batch (``draw_step``)."""
+    context = model.encode(batch["cloud"])
+
+    def energy(X, t):
+        return model.energy(context, X, t)
+
+    denoise = denoising_loss(
+        energy,
+        batch["grasps"],
+        sigma=config.diffusion.sigma,
+        t_min=config.diffusion.t_min,
+        t=batch["t"],
+        z=batch["z"],
+    )
+    sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], config.train.sdf_clip)
+    total = config.train.denoise_weight * denoise + config.train.sdf_weight * sdf
+    return total, denoise, sdf
+
+
+def _save_checkpoint(path: Path, state: dict) -> None:
+    with atomic_output(path) as temporary:
+        torch.save(state, temporary)
+
+
+def _plot_curve(path: Path, losses: np.ndarray, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 3.5))
+    steps = np.arange(1, len(losses) + 1)
+    window = max(1, len(losses) // 50)
+    for column, name in enumerate(("total", "denoising", "SDF")):
+        values = losses[:, column]
+        if window > 1:
+            values = np.convolve(values, np.ones(window) / window, mode="valid")
+        axis.plot(steps[: len(values)] + window - 1, values, label=name)
+    axis.set_yscale("log")
+    axis.set_xlabel("step")
+    axis.set_ylabel(f"loss (mean of {window} steps)")
+    axis.set_title(title)
+    axis.legend()
+    figure.tight_layout()
+    with atomic_output(path) as temporary:
+        figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+
+
+def _distributed() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not torch.distributed.is_initialized():
+        torch.distributed.init_process_group("gloo")
+    rank = torch.distributed.get_rank() if world > 1 else 0
+    return rank, world
+
+
+def train(
+    data: str | os.PathLike,
+    *,
+    out: str | os.PathLike,
+    config: str | os.PathLike | CGDFConfig | None = None,
+    steps: int | None = None,
+    minutes: float | None = None,
+    resume: bool = False,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+) -> TrainResult:
+    """Trains CGDF on a data set folder.
+
+    Args:
+        data: data set folder (``drake-grasp build``'s output) or a list of its files.
+        out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``).
+        config: preset name, YAML file or config (None: ``small``, or the checkpoint's when
+            resuming).
+        steps: total steps (resumed ones included). minutes: train for this long instead
+            (one of the two; neither: 1000 steps).
+        resume: continue from ``out``'s checkpoint (its config, data set and seed must match).
+        seed: of every draw. device: "cpu", "cuda" or "auto".
+        progress: tqdm bar on stderr with the loss and the time left.
+
+    Returns:
+        The run's ``TrainResult``.
+
+    Raises:
+        ValueError: both steps and minutes; a resume whose checkpoint disagrees (naming what).
+        FileNotFoundError: no data, or ``resume`` without a checkpoint.
+    """
+    if steps is not None and minutes is not None:
+        raise ValueError("give --steps or --minutes, not both")
+    started = time.monotonic()
+    out = Path(out)
+    checkpoint_path = out / CHECKPOINT_NAME
+    rank, world = _distributed()
+    torch_device = resolve_device(device)
+    state = None
+    if resume:
+        if not checkpoint_path.is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
+        state = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
+        stored = config_from_dict(state["config"])
+        if config is not None and load_config(config).to_dict() != stored.to_dict():
+            raise ValueError(
+                f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
+                "and other values; resume with the same --config"
+            )
+        if int(state["seed"]) != seed:
+            raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
+        cfg = stored
+    else:
+        cfg = load_config(config)
+    dataset = ObjectDataset(data, cfg.data, split="train", seed=seed)
+    if state is not None and state["dataset_hash"] != dataset.hash:
+        raise ValueError(
+            f"--resume: the data set changed since {checkpoint_path} (hash "
+            f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
+        )
+    torch.manual_seed(seed)
+    model = build_model(cfg, dataset.gripper).to(torch_device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
+    losses: list[list[float]] = []
+    done = 0
+    if state is not None:
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimizer"])
+        losses = [list(row) for row in state["losses"]]
+        done = int(state["step"])
+    if cfg.train.objects_per_batch % world:
+        raise ValueError(
+            f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
+            f"{world} processes; choose a multiple of {world}"
+        )
+    if world > 1:
+        for tensor in model.state_dict().values():
+            torch.distributed.broadcast(tensor, 0)
+    total_steps = steps if steps is not None else (None if minutes is not None else 1000)
+    deadline = started + 60 * minutes if minutes is not None else math.inf
+
+    def save(final: bool) -> None:
+        if rank != 0:
+            return
+        record = {
+            "model": model.state_dict(),
+            "optimizer": optimiser.state_dict(),
+            "step": done,
+            "losses": losses,
+            "config": cfg.to_dict(),
+            "dataset_hash": dataset.hash,
+            "dataset_files": [o.path.name for o in dataset.objects],
+            "gripper": dataset.gripper,
+            "code_version": drake_grasp.__version__,
+            "torch_version": torch.__version__,
+            "seed": seed,
+            "world_size": world,
+            "final": final,
+        }
+        out.mkdir(parents=True, exist_ok=True)
+        _save_checkpoint(checkpoint_path, record)
+        with atomic_output(out / "config.json") as temporary:
+            temporary.write_text(json.dumps(cfg.to_dict(), indent=2, sort_keys=True))
+        if losses:
+            _plot_curve(out / CURVE_NAME, np.array(losses), f"CGDF {cfg.preset}, {done} steps")
+
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_steps, initial=done, desc="train cgdf", file=sys.stderr, unit="step")
+    last_save = time.monotonic()
+    model.train()
+    while (total_steps is None or done < total_steps) and time.monotonic() < deadline:
+        slots = np.arange(cfg.train.objects_per_batch)[rank::world]
+        batch = {
+            k: v.to(torch_device) for k, v in draw_step(dataset, cfg, seed, done, slots).items()
+        }
+        torch.manual_seed(int(np.random.default_rng([seed, done, 2**31]).integers(2**62)) + rank)
+        total, denoise, sdf = step_losses(model, batch, cfg)
+        optimiser.zero_grad(set_to_none=True)
+        total.backward()
+        if world > 1:
+            for parameter in model.parameters():
+                if parameter.grad is None:
+                    parameter.grad = torch.zeros_like(parameter)
+                torch.distributed.all_reduce(parameter.grad)
+                parameter.grad /= world
+        if cfg.train.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.train.grad_clip)
+        optimiser.step()
+        row = torch.stack([total.detach(), denoise.detach(), sdf.detach()])
+        if world > 1:
+            torch.distributed.all_reduce(row)
+            row = row / world
+        losses.append([float(v) for v in row.cpu()])
+        done += 1
+        if bar is not None:
+            bar.update(1)
+            postfix = {"loss": f"{losses[-1][0]:.4f}"}
+            if minutes is not None:
+                postfix["left"] = f"{max(0.0, deadline - time.monotonic()) / 60:.1f} min"
+            bar.set_postfix(postfix, refresh=False)
+        every = cfg.train.checkpoint_steps
+        if time.monotonic() - last_save >= 60 * cfg.train.checkpoint_minutes or (
+            every > 0 and done % every == 0
+        ):
+            save(final=False)
+            last_save = time.monotonic()
+    save(final=True)
+    if bar is not None:
+        bar.close()
+    return TrainResult(
+        checkpoint=checkpoint_path,
+        steps=done,
+        losses=np.array(losses).reshape(-1, 3),
+        seconds=time.monotonic() - started,
+        dataset_hash=dataset.hash,
+    )
+
+
+def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu"):
+    """(model in eval mode, config, checkpoint record) of a checkpoint file.
+
+    Raises:
+        FileNotFoundError: no such file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    cfg = config_from_dict(state["config"])
+    model = build_model(cfg, state["gripper"])
+    model.load_state_dict(state["model"])
+    model.to(resolve_device(device)).eval()
+    return model, cfg, state
+
+
+def config_summary(config: CGDFConfig) -> dict:
+    """The config as a plain dict (for meta/config of generated files)."""
+    return dataclasses.asdict(config)

@@ -1,0 +1,160 @@
+"""Interrupted and concurrent builds, run as real ``drake-grasp build`` processes.
+
+Ctrl-C (SIGINT to the parent) must stop the build within seconds with exit status 130 and one
+line, the log must hold exactly the objects whose files exist, those files must read back, and
+no worker may survive; SIGKILL of the parent must take its workers with it; a second build into
+a folder in use must fail at once, naming the folder and the first build's PID.
+
+Before: SIGINT did nothing until every queued object was built, then printed a
+KeyboardInterrupt traceback over an empty log; after SIGKILL the workers went on writing into
+the folder and then idled forever; two builds into one folder both said "done".
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drake_grasp.dataset.readers import read_grasp_file
+
+# Enough objects that some are still queued or running when the first one is logged.
+OBJECTS = ["bucket", "crate", "stool", "tray", "saucepan", "monitor"]
+STARTUP_TIMEOUT_S = 600.0  # the machine may be shared: building the first object can be slow
+EXIT_TIMEOUT_S = 60.0
+
+
+def _start_build(out: Path, *extra: str) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", *OBJECTS]
+    argv += ["--out", str(out), "--singles", "60", "--workers", "2", "--no-progress", *extra]
+    # A session of its own: the signals of the test reach only the processes it names.
+    return subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+
+
+def _children(pid: int) -> list[int]:
+    """PIDs of the live processes whose parent is ``pid`` (Linux /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has exited; only its parent's reaping is left
+
+
+def _wait_for(condition, timeout: float, what: str, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if process.poll() is not None:
+            out, err = process.communicate()
+            pytest.fail(f"the build ended before {what}: {process.returncode}\n{err.decode()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.2)
+
+
+def _log_entries(out: Path) -> list[dict]:
+    path = out / "build_log.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigint_stops_the_build_logs_what_finished_and_leaves_no_worker(tmp_path):
+    out = tmp_path / "data"
+    process = _start_build(out)
+    _wait_for(lambda: len(_children(process.pid)) >= 2, STARTUP_TIMEOUT_S, "workers", process)
+    _wait_for(lambda: _log_entries(out), STARTUP_TIMEOUT_S, "a finished object", process)
+    workers = _children(process.pid)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=EXIT_TIMEOUT_S)
+    err = err.decode()
+    assert process.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("drake-grasp: interrupted: "), err
+    deadline = time.monotonic() + 10.0
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in workers if _alive(pid)], "workers survived the interrupt"
+    done = {e["name"] for e in _log_entries(out) if e["status"] == "done"}
+    assert done and len(done) < len(OBJECTS)
+    files = {p.stem for p in out.glob("*.h5")}
+    assert files == done, "the log and the folder disagree"
+    assert not list(out.glob("*.partial")), "a partial file was left behind"
+    for name in done:
+        data = read_grasp_file(out / f"{name}.h5")
+        assert data.format == "drake_grasp" and len(data) > 0
+    # The interrupted build resumes: the finished objects are skipped, the rest built.
+    resumed = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", *OBJECTS[:1]]
+        + ["--out", str(out), "--singles", "60", "--workers", "1", "--no-progress", "--resume"]
+        + ["--json"],
+        capture_output=True,
+        timeout=STARTUP_TIMEOUT_S,
+        check=False,
+    )
+    assert resumed.returncode == 0, resumed.stderr.decode()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_exit_when_the_parent_is_killed(tmp_path):
+    out = tmp_path / "data"
+    process = _start_build(out)
+    _wait_for(lambda: len(_children(process.pid)) >= 2, STARTUP_TIMEOUT_S, "workers", process)
+    time.sleep(3.0)  # the workers are inside their first object
+    workers = _children(process.pid)
+    os.kill(process.pid, signal.SIGKILL)
+    process.communicate(timeout=EXIT_TIMEOUT_S)
+    deadline = time.monotonic() + 5.0
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in workers if _alive(pid)], "workers outlived their parent"
+    files = sorted(p.name for p in out.iterdir())
+    time.sleep(2.0)
+    assert sorted(p.name for p in out.iterdir()) == files, "something still writes the folder"
+
+
+def test_second_build_into_a_folder_in_use_fails_at_once(tmp_path):
+    out = tmp_path / "data"
+    first = _start_build(out)
+    lock = out / ".drake_grasp.lock"
+    _wait_for(
+        lambda: lock.is_file() and f"PID {first.pid}" in lock.read_text(),
+        STARTUP_TIMEOUT_S,
+        "the first build's lock",
+        first,
+    )
+    try:
+        second = subprocess.run(
+            [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", "bucket"]
+            + ["--out", str(out), "--seed", "1", "--no-progress"],
+            capture_output=True,
+            timeout=STARTUP_TIMEOUT_S,
+            check=False,
+        )
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.communicate()
+    err = second.stderr.decode().strip()
+    assert second.returncode == 2, err
+    assert len(err.splitlines()) == 1 and str(out) in err and f"PID {first.pid}" in err

@@ -1,0 +1,196 @@
+"""learning.losses and learning.samplers on energies whose answers are known in closed form.
+
+The exact energy of data at x0 perturbed with std(t) is E = |x - x0|^2 / (2 std(t)^2): its
+denoising loss must vanish, Langevin dynamics on it must end at x0, and the sign-flipped energy
+must do neither (this is the check for a sign error in the target or in the update).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+import drake_grasp as dg
+from drake_grasp.pairing import grippers_collide
+from drake_grasp.poses import grasp_centers
+from learning.configs import DiffusionConfig, SamplerConfig
+from learning.losses import denoising_loss, sdf_loss
+from learning.samplers import (
+    TargetRegion,
+    energy_filter,
+    energy_gradient,
+    farthest_point_sampling,
+    farthest_region_pairs,
+    langevin,
+    max_energy,
+    parse_target_region,
+)
+from learning.se3 import noise_std, poses_to_coordinates
+
+torch.set_num_threads(1)
+SIGMA = 0.5
+X0 = torch.tensor([0.3, -0.2, 0.1, 0.2, 0.1, -0.3], dtype=torch.float64)
+
+
+def quadratic_energy(x0: torch.Tensor, sign: float = 1.0):
+    def energy(X, t):
+        x = poses_to_coordinates(X)
+        return sign * ((x - x0) ** 2).sum(-1) / (2 * noise_std(t, SIGMA) ** 2)
+
+    return energy
+
+
+def _pose(x: torch.Tensor) -> torch.Tensor:
+    from learning.se3 import coordinates_to_poses
+
+    return coordinates_to_poses(x)
+
+
+def test_denoising_target_vanishes_on_the_exact_energy_and_catches_a_flipped_sign():
+    g = torch.Generator().manual_seed(0)
+    X = _pose(X0.expand(64, 6))
+    t = 1e-4 + 0.1 * torch.rand(64, generator=g, dtype=torch.float64)
+    z = torch.randn(64, 6, generator=g, dtype=torch.float64)
+    kwargs = {"sigma": SIGMA, "t_min": 1e-5, "t": t, "z": z}
+    exact = denoising_loss(quadratic_energy(X0), X, **kwargs)
+    flipped = denoising_loss(quadratic_energy(X0, -1.0), X, **kwargs)
+    assert float(exact.detach()) < 1e-8
+    expected = 2 * (z / noise_std(t, SIGMA)[:, None]).abs().mean()  # |-g - g| = 2 |z / std|
+    assert float(flipped.detach()) == pytest.approx(float(expected), rel=1e-9)
+
+
+def test_energy_gradient_points_away_from_the_minimum():
+    x = X0 + torch.tensor([0.05, -0.02, 0.01, 0.03, 0.0, -0.01], dtype=torch.float64)
+    t = torch.full((1,), 0.2, dtype=torch.float64)
+    _, grad = energy_gradient(quadratic_energy(X0), _pose(x[None]), t)
+    np.testing.assert_allclose(grad[0], (x - X0) / noise_std(t, SIGMA) ** 2, rtol=1e-9, atol=1e-12)
+
+
+def _sampler(**changes) -> SamplerConfig:
+    values = {"steps": 10, "inner_steps": 2, "fit_steps": 5}
+    values.update(changes)
+    return SamplerConfig(**values)
+
+
+def _run(energy, n=64, seed=0, centre=None, **changes):
+    centre = torch.zeros(3, dtype=torch.float64) if centre is None else centre
+    return langevin(
+        energy,
+        n,
+        sampler=_sampler(**changes),
+        diffusion=DiffusionConfig(sigma=SIGMA),
+        centre=centre,
+        generator=torch.Generator().manual_seed(seed),
+    )
+
+
+def test_langevin_moves_samples_to_the_minimum():
+    X, energy = _run(quadratic_energy(X0))
+    p = X[:, :3, 3].numpy()
+    # Started with translations N(0, 0.25^2) and uniform rotations; end at x0.
+    np.testing.assert_allclose(p, np.broadcast_to(X0[:3].numpy(), p.shape), atol=0.01)
+    w = Rotation.from_matrix(X[:, :3, :3].numpy()).as_rotvec()
+    np.testing.assert_allclose(w, np.broadcast_to(X0[3:].numpy(), w.shape), atol=0.02)
+    R = X[:, :3, :3]
+    np.testing.assert_allclose(
+        R.transpose(1, 2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-9
+    )
+    assert energy.shape == (64,)
+    # The flipped energy pushes them away instead.
+    X_flipped, _ = _run(quadratic_energy(X0, -1.0), steps=3, fit_steps=0)
+    assert np.linalg.norm(X_flipped[:, :3, 3] - X0[:3], axis=1).min() > 0.5
+
+
+def test_langevin_is_deterministic_for_a_seed():
+    a, _ = _run(quadratic_energy(X0), n=8, seed=3)
+    b, _ = _run(quadratic_energy(X0), n=8, seed=3)
+    c, _ = _run(quadratic_energy(X0), n=8, seed=4, fit_steps=0)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_part_guidance_follows_the_larger_energy_and_reaches_the_part():
+    # The whole object has two good places, a and b; the part holds only a.
+    a = torch.tensor([0.3, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+    b = torch.tensor([-0.3, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=torch.float64)
+
+    def whole(X, t):
+        return torch.minimum(quadratic_energy(a)(X, t), quadratic_energy(b)(X, t))
+
+    part = quadratic_energy(a)
+    guided = max_energy(whole, part)
+    # Near b the part's energy is the larger one: the guided gradient is the part's.
+    X = _pose((b + 0.01)[None])
+    t = torch.full((1,), 0.1, dtype=torch.float64)
+    e_whole, _ = energy_gradient(whole, X, t)
+    e_part, g_part = energy_gradient(part, X, t)
+    e_guided, g_guided = energy_gradient(guided, X, t)
+    assert float(e_part) > float(e_whole)
+    assert float(e_guided) == float(e_part)
+    np.testing.assert_array_equal(g_guided, g_part)
+    # Unguided samples split between a and b; guided ones all end at a.
+    free, _ = _run(whole, n=64, seed=1)
+    on_b = (free[:, 0, 3] < 0).float().mean()
+    assert 0.2 < on_b < 0.8
+    X_guided, _ = _run(guided, n=64, seed=1)
+    np.testing.assert_allclose(X_guided[:, 0, 3], 0.3, atol=0.01)
+
+
+def test_energy_filter_keeps_the_lowest_quantile():
+    energy = np.array([5.0, 1.0, 3.0, 2.0, 4.0])
+    np.testing.assert_array_equal(energy_filter(energy, 0.5), [False, True, False, True, False])
+    assert energy_filter(energy, 1.0).all()
+
+
+def test_sdf_loss_clips_both_sides():
+    predicted = torch.tensor([0.5, -0.01, -3.0])
+    target = torch.tensor([0.1, 0.01, -2.0])
+    # Above 0.075 and below -1.25 both are clipped to the same value.
+    assert float(sdf_loss(predicted, target, (-1.25, 0.075))) == pytest.approx(0.02 / 3)
+
+
+def test_target_regions():
+    cloud = np.stack([np.linspace(-0.5, 0.5, 101), np.zeros(101), np.zeros(101)], 1)
+    nearest = parse_target_region("0.2,0,0").part(cloud, 11)
+    np.testing.assert_allclose(np.sort(nearest[:, 0]), np.linspace(0.15, 0.25, 11), atol=1e-12)
+    ball = parse_target_region("0.2,0,0,0.031").part(cloud, 100)
+    np.testing.assert_allclose(np.sort(ball[:, 0]), [0.17, 0.18, 0.19, 0.2, 0.21, 0.22, 0.23])
+    box = parse_target_region("box:0.4,-1,-1,1,1,1").part(cloud, 100)
+    assert len(box) == 11 and box[:, 0].min() == pytest.approx(0.4)
+    assert TargetRegion(points=cloud[:3]).part(cloud, 100).shape == (3, 3)
+    with pytest.raises(ValueError, match="holds no point"):
+        parse_target_region("5,5,5,0.1").part(cloud, 100)
+    with pytest.raises(ValueError, match="expected"):
+        parse_target_region("1,2")
+
+
+def test_farthest_point_sampling_on_a_line():
+    points = np.stack([np.linspace(0.0, 1.0, 11), np.zeros(11), np.zeros(11)], 1)
+    points[:, 0] **= 2  # the mean sits at 0.35: the farthest point from it is x = 1
+    chosen = farthest_point_sampling(points, 3)
+    np.testing.assert_array_equal(chosen[:2], [10, 0])
+
+
+def test_farthest_region_pairs_pair_the_ends_without_collisions():
+    gripper = dg.load_gripper("panda_hand")
+    cloud = np.stack([np.linspace(-0.6, 0.6, 121), np.zeros(121), np.zeros(121)], 1)
+
+    def grasp_at(x):  # approach -z from above, fingertip centre at (x, 0, 0)
+        X = np.eye(4)
+        X[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        X[:3, 3] = [x, 0.0, gripper.tcp_offset]
+        return X
+
+    xs = [-0.58, -0.57, 0.0, 0.01, 0.57, 0.58]
+    X = np.array([grasp_at(x) for x in xs])
+    energy = np.array([0.0, 1.0, -5.0, -5.0, 2.0, 0.5])
+    pairs, pair_energy = farthest_region_pairs(X, energy, cloud, (gripper, gripper), 2, regions=3)
+    assert pairs.shape == (2, 2, 4, 4)
+    centres = grasp_centers(pairs, gripper.tcp_offset)
+    # Both pairs join the two ends (the middle's low energies do not matter), best first.
+    assert (np.abs(centres[..., 0]) > 0.5).all()
+    assert (np.sign(centres[:, 0, 0]) != np.sign(centres[:, 1, 0])).all()
+    np.testing.assert_allclose(pair_energy, [0.5, 3.0])
+    assert not grippers_collide(pairs[:, 0], pairs[:, 1], (gripper, gripper)).any()

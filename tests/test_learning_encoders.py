@@ -1,0 +1,142 @@
+"""learning.encoders and learning.models: VN equivariance, the bilinear sampler, invariances."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+import drake_grasp as dg
+from learning.configs import preset_config
+from learning.encoders import (
+    VNPointNet,
+    bilinear_sample,
+    knn_cross_features,
+    vn_max_pool_cells,
+)
+from learning.models import CGDF, QUERY_BOX_MARGIN, gripper_query_points
+
+torch.set_num_threads(1)
+
+
+def _cloud(n=64, seed=0) -> torch.Tensor:
+    return torch.tensor(np.random.default_rng(seed).normal(size=(2, n, 3)) * 0.1)
+
+
+def _rotate(features: torch.Tensor, R: torch.Tensor) -> torch.Tensor:
+    return torch.einsum("ij,bcjn->bcin", R, features)
+
+
+@pytest.mark.parametrize("pool", ["none", "global"])
+def test_vn_features_rotate_with_the_cloud(pool):
+    torch.manual_seed(0)
+    net = VNPointNet(c_dim=4, hidden=8, blocks=3, knn=8, pool=pool).double()
+    p = _cloud()
+    p = p - p.mean(1, keepdim=True)
+    R = torch.tensor(Rotation.from_rotvec([0.7, -1.9, 0.4]).as_matrix())
+    rotated = net(p @ R.T)
+    assert rotated.shape == (2, 4, 3, 64)
+    np.testing.assert_allclose(rotated.detach(), _rotate(net(p), R).detach(), atol=1e-10)
+
+
+def test_cross_features_and_pooling_are_equivariant():
+    p = _cloud()
+    R = torch.tensor(Rotation.from_rotvec([-0.3, 0.2, 2.5]).as_matrix())
+    f, f_rot = knn_cross_features(p, 6), knn_cross_features(p @ R.T, 6)
+    np.testing.assert_allclose(
+        f_rot.flatten(3), _rotate(f.flatten(3), R), atol=1e-12
+    )  # kNN indices are rotation invariant, so the same neighbours are found
+    x = torch.randn(2, 5, 3, 64, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    cells = torch.randint(0, 7, (2, 64), generator=torch.Generator().manual_seed(2))
+    pooled = vn_max_pool_cells(x, cells, 7)
+    np.testing.assert_allclose(
+        vn_max_pool_cells(_rotate(x, R), cells, 7), _rotate(pooled, R), atol=1e-12
+    )
+    # Every pooled vector is the longest of its cell (checked by brute force).
+    for b, c, n in [(0, 0, 0), (1, 4, 17), (0, 2, 63)]:
+        members = torch.nonzero(cells[b] == cells[b, n])[:, 0]
+        longest = members[x[b, c, :, members].norm(dim=0).argmax()]
+        np.testing.assert_array_equal(pooled[b, c, :, n], x[b, c, :, longest])
+
+
+def _planes_and_points():
+    g = torch.Generator().manual_seed(0)
+    planes = torch.randn(2, 3, 5, 7, dtype=torch.float64, generator=g)
+    # Away from cell borders (the floor's kinks) and including points beyond the edges.
+    uv = torch.rand(2, 11, 2, dtype=torch.float64, generator=g) * 1.3 - 0.15
+    return planes, uv
+
+
+def test_bilinear_sampler_agrees_with_grid_sample():
+    planes, uv = _planes_and_points()
+    ours = bilinear_sample(planes, uv)
+    reference = torch.nn.functional.grid_sample(
+        planes,
+        (2 * uv - 1)[:, :, None],
+        mode="bilinear",
+        align_corners=True,
+        padding_mode="border",
+    )[..., 0]
+    np.testing.assert_allclose(ours, reference, atol=1e-14)
+
+
+def test_bilinear_sampler_is_twice_differentiable():
+    planes, uv = _planes_and_points()
+    uv = uv.clamp(0.01, 0.99)  # gradcheck's steps must not cross the clamped border
+    planes.requires_grad_(True)
+    uv.requires_grad_(True)
+    assert torch.autograd.gradcheck(bilinear_sample, (planes, uv))
+    assert torch.autograd.gradgradcheck(bilinear_sample, (planes, uv))
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return dg.load_gripper("panda_hand")
+
+
+@pytest.mark.parametrize("encoder", ["local", "global"])
+def test_energy_is_invariant_to_a_joint_translation(gripper, encoder):
+    config = preset_config("tiny").model
+    config = dataclasses.replace(config, encoder=encoder)
+    torch.manual_seed(0)
+    model = CGDF(config, gripper_query_points(gripper, config.query_points)).double().eval()
+    cloud = _cloud(128)
+    X = torch.eye(4, dtype=torch.float64).repeat(2, 5, 1, 1)
+    X[..., :3, :3] = torch.tensor(Rotation.random(10, random_state=0).as_matrix()).view(2, 5, 3, 3)
+    X[..., :3, 3] = 0.1 * torch.randn(2, 5, 3, dtype=torch.float64)
+    t = torch.full((2, 5), 0.3, dtype=torch.float64)
+    d = torch.tensor([0.7, -1.3, 0.25], dtype=torch.float64)
+    moved = X.clone()
+    moved[..., :3, 3] += d
+    e = model.energy(model.encode(cloud), X, t)
+    e_moved = model.energy(model.encode(cloud + d), moved, t)
+    np.testing.assert_allclose(e_moved.detach(), e.detach(), atol=1e-10)
+    # ... and it does depend on where the grasps are relative to the cloud.
+    shifted = X.clone()
+    shifted[..., :3, 3] += 0.05
+    assert (model.energy(model.encode(cloud), shifted, t) - e).abs().max() > 1e-6
+
+
+def test_query_points_come_from_each_grippers_geometry(gripper):
+    panda = gripper_query_points(gripper, 30)
+    robotiq = gripper_query_points(dg.load_gripper("robotiq_2f85"), 30)
+    assert panda.shape == robotiq.shape == (30, 3)
+    # The Robotiq's fingers reach 0.15 m along +z (its SDF), the Franka hand's 0.1124 m.
+    assert 0.10 < panda[:, 2].max() <= 0.1124 and 0.13 < robotiq[:, 2].max() <= 0.15
+    assert panda[:, 2].min() >= -QUERY_BOX_MARGIN
+    # The Franka's open boxes span x +-0.102 m, wider than the Robotiq's +-0.065 m.
+    assert np.abs(panda[:, 0]).max() > 0.09 > np.abs(robotiq[:, 0]).max()
+
+
+def test_paper_model_has_the_released_size(gripper):
+    config = preset_config("paper").model
+    model = CGDF(config, gripper_query_points(gripper, config.query_points))
+    count = sum(p.numel() for p in model.parameters())
+    unet = sum(p.numel() for p in model.encoder.unet.parameters())
+    assert 30e6 < count < 38e6  # DESIGN.md: about 34 M, ~94 % of them in the U-Net
+    assert 0.9 < unet / count < 0.97
+    assert model.features.layers[0].in_features == 3 * 44 + 3 + config.time_dim
+    assert model.energy_head[0].in_features == 210
