@@ -18,13 +18,31 @@ Usage: python analysis/stability_plots.py DATA_DIR --out DIR [--json]
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.dataset.build_log import read_build_log
+from drake_grasp.evaluation.report import json_text
+from drake_grasp.evaluation.statistics import auc_interval, wilson_interval
+from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.records import CategoryCounts, PairRecords
 from drake_grasp.reporting.stability_plots import write_stability_plots
+
+
+def auc_text(auc: float, n_positive: int, n_negative: int) -> str:
+    """ "0.540 [0.470, 0.610] (120/60)"; "n/a (120/0)" when undefined."""
+    interval = auc_interval(auc, n_positive, n_negative)
+    if interval is None:
+        return f"n/a ({n_positive}/{n_negative})"
+    return f"{auc:.3f} [{interval[0]:.3f}, {interval[1]:.3f}] ({n_positive}/{n_negative})"
+
+
+def rate_text(count: int, total: int) -> str:
+    """ "41.0 % [31.9, 50.8]" (95 % Wilson interval); "n/a" when total is 0."""
+    interval = wilson_interval(count, total)
+    if interval is None:
+        return "n/a"
+    return f"{100 * count / total:.1f} % [{100 * interval[0]:.1f}, {100 * interval[1]:.1f}]"
 
 
 def build_log_counts(data_dir: Path) -> dict[str, tuple[int, int]]:
@@ -81,28 +99,33 @@ def main(argv: list[str] | None = None) -> int:
 
     plots = write_stability_plots(records, categories, args.out, category_note=note)
     summary = plots.to_dict()
-    (args.out / "stability_plots.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(args.out / "stability_plots.json", json_text(summary) + "\n")
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary))
         return 0
     print(
         f"{len(records)} pairs from {len(files)} files, {int(records.simulated.sum())} "
         f"simulated; preset {records.preset}, threshold {records.threshold:g} N"
     )
-    print(f"{'quality':14s} {'AUC sim':>8s} {'AUC fc':>8s} {'med held':>10s} {'med failed':>10s}")
+    print("ROC AUC [95 % Hanley-McNeil interval] (positives/negatives)")
+    print(f"{'quality':14s} {'AUC, held lift':>32s} {'AUC, force-closure label':>32s}")
     for name, s in plots.separation.items():
-        print(
-            f"{name:14s} {s.auc:8.3f} {s.auc_force_closure:8.3f} {s.median_success:10.3g} "
-            f"{s.median_failure:10.3g}"
-        )
+        sim = auc_text(s.auc, s.n_success, s.n_failure)
+        fc = auc_text(s.auc_force_closure, s.n_fc_passing, s.n_fc_failing)
+        print(f"{name:14s} {sim:>32s} {fc:>32s}")
     r = plots.residuals
     print(
         f"residual medians (N): passing {r.median_passing:.3g}, failing {r.median_failing:.3g}"
         f"; {r.n_clipped} below {r.floor:g}"
     )
     for c in categories:
-        print(f"  {c.category:14s} {c.passing:>8d}/{c.labelled:<8d} {100 * c.fraction:6.1f} %")
-    print("confusion (force closure x simulation):", plots.confusion.to_dict())
+        share = rate_text(c.passing, c.labelled)
+        print(f"  {c.category:14s} {c.passing:>8d}/{c.labelled:<8d} {share}")
+    k = plots.confusion
+    print(
+        f"confusion (force closure x simulation): tp {k.tp}, fp {k.fp}, fn {k.fn}, tn {k.tn}; "
+        f"agreement {rate_text(k.tp + k.tn, k.n)}"
+    )
     print(f"wrote {len(plots.paths)} PNGs to {args.out}")
     return 0
 

@@ -6,7 +6,7 @@ percentage with its counts. Row labels per table:
 
 * 3.1: ``METHOD:SETTING`` with SETTING ``unconstrained`` or ``constrained``;
 * 4.2: ``MODEL:DATASET`` (the data set the model was trained on);
-* 4.3: ``random``, ``farthest`` and ``fc_selected``;
+* 4.3: ``random``, ``farthest`` and ``fc_selected`` (and optionally ``margin_selected``);
 * 5.1, 5.2, methods: the method (or ablation variant); ``methods`` takes ``--metrics``;
 * objects: one row, the evaluation of a folder, broken down per object.
 
@@ -71,8 +71,11 @@ def build_table(table: str, rows: list[tuple[str, str]], metrics: tuple[str, ...
         raise ValueError("each --row label may be given once")
     if table == "4.3":
         wanted = ("random", "farthest", "fc_selected")
-        if sorted(named) != sorted(wanted):
-            raise ValueError(f"Table 4.3 takes rows {', '.join(wanted)}; got {', '.join(named)}")
+        if not set(wanted) <= set(named) or not set(named) <= {*wanted, "margin_selected"}:
+            raise ValueError(
+                f"Table 4.3 takes rows {', '.join(wanted)} (and optionally margin_selected); "
+                f"got {', '.join(named)}"
+            )
         return table_4_3(**named)
     if table == "objects":
         if len(rows) != 1:

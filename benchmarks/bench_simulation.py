@@ -1,22 +1,25 @@
-"""Lift simulation: throughput, real-time factor, agreement of fast settings with the reference.
+"""Lift simulation: throughput before and after the speed-ups, and agreement with the reference.
 
 Samples collision-free dual-arm pairs on library objects (antipodal candidates of each gripper
 that close on the object, paired at random, grasp centres more than 0.1 m apart as in DG16M, kept
-when the scene finds the pair graspable), then, in one run:
+when the scene finds the pair graspable), or, with ``--dataset DIR``, takes a seeded random subset
+of the saved pairs (passing and failing) of each data set file in DIR, as ``drake-grasp build``
+wrote them. Then, in one run, before and after (and their ratio):
 
-- simulates them with the default ``LiftConfig`` on 1 worker and on ``--workers`` workers:
-  pair-episodes per second (the pool's start-up included and excluded) and the real-time factor
-  (simulated seconds per wall-clock second, per worker);
-- with ``--agreement``, simulates the same pairs with the careful reference
-  (``reference_lift_config``, 1 ms steps) and prints the share of identical outcomes (success)
-  and identical reasons, with the outcome mix.
-
-With ``--dataset DIR`` the pairs are instead a seeded random subset of the saved pairs (passing
-and failing) of each data set file in DIR, as ``drake-grasp build`` wrote them, simulated with the
-object and grippers the file names.
+- cold: one ``simulate_lift(scene, X_WG)`` call on ``--cold-pairs`` pairs of the first object,
+  pool start-up and diagram builds included. Before: ``LiftConfig(stop_on_slip=False,
+  stop_when_settled=False)`` on a freshly opened ``lift_worker_pool`` of ``--workers``
+  processes (this process waits), as ``simulate_lift`` ran before. After: the default call
+  (``LiftConfig()``: slips stop once decided, held episodes once settled; this process
+  simulates while ``--workers - 1`` spawned workers start);
+- warm: all pairs of all objects on one kept-open pool of ``--workers`` processes, start-up
+  excluded, before (no early stops) and after (default);
+- with ``--agreement``: the same pairs with the careful reference (``reference_lift_config``,
+  1 ms steps, every episode run to its end or drop), and the share of identical outcomes
+  (success) and reasons of before and after.
 
 Usage: python benchmarks/bench_simulation.py [--objects ... | --dataset DIR]
-       [--pairs-per-object 10] [--workers 2] [--agreement] [--json OUT]
+       [--pairs-per-object 10] [--cold-pairs 12] [--workers 2] [--agreement] [--json OUT]
 """
 
 from __future__ import annotations
@@ -24,15 +27,25 @@ from __future__ import annotations
 import argparse
 import collections
 import concurrent.futures
+import contextlib
+import dataclasses
 import json
 import multiprocessing
+import os
+import resource
 import time
+from pathlib import Path
 
 import numpy as np
 
 import drake_grasp as dg
 from drake_grasp.sampling import antipodal_candidate_poses
-from drake_grasp.simulation import LiftConfig, reference_lift_config, simulate_lift
+from drake_grasp.simulation import (
+    LiftConfig,
+    lift_worker_pool,
+    reference_lift_config,
+    simulate_lift,
+)
 
 DEFAULT_OBJECTS = [
     "bucket",
@@ -83,8 +96,6 @@ def sample_graspable_pairs(scene, num_pairs: int, seed: int) -> np.ndarray:
 
 def dataset_scenes_and_pairs(folder: str, pairs_per_object: int, seed: int):
     """(scene, X_WG) for a seeded subset of the saved pairs of each data set file in folder."""
-    from pathlib import Path
-
     from drake_grasp.evaluation.sources import load_source
 
     rng = np.random.default_rng(seed)
@@ -130,73 +141,115 @@ def _warm_up(_: int) -> None:
     import drake_grasp.simulation  # noqa: F401  (imports Drake in the worker)
 
 
+def _cpu_seconds(pool=None) -> float:
+    """CPU seconds used so far by this process, its reaped children and ``pool``'s workers.
+
+    Other jobs share the machine, so wall-clock rates swing with their load; CPU seconds per
+    pair-episode do not (Linux: the live workers' /proc/PID/stat).
+    """
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    total = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    for pid in getattr(pool, "_processes", None) or {}:
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def _ratio_line(label: str, before: tuple, after: tuple, pairs: int) -> str:
+    """before, after: (wall s, CPU s) of ``pairs`` pair-episodes."""
+    return (
+        f"{label}: before {pairs / before[0]:6.2f}, after {pairs / after[0]:6.2f} "
+        f"pair-episodes/s (x{before[0] / after[0]:.2f}); CPU per pair-episode "
+        f"{before[1] / pairs:.2f} s -> {after[1] / pairs:.2f} s (x{before[1] / after[1]:.2f})"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=DEFAULT_OBJECTS)
     parser.add_argument("--dataset", help="folder of data set files to draw the pairs from")
     parser.add_argument("--pairs-per-object", type=int, default=10)
+    parser.add_argument("--cold-pairs", type=int, default=12, help="pairs of the cold call")
     parser.add_argument("--grippers", nargs=2, default=["panda_hand", "robotiq_2f85"])
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--time-step", type=float, default=None, help="fast setting to test, s")
     parser.add_argument("--agreement", action="store_true", help="also run the 1 ms reference")
-    parser.add_argument(
-        "--also-time-steps",
-        nargs="*",
-        type=float,
-        default=[],
-        help="with --agreement: more fast time steps (s) to compare with the same reference",
-    )
-    parser.add_argument("--skip-single", action="store_true", help="skip the 1-worker timing")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the figures and outcomes as JSON")
     args = parser.parse_args()
 
-    config = LiftConfig()
-    if args.time_step is not None:
-        config = config.with_time_step(args.time_step)
+    after_config = LiftConfig()
+    before_config = dataclasses.replace(after_config, stop_on_slip=False, stop_when_settled=False)
     grippers = tuple(dg.load_gripper(g) for g in args.grippers)
     if args.dataset:
-        sources = dataset_scenes_and_pairs(args.dataset, args.pairs_per_object, args.seed)
+        sources = dataset_scenes_and_pairs(
+            args.dataset, max(args.pairs_per_object, args.cold_pairs), args.seed
+        )
     else:
         sources = (
-            (name, scene, sample_graspable_pairs(scene, args.pairs_per_object, args.seed))
+            (
+                name,
+                scene,
+                sample_graspable_pairs(
+                    scene, max(args.pairs_per_object, args.cold_pairs), args.seed
+                ),
+            )
             for name in args.objects
             for scene in [dg.GraspScene(dg.load_object(name, seed=args.seed), grippers=grippers)]
         )
-    scenes, pairs = [], []
+    scenes, pairs, cold = [], [], None
     for name, scene, X_WG in sources:
+        if cold is None and len(X_WG) >= args.cold_pairs:
+            cold = (name, scene, X_WG[: args.cold_pairs])
+        X_WG = X_WG[: args.pairs_per_object]
         print(f"{name:10s} {scene.obj.mass:6.2f} kg  {len(X_WG)} pairs", flush=True)
         scenes.append(scene)
         pairs.append(X_WG)
     total = sum(len(p) for p in pairs)
     print(
-        f"{total} pairs; time step {config.plant.time_step * 1e3:g} ms, episode "
-        f"{config.end_time:.2f} s simulated (reasons end some episodes early)"
+        f"{total} pairs; time step {after_config.plant.time_step * 1e3:g} ms, episode "
+        f"{after_config.end_time:.2f} s simulated (reasons end some episodes early)"
     )
+    figures = {"pairs": total, "time_step": after_config.plant.time_step, "workers": args.workers}
 
-    def run(cfg, workers, executor=None):
-        start = time.perf_counter()
+    if cold is not None:
+        name, scene, X_WG = cold
+        start, cpu = time.perf_counter(), _cpu_seconds()
+        with lift_worker_pool(args.workers) as pool:
+            cold_before = simulate_lift(
+                scene, X_WG, config=before_config, seed=args.seed, executor=pool
+            )
+        cost_before = (time.perf_counter() - start, _cpu_seconds() - cpu)
+        start, cpu = time.perf_counter(), _cpu_seconds()
+        cold_after = simulate_lift(scene, X_WG, workers=args.workers, seed=args.seed)
+        cost_after = (time.perf_counter() - start, _cpu_seconds() - cpu)
+        figures["cold"] = {
+            "object": name,
+            "pairs": len(X_WG),
+            "before_wall_cpu_s": cost_before,
+            "after_wall_cpu_s": cost_after,
+            "before_episodes_per_s": len(X_WG) / cost_before[0],
+            "after_episodes_per_s": len(X_WG) / cost_after[0],
+            "identical_success": float(np.mean(cold_before.success == cold_after.success)),
+        }
+        print(
+            _ratio_line(
+                f"cold call, {len(X_WG)} pairs of {name}", cost_before, cost_after, len(X_WG)
+            )
+            + f"; identical success {100 * figures['cold']['identical_success']:.0f}%"
+        )
+
+    def run(cfg, executor):
+        start, cpu = time.perf_counter(), _cpu_seconds(executor)
         results = [
-            simulate_lift(s, p, config=cfg, workers=workers, seed=args.seed, executor=executor)
+            simulate_lift(s, p, config=cfg, seed=args.seed, executor=executor)
             for s, p in zip(scenes, pairs, strict=True)
             if len(p)
         ]
-        wall = time.perf_counter() - start
-        return dg.LiftResult.concatenate(results), wall
+        cost = (time.perf_counter() - start, _cpu_seconds(executor) - cpu)
+        return dg.LiftResult.concatenate(results), cost
 
-    figures = {"pairs": total, "time_step": config.plant.time_step, "workers": args.workers}
-    if not args.skip_single:
-        fast, wall_1 = run(config, 1)
-        simulated = float(fast.end_time.sum())
-        figures.update(
-            episodes_per_s_1_worker=total / wall_1,
-            real_time_factor_1_worker=simulated / wall_1,
-            median_simulated_s=float(np.median(fast.end_time)),
-        )
-        print(
-            f"1 worker : {total / wall_1:6.2f} pair-episodes/s, real-time factor "
-            f"{simulated / wall_1:5.2f} (simulated {simulated:.0f} s in {wall_1:.0f} s)"
-        )
     start = time.perf_counter()
     pool = concurrent.futures.ProcessPoolExecutor(
         args.workers, mp_context=multiprocessing.get_context("spawn")
@@ -204,50 +257,53 @@ def main() -> None:
     list(pool.map(_warm_up, range(args.workers)))
     figures["pool_start_s"] = time.perf_counter() - start
     print(f"pool of {args.workers} started in {figures['pool_start_s']:.1f} s")
-    fast_n, wall_n = run(config, args.workers, executor=pool)
-    simulated = float(fast_n.end_time.sum())
-    figures.update(
-        episodes_per_s_n_workers=total / wall_n,
-        real_time_factor_per_worker=simulated / wall_n / args.workers,
-        outcomes=dict(collections.Counter(fast_n.reason.tolist())),
+    before, cost_before = run(before_config, pool)
+    after, cost_after = run(after_config, pool)
+    wall_before, wall_after = cost_before[0], cost_after[0]
+    figures["warm"] = {
+        "before_wall_cpu_s": cost_before,
+        "after_wall_cpu_s": cost_after,
+        "before_episodes_per_s": total / wall_before,
+        "after_episodes_per_s": total / wall_after,
+        "before_simulated_s": float(before.end_time.sum()),
+        "after_simulated_s": float(after.end_time.sum()),
+        "identical_success": float(np.mean(before.success == after.success)),
+        "identical_reason": float(np.mean(before.reason == after.reason)),
+    }
+    print(
+        _ratio_line(
+            f"kept-open pool of {args.workers}, {total} pairs", cost_before, cost_after, total
+        )
+        + f"; simulated {figures['warm']['before_simulated_s']:.0f} s -> "
+        f"{figures['warm']['after_simulated_s']:.0f} s"
     )
     print(
-        f"{args.workers} workers: {total / wall_n:6.2f} pair-episodes/s (one pool, start-up "
-        f"excluded, diagrams built in it), real-time factor per worker "
-        f"{simulated / wall_n / args.workers:5.2f}"
+        f"after vs before: identical success {100 * figures['warm']['identical_success']:.1f}%,"
+        f" identical reason {100 * figures['warm']['identical_reason']:.1f}%"
     )
-    if not args.skip_single:
-        same = np.array_equal(fast.reason, fast_n.reason) and np.array_equal(
-            fast.displacement, fast_n.displacement, equal_nan=True
-        )
-        figures["identical_across_worker_counts"] = bool(same)
-        print(f"results identical with 1 and {args.workers} workers: {same}")
-    print("outcomes:", dict(collections.Counter(fast_n.reason.tolist())))
-
-    figures["reason"] = fast_n.reason.tolist()
-    figures["displacement"] = fast_n.displacement.tolist()
+    print("outcomes after:", dict(collections.Counter(after.reason.tolist())))
+    figures["reason"] = after.reason.tolist()
+    figures["displacement"] = after.displacement.tolist()
     if args.agreement:
-        reference_config = reference_lift_config(config)
-        reference, wall_r = run(reference_config, args.workers, executor=pool)
+        reference_config = reference_lift_config(after_config)
+        reference, (wall_r, _) = run(reference_config, pool)
         figures.update(
             reference_time_step=reference_config.plant.time_step,
             reference_episodes_per_s=total / wall_r,
             reference_outcomes=dict(collections.Counter(reference.reason.tolist())),
             reference_reason=reference.reason.tolist(),
-            reference_displacement=reference.displacement.tolist(),
+            agreement={
+                "before": _agreement(before, reference, total / wall_before),
+                "after": _agreement(after, reference, total / wall_after),
+            },
         )
         print(
             f"reference {reference_config.plant.time_step * 1e3:g} ms: "
             f"{total / wall_r:.2f} pair-episodes/s; outcomes {figures['reference_outcomes']}"
         )
-        figures["agreement"] = {}
-        candidates = [(config.plant.time_step, fast_n, wall_n)]
-        for time_step in args.also_time_steps:
-            other, wall_o = run(config.with_time_step(time_step), args.workers, executor=pool)
-            candidates.append((time_step, other, wall_o))
-        for time_step, fast_k, wall_k in candidates:
-            figures["agreement"][str(time_step)] = _agreement(fast_k, reference, total / wall_k)
-            _print_agreement(time_step, fast_k, reference, total / wall_k)
+        for label, result, wall in (("before", before, wall_before), ("after", after, wall_after)):
+            print(f"{label}: ", end="")
+            _print_agreement(after_config.plant.time_step, result, reference, total / wall)
     pool.shutdown()
     if args.json:
         with open(args.json, "w") as f:

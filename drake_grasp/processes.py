@@ -17,6 +17,7 @@ import concurrent.futures
 import contextlib
 import ctypes
 import multiprocessing
+import multiprocessing.context
 import os
 import signal
 import sys
@@ -85,7 +86,11 @@ def stop_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
 
 @contextlib.contextmanager
 def process_pool(
-    workers: int, *, initializer: Callable | None = None, initargs: tuple = ()
+    workers: int,
+    *,
+    initializer: Callable | None = None,
+    initargs: tuple = (),
+    context: multiprocessing.context.BaseContext | None = None,
 ) -> Iterator[concurrent.futures.ProcessPoolExecutor]:
     """A spawn process pool whose workers stop on an error or Ctrl-C and die with the parent.
 
@@ -97,13 +102,15 @@ def process_pool(
         workers: worker processes (>= 1).
         initializer: called with ``initargs`` in each worker after it starts.
         initargs: arguments of ``initializer`` (picklable).
+        context: the start method's context; None for ``spawn_context()`` (a caller whose main
+            module spawned workers cannot re-import may pass "fork", as the lift simulation does).
 
     Yields:
         The pool.
     """
     pool = concurrent.futures.ProcessPoolExecutor(
         max_workers=workers,
-        mp_context=spawn_context(),
+        mp_context=context or spawn_context(),
         initializer=_init_worker,
         initargs=(
             os.getpid(),

@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -197,6 +198,8 @@ class ObjectDataset(torch.utils.data.Dataset):
         config: what to serve.
         split: "train" (without the held-out objects), "held_out" or "all".
         seed: of ``__getitem__``'s draws (index i, draw ``seed``).
+        progress: a tqdm bar on stderr over the files (the first read of a file computes its
+            SDF cache: seconds per object).
 
     Raises:
         ValueError: the split holds no object with positive grasps of the gripper.
@@ -209,13 +212,19 @@ class ObjectDataset(torch.utils.data.Dataset):
         *,
         split: str = "train",
         seed: int = 0,
+        progress: bool = False,
     ):
         if split not in ("train", "held_out", "all"):
             raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
         self.config, self.seed = config, seed
         self.files = data_files(data)
         self.gripper = config.gripper or file_gripper(self.files[0])
-        objects = [load_object_data(p, config, self.gripper) for p in self.files]
+        files = self.files
+        if progress:
+            from tqdm import tqdm
+
+            files = tqdm(files, desc="learning data", unit="object", file=sys.stderr)
+        objects = [load_object_data(p, config, self.gripper) for p in files]
         if split != "all":
             keep_held_out = split == "held_out"
             objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
@@ -257,11 +266,6 @@ class ObjectDataset(torch.utils.data.Dataset):
             "sdf_points": torch.as_tensor(sdf_points, dtype=torch.float32),
             "sdf": torch.as_tensor(sdf, dtype=torch.float32),
         }
-
-    def batch(self, indices, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        """The draws of several objects stacked along a new first axis."""
-        items = [self.draw(int(i), rng) for i in indices]
-        return {key: torch.stack([item[key] for item in items]) for key in items[0]}
 
 
 def augmentation_rotation(kind: str, rng: np.random.Generator) -> np.ndarray:

@@ -37,27 +37,31 @@ class VNLinear(nn.Module):
 
 
 class VNLeakyReLU(nn.Module):
-    """Leaky ReLU along a learned direction d = U x: the part of x against d is removed."""
+    """Leaky ReLU along a learned direction d = U x: the part of x against d is removed.
 
-    def __init__(self, channels: int, slope: float = 0.2):
+    ``shared``: one direction for all channels (cheaper where features are many, as on the
+    kNN edges).
+    """
+
+    def __init__(self, channels: int, slope: float = 0.2, *, shared: bool = False):
         super().__init__()
-        self.direction = VNLinear(channels, channels)
+        self.direction = VNLinear(channels, 1 if shared else channels)
         self.slope = slope
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = self.direction(x)
         dot = (x * d).sum(2, keepdim=True)
         norm2 = (d * d).sum(2, keepdim=True)
-        projected = x - dot / (norm2 + _EPS) * d
-        rectified = torch.where(dot >= 0, x, projected)
-        return self.slope * x + (1 - self.slope) * rectified
+        # Where x points against d, remove its component along d (scaled by 1 - slope).
+        against = (dot < 0).to(x.dtype) * (1 - self.slope)
+        return x - against * (dot / (norm2 + _EPS)) * d
 
 
 class VNLinearLeakyReLU(nn.Module):
-    def __init__(self, c_in: int, c_out: int):
+    def __init__(self, c_in: int, c_out: int, *, shared: bool = False):
         super().__init__()
         self.linear = VNLinear(c_in, c_out)
-        self.act = VNLeakyReLU(c_out)
+        self.act = VNLeakyReLU(c_out, shared=shared)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.act(self.linear(x))
@@ -116,7 +120,8 @@ def vn_max_pool_cells(x: torch.Tensor, cells: torch.Tensor, num_cells: int) -> t
         (B, C, 3, N).
     """
     B, C, _, N = x.shape
-    norm = x.detach().norm(dim=2)  # (B, C, N): the choice, not the value, is non-differentiable
+    # (B, C, N) squared norms: the choice, not the value, is non-differentiable.
+    norm = (x.detach() ** 2).sum(2)
     index = cells[:, None].expand(B, C, N)
     best = torch.full((B, C, num_cells), -1.0, dtype=norm.dtype, device=x.device)
     best = best.scatter_reduce(2, index, norm, "amax")
@@ -223,8 +228,9 @@ class VNPointNet(nn.Module):
             raise ValueError(f"pool must be 'local', 'global' or 'none', got {pool!r}")
         self.knn, self.pool = knn, pool
         self.half_extent, self.resolution = half_extent, resolution
-        self.conv_pos = VNLinearLeakyReLU(3, 2 * hidden)
-        self.fc_pos = VNLinear(2 * hidden, 2 * hidden)
+        # On the N x k edges: ``hidden`` channels with one shared direction keep it affordable.
+        self.conv_pos = VNLinearLeakyReLU(3, hidden, shared=True)
+        self.fc_pos = VNLinear(hidden, 2 * hidden)
         self.blocks = nn.ModuleList(VNResnetBlock(2 * hidden, hidden) for _ in range(blocks))
         self.fc_c = VNLinear(hidden, c_dim)
 

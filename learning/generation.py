@@ -19,12 +19,14 @@ import trimesh
 
 import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from learning.samplers import (
     TargetRegion,
     energy_filter,
     farthest_region_pairs,
     langevin,
     max_energy,
+    on_region,
     parse_target_region,
 )
 from learning.se3 import nearest_rotation
@@ -123,6 +125,7 @@ def generate(
     scale: float | None = None,
     points: np.ndarray | str | os.PathLike | None = None,
     target_region: TargetRegion | str | None = None,
+    region_mode: str = "guided",
     pairs: bool = False,
     seed: int = 0,
     device: str = "cpu",
@@ -135,7 +138,10 @@ def generate(
         out: generated-grasps file to write (``.h5``), or None.
         object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
             ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
-        target_region: part-guided sampling on this region (``TargetRegion`` or its text).
+        target_region: sample on this region (``TargetRegion`` or its text).
+        region_mode: "guided" (part-guided diffusion) or "filter" (the naive alternative of
+            the sample-efficiency ablation: sample on the whole object, keep the grasps whose
+            centre is within the TG threshold, 6 cm, of a part point).
         pairs: also form dual-arm pairs by the farthest-region heuristic.
         seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
 
@@ -165,6 +171,8 @@ def generate(
             name, object_file, object_seed_out = Path(mesh).stem, str(mesh), -1
             category, scale_out = "mesh", 1.0 if scale is None else float(scale)
         cloud = object_cloud(obj, num_points, seed)
+    if region_mode not in ("guided", "filter"):
+        raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
     part = None
     if target_region is not None:
         region = (
@@ -172,8 +180,14 @@ def generate(
         )
         part = region.part(cloud, config.sampler.part_points)
     count = 2 * n if pairs else n
-    X, energy = sample_grasps(model, cloud, count, config=config, seed=seed, part=part)
+    guided = part is not None and region_mode == "guided"
+    X, energy = sample_grasps(
+        model, cloud, count, config=config, seed=seed, part=part if guided else None
+    )
+    sampled = len(X)
     keep = energy_filter(energy, config.sampler.energy_quantile)
+    if part is not None and not guided:
+        keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
     X, energy = X[keep], energy[keep]
     pair_X = pair_energy = None
     if pairs:
@@ -192,7 +206,10 @@ def generate(
             "n": int(n),
             "sampler": dict(vars(config.sampler)),
             "diffusion": dict(vars(config.diffusion)),
-            "part_guided": part is not None,
+            "part_guided": guided,
+            "region_filter": part is not None and not guided,
+            "sampled": sampled,
+            "kept": len(X),
             "pairs": "farthest_regions" if pairs else None,
             "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
         }

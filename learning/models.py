@@ -27,6 +27,8 @@ from learning.encoders import make_encoder
 # (x +-0.0875, y +-0.0625, z -0.025..0.15 for the Robotiq 2F-85) is its bounds grown by ~2.5 cm.
 QUERY_BOX_MARGIN = 0.025
 QUERY_POINTS_SEED = 0
+# Bumped whenever a change to the modules makes older checkpoints unloadable.
+MODEL_VERSION = 1
 
 
 def gripper_query_points(gripper, count: int, *, seed: int = QUERY_POINTS_SEED) -> np.ndarray:

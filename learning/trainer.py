@@ -6,9 +6,10 @@ at any moment and resumed from its last checkpoint continues with the same losse
 was never stopped (on the CPU, where torch's kernels are deterministic).
 
 Under ``torchrun`` (environment variable WORLD_SIZE > 1, gloo or NCCL) the objects of each
-step's global batch are split over the processes and their gradients are averaged with an
-all-reduce after every backward pass, which is what DistributedDataParallel does; it is done by
-hand because DDP's reducer does not see the double backward of the denoising loss. Each object
+step's global batch are split over the processes and their gradients are averaged with one
+all-reduce per parameter after the backward pass: the reduction DistributedDataParallel performs,
+written out because the denoising loss calls ``torch.autograd.grad`` inside the step, which
+DDP's documentation excludes. Each object
 slot of the global batch draws its data and noise from its own generator (seed, step, slot), so
 the processes together compute exactly the one-process step (dropout masks aside: they come
 from each process's own stream). Rank 0 alone writes checkpoints and plots.
@@ -16,7 +17,6 @@ from each process's own stream). Rank 0 alone writes checkpoints and plots.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -33,7 +33,7 @@ from drake_grasp.files import atomic_output
 from learning.configs import CGDFConfig, config_from_dict, load_config
 from learning.data import ObjectDataset
 from learning.losses import denoising_loss, sdf_loss
-from learning.models import CGDF, gripper_query_points
+from learning.models import CGDF, MODEL_VERSION, gripper_query_points
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_NAME = "loss_curve.png"
@@ -140,12 +140,16 @@ def _plot_curve(path: Path, losses: np.ndarray, title: str) -> None:
     plt.close(figure)
 
 
-def _distributed() -> tuple[int, int]:
+def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
+    """(rank, world size, this process's device) under torchrun; (0, 1, device) otherwise."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world > 1 and not torch.distributed.is_initialized():
-        torch.distributed.init_process_group("gloo")
-    rank = torch.distributed.get_rank() if world > 1 else 0
-    return rank, world
+    if world == 1:
+        return 0, 1, device
+    if not torch.distributed.is_initialized():
+        torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if device.type == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+    return torch.distributed.get_rank(), world, device
 
 
 def train(
@@ -185,13 +189,12 @@ def train(
     started = time.monotonic()
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
-    rank, world = _distributed()
-    torch_device = resolve_device(device)
+    rank, world, torch_device = _distributed(resolve_device(device))
     state = None
     if resume:
         if not checkpoint_path.is_file():
             raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
-        state = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
+        state = read_checkpoint(checkpoint_path)
         stored = config_from_dict(state["config"])
         if config is not None and load_config(config).to_dict() != stored.to_dict():
             raise ValueError(
@@ -203,7 +206,9 @@ def train(
         cfg = stored
     else:
         cfg = load_config(config)
-    dataset = ObjectDataset(data, cfg.data, split="train", seed=seed)
+    dataset = ObjectDataset(
+        data, cfg.data, split="train", seed=seed, progress=progress and rank == 0
+    )
     if state is not None and state["dataset_hash"] != dataset.hash:
         raise ValueError(
             f"--resume: the data set changed since {checkpoint_path} (hash "
@@ -228,7 +233,8 @@ def train(
         for tensor in model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
     total_steps = steps if steps is not None else (None if minutes is not None else 1000)
-    deadline = started + 60 * minutes if minutes is not None else math.inf
+    # --minutes counts training only: the first run's SDF cache may take a while to fill.
+    deadline = time.monotonic() + 60 * minutes if minutes is not None else math.inf
 
     def save(final: bool) -> None:
         if rank != 0:
@@ -243,6 +249,7 @@ def train(
             "dataset_files": [o.path.name for o in dataset.objects],
             "gripper": dataset.gripper,
             "code_version": drake_grasp.__version__,
+            "model_version": MODEL_VERSION,
             "torch_version": torch.__version__,
             "seed": seed,
             "world_size": world,
@@ -310,6 +317,23 @@ def train(
     )
 
 
+def read_checkpoint(path: Path) -> dict:
+    """A checkpoint's record (on the CPU), checked to be of this code's model version.
+
+    Raises:
+        ValueError: another model version (naming both and the fix).
+    """
+    # weights_only=False: the record holds the config and the loss history, plain Python data
+    # of our own making; only load checkpoints you trust.
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if state.get("model_version") != MODEL_VERSION:
+        raise ValueError(
+            f"checkpoint {str(path)!r} holds model version {state.get('model_version')}, this "
+            f"code reads version {MODEL_VERSION}; retrain it with drake-grasp train"
+        )
+    return state
+
+
 def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu"):
     """(model in eval mode, config, checkpoint record) of a checkpoint file.
 
@@ -319,14 +343,9 @@ def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu"):
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = read_checkpoint(path)
     cfg = config_from_dict(state["config"])
     model = build_model(cfg, state["gripper"])
     model.load_state_dict(state["model"])
     model.to(resolve_device(device)).eval()
     return model, cfg, state
-
-
-def config_summary(config: CGDFConfig) -> dict:
-    """The config as a plain dict (for meta/config of generated files)."""
-    return dataclasses.asdict(config)

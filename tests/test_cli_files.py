@@ -213,3 +213,18 @@ def test_short_reprs(grippers):
     ]:
         text = repr(value)
         assert name in text and len(text) < 200 and "array" not in text, text
+
+
+def test_report_page_fits_a_phone(tmp_path):
+    from drake_grasp.reporting.report_page import Heading, Images, Links, page_html
+
+    blocks = [
+        Heading("drake-grasp report", 1),
+        Links((("summary.json", tmp_path / "summary.json", ""),)),
+        Heading("Grasp pictures"),
+        Images((("bucket", tmp_path / "pictures" / "bucket.png"),)),
+    ]
+    page = page_html(blocks, tmp_path)
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
+    assert "max-width: 100%" in page and 'href="summary.json"' in page
+    assert page.index("<h2>Grasp pictures</h2>") < page.index('src="pictures/bucket.png"')

@@ -158,3 +158,35 @@ def test_second_build_into_a_folder_in_use_fails_at_once(tmp_path):
     err = second.stderr.decode().strip()
     assert second.returncode == 2, err
     assert len(err.splitlines()) == 1 and str(out) in err and f"PID {first.pid}" in err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigint_stops_the_report_and_its_lift_workers(tmp_path):
+    data = tmp_path / "data"
+    built = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", "crate", "--out"]
+        + [str(data), "--singles", "30", "--workers", "1", "--no-progress"],
+        capture_output=True,
+        timeout=STARTUP_TIMEOUT_S,
+        check=False,
+    )
+    assert built.returncode == 0, built.stderr.decode()
+    argv = [sys.executable, "-m", "drake_grasp.cli", "report", str(data), "--out"]
+    argv += [str(tmp_path / "report"), "--sim-pairs", "24", "--workers", "2", "--quiet"]
+    process = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    # The lift workers start with the first lifts (with, on Linux, the pool's resource tracker).
+    _wait_for(lambda: len(_children(process.pid)) >= 2, STARTUP_TIMEOUT_S, "lifts", process)
+    time.sleep(1.0)
+    children = _children(process.pid)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=EXIT_TIMEOUT_S)
+    err = err.decode()
+    assert process.returncode == 130, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("drake-grasp: interrupted: "), err
+    deadline = time.monotonic() + 10.0
+    while any(map(_alive, children)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [pid for pid in children if _alive(pid)], "lift workers survived the interrupt"

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from drake_grasp.cli import build_parser, main, parse_args
+from drake_grasp.cli import COMMAND_MODULES, build_parser, main, parse_args
 from drake_grasp.commands import build as build_command
 from drake_grasp.commands import report as report_command
 from drake_grasp.commands.common import field_value
@@ -105,16 +105,10 @@ def test_flag_defaults_are_the_config_dataclass_defaults(argv, module, config_cl
 def test_no_command_declares_a_literal_numeric_default():
     """A lint rule: a count's default is read from a dataclass or signature, never written.
 
-    Allowed literals: seeds and indices that belong to the command itself (0), the output
-    folder name of the demo. Before: --singles 500, --max-passing 2000, --sim-pairs 24, ...
-    were declared again in the commands.
+    Allowed literals: seeds (0 by convention; a seed that sets a config field is checked by
+    the test above) and simulate's pair index. Before: --singles 500, --max-passing 2000,
+    --sim-pairs 24, ... were declared again in the commands.
     """
-    allowed = {
-        ("simulate.py", "--index"),
-        ("simulate.py", "--seed"),
-        ("evaluate.py", "--seed"),
-        ("objects.py", "--seed"),
-    }
     offenders = []
     for path in sorted(COMMANDS_DIR.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
@@ -130,7 +124,8 @@ def test_no_command_declares_a_literal_numeric_default():
                     and isinstance(value, ast.Constant)
                     and isinstance(value.value, int | float)
                     and not isinstance(value.value, bool)
-                    and (path.name, flag) not in allowed
+                    and not flag.endswith("seed")
+                    and (path.name, flag) != ("simulate.py", "--index")
                 ):
                     offenders.append(f"{path.name} {flag}={value.value}")
     assert not offenders, offenders
@@ -171,9 +166,7 @@ def _actions(parser: argparse.ArgumentParser):
             yield parser, action
 
 
-@pytest.mark.parametrize(
-    "command", ["objects", "grippers", "build", "evaluate", "simulate", "report", "demo"]
-)
+@pytest.mark.parametrize("command", [m.__name__.rsplit(".", 1)[1] for m in COMMAND_MODULES])
 def test_help_shows_every_default(command):
     parser = build_parser([command])
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[
@@ -190,3 +183,17 @@ def test_help_shows_every_default(command):
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"drake-grasp {metadata.version('drake-grasp')}"
+
+
+def test_report_config_file_sets_defaults_and_flags_override_it(tmp_path):
+    path = tmp_path / "report.yaml"
+    path.write_text("sim_pairs: 5\nseed: 3\nlift:\n  lift_height: 0.2\n")
+    argv = ["report", "d", "--out", "r", "--config", str(path)]
+    args = parse_args(argv)
+    assert (args.sim_pairs, args.seed) == (5, 3)
+    config = report_command.apply_flags(args.loaded_config, args, report_command.CONFIG_FIELDS)
+    assert (config.sim_pairs, config.seed, config.lift.lift_height) == (5, 3, 0.2)
+    args = parse_args([*argv, "--seed", "4"])
+    assert (
+        report_command.apply_flags(args.loaded_config, args, report_command.CONFIG_FIELDS).seed == 4
+    )

@@ -74,3 +74,24 @@ def test_workers_exit_when_their_parent_is_killed():
         os.kill(parent.pid, signal.SIGKILL)
         parent.communicate(timeout=30)
     assert not _wait_until_gone(workers, 5.0), "workers outlived their parent"
+
+
+@pytest.mark.parametrize("threads", [0, 3])
+def test_evaluate_progress_counts_every_lifted_pair_in_order(threads):
+    from concurrent.futures import ThreadPoolExecutor
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from drake_grasp.commands.common import ProgressExecutor
+
+    tasks = [SimpleNamespace(X_WG=np.zeros((k, 2, 4, 4)), k=k) for k in (3, 1, 4, 2)]
+    done = []
+    pool = ThreadPoolExecutor(threads) if threads else None
+    try:
+        results = ProgressExecutor(pool, done.append).map(lambda t: t.k * 10, tasks)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    assert results == [30, 10, 40, 20]
+    assert sorted(done) == [1, 2, 3, 4]

@@ -5,8 +5,9 @@ grasps (``GraspScene.single_contacts`` in a scene with the approach sweep) and l
 evaluation re-queries ``GraspScene.contacts`` on the stored pair poses in a plain scene. Both
 must give the same contacts bit for bit, or ``evaluate`` on a file's own passing pairs scores
 below 100 %. (Before the fix, ``single_contacts`` re-projected each rotation onto SO(3) twice,
-``contacts`` once; the last-bit difference moved 2.5 % of this rock's pairs' contacts by up to
-0.02 mm under the old single-extreme contact rule.)
+``contacts`` once; under the old contact rule, the mean of the surface vertices within 0.01 mm of
+the extreme, that last-bit difference moved the contacts of 20 of 800 kept pairs, by up to
+0.02 mm, on this rock built with 150 singles.)
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import trimesh
 
 import drake_grasp as dg
 from drake_grasp.dataset import read_grasp_file
+from drake_grasp.evaluation import evaluate_file
 from drake_grasp.pipeline import BuildConfig, LabelConfig
 from drake_grasp.pipeline.build_object import build_object
 from drake_grasp.pipeline.jobs import mesh_jobs
@@ -59,3 +61,9 @@ def test_requeried_contacts_and_labels_equal_the_stored_ones(rock_file):
     np.testing.assert_allclose(c.normals, data.contact_normals, rtol=0.0, atol=1e-9)
     fc = dg.force_closure(c.points, c.normals, obj, preset=config.labels.preset, grippers=grippers)
     np.testing.assert_array_equal(fc.stable, data.labels)
+
+
+def test_evaluate_scores_exactly_the_files_own_passing_pairs(rock_file):
+    data, mesh_path, _ = rock_file
+    fce = evaluate_file(data.path, metrics=("fce",), mesh=mesh_path).rates["fce"]
+    assert (fce.count, fce.total) == (int(data.labels.sum()), len(data))

@@ -116,7 +116,9 @@ def test_wedge_flips_at_the_hand_value_with_the_weight_shared_equally(wedge, y):
     np.testing.assert_allclose(c.normals[0], expected_normals, atol=1e-6)
 
     mass, fc = _flip_mass(c, wedge, grippers)
-    hand = _hand_flip_mass(fc.physics.force_bound, panda.grip_force, fc.physics.gravity)
+    # The bound the preset resolved to (before presets recorded it, the norm bound).
+    force_bound = getattr(fc.physics, "force_bound", "norm")
+    hand = _hand_flip_mass(force_bound, panda.grip_force, fc.physics.gravity)
     assert mass == pytest.approx(hand, rel=0.02)
     lift = fc.forces[0, :, 2]
     np.testing.assert_allclose(lift[:2].sum() / lift.sum(), 0.5, atol=0.005)
@@ -152,3 +154,29 @@ def test_flat_box_contacts_are_the_pad_footprint_centroid(box_object, grippers):
     np.testing.assert_allclose(p_BC, expected, atol=1e-9)
     n_BC = c.normals[0] @ R_WB
     np.testing.assert_allclose(n_BC, [[0, 0, -1], [0, 0, 1], [0, 0, -1], [0, 0, 1]], atol=1e-12)
+
+
+def test_cutting_triangles_by_a_plane_matches_trimesh():
+    from drake_grasp.scene.contacts import _keep_positive_side
+
+    rng = np.random.default_rng(0)
+    triangles = rng.uniform(-1.0, 1.0, (200, 3, 3))
+    normal, offset = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8]), 0.1
+    kept = _keep_positive_side(triangles, triangles @ normal - offset)
+    vertices, faces, _ = trimesh.intersections.slice_faces_plane(
+        triangles.reshape(-1, 3),
+        np.arange(600).reshape(-1, 3),
+        plane_normal=normal,
+        plane_origin=offset * normal,
+    )
+    reference = vertices[faces]
+    assert (kept @ normal >= offset - 1e-12).all()
+    # Same area, and the same area vector: the winding of every piece is its triangle's.
+    assert trimesh.triangles.area(kept).sum() == pytest.approx(
+        trimesh.triangles.area(reference).sum(), rel=1e-12
+    )
+    area_vector = np.cross(kept[:, 1] - kept[:, 0], kept[:, 2] - kept[:, 0]).sum(axis=0)
+    reference_vector = np.cross(
+        reference[:, 1] - reference[:, 0], reference[:, 2] - reference[:, 0]
+    ).sum(axis=0)
+    np.testing.assert_allclose(area_vector, reference_vector, atol=1e-12)

@@ -87,12 +87,13 @@ def _run(energy, n=64, seed=0, centre=None, **changes):
 
 
 def test_langevin_moves_samples_to_the_minimum():
-    X, energy = _run(quadratic_energy(X0))
+    # The last annealing step leaves a spread of ~std(1/T); the noise-free steps halve it.
+    X, energy = _run(quadratic_energy(X0), fit_steps=20)
     p = X[:, :3, 3].numpy()
     # Started with translations N(0, 0.25^2) and uniform rotations; end at x0.
-    np.testing.assert_allclose(p, np.broadcast_to(X0[:3].numpy(), p.shape), atol=0.01)
+    np.testing.assert_allclose(p, np.broadcast_to(X0[:3].numpy(), p.shape), atol=1e-4)
     w = Rotation.from_matrix(X[:, :3, :3].numpy()).as_rotvec()
-    np.testing.assert_allclose(w, np.broadcast_to(X0[3:].numpy(), w.shape), atol=0.02)
+    np.testing.assert_allclose(w, np.broadcast_to(X0[3:].numpy(), w.shape), atol=1e-3)
     R = X[:, :3, :3]
     np.testing.assert_allclose(
         R.transpose(1, 2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-9
@@ -134,13 +135,14 @@ def test_part_guidance_follows_the_larger_energy_and_reaches_the_part():
     free, _ = _run(whole, n=64, seed=1)
     on_b = (free[:, 0, 3] < 0).float().mean()
     assert 0.2 < on_b < 0.8
-    X_guided, _ = _run(guided, n=64, seed=1)
-    np.testing.assert_allclose(X_guided[:, 0, 3], 0.3, atol=0.01)
+    X_guided, _ = _run(guided, n=64, seed=1, fit_steps=20)
+    np.testing.assert_allclose(X_guided[:, 0, 3], 0.3, atol=1e-3)
 
 
 def test_energy_filter_keeps_the_lowest_quantile():
     energy = np.array([5.0, 1.0, 3.0, 2.0, 4.0])
-    np.testing.assert_array_equal(energy_filter(energy, 0.5), [False, True, False, True, False])
+    # The 0.4 quantile of 1..5 is 2.6 (linear interpolation): 1 and 2 stay.
+    np.testing.assert_array_equal(energy_filter(energy, 0.4), [False, True, False, True, False])
     assert energy_filter(energy, 1.0).all()
 
 

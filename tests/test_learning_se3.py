@@ -1,4 +1,4 @@
-"""learning.se3: SO(3) exp/log against scipy (near 0 and pi too), pair coordinates, Haar rotations."""
+"""learning.se3: SO(3) exp/log against scipy (near 0 and pi too), pairs, Haar rotations."""
 
 from __future__ import annotations
 

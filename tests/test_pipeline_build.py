@@ -95,9 +95,13 @@ def test_another_seed_gives_other_labels(reference, tmp_path):
 def test_resume_skips_finished_objects(reference, tmp_path, capsys):
     for name, data in _files(reference).items():
         (tmp_path / name).write_bytes(data)
-    (tmp_path / "bar_s0.h5").write_bytes(b"corrupt")  # not a complete file: redone
+    (tmp_path / "bar_s0.h5").write_bytes(b"corrupt")  # not a file of ours: replaced on request
     (tmp_path / f"chair_s0.h5{PARTIAL_SUFFIX}").write_bytes(b"partial")
-    assert main(_cli_args(tmp_path, "--workers", "1", "--resume", "--json")) == 0
+    assert main(_cli_args(tmp_path, "--workers", "1", "--resume", "--json")) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert (tmp_path / "bar_s0.h5").read_bytes() == b"corrupt"
+    args = _cli_args(tmp_path, "--workers", "1", "--resume", "--overwrite", "--json")
+    assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["skipped"] == 1 and summary["done"] == 1
     assert _files(tmp_path) == _files(reference)
@@ -220,6 +224,7 @@ def _datasets(path: Path) -> dict[str, np.ndarray]:
 def test_meta_config_loads_back_and_rebuilds_the_same_file(reference, tmp_path):
     config = BuildConfig.from_data_file(reference / "chair_s0.h5")
     assert config == _reference_config()
+    assert BuildConfig.from_yaml(reference / "chair_s0.h5") == config  # --config FILE.h5
     # Written as YAML and read again, then built: the same bytes.
     path = tmp_path / "build.yaml"
     config.to_yaml(path)

@@ -212,10 +212,10 @@ def test_headline_and_evaluations_carry_wilson_intervals(report):
     from scipy.stats import binomtest
 
     summary = _strict_json(report.summary.read_text())
-    for pairing, rates in summary["headline"]["table_4_3"].items():
+    for rates in summary["headline"]["table_4_3"].values():
         for metric, rate in rates.items():
             ci = binomtest(rate["count"], rate["total"]).proportion_ci(method="wilson")
-            assert rate["interval"] == pytest.approx([ci.low, ci.high], abs=1e-12), pairing
+            assert rate["interval"] == pytest.approx([ci.low, ci.high], abs=1e-12), metric
     auc = summary["headline"]["auc"]["q_volume"]
     assert auc["n_positive"] + auc["n_negative"] <= 2 * SMALL.sim_pairs
     assert "Hanley-McNeil" in auc["method"]

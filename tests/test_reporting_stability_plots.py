@@ -380,6 +380,16 @@ def test_analysis_script_on_data_set_files(tmp_path, capsys):
     assert module.main([str(data), "--out", str(tmp_path / "out")]) == 0
     printed = capsys.readouterr().out
     assert "kept pairs only" in printed and "chair_s0" in printed  # chair has no counts
+    # Every AUC is printed with its interval and the class sizes behind it.
+    bucket = synthetic_records(n=80, seed=5, simulated=40)
+    held = bucket.sim_success == 1
+    q = bucket.qualities["q_volume"]
+    sim = np.isfinite(bucket.sim_success) & np.isfinite(q)
+    auc = brute_force_auc(q[sim], held[sim])
+    n_pos, n_neg = int((held & sim).sum()), int((~held & sim).sum())
+    low, high = module.auc_interval(auc, n_pos, n_neg)
+    (line,) = [x for x in printed.splitlines() if x.startswith("q_volume ")]
+    assert f"{auc:.3f} [{low:.3f}, {high:.3f}] ({n_pos}/{n_neg})" in line
     summary = json.loads((tmp_path / "out" / "stability_plots.json").read_text())
     assert summary["category_fraction"]["bucket"] == pytest.approx(700 / 5000)
     chair = synthetic_records(n=60, seed=6, simulated=30)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from itertools import combinations
 from types import SimpleNamespace
 
 import numpy as np
@@ -14,7 +15,7 @@ from drake_grasp.stability import (
     grasp_quality_volume,
     robust_margin,
 )
-from drake_grasp.stability.metrics import primitive_wrenches
+from drake_grasp.stability.metrics import _epsilon_qhull, primitive_wrenches
 from drake_grasp.testing import library_like_objects, sample_antipodal_pairs
 
 MU = 0.4
@@ -83,6 +84,60 @@ def test_epsilon_batches_and_ranks_stable_pairs_above_unstable_ones():
     assert (q > 0).all()
     if fc.stable.any() and (~fc.stable).any():
         assert np.median(epsilon[fc.stable]) >= np.median(epsilon[~fc.stable])
+
+
+def epsilon_by_enumeration(w: np.ndarray) -> float:
+    """epsilon from every hyperplane through six of the wrenches that has them all on one side
+    (each such hyperplane through affinely independent points is a facet's): no Qhull."""
+    subsets = np.array(list(combinations(range(len(w)), 6)))
+    system = np.concatenate([w[subsets], np.ones(subsets.shape + (1,))], axis=-1)
+    _, sigma, vt = np.linalg.svd(system)
+    plane = vt[:, -1][sigma[:, -1] > 1e-9 * sigma[:, 0]]
+    plane /= np.linalg.norm(plane[:, :6], axis=1, keepdims=True)
+    side = w @ plane[:, :6].T + plane[:, 6]
+    tol = 1e-12 * np.abs(w).max()
+    inner = np.all(side <= tol, axis=0)
+    outer = np.all(side >= -tol, axis=0)
+    offset = np.concatenate([plane[inner, 6], -plane[outer, 6]])  # n . x + b <= 0 inside
+    return max(0.0, float((-offset).min())) if offset.size else 0.0
+
+
+def test_epsilon_equals_the_facets_found_by_enumeration():
+    p, n = symmetric_pair()
+    obj = library_like_objects()[1]
+    q, m = sample_antipodal_pairs(obj, 12, seed=8)
+    down = np.tile([0.0, 0.0, -1.0], (4, 1))  # all push down: the origin is outside
+    tilted = n + np.array([0.0, 0.0, -0.8])  # friction can no longer hold: outside too
+    points = np.concatenate([p[None], p[None], p[None], q])
+    normals = np.concatenate([n[None], down[None], tilted[None], m])
+    com = np.concatenate([np.zeros((3, 3)), np.tile(obj.com, (12, 1))])
+    epsilon = [
+        ferrari_canny(pk, nk, ck, mu=MU, num_cone_edges=4)
+        for pk, nk, ck in zip(points, normals, com, strict=True)
+    ]
+    expected = [
+        epsilon_by_enumeration(
+            primitive_wrenches(pk[None], nk[None], ck, mu=MU, num_cone_edges=4)[0]
+        )
+        for pk, nk, ck in zip(points, normals, com, strict=True)
+    ]
+    assert sum(e > 0 for e in expected) >= 4 and sum(e == 0 for e in expected) >= 2
+    np.testing.assert_allclose(epsilon, expected, rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize(("edges", "length_scale"), [(4, 1.0), (6, 1.0), (8, 0.5)])
+def test_epsilon_equals_qhull_of_the_wrenches_as_they_are(edges, length_scale):
+    for k, obj in enumerate(library_like_objects()[:3]):
+        p, n = sample_antipodal_pairs(obj, 60, seed=20 + k)
+        for normals in (n, -n):  # inward, and outward as the released DG16M preset uses
+            epsilon = ferrari_canny(
+                p, normals, obj.com, mu=MU, num_cone_edges=edges, length_scale=length_scale
+            )
+            w = primitive_wrenches(
+                p, normals, obj.com, mu=MU, num_cone_edges=edges, length_scale=length_scale
+            )
+            expected = np.array([_epsilon_qhull(points) for points in w])
+            np.testing.assert_allclose(epsilon, expected, rtol=1e-9, atol=0.0)
 
 
 def test_robust_margin_is_zero_for_pairs_that_fail_and_positive_for_stable_ones():

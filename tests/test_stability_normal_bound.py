@@ -181,3 +181,31 @@ def test_the_normal_bound_holds_more_than_the_norm_bound(problems):
     norm = ForceClosureProgram(mu=MU, f_max=F_MAX, w_ext=W_EXT).solve_batch(G)
     assert np.all(reference.residual <= norm.residual + 1e-6)
     assert (reference.residual < norm.residual - 1e-3).any()
+
+
+@pytest.mark.parametrize("force_bound", ["norm", "normal"])
+def test_newton_blocks_are_e_transpose_w_inverse_squared_e(problems, force_bound):
+    # The closed-form 3 x 3 blocks of E^T W^-2 E against W^-2 applied to E e_j column by column.
+    from drake_grasp.stability._second_order_cone import nt_scaling
+    from drake_grasp.stability.batched_solver import EXACT_START, _Problem
+
+    G, _ = problems
+    n = 50
+    problem = _Problem(
+        G[:n], W_EXT, MU, F_MAX, np.arange(n), EXACT_START, woodbury=False, force_bound=force_bound
+    )
+    rng = np.random.default_rng(4)
+    # Dual points strictly inside their cones, off the axis (the padded coordinates stay zero).
+    problem.z[0] += 0.01 * rng.random(problem.z[0].shape)
+    problem.z[1:] = 0.001 * rng.normal(size=problem.z[1:].shape)
+    problem.z[3, :4] = 0.0
+    if force_bound == "normal":
+        problem.z[1:, 4:] = 0.0
+    W = nt_scaling(problem.slack(), problem.z)
+    D = problem.newton_blocks(W)
+    assert np.isfinite(D).all()
+    for j in range(3):
+        e = np.zeros((4, 3, n))
+        e[:, j] = 1.0
+        column = problem.E_T(W.apply_inverse_squared(problem.E(e)))  # (4, 3, n)
+        np.testing.assert_allclose(D[:, j], np.moveaxis(column, 1, 0), rtol=1e-9, atol=1e-9)

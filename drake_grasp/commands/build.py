@@ -31,6 +31,7 @@ from drake_grasp.commands.common import (
     positive_int,
     print_json,
 )
+from drake_grasp.stability.presets import PRESETS
 
 # Flags that set a BuildConfig field (option dest -> dotted field); their defaults are the
 # dataclass's (or --config FILE's), declared nowhere else.
@@ -58,8 +59,6 @@ def load_config(path: str):
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"no such file '{path}'")
-    if not hasattr(BuildConfig, "from_yaml"):
-        raise ValueError("this version of drake-grasp cannot read build configs")
     return BuildConfig.from_yaml(path)
 
 
@@ -98,7 +97,7 @@ def add_options(build: argparse.ArgumentParser) -> None:
     )
     build.add_argument(
         "--preset",
-        choices=("physical", "dg16m"),
+        choices=tuple(PRESETS),
         help="physics preset of the force-closure labels",
     )
     build.add_argument(

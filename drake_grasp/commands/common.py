@@ -99,3 +99,35 @@ def apply_flags(config: Any, args: argparse.Namespace, fields: dict[str, str]) -
     for dest, path in fields.items():
         config = replace_field(config, path, getattr(args, dest))
     return config
+
+
+class ProgressExecutor:
+    """An executor (``map``) for ``simulate_lift`` that reports the pairs of each lift task done.
+
+    Args:
+        pool: a ``concurrent.futures`` executor, or None to run the tasks in this process.
+        on_pairs: called with the number of pairs of each finished task.
+        bar: a tqdm bar whose total grows by the pairs of every batch submitted (or None).
+    """
+
+    def __init__(self, pool, on_pairs, bar=None) -> None:
+        self.pool, self.on_pairs, self.bar = pool, on_pairs, bar
+
+    def map(self, fn, tasks) -> list:
+        """``fn`` of every task (a ``LiftTask``), in order; progress as each one ends."""
+        from concurrent.futures import as_completed
+
+        tasks = list(tasks)
+        if self.bar is not None:
+            self.bar.total += sum(len(task.X_WG) for task in tasks)
+            self.bar.refresh()
+        if self.pool is None:
+            results = []
+            for task in tasks:
+                results.append(fn(task))
+                self.on_pairs(len(task.X_WG))
+            return results
+        futures = {self.pool.submit(fn, task): task for task in tasks}
+        for future in as_completed(futures):
+            self.on_pairs(len(futures[future].X_WG))
+        return [future.result() for future in futures]

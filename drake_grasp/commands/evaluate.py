@@ -12,7 +12,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_grasp.commands.common import positive_float, positive_int, print_json
+from drake_grasp.commands.common import (
+    ProgressExecutor,
+    positive_float,
+    positive_int,
+    print_json,
+)
+from drake_grasp.stability.presets import PRESETS
 
 METRIC_CHOICES = ("fce", "gcr", "gsr", "tg")
 
@@ -56,7 +62,7 @@ def add_options(evaluate: argparse.ArgumentParser) -> None:
     )
     evaluate.add_argument(
         "--preset",
-        choices=("physical", "dg16m"),
+        choices=tuple(PRESETS),
         help="force-closure preset (default: our file's build preset; dg16m for DG16M/DA2)",
     )
     evaluate.add_argument(
@@ -105,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from drake_grasp.evaluation import evaluate_path, format_report, parse_target_region
     from drake_grasp.evaluation.evaluate import grasp_files
     from drake_grasp.evaluation.report import report_to_json
+    from drake_grasp.simulation import lift_worker_pool
 
     if args.gripper is not None and len(args.gripper) not in (1, 2):
         raise ValueError(f"--gripper takes one or two names, got {len(args.gripper)}")
@@ -131,31 +138,45 @@ def run(args: argparse.Namespace) -> int:
 
     path = Path(args.file)
     total = len(grasp_files(path)) if path.is_dir() else 1
-    bar = tqdm(total=total, desc="files", unit="file", disable=args.no_progress, file=sys.stderr)
+    # Progress on stderr: files done, and within a file the pairs lifted (GSR, the slow part).
+    files_bar = tqdm(
+        total=total, desc="files", unit="file", disable=args.no_progress, file=sys.stderr
+    )
+    pairs_bar = tqdm(
+        total=0,
+        desc="pairs lifted",
+        unit="pair",
+        disable=args.no_progress or "gsr" not in args.metrics,
+        file=sys.stderr,
+    )
 
     def progress(name: str) -> None:
-        bar.set_postfix_str(name)
-        bar.update(1)
+        files_bar.set_postfix_str(name)
+        files_bar.update(1)
 
     try:
-        report = evaluate_path(
-            args.file,
-            progress=progress,
-            metrics=args.metrics,
-            mesh=args.mesh,
-            grippers=grippers,
-            preset=args.preset,
-            target_regions=regions,
-            tg_threshold=args.tg_threshold,
-            limit=args.limit,
-            subset=args.subset,
-            seed=args.seed,
-            workers=args.workers,
-            lift_config=lift_config,
-            mesh_overrides=overrides or None,
-        )
+        # One pool for every file: its workers keep their diagrams across files.
+        with lift_worker_pool(args.workers) as pool:
+            report = evaluate_path(
+                args.file,
+                progress=progress,
+                metrics=args.metrics,
+                mesh=args.mesh,
+                grippers=grippers,
+                preset=args.preset,
+                target_regions=regions,
+                tg_threshold=args.tg_threshold,
+                limit=args.limit,
+                subset=args.subset,
+                seed=args.seed,
+                workers=args.workers,
+                lift_config=lift_config,
+                mesh_overrides=overrides or None,
+                executor=ProgressExecutor(pool, pairs_bar.update, pairs_bar),
+            )
     finally:
-        bar.close()
+        files_bar.close()
+        pairs_bar.close()
     if args.json:
         print_json(report_to_json(report, per_pair=args.per_pair))
     else:

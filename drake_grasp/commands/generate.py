@@ -33,9 +33,21 @@ def register(subparsers) -> None:
     generate.add_argument("--scale", type=positive_float, help="mesh scale (0.001 for mm files)")
     generate.add_argument("--n", type=positive_int, required=True, help="grasps (or pairs)")
     generate.add_argument("--target-region", metavar="R", help="part-guided sampling region")
+    generate.add_argument(
+        "--region-mode",
+        choices=("guided", "filter"),
+        default="guided",
+        help="with --target-region: part-guided diffusion, or sample on the whole object and "
+        "keep the grasps within 6 cm of the region (the sample-efficiency baseline)",
+    )
     generate.add_argument("--pairs", action="store_true", help="also form dual-arm pairs")
     generate.add_argument("--sample-seed", type=int, default=0, help="cloud and sampler seed")
     generate.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
+    generate.add_argument(
+        "--threads",
+        type=positive_int,
+        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
+    )
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
     generate.set_defaults(handler=run)
 
@@ -43,8 +55,13 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
-    import learning  # torch: only when the command runs
+    # torch and the learners only when the command runs: the core imports without them.
+    import torch
 
+    import learning
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     result = learning.generate(
         args.ckpt,
         n=args.n,
@@ -55,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         scale=args.scale,
         points=args.points,
         target_region=args.target_region,
+        region_mode=args.region_mode,
         pairs=args.pairs,
         seed=args.sample_seed,
         device=args.device,

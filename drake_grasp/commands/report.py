@@ -18,7 +18,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_grasp.commands.common import apply_flags, non_negative_int, positive_int, print_json
+from drake_grasp.commands.common import (
+    ProgressExecutor,
+    apply_flags,
+    non_negative_int,
+    positive_int,
+    print_json,
+)
 
 # Flags that set a ReportConfig field (option dest -> field); their defaults are the
 # dataclass's (or --config FILE's), declared nowhere else.
@@ -47,8 +53,6 @@ def load_config(path: str):
 
     if not Path(path).is_file():
         raise FileNotFoundError(f"no such file '{path}'")
-    if not hasattr(ReportConfig, "from_yaml"):
-        raise ValueError("this version of drake-grasp cannot read report configs")
     return ReportConfig.from_yaml(path)
 
 
@@ -100,34 +104,44 @@ def run(args: argparse.Namespace) -> int:
     from drake_grasp.evaluation.measurements import data_set_files
     from drake_grasp.files import folder_lock, writable_folder
     from drake_grasp.reporting import ReportConfig, print_headline, write_report
+    from drake_grasp.simulation import lift_worker_pool
 
     config = apply_flags(args.loaded_config or ReportConfig(), args, CONFIG_FIELDS)
+    files = data_set_files(args.data_dir)  # checked before the report folder is made
     out = writable_folder(args.out, flag="--out")
     quiet = args.quiet or args.json
     # Progress goes to stderr, so that stdout holds only the result (text or --json).
+    # Progress on stderr: objects done, and within an object the pairs lifted.
     bar = tqdm(
-        total=len(data_set_files(args.data_dir)),
+        total=len(files),
         desc="objects",
         unit="obj",
         disable=quiet,
         file=sys.stderr,
     )
+    pairs_bar = tqdm(total=0, desc="pairs lifted", unit="pair", disable=quiet, file=sys.stderr)
 
     def progress(line: str) -> None:
         if line.startswith("["):  # "[k/n] name: ..." ends an object; the rest are stages
             bar.update(1)
         tqdm.write(line, file=sys.stderr)
 
-    with folder_lock(out, what="drake-grasp report"):
+    with folder_lock(out, what="drake-grasp report"), lift_worker_pool(config.workers) as pool:
         try:
-            report = write_report(args.data_dir, out, config, progress=None if quiet else progress)
+            report = write_report(
+                args.data_dir,
+                out,
+                config,
+                progress=None if quiet else progress,
+                executor=ProgressExecutor(pool, pairs_bar.update, pairs_bar),
+            )
         except KeyboardInterrupt:
-            bar.close()
             raise KeyboardInterrupt(
                 f"the finished objects are kept in {out / 'objects'}; a rerun reads them back"
             ) from None
         finally:
             bar.close()
+            pairs_bar.close()
     if args.json:
         print_json(report.headline | {"index": str(report.index_html)})
     else:

@@ -13,6 +13,7 @@ the K processes. torch is imported only when the command runs.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from drake_grasp.commands.common import positive_float, positive_int
@@ -39,13 +40,23 @@ def register(subparsers) -> None:
     train.add_argument("--resume", action="store_true", help="continue from RUN_DIR's checkpoint")
     train.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     train.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
+    train.add_argument(
+        "--threads",
+        type=positive_int,
+        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import learning  # torch: only when the command runs
+    # torch and the learners only when the command runs: the core imports without them.
+    import torch
 
+    import learning
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     result = learning.train(
         args.data,
         out=args.out,
@@ -57,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
         device=args.device,
         progress=not args.no_progress,
     )
+    if os.environ.get("RANK", "0") != "0":
+        return 0  # under torchrun the first process reports
     last = result.losses[-1, 0] if len(result.losses) else float("nan")
     print(
         f"{result.steps} steps, last loss {last:.4f}, {result.seconds:.1f} s; "

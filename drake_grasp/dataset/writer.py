@@ -37,7 +37,9 @@ class ObjectRecord:
         singles_transforms: (M, 4, 4); singles_contact_points, singles_contact_normals (M, 2, 3);
             singles_arm: (M,) 0 for the left gripper's singles, 1 for the right one's.
         point_cloud: (P, 3) points sampled on the object's surface, m in W.
-        config: JSON-serialisable build configuration (preset, parameters, seed, versions).
+        config: JSON-serialisable build configuration (preset, parameters, seed, versions);
+            a build stores ``BuildConfig.to_dict()`` under ``build``, which
+            ``BuildConfig.from_data_file`` / ``from_dict`` load back into an equal config.
         counts: JSON-serialisable counts of the build: ``pairs_labelled`` (all candidate pairs
             labelled, not only the kept ones), ``pairs_passing`` and ``solver_paths``.
     """

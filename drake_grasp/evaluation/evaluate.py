@@ -117,6 +117,7 @@ def evaluate_file(
     workers: int | None = None,
     lift_config=None,
     mesh_overrides: dict[str, float] | None = None,
+    executor=None,
 ) -> FileEvaluation:
     """Evaluates one grasp file (ours, DG16M, DA2 or ACRONYM); see ``metrics`` for the rules.
 
@@ -134,6 +135,7 @@ def evaluate_file(
         workers: simulation processes (None: one per core).
         lift_config: ``LiftConfig`` of GSR.
         mesh_overrides: with ``mesh``: scale=, mass=, friction= of the mesh object.
+        executor: an executor with ``map`` for the simulation (see ``simulate_lift``).
 
     Returns:
         The file's row. A pose that is not a rigid transform (non-finite, bad bottom row,
@@ -169,6 +171,7 @@ def evaluate_file(
             lift_config=lift_config,
             workers=workers,
             seed=seed,
+            executor=executor,
         )
     else:
         outcomes, rates = evaluate_single_arm(

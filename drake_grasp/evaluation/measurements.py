@@ -16,6 +16,7 @@ folder reads it back when the same file was measured with the same settings.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -419,6 +420,7 @@ def measure_folder(
     cache_dir: str | os.PathLike | None = None,
     log: Callable[[dict], None] | None = None,
     progress: Callable[[str], None] | None = None,
+    executor=None,
 ) -> FolderMeasurements:
     """Measures every data set file of a folder (or one file) with one kept-open lift pool.
 
@@ -429,6 +431,8 @@ def measure_folder(
         log: called with one dict per file: {"file", "status": "done"|"cached"|"failed",
             "object" or "reason"}.
         progress: called with one line per file.
+        executor: an executor with ``map`` for the lifts (e.g. one reporting progress, over
+            a ``lift_worker_pool``); None: a ``lift_worker_pool`` kept open for the folder.
 
     Raises:
         FileNotFoundError: as ``data_set_files``.
@@ -440,7 +444,8 @@ def measure_folder(
     note = log or (lambda _: None)
     start = time.perf_counter()
     objects, cached, errors = [], [], []
-    with lift_worker_pool(config.workers) as pool:
+    given = contextlib.nullcontext(executor) if executor is not None else None
+    with given or lift_worker_pool(config.workers) as pool:
         for k, file in enumerate(files):
             begin = time.perf_counter()
             try:

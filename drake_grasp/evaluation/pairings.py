@@ -123,7 +123,8 @@ def table_pairs(
         grippers: the (left, right) gripper specs.
         count: most pairs per pairing.
         seed: seed of the random pairs and the random subset of passing pairs.
-        pairings: which of ``PAIRINGS``.
+        pairings: which of ``PAIRINGS``; "margin_selected" is left out of the result for a
+            file that stores no robust margin (built without that quality metric).
     """
     unknown = sorted(set(pairings) - set(PAIRINGS))
     if unknown:
@@ -140,7 +141,7 @@ def table_pairs(
         passing = np.flatnonzero(data.labels)
         chosen = np.random.default_rng([seed, 2]).permutation(len(passing))[:count]
         out["fc_selected"] = data.X_WG[np.sort(passing[chosen])]
-    if "margin_selected" in pairings:
+    if "margin_selected" in pairings and MARGIN_QUALITY in data.qualities:
         out["margin_selected"] = data.X_WG[margin_ranked_pairs(data, count)]
     return {m: out[m].reshape(-1, 2, 4, 4) for m in PAIRINGS if m in out}
 

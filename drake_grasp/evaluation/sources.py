@@ -6,6 +6,8 @@ reloaded as follows:
 * our files (``format = "drake_grasp"``): the build's ``meta/config`` names the source; a
   library name is rebuilt with its dimension seed (the same object, bit for bit), a mesh path is
   reloaded with the file's mass and friction;
+* generated-grasps files (``drake_grasp.dataset.generated``): a library object as our files
+  (``meta/config``'s object and seed), a mesh (``object/category = "mesh"``) as below;
 * DG16M, DA2 and ACRONYM files: ``object/file`` is a mesh path, looked up as given, relative to
   the grasp file's folder and relative to the working directory, then scaled by
   ``object/scale``; ``mesh=`` gives the mesh instead (the file's scale is still applied). Their

@@ -220,7 +220,9 @@ def _build(
         singles_contact_normals=singles_n,
         singles_arm=singles_arm,
         point_cloud=np.asarray(point_cloud),
-        config=file_config(job, config),
+        # The resolved numbers, so that a reader can recompute the labels without the preset
+        # registry of this version.
+        config={**file_config(job, config), "physics": physics.to_dict()},
         counts={
             "pairs_labelled": int(labelled.num_labelled),
             "pairs_passing": int(labelled.num_passing),

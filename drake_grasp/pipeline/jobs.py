@@ -37,6 +37,9 @@ from drake_grasp.scene import SceneConfig
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf", ".dae")
 
+# The first bytes of every HDF5 file (a data set file given where a config is expected).
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
 # DG16M's approach check: no collision anywhere on the last 5 cm of the approach (m).
 APPROACH_SWEEP = 0.05
 
@@ -139,7 +142,8 @@ class BuildConfig:
         """Loads a config from a YAML (or JSON) file; fields not given keep their defaults.
 
         The file holds a ``BuildConfig`` (as ``to_yaml`` writes it), or a data set file's
-        ``meta/config`` (its ``build`` entry is loaded).
+        ``meta/config`` (its ``build`` entry is loaded); a data set file itself (HDF5) is read
+        with :meth:`from_data_file`.
 
         Raises:
             FileNotFoundError: no such file.
@@ -148,7 +152,16 @@ class BuildConfig:
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"build config {str(path)!r} is not a file")
-        return _from_yaml_text(path.read_text(), source=str(path))
+        with open(path, "rb") as handle:
+            if handle.read(len(HDF5_SIGNATURE)) == HDF5_SIGNATURE:
+                return BuildConfig.from_data_file(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(
+                f"build config {str(path)!r} is neither YAML text nor a data set file"
+            ) from None
+        return _from_yaml_text(text, source=str(path))
 
     @staticmethod
     def from_dict(data: dict[str, Any], *, source: str = "dict") -> "BuildConfig":

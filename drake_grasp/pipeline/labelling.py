@@ -16,11 +16,11 @@ default), every candidate is labelled with ``exact_residuals=False`` (certified 
 residual of an unstable pair only an upper bound; see :mod:`drake_grasp.stability.force_closure`)
 and the kept pairs are then solved again with exact residuals. Both solves certify every label
 against the reference, so the labels, and hence the kept pairs, are the same as with
-``residuals="all"`` (every candidate solved exactly); the kept pairs' residuals and forces are the
-same optimum, equal to within floating-point rounding (the solver's arithmetic on a pair does not
-depend on the other pairs of its chunk to the last bit). What differs between the modes is the
-count of pairs each solver path answered (``method_counts``): labels only, a few more pairs
-near the threshold go to the reference path.
+``residuals="all"`` (every candidate solved exactly), and so are the kept pairs' residuals and
+forces, to floating-point rounding: the batched solver's last bits on a pair depend on which
+pairs share its batch, so about one kept pair per object differs, by ~1e-15 N in its residual.
+What else differs between the modes is which few pairs near the threshold each sends to the
+reference path (``method_counts``).
 
 The physics preset is resolved once per object (:func:`drake_grasp.stability.resolve_physics`)
 and the resolved :class:`~drake_grasp.stability.ContactPhysics` is passed to every solve.

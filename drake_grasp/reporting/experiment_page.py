@@ -108,8 +108,8 @@ def experiment_markdown(
             {PAIRING_TITLES[p]: section.evaluations[p] for p in present},
             ("fce", "gsr", "gcr"),
             title="Table 4.3",
-            caption=f"{s.objects} objects; FCE and GCR over the scored pairs, GSR over the "
-            "lifted ones.",
+            caption=f"{s.objects} object{'' if s.objects == 1 else 's'}; FCE and GCR over the "
+            "scored pairs, GSR over the lifted ones.",
             row_header="Generation technique",
         )
         lines += [table.to_markdown(), gsr_ordering(s), ""]

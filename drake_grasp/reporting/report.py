@@ -56,7 +56,7 @@ from drake_grasp.reporting.report_content import (
     write_evaluations,
     write_tables,
 )
-from drake_grasp.reporting.report_page import page_html, page_markdown
+from drake_grasp.reporting.report_page import Links, page_html, page_markdown
 from drake_grasp.reporting.stability_plots import write_stability_plots
 from drake_grasp.visualization.grasp_pictures import render_grasp_pairs
 
@@ -87,6 +87,7 @@ def write_report(
     config: ReportConfig | None = None,
     *,
     progress: Callable[[str], None] | None = print,
+    executor=None,
 ) -> Report:
     """Measures every data set file of ``data_dir`` and writes the report into ``out_dir``.
 
@@ -95,6 +96,7 @@ def write_report(
         out_dir: the report folder (created; files in it are replaced atomically).
         config: what to measure and draw (``ReportConfig()``).
         progress: called with one line per object and stage (None: silent).
+        executor: an executor with ``map`` for the lifts (see ``measure_folder``).
 
     Returns:
         The written report.
@@ -122,6 +124,7 @@ def write_report(
             cache_dir=out / "objects",
             log=log_line,
             progress=say,
+            executor=executor,
         )
     if not measured.objects:
         raise RuntimeError(
@@ -189,6 +192,11 @@ def write_report_pages(
     summary_path = write_text_atomic(out / "summary.json", json_text(summary_json))
     failures = build_failures(build_dir)
     blocks = page_blocks(numbers, tables, plots, pictures, recordings, measured.errors, failures)
+    own_files = (
+        ("summary.json", summary_path, ": the numbers, for programs"),
+        ("index.md", out / "index.md", ": this page in Markdown"),
+    )
+    blocks.insert(2, Links(own_files))  # after the title and the headline numbers
     index_md = write_text_atomic(out / "index.md", page_markdown(blocks, out))
     index_html = write_text_atomic(out / "index.html", page_html(blocks, out))
     return Report(out, index_html, index_md, summary_path, numbers, objects, measured.errors)

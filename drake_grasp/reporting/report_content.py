@@ -258,7 +258,7 @@ def page_blocks(
     blocks += [Heading("Data set"), TableBlock(table, tuple(files))]
     if failures:
         blocks.append(Bullets(tuple(f"not built: {n}: {r}" for n, r in failures)))
-    blocks.append(Images(tuple(pictures.items())))
+    blocks += [Heading("Grasp pictures"), Images(tuple(pictures.items()))]
     if recordings:
         blocks.append(Heading("Lift recordings (Meshcat)"))
         links = [

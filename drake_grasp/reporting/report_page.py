@@ -123,20 +123,23 @@ def table_html(table: Table) -> str:
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in table.notes)
     return (
         f"<h3>{html.escape(table.title)}</h3><p>{html.escape(table.caption)}</p>"
-        "<table><thead><tr>"
+        '<div class="wide"><table><thead><tr>'
         + "".join(f"<th>{h}</th>" for h in head)
         + "</tr></thead><tbody>"
         + "".join(rows)
-        + "</tbody></table>"
+        + "</tbody></table></div>"
         f'<p class="legend">{html.escape(table.legend())}</p>'
         + (f'<ul class="notes">{notes}</ul>' if notes else "")
     )
 
 
 _HTML_PAGE = """<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1"><title>{title}</title>
 <style>
-body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; line-height: 1.4; }}
+body {{ font-family: sans-serif; max-width: 1100px; margin: 1em auto; padding: 0 1em;
+  line-height: 1.4; overflow-wrap: anywhere; }}
+.wide {{ max-width: 100%; overflow-x: auto; }}
 table {{ border-collapse: collapse; margin: 0.5em 0; }}
 th, td {{ border-bottom: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; }}
 td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}

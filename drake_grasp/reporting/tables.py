@@ -3,9 +3,10 @@
 Every table is made from the output of ``drake-grasp evaluate FILE_OR_FOLDER --json`` (schema
 in ``drake_grasp.evaluation.report``): one evaluation per row (a method, a pairing, a model
 trained on a data set). A cell is the row's overall rate of one metric, printed with the counts
-behind it, "91.2 (73/80)", or "-" when the metric was not computed (the reason is listed under
-the table). GCR is lower-is-better (arrow down), the others higher-is-better (arrow up); the best
-value of each column is bold when more than one row has one. The table model and its Markdown and
+behind it and its 95 % Wilson interval, "91.2 (73/80) [83.0, 95.7]", or "-" when the metric was
+not computed (the reason is listed under the table). GCR is lower-is-better (arrow down), the
+others higher-is-better (arrow up); the best value of each column is bold when more than one row
+has one and its interval lies clear of every other row's. The table model and its Markdown and
 LaTeX rendering are in ``drake_grasp.reporting.table_format``.
 
 Typical use::
@@ -181,6 +182,7 @@ def table_4_3(
     random: EvaluationInput,
     farthest: EvaluationInput,
     fc_selected: EvaluationInput,
+    margin_selected: EvaluationInput | None = None,
     metrics: Sequence[str] = ("fce", "gsr"),
 ) -> Table:
     """Thesis Table 4.3: dual-arm pairs formed at random, farthest apart, force-closure selected.
@@ -189,6 +191,7 @@ def table_4_3(
         random: evaluation of randomly paired single-arm grasps.
         farthest: evaluation of the farthest-apart pairs (CGDF's heuristic).
         fc_selected: evaluation of DG16M's force-closure selected pairs.
+        margin_selected: optional evaluation of the passing pairs ranked by robust margin.
         metrics: columns (the thesis: FCE and GSR).
     """
     rows = {
@@ -196,6 +199,8 @@ def table_4_3(
         "Farthest pairs": farthest,
         "Force-closure selected (DG16M)": fc_selected,
     }
+    if margin_selected is not None:
+        rows["Force-closure selected, by robust margin"] = margin_selected
     return method_table(
         rows,
         metrics,

@@ -63,7 +63,9 @@ class SingleGrasps:
 
     Attributes:
         X_WG: (M, 4, 4) gripper poses in W.
-        p_WC: (M, 2, 3) contact points [finger 1 (+x_G), finger 2 (-x_G)] in W, metres.
+        p_WC: (M, 2, 3) contact points [finger 1 (+x_G), finger 2 (-x_G)] in W, metres: the
+            scene's ``single_contacts``, identical to what ``GraspScene.contacts`` returns for
+            any pair holding the pose (the contacts of a pose have one definition).
         n_WC: (M, 2, 3) unit inward normals in W.
         widths: (M,) closing widths, metres.
         gripper: the gripper's name.

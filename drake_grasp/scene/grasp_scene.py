@@ -18,8 +18,9 @@ One definition of "the contacts of a pose": ``contacts`` (pairs) and ``single_co
 gripper, the other parked) both validate their poses once and run the same query, so a single
 grasp's contacts stored by the sampler are, bit for bit, the contacts that a later
 ``contacts(X_WG)`` of any pair containing it returns (each arm's closing region sees only the
-object). The patch rule that turns the surface between the pads into a contact point and normal
-is :func:`drake_grasp.scene.contacts.closing_contact_patches`.
+object). Where Drake says the object's surface enters a closing region, the contacts are cut out
+of the object's own triangles (:func:`drake_grasp.scene.contacts.closing_contact_patches`: each
+finger's contact patch, its centroid and mean normal).
 """
 
 # No `from __future__ import annotations`: Drake's yaml_load_typed reads SceneConfig's field
@@ -300,14 +301,26 @@ class GraspScene:
 
     def _closing_contact(self, surface, X_WG: np.ndarray, arm: int) -> ClosingContact:
         spec = self.grippers[arm]
-        patches, width = closing_contact_patches(
+        found = closing_contact_patches(
             self._object_surface,
-            np.array(surface.tri_mesh_W().vertices()),
             X_WG,
             region_center_G=spec.closing_region_center_G,
             region_size=spec.closing_region_size,
             contact_band=self.config.contact_band,
         )
+        if found is None:
+            # Drake's surface touches the region but no area of the mesh lies inside it (a
+            # face flush with the region's boundary): the first-touch vertices of Drake's
+            # surface, pushed along the closing axis.
+            vertices_W = np.array(surface.tri_mesh_W().vertices())
+            x_G = (vertices_W - X_WG[:3, 3]) @ X_WG[:3, 0]
+            first = [int(np.argmax(x_G)), int(np.argmin(x_G))]
+            return ClosingContact(
+                p_WC=vertices_W[first],
+                n_WC=np.stack([-X_WG[:3, 0], X_WG[:3, 0]]),
+                width=float(x_G.max() - x_G.min()),
+            )
+        patches, width = found
         return ClosingContact(
             p_WC=np.stack([patch.p_WC for patch in patches]),
             n_WC=np.stack([patch.n_WC for patch in patches]),

@@ -2,8 +2,10 @@
 
 from drake_grasp.simulation.lift_protocol import (
     REASONS,
+    DisturbanceConfig,
     LiftConfig,
     LiftResult,
+    LoadConfig,
     MountGains,
     ShakeConfig,
     reference_lift_config,
@@ -19,10 +21,12 @@ from drake_grasp.simulation.simulate_lift import (
 
 __all__ = [
     "REASONS",
+    "DisturbanceConfig",
     "LiftConfig",
     "LiftResult",
     "LiftSimulator",
     "LiftTask",
+    "LoadConfig",
     "MountGains",
     "ShakeConfig",
     "lift_worker_pool",

@@ -210,7 +210,7 @@ def build_lift_diagram(
 def mount_reference_trajectory(
     config: LiftConfig, shake_axis_W: np.ndarray | None = None
 ) -> PiecewisePolynomial:
-    """The mount joints' reference: still, then the lift straight up, the hold, the shake.
+    """The mount joints' reference: still, the lift, the hold (and disturbances), the shake.
 
     The six rows are the mount joints (x, y, z translations in W, m; rotations about G's axes,
     rad). Segments are cubic Hermite with the exact velocity at the knots, so the lift is a
@@ -241,6 +241,10 @@ def mount_reference_trajectory(
     v = [np.zeros(NUM_MOUNT_JOINTS) for _ in times]
     for qi, vi, height, rate in zip(q, v, heights, speeds, strict=True):
         qi[2], vi[2] = height, rate
+    if config.shake_start > times[-1] + 1e-12:  # still while the disturbances act
+        times.append(config.shake_start)
+        q.append(q[-1].copy())
+        v.append(np.zeros(NUM_MOUNT_JOINTS))
     hold_end = times[-1]
     if config.shake is not None:
         shake = config.shake

@@ -3,10 +3,12 @@
 The protocol follows the thesis' simulation benchmark (sections 4.3.2 and 5.4.3), run in Drake
 instead of Isaac Gym: two floating grippers start open at the grasp poses with the object free
 and weightless; the fingers close with the gripper's grip force and settle; gravity is switched
-on; both grippers lift the object by ``lift_height`` and hold it for ``hold_duration``; an
-optional shake (as ACRONYM does) makes the test harsher. The grasp succeeds when, at the end,
-every finger pad of both grippers still touches the object and the object has moved relative to
-the grippers by less than ``translation_tolerance`` and ``rotation_tolerance``.
+on; both grippers lift the object by ``lift_height`` and hold it for ``hold_duration``; optional
+random force and torque disturbances on the object (``DisturbanceConfig``) and an optional shake
+(as ACRONYM does) make the test harsher. The lifted load is the object's own mass by default, a
+fixed mass, or a fraction of each pair's capacity (``LoadConfig``). The grasp succeeds when, at
+the end, every finger pad of both grippers still touches the object and the object has moved
+relative to the grippers by less than ``translation_tolerance`` and ``rotation_tolerance``.
 
 Everything here is data: ``LiftConfig`` embeds Drake's ``MultibodyPlantConfig`` and loads from
 YAML with Drake's ``yaml_load_typed``.
@@ -106,6 +108,151 @@ class ShakeConfig:
     frequency: float = 2.0
     duration: float = 1.0
 
+    @property
+    def peak_acceleration(self) -> float:
+        """Peak acceleration of the shake, m/s^2: amplitude (2 pi frequency)^2."""
+        return self.amplitude * (2.0 * np.pi * self.frequency) ** 2
+
+    @staticmethod
+    def from_peak_acceleration(
+        peak_acceleration: float, *, frequency: float = 2.0, duration: float = 1.0
+    ) -> "ShakeConfig":
+        """A shake of the stated peak acceleration (m/s^2) at ``frequency`` (Hz)."""
+        amplitude = peak_acceleration / (2.0 * np.pi * frequency) ** 2
+        return ShakeConfig(amplitude=amplitude, frequency=frequency, duration=duration)
+
+
+@dataclass
+class DisturbanceConfig:
+    """Force and torque disturbances on the object after the hold, grippers still.
+
+    ``pulses`` consecutive pulses of ``pulse_duration`` each; a pulse ramps up over
+    ``ramp_duration`` (raised cosine), stays at its peak, and ramps down, so that the load is
+    quasi-static (no impact doubles it). Pulse k applies at the object's centre of mass a force of
+    magnitude ``force_fraction * m g`` along a unit direction and a torque of magnitude
+    ``torque_fraction * m g * lever_arm`` about a unit axis, both in W, m being the lifted load
+    (``LoadConfig``). Directions and axes are uniform on the sphere, drawn from the batch seed
+    and the pair's index (so the same seed gives the same disturbances), unless fixed here.
+
+    Attributes:
+        force_fraction: peak force as a fraction of the load's weight m g.
+        torque_fraction: peak torque as a fraction of m g ``lever_arm``.
+        lever_arm: m, the lever arm of the torque's reference (a force m g at 0.1 m).
+        pulses: number of pulses (each with its own direction and axis).
+        pulse_duration: s, each pulse including its ramps.
+        ramp_duration: s, rise (and fall) time of a pulse.
+        force_direction: fixed unit direction of every pulse's force in W (e.g. [0, 0, -1] adds
+            to the weight), or None for seeded random directions.
+        torque_axis: fixed unit axis of every pulse's torque in W, or None for random axes.
+    """
+
+    force_fraction: float = 0.5
+    torque_fraction: float = 0.0
+    lever_arm: float = 0.1
+    pulses: int = 4
+    pulse_duration: float = 0.5
+    ramp_duration: float = 0.1
+    force_direction: list[float] | None = None
+    torque_axis: list[float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.pulses < 1 or not self.pulse_duration > 0.0:
+            raise ValueError(
+                f"DisturbanceConfig: pulses ({self.pulses}) and pulse_duration "
+                f"({self.pulse_duration} s) must be positive"
+            )
+        if not 0.0 <= self.ramp_duration <= 0.5 * self.pulse_duration:
+            raise ValueError(
+                f"DisturbanceConfig.ramp_duration ({self.ramp_duration} s) must be within "
+                f"[0, pulse_duration / 2] ([0, {0.5 * self.pulse_duration}] s)"
+            )
+        for name in ("force_direction", "torque_axis"):
+            value = getattr(self, name)
+            if value is not None and (len(value) != 3 or not np.linalg.norm(value) > 0.0):
+                raise ValueError(f"DisturbanceConfig.{name} must be a non-zero 3-vector or None")
+
+    @property
+    def duration(self) -> float:
+        """Duration of the disturbance phase, s."""
+        return self.pulses * self.pulse_duration
+
+    def envelope(self, t: float) -> float:
+        """The pulse envelope in [0, 1] at time ``t`` (s) from the start of the phase."""
+        if not 0.0 <= t < self.duration:
+            return 0.0
+        tau = t - self.pulse_duration * np.floor(t / self.pulse_duration)
+        rise = self.ramp_duration
+        if rise <= 0.0:
+            return 1.0
+        ramp = min(tau, self.pulse_duration - tau) / rise
+        return 1.0 if ramp >= 1.0 else 0.5 * (1.0 - np.cos(np.pi * ramp))
+
+    def pulse_index(self, t: float) -> int:
+        """The pulse that time ``t`` (s, from the start of the phase) falls in."""
+        return int(min(max(t, 0.0) // self.pulse_duration, self.pulses - 1))
+
+
+LOAD_MODES = ("object", "fixed", "capacity")
+
+
+@dataclass
+class LoadConfig:
+    """The mass the grippers lift (the object's geometry and centre of mass stay as they are).
+
+    A load other than the object's own mass scales the object's mass and inertia together (the
+    same shape at another uniform density).
+
+    Attributes:
+        mode: "object" (the object's own mass), "fixed" (``mass`` for every pair), or
+            "capacity" (``fraction`` of each pair's capacity, the largest mass the pair holds,
+            which the caller computes, e.g. with the force-closure solver, and passes to
+            ``simulate_lift(..., capacity=...)``).
+        mass: kg, the load in "fixed" mode.
+        fraction: of each pair's capacity, in "capacity" mode.
+    """
+
+    mode: str = "object"
+    mass: float = 1.0
+    fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in LOAD_MODES:
+            raise ValueError(f"LoadConfig.mode must be one of {LOAD_MODES}, got {self.mode!r}")
+        if not (self.mass > 0.0 and self.fraction > 0.0):
+            raise ValueError(
+                f"LoadConfig.mass ({self.mass}) and fraction ({self.fraction}) must be positive"
+            )
+
+    def masses(
+        self, object_mass: float, num_pairs: int, capacity: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(num_pairs,) kg, the load of each pair.
+
+        Args:
+            object_mass: kg, the object's own mass.
+            num_pairs: pairs in the batch.
+            capacity: (num_pairs,) kg, each pair's capacity; required in "capacity" mode.
+
+        Raises:
+            ValueError: "capacity" mode without a finite, positive capacity per pair.
+        """
+        if self.mode == "object":
+            return np.full(num_pairs, float(object_mass))
+        if self.mode == "fixed":
+            return np.full(num_pairs, float(self.mass))
+        if capacity is None:
+            raise ValueError(
+                "LoadConfig(mode='capacity') needs each pair's capacity: pass "
+                "simulate_lift(..., capacity=KG) with one mass (kg) per pair"
+            )
+        capacity = np.asarray(capacity, dtype=float).reshape(-1)
+        if len(capacity) != num_pairs or not np.all(np.isfinite(capacity) & (capacity > 0.0)):
+            raise ValueError(
+                f"capacity must hold {num_pairs} positive finite masses (kg), one per pair; "
+                f"got shape {capacity.shape}"
+            )
+        return self.fraction * capacity
+
 
 @dataclass
 class LiftConfig:
@@ -126,7 +273,10 @@ class LiftConfig:
             the lift's inertial load changes the friction a hold needs by at most 5%, so the
             simulated holding limit stays within 5% of the static one (4 mu F >= m g).
         hold_duration: s at the top.
-        shake: the optional shake after the hold, or None.
+        disturbance: optional force and torque disturbances on the object after the hold, or
+            None.
+        shake: the optional shake after the hold (and the disturbances), or None.
+        load: the lifted mass (the object's own by default).
         translation_tolerance: m; largest motion of the object's centre of mass relative to the
             grippers' mean frame, between the end of closing and the end, of a success. Loading
             the compliant pads with the weight moves a held object by tenths of a millimetre
@@ -139,6 +289,18 @@ class LiftConfig:
         check_period: s between checks of the state (and force samples when recorded).
         stop_on_failure: end an episode as soon as its outcome is decided (an empty grasp after
             closing, a drop, a non-finite state); the outcome is the same, only faster.
+        stop_on_slip: with ``stop_on_failure``, also end it as ``slipped`` (``rotated``) once
+            the object has moved (rotated) relative to the grippers by more than the tolerance,
+            unless at its current speed it would pass ``drop_distance`` by the end (then it goes
+            on to its drop). A slip past the tolerance does not come back (a held object does
+            not slide up), so success is decided; only a later acceleration into a drop could
+            change the failure's reason. False runs such episodes to the end (the behaviour
+            before this option; ``reference_lift_config`` keeps it).
+        stop_when_settled: with ``stop_on_failure``, also end an episode as ``held`` during the
+            hold once its relative motion, carried on to the end at its present speed, stays
+            below 70 % of both tolerances (never with disturbances, a shake or recorded
+            forces, which need the whole episode); its displacement and rotation are then
+            those at the stop. False runs held episodes to the end.
         gains: the PD gains holding the grippers.
     """
 
@@ -150,12 +312,16 @@ class LiftConfig:
     lift_speed: float = 0.20
     lift_acceleration: float = 0.50
     hold_duration: float = 1.00
+    disturbance: DisturbanceConfig | None = None
     shake: ShakeConfig | None = None
+    load: LoadConfig = field(default_factory=LoadConfig)
     translation_tolerance: float = 0.01
     rotation_tolerance: float = 0.10
     drop_distance: float = 0.05
     check_period: float = 0.05
     stop_on_failure: bool = True
+    stop_on_slip: bool = True
+    stop_when_settled: bool = True
     gains: MountGains = field(default_factory=MountGains)
 
     def __post_init__(self) -> None:
@@ -207,10 +373,21 @@ class LiftConfig:
         return self.lift_start + self.lift_duration
 
     @property
+    def disturbance_start(self) -> float:
+        """Time at which the disturbances begin (the end of the hold), s."""
+        return self.hold_start + self.hold_duration
+
+    @property
+    def shake_start(self) -> float:
+        """Time at which the shake begins (after the hold and the disturbances), s."""
+        disturbance = self.disturbance.duration if self.disturbance is not None else 0.0
+        return self.disturbance_start + disturbance
+
+    @property
     def end_time(self) -> float:
         """Duration of one episode, s."""
         shake = self.shake.duration if self.shake is not None else 0.0
-        return self.hold_start + self.hold_duration + shake
+        return self.shake_start + shake
 
     def with_time_step(self, time_step: float) -> "LiftConfig":
         """A copy with another plant time step (e.g. the careful reference)."""
@@ -240,8 +417,13 @@ REFERENCE_TIME_STEP = 1.0e-3
 
 
 def reference_lift_config(config: LiftConfig | None = None) -> LiftConfig:
-    """The careful reference that fast settings are validated against: ``config`` at 1 ms steps."""
-    return (config or LiftConfig()).with_time_step(REFERENCE_TIME_STEP)
+    """The careful reference that fast settings are validated against: ``config`` at 1 ms steps.
+
+    Every episode runs to its end or its drop (``stop_on_slip`` and ``stop_when_settled`` off),
+    so the reference also checks the early stops.
+    """
+    reference = (config or LiftConfig()).with_time_step(REFERENCE_TIME_STEP)
+    return dataclasses.replace(reference, stop_on_slip=False, stop_when_settled=False)
 
 
 def _struct_fields(config: MultibodyPlantConfig) -> dict:

@@ -11,7 +11,7 @@ from drake_grasp.files import write_text_atomic
 from drake_grasp.grippers import GripperSpec
 from drake_grasp.simulation.lift_protocol import LiftConfig, LiftResult
 from drake_grasp.simulation.lift_simulator import LiftSimulator
-from drake_grasp.simulation.simulate_lift import shake_axes
+from drake_grasp.simulation.simulate_lift import disturbance_directions, shake_axes
 
 
 def simulate_pair(
@@ -23,6 +23,7 @@ def simulate_pair(
     config: LiftConfig | None = None,
     seed: int = 0,
     index: int = 0,
+    capacity: float | None = None,
 ) -> LiftResult:
     """Lifts one pair; with ``meshcat`` the episode is drawn there and recorded.
 
@@ -38,11 +39,18 @@ def simulate_pair(
         config: the lift protocol (``LiftConfig()`` by default).
         seed: the batch seed of the episode.
         index: the pair's index in its batch.
+        capacity: kg, the pair's capacity, for a config whose load is a fraction of it.
 
     Returns:
         The episode's ``LiftResult`` (one entry).
     """
     config = config or LiftConfig()
+    masses = None
+    if config.load.mode != "object":
+        masses = config.load.masses(float(obj.mass), 1, None if capacity is None else [capacity])
+    disturbances = None
+    if config.disturbance is not None:
+        disturbances = disturbance_directions(config.disturbance, seed, np.array([index]))
     simulator = LiftSimulator(obj, grippers, config, meshcat=meshcat)
     visualizer = simulator.lift.visualizer
     if meshcat is not None:
@@ -50,7 +58,12 @@ def simulate_pair(
     if visualizer is not None:
         visualizer.StartRecording()
     axes = shake_axes(seed, np.array([index])) if config.shake is not None else None
-    result = simulator.simulate(np.asarray(X_WG, float)[None], shake_axes_W=axes)
+    result = simulator.simulate(
+        np.asarray(X_WG, float)[None],
+        shake_axes_W=axes,
+        masses=masses,
+        disturbances_W=disturbances,
+    )
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()

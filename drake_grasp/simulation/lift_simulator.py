@@ -46,6 +46,15 @@ from drake_grasp.simulation.lift_protocol import (
     LiftResult,
 )
 
+# The settled stop (``LiftConfig.stop_when_settled``): from SETTLE_WAIT s into the hold (the
+# lift's slow-down transients have passed), an episode ends as held when its displacement and
+# rotation, carried on to the end at their speed over the last SETTLE_WINDOW s, stay below
+# SETTLE_MARGIN of the tolerances. On pipeline pairs the creep slows during the hold, so the
+# linear extrapolation over-estimates the final motion (benchmarks/RESULTS.md).
+SETTLE_WAIT = 0.4
+SETTLE_WINDOW = 0.2
+SETTLE_MARGIN = 0.7
+
 
 @dataclass
 class EpisodeOutcome:
@@ -105,15 +114,19 @@ class LiftSimulator:
         Mass, centre of mass and inertia are context parameters, so an object that differs from
         the built one only in them reuses the diagram.
         """
-        inertia = np.asarray(obj.inertia, dtype=float)
+        self._inertia = np.asarray(obj.inertia, dtype=float)
+        self._p_OOcm = np.asarray(obj.com, dtype=float)
+        self._object_mass = float(obj.mass)
+        self._set_load(self._object_mass)
+
+    def _set_load(self, mass: float) -> None:
+        """The episode's load: the object's shape at ``mass`` kg (inertia scaled with the mass)."""
+        inertia = self._inertia * (mass / self._object_mass)
         I_BBcm_B = RotationalInertia(
             inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]
         )
-        self._M_BBo_B = SpatialInertia.MakeFromCentralInertia(
-            float(obj.mass), np.asarray(obj.com, dtype=float), I_BBcm_B
-        )
-        self._p_OOcm = np.asarray(obj.com, dtype=float)
-        self._mass = float(obj.mass)
+        self._M_BBo_B = SpatialInertia.MakeFromCentralInertia(float(mass), self._p_OOcm, I_BBcm_B)
+        self._mass = float(mass)
 
     def simulate(
         self,
@@ -121,6 +134,8 @@ class LiftSimulator:
         *,
         shake_axes_W: np.ndarray | None = None,
         record_forces: bool = False,
+        masses: np.ndarray | None = None,
+        disturbances_W: np.ndarray | None = None,
     ) -> LiftResult:
         """Runs one episode per pair, in order.
 
@@ -128,14 +143,24 @@ class LiftSimulator:
             X_WG: (N, 2, 4, 4) poses of the left and right gripper frames G in W.
             shake_axes_W: (N, 3) unit shake axes, needed when the config has a shake.
             record_forces: also return the pads' contact forces every ``check_period``.
+            masses: (N,) kg, the load of each episode; None for the object's own mass.
+            disturbances_W: (N, P, 2, 3) unit force direction and torque axis in W of each of the
+                P disturbance pulses, needed when the config has disturbances.
 
         Returns:
             The N outcomes.
         """
         outcomes = []
         for i, pair in enumerate(np.asarray(X_WG, dtype=float)):
-            axis = None if shake_axes_W is None else shake_axes_W[i]
-            outcomes.append(self.run_episode(pair, shake_axis_W=axis, record_forces=record_forces))
+            outcomes.append(
+                self.run_episode(
+                    pair,
+                    shake_axis_W=None if shake_axes_W is None else shake_axes_W[i],
+                    record_forces=record_forces,
+                    mass=None if masses is None else float(masses[i]),
+                    disturbance_W=None if disturbances_W is None else disturbances_W[i],
+                )
+            )
         return _as_result(outcomes, self.forces_time if record_forces else None)
 
     def run_episode(
@@ -144,11 +169,20 @@ class LiftSimulator:
         *,
         shake_axis_W: np.ndarray | None = None,
         record_forces: bool = False,
+        mass: float | None = None,
+        disturbance_W: np.ndarray | None = None,
     ) -> EpisodeOutcome:
-        """Runs one episode of the (2, 4, 4) pair ``X_WG``; never raises for a physical failure."""
+        """Runs one episode of the (2, 4, 4) pair ``X_WG``; never raises for a physical failure.
+
+        Args: as ``simulate``, for one episode (``mass`` in kg, ``disturbance_W`` (P, 2, 3)).
+        """
         config = self.config
         if config.shake is not None and shake_axis_W is None:
             raise ValueError("the config has a shake: pass shake_axes_W (N, 3)")
+        if config.disturbance is not None and disturbance_W is None:
+            raise ValueError("the config has disturbances: pass disturbances_W (N, P, 2, 3)")
+        self._set_load(self._object_mass if mass is None else mass)
+        self._disturbance_W = disturbance_W
         forces = np.zeros((self._num_checks, 4, 3)) if record_forces else None
         try:
             self._reset(X_WG, shake_axis_W)
@@ -161,11 +195,12 @@ class LiftSimulator:
         outcome = None
         X_MO_closed = None
         empty = False
+        history: list[tuple[float, float, float]] = []  # (t s, displacement m, rotation rad)
         try:
             self.simulator.Initialize()
             for k in range(self._num_checks):
                 t = (k + 1) * config.check_period
-                self.simulator.AdvanceTo(t)
+                self._advance_to(t)
                 if not np.all(
                     np.isfinite(self.lift.plant.GetPositionsAndVelocities(self._plant_context))
                 ):
@@ -181,9 +216,16 @@ class LiftSimulator:
                         outcome = EpisodeOutcome(REASON_EMPTY_GRASP)
                         break
                 if X_MO_closed is not None and config.stop_on_failure:
-                    displacement, _ = _relative_motion(X_MO_closed, self._X_MO(), self._p_OOcm)
+                    displacement, rotation = _relative_motion(
+                        X_MO_closed, self._X_MO(), self._p_OOcm
+                    )
                     if displacement > config.drop_distance:
                         outcome = EpisodeOutcome(REASON_DROPPED)
+                        break
+                    history.append((t, displacement, rotation))
+                    reason = self._decided(history, record_forces)
+                    if reason is not None:
+                        outcome = EpisodeOutcome(reason)
                         break
         except RuntimeError:  # SAP did not converge, or Drake rejected a state
             outcome = EpisodeOutcome(REASON_SIMULATION_ERROR)
@@ -202,6 +244,92 @@ class LiftSimulator:
         outcome.end_time = end_time
         outcome.forces = forces
         return outcome
+
+    def _decided(self, history: list, record_forces: bool) -> str | None:
+        """The outcome if the checks so far decide it (``stop_on_slip``, ``stop_when_settled``).
+
+        Args:
+            history: (t, displacement, rotation) of every check since closing, s, m, rad.
+            record_forces: forces over the whole episode are asked for (no settled stop).
+        """
+        config = self.config
+        t, displacement, rotation = history[-1]
+        remaining = config.end_time - t
+        # Speeds over the last SETTLE_WINDOW (or since closing), m/s and rad/s.
+        t0, d0, r0 = next((h for h in history if h[0] >= t - SETTLE_WINDOW - 1e-9), history[0])
+        span = max(t - t0, config.check_period)
+        speed, spin = (displacement - d0) / span, (rotation - r0) / span
+        # A slip past the tolerance is a failure already; its reason stays "slipped" unless at
+        # its speed it would reach the drop distance by the end (then the drop comes soon).
+        slipped = (
+            displacement > config.translation_tolerance or rotation > config.rotation_tolerance
+        )
+        reaches_drop = displacement + max(speed, 0.0) * remaining > config.drop_distance
+        if config.stop_on_slip and slipped and not reaches_drop:
+            held = self._pads_touching().all()
+            return _classify(False, held, displacement, rotation, config)
+        settling = config.disturbance is None and config.shake is None and not record_forces
+        if (
+            config.stop_when_settled
+            and settling
+            and remaining > 1e-9
+            and t >= config.hold_start + SETTLE_WAIT - 1e-9
+        ):
+            # Grippers still and the load constant: the creep of a held object only slows down,
+            # so its motion at the end is at most the present one carried on at its speed.
+            d_end = displacement + max(speed, 0.0) * remaining
+            r_end = rotation + max(spin, 0.0) * remaining
+            if (
+                d_end < SETTLE_MARGIN * config.translation_tolerance
+                and r_end < SETTLE_MARGIN * config.rotation_tolerance
+                and self._pads_touching().all()
+            ):
+                return REASON_HELD
+        return None
+
+    def _advance_to(self, t: float) -> None:
+        """Advances to ``t``, updating the disturbance wrench at every plant step it acts in."""
+        disturbance = self.config.disturbance
+        if disturbance is None:
+            self.simulator.AdvanceTo(t)
+            return
+        t_start, dt = self.config.disturbance_start, self.config.plant.time_step
+        t_end = t_start + disturbance.duration
+        now = float(self._context.get_time())
+        if t <= t_start or now >= t_end:
+            self.simulator.AdvanceTo(t)
+            return
+        # The plant samples its applied-force input at the start of each step: setting the
+        # wrench before every step gives the exact zero-order hold of the pulse envelope.
+        step = int(np.floor(now / dt + 1e-9))
+        while now < t - 1e-12:
+            t_next = min((step + 1) * dt, t)
+            if t_next > now + 1e-12:
+                self._apply_object_wrench(now)
+                self.simulator.AdvanceTo(t_next)
+                now = t_next
+            step += 1
+        self._apply_object_wrench(now)
+
+    def _apply_object_wrench(self, t: float) -> None:
+        """Sets the disturbance wrench at time ``t`` (s) at the object's centre of mass."""
+        disturbance = self.config.disturbance
+        tau = t - self.config.disturbance_start
+        envelope = disturbance.envelope(tau)
+        direction_W, axis_W = self._disturbance_W[disturbance.pulse_index(tau)]
+        g = float(np.linalg.norm(self.lift.plant.gravity_field().gravity_vector()))
+        weight = self._mass * g
+        f_W = envelope * disturbance.force_fraction * weight * np.asarray(direction_W)
+        torque = disturbance.torque_fraction * weight * disturbance.lever_arm
+        self._fix_object_wrench(envelope * torque * np.asarray(axis_W), f_W)
+
+    def _fix_object_wrench(self, tau_W: np.ndarray, f_W: np.ndarray) -> None:
+        force = ExternallyAppliedSpatialForce_[float]()
+        force.body_index = self.lift.object_body.index()
+        force.p_BoBq_B = self._p_OOcm
+        force.F_Bq_W = SpatialForce(tau_W, f_W)
+        port = self.lift.plant.get_applied_spatial_force_input_port()
+        port.FixValue(self._plant_context, [force])
 
     def _reset(self, X_WG: np.ndarray, shake_axis_W: np.ndarray | None) -> None:
         lift, context, plant_context = self.lift, self._context, self._plant_context
@@ -226,14 +354,9 @@ class LiftSimulator:
         )
 
     def _set_object_weightless(self, weightless: bool) -> None:
-        plant = self.lift.plant
-        force = ExternallyAppliedSpatialForce_[float]()
-        force.body_index = self.lift.object_body.index()
-        force.p_BoBq_B = self._p_OOcm
-        g_W = plant.gravity_field().gravity_vector()
+        g_W = self.lift.plant.gravity_field().gravity_vector()
         f_W = -self._mass * g_W if weightless else np.zeros(3)
-        force.F_Bq_W = SpatialForce(np.zeros(3), f_W)
-        plant.get_applied_spatial_force_input_port().FixValue(self._plant_context, [force])
+        self._fix_object_wrench(np.zeros(3), f_W)
 
     def _query_object(self):
         scene_graph = self.lift.scene_graph

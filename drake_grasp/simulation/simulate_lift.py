@@ -3,22 +3,33 @@
 The caller's ``GraspScene`` answers first, exactly and cheaply, which pairs start in collision
 (reported as ``initial_penetration`` without simulating them). The other pairs are cut into
 contiguous chunks; each chunk is one ``LiftTask``, a plain picklable value that
-``run_lift_task`` turns into a ``LiftResult`` in any process: a local process pool (the default,
-one worker per core), or any executor with a ``map`` method, such as the data set pipeline's Ray
-mechanism. A worker builds the lift diagram once per object mesh, friction, gripper pair and
-protocol, and resets it for every episode, so an episode costs its simulation only.
+``run_lift_task`` turns into a ``LiftResult`` in any process: this process and a local process
+pool together (the default, one process per core; a batch of two pairs or fewer stays in this
+process), a kept-open ``lift_worker_pool``, or any executor with a ``map`` method, such as the
+data set pipeline's Ray mechanism. A worker builds the lift diagram once per object mesh,
+friction, gripper pair and protocol, and resets it for every episode, so an episode costs its
+simulation only.
 
 Results depend only on the pairs, the config and the seed, not on the number of workers or the
-chunking: each episode starts from a reset context, and the seed of episode i (its shake axis)
-is drawn from ``(seed, i)``.
+chunking: each episode starts from a reset context, and the randomness of episode i (its shake
+axis, its disturbances) is drawn from ``(seed, i)``.
 """
 
 from __future__ import annotations
 
+import ast
+import collections
 import contextlib
+import inspect
+import multiprocessing
+import multiprocessing.context
 import os
+import sys
+import threading
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +40,7 @@ from drake_grasp.protocols import ContactScene
 from drake_grasp.ray_session import ray_session
 from drake_grasp.simulation.lift_protocol import (
     REASON_INITIAL_PENETRATION,
+    DisturbanceConfig,
     LiftConfig,
     LiftResult,
 )
@@ -50,9 +62,11 @@ class LiftTask:
         grippers: the (left, right) gripper specs.
         config: the lift protocol.
         X_WG: (K, 2, 4, 4) the chunk's grasp pairs, in W.
-        indices: (K,) the pairs' indices in the whole batch (they seed the shake axes).
+        indices: (K,) the pairs' indices in the whole batch (they seed the shake axes and the
+            disturbances).
         seed: the batch's seed.
         record_forces: whether to record the pads' contact forces.
+        masses: (K,) kg, the load of each pair (``LoadConfig``).
     """
 
     obj: object
@@ -62,6 +76,7 @@ class LiftTask:
     indices: np.ndarray
     seed: int
     record_forces: bool
+    masses: np.ndarray | None = None
 
 
 class SimulatorCache:
@@ -105,7 +120,34 @@ def run_lift_task(task: LiftTask) -> LiftResult:
     """Runs one chunk of episodes on this process's cached simulator."""
     simulator = _PROCESS_SIMULATORS.get(task.obj, task.grippers, task.config)
     axes = shake_axes(task.seed, task.indices) if task.config.shake is not None else None
-    return simulator.simulate(task.X_WG, shake_axes_W=axes, record_forces=task.record_forces)
+    disturbances = None
+    if task.config.disturbance is not None:
+        disturbances = disturbance_directions(task.config.disturbance, task.seed, task.indices)
+    return simulator.simulate(
+        task.X_WG,
+        shake_axes_W=axes,
+        record_forces=task.record_forces,
+        masses=task.masses,
+        disturbances_W=disturbances,
+    )
+
+
+def disturbance_directions(
+    disturbance: DisturbanceConfig, seed: int, indices: np.ndarray
+) -> np.ndarray:
+    """(K, P, 2, 3) unit force directions and torque axes in W of the P pulses of each episode.
+
+    Uniform on the sphere, drawn from ``(seed, index, 1)`` (a stream apart from the shake axis
+    of ``(seed, index)``), unless the config fixes them.
+    """
+    out = np.zeros((len(indices), disturbance.pulses, 2, 3))
+    for k, index in enumerate(indices):
+        rng = np.random.default_rng([int(seed), int(index), 1])
+        out[k] = rng.normal(size=(disturbance.pulses, 2, 3))
+    for j, fixed in enumerate((disturbance.force_direction, disturbance.torque_axis)):
+        if fixed is not None:
+            out[:, :, j] = np.asarray(fixed, dtype=float)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
 def shake_axes(seed: int, indices: np.ndarray) -> np.ndarray:
@@ -128,14 +170,22 @@ def simulate_lift(
     executor=None,
     ray_address: str | None = None,
     chunk_size: int | None = None,
+    capacity: np.ndarray | None = None,
 ) -> LiftResult:
     """Lifts the scene's object with each dual-arm grasp pair and reports which ones hold.
 
     Protocol (``LiftConfig``): the grippers start open at the grasp poses; with the object
     weightless the fingers close with the grip force and settle; gravity acts; both grippers
-    lift the object 0.10 m and hold it 1 s (then an optional shake). A pair succeeds when all
-    four pads still touch the object and it moved relative to the grippers by less than the
-    translation and rotation tolerances.
+    lift the object 0.10 m and hold it 1 s (then optional disturbances and shake). A pair
+    succeeds when all four pads still touch the object and it moved relative to the grippers by
+    less than the translation and rotation tolerances.
+
+    Parallelism: without ``executor`` and ``ray_address``, a batch of more than
+    ``IN_PROCESS_PAIRS`` pairs runs on ``workers`` processes, this one included (it simulates
+    while the others start). Works from any main module: a script without an
+    ``if __name__ == "__main__":`` guard, or code piped to ``python -``, gets forked workers
+    (spawned ones would re-run it), or, where fork does not exist, runs in this process with a
+    warning. For many calls, keep one ``lift_worker_pool`` open and pass it as ``executor``.
 
     Args:
         scene: the ``GraspScene`` of the object and the (left, right) grippers; its exact
@@ -143,8 +193,9 @@ def simulate_lift(
             own diagram (without the scene's query-only closing regions).
         X_WG: (N, 2, 4, 4) or (2, 4, 4) poses of the left and right gripper frames G in W.
         config: the lift protocol; ``LiftConfig()`` by default.
-        workers: worker processes; None for one per core, 1 to run in this process.
-        seed: seeds the per-episode randomness (the shake axes); same seed, same results.
+        workers: processes; None for one per core, 1 to run in this process.
+        seed: seeds the per-episode randomness (shake axes, disturbances); same seed, same
+            results.
         record_forces: also return each pad's contact force on the object over time.
         executor: an executor with ``map(fn, iterable)`` to use instead of a local process
             pool (one kept open across calls saves the workers' start-up and diagram builds).
@@ -153,15 +204,22 @@ def simulate_lift(
             processes persist, so each builds its diagrams once.
         chunk_size: pairs per task; by default at most 8, and small enough for 4 tasks per
             worker.
+        capacity: (N,) kg, each pair's capacity (the largest mass it holds), computed by the
+            caller (e.g. with the force-closure solver); needed when ``config.load.mode`` is
+            "capacity", unused otherwise.
 
     Returns:
         A ``LiftResult`` with one entry per pair, in order.
 
     Raises:
-        ValueError: ``X_WG`` has the wrong shape or is not a set of rigid poses.
+        ValueError: ``X_WG`` has the wrong shape or is not a set of rigid poses, or the load
+            mode needs a ``capacity`` that is missing or malformed.
     """
     config = config or LiftConfig()
     X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
+    masses = None
+    if config.load.mode != "object":
+        masses = config.load.masses(float(scene.obj.mass), len(X_WG), capacity)
     contacts = scene.contacts(X_WG)
     colliding = contacts.object_collision.any(axis=1) | contacts.gripper_collision
     to_simulate = np.flatnonzero(~colliding)
@@ -179,6 +237,7 @@ def simulate_lift(
             indices=chunk,
             seed=int(seed),
             record_forces=record_forces,
+            masses=None if masses is None else masses[chunk],
         )
         for chunk in _chunks(to_simulate, chunk_size)
     ]
@@ -193,37 +252,167 @@ def _chunks(indices: np.ndarray, chunk_size: int) -> list[np.ndarray]:
     return [indices[i : i + chunk_size] for i in range(0, len(indices), max(chunk_size, 1))]
 
 
+# Batches of at most this many pairs run in this process: starting a worker (importing Drake,
+# about 1.5 s) costs more than the two episodes it would take over.
+IN_PROCESS_PAIRS = 2
+
+
 def _run_tasks(tasks: list[LiftTask], *, workers: int, executor) -> list[LiftResult]:
     if not tasks:
         return []
     if executor is not None:
         return list(executor.map(run_lift_task, tasks))
-    with lift_worker_pool(min(workers, len(tasks))) as pool:
-        if pool is None:
-            return [run_lift_task(task) for task in tasks]
-        return list(pool.map(run_lift_task, tasks))
+    pairs = sum(len(task.indices) for task in tasks)
+    if workers == 1 or len(tasks) == 1 or pairs <= IN_PROCESS_PAIRS:
+        return [run_lift_task(task) for task in tasks]
+    context = pool_context()
+    if context is None:
+        return [run_lift_task(task) for task in tasks]
+    pool_workers = min(workers, len(tasks)) - 1
+    with process_pool(pool_workers, context=context) as pool:
+        return _run_shared(tasks, pool, pool_workers)
+
+
+def _run_shared(tasks: list[LiftTask], pool, pool_workers: int) -> list[LiftResult]:
+    """Runs the tasks on the pool and in this process together, in any order, results in order.
+
+    ``pool_workers`` feeder threads each keep one task in flight in the pool, taking tasks from
+    the front of the queue; this process takes them from the back, so it works while the pool's
+    processes start and no one waits for a queue that another could drain.
+    """
+    results: list[LiftResult | None] = [None] * len(tasks)
+    queue = collections.deque(range(len(tasks)))
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    def take(front: bool) -> int | None:
+        with lock:
+            if not queue or errors:
+                return None
+            return queue.popleft() if front else queue.pop()
+
+    def feed() -> None:
+        try:
+            while (i := take(front=True)) is not None:
+                results[i] = pool.submit(run_lift_task, tasks[i]).result()
+        except BaseException as error:  # re-raised in the caller's thread below
+            with lock:
+                errors.append(error)
+
+    feeders = [threading.Thread(target=feed, daemon=True) for _ in range(pool_workers)]
+    for feeder in feeders:
+        feeder.start()
+    try:
+        while (i := take(front=False)) is not None:
+            results[i] = run_lift_task(tasks[i])
+    except BaseException as error:
+        with lock:
+            errors.append(error)
+            queue.clear()
+    for feeder in feeders:
+        feeder.join()
+    if errors:
+        raise errors[0]
+    return results
+
+
+def pool_context() -> multiprocessing.context.BaseContext | None:
+    """The multiprocessing context for lift workers started from this process, or None.
+
+    "spawn" where it is safe (Drake is not fork-safe once it has started threads; fork copies
+    only the calling thread, and a lock another thread held stays locked in the child): spawned
+    workers re-run the main script without its ``if __name__ == "__main__":`` block. From a main
+    module where that re-run would start the lift again (a script calling ``simulate_lift``
+    outside such a guard) or is impossible (code piped to ``python -``): "fork" where the
+    platform has it, else None (run in this process), with a one-line warning either way.
+    """
+    if main_module_is_spawn_safe():
+        return multiprocessing.get_context("spawn")
+    if "fork" in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("fork")
+    warnings.warn(
+        "simulate_lift: the main module cannot be re-imported by worker processes (no "
+        '`if __name__ == "__main__":` guard, or stdin), so the lifts run in this process; '
+        "put the call under such a guard to use every core",
+        RuntimeWarning,
+        stacklevel=4,
+    )
+    return None
+
+
+def main_module_is_spawn_safe() -> bool:
+    """Whether spawned worker processes can re-import the main module without re-running us.
+
+    Spawn re-runs the main script's top level in each worker (under the name ``__mp_main__``).
+    That is safe when the main module has no file to re-run (an interactive session, ``python
+    -c``), or when this call is not made from the main module's top level outside an
+    ``if __name__ == "__main__":`` block (the caller's line is looked up in the script's syntax
+    tree). It is unsafe when the main module's file does not exist (``python -`` reads stdin).
+    """
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if main is None or path is None:
+        return True
+    if not os.path.isfile(path):
+        return False
+    frame = inspect.currentframe()
+    while frame is not None and not (
+        frame.f_globals is main.__dict__ and frame.f_code.co_name == "<module>"
+    ):
+        frame = frame.f_back
+    if frame is None:  # not called while the main module runs its top level
+        return True
+    return _under_main_guard(path, frame.f_lineno)
+
+
+def _under_main_guard(path: str, line: int) -> bool:
+    """Whether ``line`` of the script ``path`` is inside ``if __name__ == "__main__":``."""
+    try:
+        tree = ast.parse(Path(path).read_text(), filename=path)
+    except (OSError, SyntaxError, ValueError):
+        return False
+    for node in tree.body:
+        if isinstance(node, ast.If) and _is_main_test(node.test):
+            body_start, body_end = node.body[0].lineno, node.body[-1].end_lineno or node.lineno
+            if body_start <= line <= body_end:
+                return True
+    return False
+
+
+def _is_main_test(test: ast.expr) -> bool:
+    if not (isinstance(test, ast.Compare) and len(test.ops) == 1):
+        return False
+    if not isinstance(test.ops[0], ast.Eq):
+        return False
+    sides = [test.left, test.comparators[0]]
+    names = [s.id for s in sides if isinstance(s, ast.Name)]
+    constants = [s.value for s in sides if isinstance(s, ast.Constant)]
+    return names == ["__name__"] and constants == ["__main__"]
 
 
 @contextlib.contextmanager
 def lift_worker_pool(workers: int | None = None):
     """A process pool to pass as ``simulate_lift(..., executor=pool)`` over many calls.
 
-    Its workers stay alive between calls and keep their cached diagrams, so a loop over objects
-    or batches pays the workers' start-up once.
+    Its workers stay alive between calls and keep their cached diagrams (one per object mesh,
+    friction, gripper pair and protocol), so a loop over objects or batches pays the workers'
+    start-up once. Its start method is ``pool_context()``'s: safe from any main module.
 
     Args:
         workers: processes; None for one per core.
 
     Yields:
-        The pool, or None for a single worker (``simulate_lift`` then runs in this process).
+        The pool, or None for a single worker or a main module that workers cannot re-import
+        where fork does not exist (``simulate_lift`` then runs in this process).
     """
     workers = (os.cpu_count() or 1) if workers is None else max(int(workers), 1)
-    if workers == 1:
+    context = pool_context() if workers > 1 else None
+    if context is None:
         yield None
         return
-    # Spawned workers (Drake is not fork-safe once it has started threads) that stop at once on
-    # Ctrl-C or an error and exit when this process dies (drake_grasp.processes).
-    with process_pool(workers) as pool:
+    # Workers that stop at once on Ctrl-C or an error and exit when this process dies
+    # (drake_grasp.processes).
+    with process_pool(workers, context=context) as pool:
         yield pool
 
 

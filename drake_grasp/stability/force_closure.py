@@ -95,7 +95,9 @@ class ForceClosureResult:
         rank: (N,) numerical rank of the 6 x 12 grasp matrix (relative tolerance RANK_RTOL).
         stable: (N,) True where rank(G) = 6 and residual <= threshold.
         forces: (N, 4, 3) optimal contact forces f_WC in W (N) applied by the fingers on the
-            object, each admissible; NaN where residual is NaN.
+            object, each admissible; NaN where residual is NaN. Under ``normals="outward"``
+            (`dg16m_released`) they are the released formulation's forces, about the negated
+            normals (they may pull).
         status: (N,) one of "stable", "unstable", "rank_deficient", "solver_failed".
         method: (N,) which path answered: "batched" (certified by the batched solver),
             "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation).

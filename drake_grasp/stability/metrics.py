@@ -100,7 +100,9 @@ def ferrari_canny(
     the radius of the largest origin-centred ball inside W (in N per N of total normal force,
     moments divided by `length_scale`). It is 0 when the origin is not interior to W (no force
     closure), which includes every rank-deficient contact set. Qhull computes W, one pair at a
-    time (a few milliseconds per pair).
+    time: joggled, with the facets near the origin re-derived from the exact wrenches, which is
+    about twice as fast as the hull of the exact (degenerate) wrenches and agrees with it to
+    ~1e-10 relative (:func:`_epsilon_joggled`; about 0.5 ms per pair with 4-edge cones).
 
     Args:
         p_WC: (N, k, 3) or (k, 3) contact points in W (m).
@@ -120,14 +122,74 @@ def ferrari_canny(
     wrenches = primitive_wrenches(
         p_WC, n_WC, p_WCm, mu=mu, num_cone_edges=num_cone_edges, length_scale=length_scale
     )
-    epsilon = np.zeros(wrenches.shape[0])
+    epsilon = _epsilon_joggled(wrenches)
+    return epsilon[0] if single else epsilon
+
+
+def _epsilon_qhull(points: np.ndarray) -> float:
+    """epsilon of one set of (m, 6) primitive wrenches from Qhull's hull of them as they are
+    (the definition as it stands; the reference of :func:`_epsilon_joggled`)."""
+    try:
+        hull = ConvexHull(points)
+    except QhullError:  # the wrenches span fewer than 6 dimensions
+        return 0.0
+    # Facets satisfy normal . x + offset <= 0 inside, with unit normals; the origin's distance
+    # to facet j is -offset_j, positive for every facet iff it is interior.
+    return max(0.0, float((-hull.equations[:, -1]).min()))
+
+
+_CANDIDATE_RTOL = 1e-7
+"""Facets of a joggled hull within this distance (relative to the wrenches' size) of the
+nearest one are re-derived from the wrenches as they are."""
+
+
+def _epsilon_joggled(wrenches: np.ndarray) -> np.ndarray:
+    """epsilon of (N, m, 6) sets of primitive wrenches, from joggled hulls made exact.
+
+    The pyramid edges of a contact are coplanar, so the hull of the wrenches as they are is
+    highly degenerate and Qhull spends most of its time merging coplanar facets. Joggled
+    ('QJ': the points moved by ~1e-11 relative) the hull is simplicial and Qhull about twice
+    as fast. Each facet of it near the nearest one is then re-derived from its six vertices as
+    they are: if they are affinely independent and every wrench lies on its inner side, it is
+    a facet hyperplane of the exact hull, and epsilon (0 when the origin is outside one of
+    them) is taken over those. A set with a facet that does not check out, or whose joggled
+    hull fails, gets :func:`_epsilon_qhull`. Both agree to ~1e-10 relative on the library.
+    """
+    n = wrenches.shape[0]
+    epsilon = np.zeros(n)
+    exact = np.zeros(n, dtype=bool)
+    owner, simplices = [], []
     for k, points in enumerate(wrenches):
         try:
-            hull = ConvexHull(points)
-        except QhullError:  # the wrenches span fewer than 6 dimensions
+            hull = ConvexHull(points, qhull_options="QJ")
+        except QhullError:
+            exact[k] = True
             continue
-        # Facets satisfy normal . x + offset <= 0 inside, with unit normals; the origin's
-        # distance to facet j is -offset_j, positive for every facet iff it is interior.
-        distance = -hull.equations[:, -1]
-        epsilon[k] = max(0.0, float(distance.min()))
-    return epsilon[0] if single else epsilon
+        joggled = -hull.equations[:, -1]
+        scale = np.abs(points).max()
+        near = hull.simplices[joggled <= joggled.min() + _CANDIDATE_RTOL * scale]
+        simplices.append(near)
+        owner.append(np.full(len(near), k))
+    if simplices:
+        owner = np.concatenate(owner)
+        simplices = np.concatenate(simplices)
+        points = wrenches[owner]  # (F, m, 6)
+        vertices = np.take_along_axis(points, simplices[:, :, None], axis=1)  # (F, 6, 6)
+        # The hyperplane n . x + b = 0 through six points: the null vector of [x_i, 1].
+        system = np.concatenate([vertices, np.ones(vertices.shape[:2] + (1,))], axis=-1)
+        _, sigma, vt = np.linalg.svd(system)
+        plane = vt[:, -1, :]
+        plane /= np.linalg.norm(plane[:, :6], axis=1, keepdims=True)
+        side = np.einsum("fmi,fi->fm", points, plane[:, :6]) + plane[:, 6:]
+        sign = np.where(side.mean(axis=1) > 0.0, -1.0, 1.0)  # inside: n . x + b <= 0
+        plane *= sign[:, None]
+        side *= sign[:, None]
+        scale = np.abs(points).max(axis=(1, 2))
+        bad = (sigma[:, -1] <= 1e-9 * sigma[:, 0]) | (side.max(axis=1) > 1e-12 * scale)
+        exact[owner[bad]] = True
+        distance = np.full(n, np.inf)
+        np.minimum.at(distance, owner, -plane[:, 6])
+        epsilon = np.maximum(0.0, np.where(np.isfinite(distance), distance, 0.0))
+    for k in np.flatnonzero(exact):
+        epsilon[k] = _epsilon_qhull(wrenches[k])
+    return epsilon

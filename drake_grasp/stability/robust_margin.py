@@ -18,8 +18,16 @@ alone (the program is then infeasible) and NaN where the solver fails. The physi
 normal convention, moment point) is the force-closure test's own, from the same preset or
 ContactPhysics.
 
-It is one SOCP per pair through Drake's MathematicalProgram (reused, coefficients updated per
-pair): K copies of the contact force variables and 9 K Lorentz cones, a few milliseconds each.
+How it is solved. As written, rho* is one SOCP per pair (K copies of the contact force
+variables and 9 K Lorentz cones; :func:`_reference_margins`, a few milliseconds a pair through
+Drake's MathematicalProgram and Clarabel). The directions share only rho, and the margins that
+direction k alone admits form an interval [0, rho_k], so rho* = min_k rho_k: each pair solves
+its directions one at a time in programs K times smaller, the likeliest minimum first, and skips
+every direction that the batched force-closure solver certifies feasible at the smallest rho_k
+found so far (:func:`_margins_by_direction`): about 1.9 small solves per pair of a build's
+passing pairs instead of one K-fold program, 2-3.6x faster, the same margins to the solver's
+tolerance (<= 2e-7 N apart on chair, tray, bar; tests/test_stability_robust_margin.py,
+benchmarks/bench_qualities.py).
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, ScsSolver, SolutionResult
 
 from drake_grasp.protocols import PhysicalObject
+from drake_grasp.stability.batched_solver import solve_force_closure_batched
 from drake_grasp.stability.force_closure import physics_argument
 from drake_grasp.stability.grasp_matrix import grasp_matrix, grasp_matrix_rank, validate_contacts
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset
@@ -147,6 +156,19 @@ def robust_margin(
         raise ValueError(f"length_scale must be a positive length in m, got {length_scale}")
     d = d / norm
     d[:, 3:] *= length_scale
+    G = grasp_matrix(p_WC, physics.solver_normals(n_WC), physics.p_WCm)
+    margin = np.zeros(G.shape[0])
+    full = np.flatnonzero(grasp_matrix_rank(G) == 6)
+    if full.size and d.shape[0] == 0:  # no direction: the reference's program says what
+        margin[full] = _reference_margins(G[full], d, physics, solver=solver)
+    elif full.size:
+        margin[full] = _margins_by_direction(G[full], d, physics, solver=solver)
+    return margin[0] if single else margin
+
+
+def _reference_margins(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
+    """rho* of full-rank grasp matrices G (N, 6, 12) from the one program with every direction
+    (the definition, solved as it stands); the reference of :func:`_margins_by_direction`."""
     program = _MarginProgram(
         mu=physics.mu,
         f_max=physics.f_max,
@@ -156,9 +178,120 @@ def robust_margin(
         solver=solver,
         force_bound=physics.force_bound,
     )
-    G = grasp_matrix(p_WC, physics.solver_normals(n_WC), physics.p_WCm)
-    rank = grasp_matrix_rank(G)
-    margin = np.array(
-        [program.solve(G_k) if r == 6 else 0.0 for G_k, r in zip(G, rank, strict=True)]
+    return np.array([program.solve(G_k) for G_k in G])
+
+
+def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
+    """rho* = min_k rho_k of full-rank grasp matrices G (N, 6, 12), solving few directions.
+
+    The directions share only rho, and each one's feasible margins are an interval [0, rho_k]
+    (a convex set that holds 0 when the pair holds against gravity), so rho* = min_k rho_k,
+    rho_k the margin of direction k alone (a program 12 times smaller). Each pair solves its
+    directions one at a time, most likely binding first (:func:`_direction_order`); after each
+    solve, a direction not yet solved is skipped when it is certified feasible at the smallest
+    rho_k so far (a force-closure problem, certified by the batched solver: then its rho_k is
+    at least that value), and the least likely of the others is solved next. Pairs where a
+    solve fails are solved as one program with every direction (:func:`_reference_margins`).
+    """
+    n, K = G.shape[0], d.shape[0]
+    programs: dict[int, _MarginProgram] = {}
+    solved = np.zeros((n, K), dtype=bool)
+    certified = np.zeros((n, K), dtype=bool)
+    value = np.full(n, np.inf)
+    failed = np.zeros(n, dtype=bool)
+    order = _direction_order(G, d, physics)
+    nxt = order[:, 0]
+    pending = np.arange(n)
+    while pending.size:
+        for i in pending:
+            k = int(nxt[i])
+            if k not in programs:
+                programs[k] = _MarginProgram(
+                    mu=physics.mu,
+                    f_max=physics.f_max,
+                    w_ext=physics.w_ext,
+                    threshold=physics.threshold,
+                    disturbances=d[k : k + 1],
+                    solver=solver,
+                    force_bound=physics.force_bound,
+                )
+            rho_k = programs[k].solve(G[i])
+            solved[i, k] = True
+            if np.isnan(rho_k):
+                failed[i] = True
+            value[i] = min(value[i], rho_k)
+        # rho = 0 (or infeasible, which every direction shares) needs no other direction.
+        pending = pending[~failed[pending] & (value[pending] > 0.0)]
+        # A direction certified at some value stays so at any smaller one (its interval holds
+        # both): only the others are checked again.
+        rows, cols = np.nonzero(~solved[pending] & ~certified[pending])
+        rows = pending[rows]
+        certified[rows, cols] = _feasible_at(G[rows], d[cols], value[rows], physics)
+        open_ = ~solved & ~certified
+        pending = pending[open_[pending].any(axis=1)]
+        for i in pending:  # the most likely binding of the directions still open
+            nxt[i] = next(k for k in order[i] if open_[i, k])
+    if failed.any():
+        value[failed] = _reference_margins(G[failed], d, physics, solver=solver)
+    return value
+
+
+def _direction_order(G: np.ndarray, d: np.ndarray, physics: ContactPhysics) -> np.ndarray:
+    """(N, K) directions of each pair ordered by a cheap estimate of rho_k, smallest first.
+
+    The estimate is a dual bound: for any y with d_k . y = -1, rho_k <= phi(y) =
+    h(G^T y) + threshold ||y|| + w_ext . y, h the support function of the forces (here of each
+    contact's friction cone cut at f_n = f_max), taken at y = -d_k / ||d_k||^2: what the
+    contacts can push against the disturbance, less what gravity takes of it. It only orders
+    the solves (it picks the first direction right for about 40 % of the library pairs, and a
+    coordinate search over y that gets 54 % costs more than the solves it saves): the margins
+    do not depend on it.
+    """
+    y = -d / np.sum(d * d, axis=1, keepdims=True)
+    y = np.broadcast_to(y, (G.shape[0],) + d.shape)[:, :, None, :]
+    return np.argsort(_dual_bound(G, y, physics)[:, :, 0], axis=1, kind="stable")
+
+
+def _dual_bound(G: np.ndarray, y: np.ndarray, physics: ContactPhysics) -> np.ndarray:
+    """phi(y) of :func:`_direction_order` for y (N, K, T, 6), shape (N, K, T)."""
+    a = np.einsum("nrc,nktr->nktc", G, y).reshape(y.shape[:3] + (4, 3))
+    support = np.maximum(0.0, a[..., 2] + physics.mu * np.linalg.norm(a[..., :2], axis=-1))
+    return (
+        support @ physics.f_max + physics.threshold * np.linalg.norm(y, axis=-1) + y @ physics.w_ext
     )
-    return margin[0] if single else margin
+
+
+def _feasible_at(G: np.ndarray, d: np.ndarray, rho: np.ndarray, physics: ContactPhysics):
+    """Whether ||G f + w_ext + rho d|| <= threshold is certified feasible, per row.
+
+    A force-closure problem with external wrench v = w_ext + rho d: an orthogonal map Q (a
+    reflection) with Q v = c w_ext, c = ||v|| / ||w_ext||, gives ||G f + v|| = c ||G' f +
+    w_ext|| with G' = Q G / c, which the batched solver certifies (labels only) for all rows
+    at once. Only rows certified stable count as feasible; the rest are solved.
+    """
+    out = np.zeros(G.shape[0], dtype=bool)
+    w = np.asarray(physics.w_ext, dtype=float)
+    w_norm = np.linalg.norm(w)
+    if G.shape[0] == 0 or w_norm == 0.0:
+        return out
+    v = w + rho[:, None] * d
+    v_norm = np.linalg.norm(v, axis=1)
+    u = v / v_norm[:, None] - w / w_norm
+    u_norm = np.linalg.norm(u, axis=1, keepdims=True)
+    u = np.divide(u, u_norm, out=np.zeros_like(u), where=u_norm > 1e-300)
+    QG = G - 2.0 * u[:, :, None] * np.einsum("nr,nrc->nc", u, G)[:, None, :]
+    c = v_norm / w_norm
+    good = np.isfinite(c) & (c > 0.0)
+    if not good.any():
+        return out
+    solution = solve_force_closure_batched(
+        QG[good] / c[good, None, None],
+        w,
+        mu=physics.mu,
+        f_max=physics.f_max,
+        threshold=physics.threshold / float(c[good].max()),
+        force_bound=physics.force_bound,
+        gap_atol=np.inf,
+    )
+    out[good] = solution.certified & solution.stable
+    return out
