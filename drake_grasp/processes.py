@@ -8,7 +8,8 @@ Every process pool of the toolkit (the data set build, the lift simulation) come
 * A worker whose parent dies (SIGKILL, a crash) exits within about a second instead of writing
   on into the output folder and then idling forever: on Linux the kernel sends it SIGKILL
   (``prctl(PR_SET_PDEATHSIG)``), and everywhere a watchdog thread polls ``os.getppid()``.
-* Workers are started with "spawn": Drake is not fork-safe once it has started threads.
+* Workers are started with "spawn": Drake is not fork-safe once it has started threads (the
+  lift simulation passes "fork" only from a main module that spawned workers cannot re-import).
 """
 
 from __future__ import annotations

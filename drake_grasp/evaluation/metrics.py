@@ -106,7 +106,9 @@ class PairOutcomes:
         valid: (N,) bool the pose is a finite rigid transform (the others: ``INVALID_POSE``).
         fce: (N,) bool passes FCE, or None when not computed.
         fce_reason: (N,) str "pass" or the failure reason (``REASONS`` or a solver status).
-        residual: (N,) SOCP residual (N, N*m); NaN where the solver did not run.
+        residual: (N,) SOCP residual (N, N*m): the optimum of a stable pair, a certified upper
+            bound above the threshold for an unstable one (FCE needs the label only, so the
+            evaluator solves labels-only); NaN where the solver did not run.
         collision: (N,) bool not collision-free (GCR): in collision, or an invalid pose; or None.
         object_collision: (N, 2) bool per gripper; gripper_collision: (N,) bool.
         gsr: (N,) bool held in the lift simulation, or None; gsr_reason: (N,) str.
@@ -287,6 +289,7 @@ def _force_closure_evaluation(out: PairOutcomes, contacts, scene: GraspScene, pr
             scene.obj,
             preset=preset,
             grippers=scene.grippers,
+            exact_residuals=False,
         )
         out.fce[candidates] = fc.stable
         out.residual[candidates] = fc.residual
