@@ -149,20 +149,24 @@ def _cache_key(path: Path, config: DataConfig) -> str:
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def load_object_data(path: Path, config: DataConfig, gripper: str) -> ObjectData:
-    """One file's ``ObjectData``, from the cache beside it or computed (and cached)."""
-    source = load_source(path)
+def load_object_data(path: Path, config: DataConfig, gripper: str, *, source=None) -> ObjectData:
+    """One file's ``ObjectData``, from the cache beside it or computed (and cached).
+
+    ``source``: the file's ``EvaluationSource`` if already loaded (None: loaded here).
+    """
+    source = load_source(path) if source is None else source
     info = source.data.config.get("object", {})
     category = source.data.category or ("mesh" if Path(source.data.object_file).suffix else "")
     seed = int(info.get("object_seed", -1)) if category != "mesh" else -1
-    cache = path.parent / CACHE_FOLDER / f"{path.stem}.{_cache_key(path, config)}.npz"
+    key = _cache_key(path, config)
+    cache = path.parent / CACHE_FOLDER / f"{path.stem}.{key}.npz"
     if cache.is_file():
         stored = np.load(cache)
         surface, sdf_points, sdf = stored["surface"], stored["sdf_points"], stored["sdf"]
     else:
         mesh = source.obj.mesh
         # The cache's content depends only on the file and the settings: seed from the key.
-        rng = np.random.default_rng(int(_cache_key(path, config), 16))
+        rng = np.random.default_rng(int(key, 16))
         surface, _ = trimesh.sample.sample_surface(mesh, 10 * config.num_points, seed=rng)
         sdf_points, sdf = sdf_samples(mesh, config, rng)
         with atomic_output(cache) as temporary:
@@ -177,11 +181,6 @@ def load_object_data(path: Path, config: DataConfig, gripper: str) -> ObjectData
         sdf_points=np.asarray(sdf_points, float),
         sdf=np.asarray(sdf, float),
     )
-
-
-def file_gripper(path: Path) -> str:
-    """The left gripper of a data set file."""
-    return load_source(path).gripper_names[0]
 
 
 def is_held_out(obj: ObjectData, config: DataConfig) -> bool:
@@ -218,13 +217,19 @@ class ObjectDataset(torch.utils.data.Dataset):
             raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
         self.config, self.seed = config, seed
         self.files = data_files(data)
-        self.gripper = config.gripper or file_gripper(self.files[0])
         files = self.files
         if progress:
             from tqdm import tqdm
 
             files = tqdm(files, desc="learning data", unit="object", file=sys.stderr)
-        objects = [load_object_data(p, config, self.gripper) for p in files]
+        # "" takes the first file's left gripper; each source is loaded once (it rebuilds the
+        # object).
+        self.gripper = config.gripper
+        objects = []
+        for path in files:
+            source = load_source(path)
+            self.gripper = self.gripper or source.gripper_names[0]
+            objects.append(load_object_data(path, config, self.gripper, source=source))
         if split != "all":
             keep_held_out = split == "held_out"
             objects = [o for o in objects if is_held_out(o, config) == keep_held_out]

@@ -252,6 +252,17 @@ class VNPointNet(nn.Module):
         return self.fc_c(net)
 
 
+def _trunk(config, **pooling) -> VNPointNet:
+    """The VN-PointNet of a ``ModelConfig`` with the given pooling keywords."""
+    return VNPointNet(
+        c_dim=config.c_dim,
+        hidden=config.hidden,
+        blocks=config.blocks,
+        knn=config.knn,
+        **pooling,
+    )
+
+
 class TriPlaneEncoder(nn.Module):
     """CGDF's encoder: VN-PointNet local pool, features on xy/xz/yz planes, shared U-Net.
 
@@ -264,11 +275,8 @@ class TriPlaneEncoder(nn.Module):
         self.half_extent = config.plane_half_extent
         self.resolution = config.plane_resolution
         self.channels = 3 * config.c_dim
-        self.trunk = VNPointNet(
-            c_dim=config.c_dim,
-            hidden=config.hidden,
-            blocks=config.blocks,
-            knn=config.knn,
+        self.trunk = _trunk(
+            config,
             pool="local",
             half_extent=config.plane_half_extent,
             resolution=config.plane_resolution,
@@ -306,13 +314,7 @@ class GlobalEncoder(nn.Module):
     def __init__(self, config):
         super().__init__()
         self.channels = 3 * config.c_dim
-        self.trunk = VNPointNet(
-            c_dim=config.c_dim,
-            hidden=config.hidden,
-            blocks=config.blocks,
-            knn=config.knn,
-            pool="global",
-        )
+        self.trunk = _trunk(config, pool="global")
 
     def encode(self, p: torch.Tensor) -> torch.Tensor:
         return self.trunk(p).mean(-1).flatten(1)

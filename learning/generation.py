@@ -8,7 +8,6 @@ are X_WG of the object where it is, and ``drake-grasp evaluate FILE`` scores the
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import trimesh
 import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
+from learning.data import file_digest
 from learning.samplers import (
     TargetRegion,
     energy_filter,
@@ -51,10 +51,6 @@ class GenerationResult:
     cloud: np.ndarray
     part: np.ndarray | None
     path: Path | None
-
-
-def _checkpoint_hash(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def sample_grasps(
@@ -199,7 +195,7 @@ def generate(
         meta = {
             "generator": "cgdf",
             "checkpoint": str(ckpt),
-            "checkpoint_sha256": _checkpoint_hash(ckpt),
+            "checkpoint_sha256": file_digest(ckpt),
             "checkpoint_steps": int(state["step"]),
             "dataset_hash": state["dataset_hash"],
             "seed": int(seed),

@@ -78,12 +78,12 @@ def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, 
 
     Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
     """
+    t_min = config.diffusion.t_min
     items = []
     for j in slots:
         rng = np.random.default_rng([seed, step, int(j)])
         item = dataset.draw(int(rng.integers(len(dataset))), rng)
         shape = item["grasps"].shape[0]
-        t_min = config.diffusion.t_min
         item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(shape), dtype=torch.float32)
         item["z"] = torch.as_tensor(rng.standard_normal((shape, 6)), dtype=torch.float32)
         items.append(item)
@@ -269,8 +269,9 @@ def train(
         bar = tqdm(total=total_steps, initial=done, desc="train cgdf", file=sys.stderr, unit="step")
     last_save = time.monotonic()
     model.train()
+    # This process's object slots of every step's global batch.
+    slots = np.arange(cfg.train.objects_per_batch)[rank::world]
     while (total_steps is None or done < total_steps) and time.monotonic() < deadline:
-        slots = np.arange(cfg.train.objects_per_batch)[rank::world]
         batch = {
             k: v.to(torch_device) for k, v in draw_step(dataset, cfg, seed, done, slots).items()
         }

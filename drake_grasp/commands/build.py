@@ -26,6 +26,7 @@ from drake_grasp.commands.common import (
     apply_flags,
     count,
     for_command_line,
+    load_yaml_config,
     non_negative_int,
     positive_float,
     positive_int,
@@ -57,9 +58,7 @@ def load_config(path: str):
     """The ``BuildConfig`` of a YAML file (fields not given keep their defaults)."""
     from drake_grasp.pipeline import BuildConfig
 
-    if not Path(path).is_file():
-        raise FileNotFoundError(f"no such file '{path}'")
-    return BuildConfig.from_yaml(path)
+    return load_yaml_config(BuildConfig, path)
 
 
 def add_options(build: argparse.ArgumentParser) -> None:

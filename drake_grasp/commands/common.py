@@ -13,6 +13,7 @@ import dataclasses
 import math
 import re
 import sys
+from pathlib import Path
 from typing import Any
 
 
@@ -56,6 +57,41 @@ def positive_float(text: str) -> float:
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value
+
+
+def add_torch_options(parser: argparse.ArgumentParser) -> None:
+    """Adds ``--device`` and ``--threads``, the torch options of the learning commands."""
+    parser.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
+    parser.add_argument(
+        "--threads",
+        type=positive_int,
+        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
+    )
+
+
+def import_learning(args: argparse.Namespace):
+    """The ``learning`` package, torch's CPU threads set from ``--threads`` when given.
+
+    torch and the learners are imported only when a command runs: the core imports without them.
+    """
+    import torch
+
+    import learning
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    return learning
+
+
+def load_yaml_config(config_class: type, path: str) -> Any:
+    """The ``config_class`` (``BuildConfig``, ``ReportConfig``) of a YAML file's ``--config``.
+
+    Raises:
+        FileNotFoundError: ``path`` is not a file (naming it).
+    """
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no such file '{path}'")
+    return config_class.from_yaml(path)
 
 
 def for_command_line(message: str) -> str:

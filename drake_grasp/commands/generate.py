@@ -14,7 +14,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drake_grasp.commands.common import positive_float, positive_int
+from drake_grasp.commands.common import (
+    add_torch_options,
+    import_learning,
+    positive_float,
+    positive_int,
+)
 
 
 def register(subparsers) -> None:
@@ -42,12 +47,7 @@ def register(subparsers) -> None:
     )
     generate.add_argument("--pairs", action="store_true", help="also form dual-arm pairs")
     generate.add_argument("--sample-seed", type=int, default=0, help="cloud and sampler seed")
-    generate.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
-    generate.add_argument(
-        "--threads",
-        type=positive_int,
-        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
-    )
+    add_torch_options(generate)
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
     generate.set_defaults(handler=run)
 
@@ -55,13 +55,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
-    # torch and the learners only when the command runs: the core imports without them.
-    import torch
-
-    import learning
-
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    learning = import_learning(args)
     result = learning.generate(
         args.ckpt,
         n=args.n,

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from drake_grasp.commands.common import (
     ProgressExecutor,
     apply_flags,
+    load_yaml_config,
     non_negative_int,
     positive_int,
     print_json,
@@ -51,9 +51,7 @@ def load_config(path: str):
     """The ``ReportConfig`` of a YAML file (fields not given keep their defaults)."""
     from drake_grasp.reporting import ReportConfig
 
-    if not Path(path).is_file():
-        raise FileNotFoundError(f"no such file '{path}'")
-    return ReportConfig.from_yaml(path)
+    return load_yaml_config(ReportConfig, path)
 
 
 def add_options(report: argparse.ArgumentParser) -> None:

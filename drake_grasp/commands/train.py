@@ -16,7 +16,12 @@ import argparse
 import os
 import sys
 
-from drake_grasp.commands.common import positive_float, positive_int
+from drake_grasp.commands.common import (
+    add_torch_options,
+    import_learning,
+    positive_float,
+    positive_int,
+)
 
 
 def register(subparsers) -> None:
@@ -39,24 +44,13 @@ def register(subparsers) -> None:
     budget.add_argument("--minutes", type=positive_float, help="train for this long instead")
     train.add_argument("--resume", action="store_true", help="continue from RUN_DIR's checkpoint")
     train.add_argument("--seed", type=int, default=0, help="seed of every random draw")
-    train.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="device")
-    train.add_argument(
-        "--threads",
-        type=positive_int,
-        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
-    )
+    add_torch_options(train)
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    # torch and the learners only when the command runs: the core imports without them.
-    import torch
-
-    import learning
-
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    learning = import_learning(args)
     result = learning.train(
         args.data,
         out=args.out,

@@ -25,8 +25,7 @@ import numpy as np
 
 from drake_grasp.dataset import GraspDataset
 from drake_grasp.grippers import GripperSpec
-from drake_grasp.pairing import all_combinations, random_pairs
-from drake_grasp.poses import grasp_centers
+from drake_grasp.pairing import farthest_pairs, random_pairs
 
 # Table 4.3's pairings, in the thesis' row order, then the margin-ranked selection.
 PAIRINGS = ("random", "farthest", "fc_selected", "margin_selected")
@@ -72,15 +71,14 @@ def farthest_distinct_pairs(
     single used by either arm). K falls short of ``count`` when the singles run out: at most
     min(L, R) pairs, or L // 2 from one shared set.
     """
-    combos = all_combinations(len(X_WG_left), len(X_WG_right), same_set=same_set)
-    c_l = grasp_centers(X_WG_left, grippers[0].tcp_offset)
-    c_r = grasp_centers(X_WG_right, grippers[1].tcp_offset)
-    d = np.linalg.norm(c_l[combos[:, 0]] - c_r[combos[:, 1]], axis=1)
-    order = np.lexsort((np.arange(len(d)), -d))
+    # Every combination, farthest first: L * R bounds the number of combinations.
+    ranked = farthest_pairs(
+        X_WG_left, X_WG_right, grippers, len(X_WG_left) * len(X_WG_right), same_set=same_set
+    )
     used_left = np.zeros(len(X_WG_left), bool)
     used_right = used_left if same_set else np.zeros(len(X_WG_right), bool)
     chosen = []
-    for i, j in combos[order]:
+    for i, j in ranked:
         if len(chosen) >= count:
             break
         if used_left[i] or used_right[j]:

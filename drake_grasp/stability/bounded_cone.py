@@ -31,27 +31,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_grasp.stability._friction_cone import (
+    components,
+    cos_alpha,
+    friction_cone_project,
+    tangent_direction,
+)
+
 __all__ = [
     "bounded_cone_contains",
     "bounded_cone_project",
     "bounded_cone_support",
     "bounded_cone_support_point",
 ]
-
-
-def _components(x: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Returns (f_t1, f_t2, f_n) of points whose coordinates lie along `axis`."""
-    x = np.moveaxis(np.asarray(x, dtype=float), axis, 0)
-    if x.shape[0] != 3:
-        raise ValueError(
-            f"contact-frame vectors need 3 coordinates along axis {axis}, got {x.shape[0]}"
-        )
-    return x[0], x[1], x[2]
-
-
-def _cos_alpha(mu: np.ndarray | float) -> np.ndarray:
-    mu = np.asarray(mu, dtype=float)
-    return 1.0 / np.sqrt(1.0 + mu * mu)
 
 
 def bounded_cone_support(
@@ -68,9 +60,9 @@ def bounded_cone_support(
     Returns:
         Support values (N times the unit of d), d_C's shape without `axis`.
     """
-    d_t1, d_t2, d_n = _components(d_C, axis)
+    d_t1, d_t2, d_n = components(d_C, axis)
     mu = np.asarray(mu, dtype=float)
-    c = _cos_alpha(mu)
+    c = cos_alpha(mu)
     d_t2_sq = d_t1 * d_t1 + d_t2 * d_t2
     d_t = np.sqrt(d_t2_sq)
     cap = np.sqrt(d_t2_sq + d_n * d_n)
@@ -93,15 +85,12 @@ def bounded_cone_support_point(
     Returns:
         Points of K in contact-frame coordinates (N), d_C's shape.
     """
-    d_t1, d_t2, d_n = _components(d_C, axis)
+    d_t1, d_t2, d_n = components(d_C, axis)
     mu = np.asarray(mu, dtype=float)
     r = np.asarray(r, dtype=float)
-    c = _cos_alpha(mu)
-    d_t = np.hypot(d_t1, d_t2)
+    c = cos_alpha(mu)
+    d_t, u_t1, u_t2 = tangent_direction(d_t1, d_t2)
     norm = np.hypot(d_t, d_n)
-    safe_t = np.where(d_t > 0, d_t, 1.0)
-    u_t1 = np.where(d_t > 0, d_t1 / safe_t, 1.0)  # tangent direction of d (x_C if none)
-    u_t2 = np.where(d_t > 0, d_t2 / safe_t, 0.0)
     cap = r / np.where(norm > 0, norm, 1.0)
     inside = d_t <= mu * d_n
     on_rim = c * (d_n + mu * d_t) > 0
@@ -112,24 +101,6 @@ def bounded_cone_support_point(
         np.where(inside, cap * d_n, np.where(on_rim, r * c, 0.0)),
     ]
     return np.stack(np.broadcast_arrays(*out), axis=axis)
-
-
-def friction_cone_project(
-    x_t1: np.ndarray, x_t2: np.ndarray, x_n: np.ndarray, mu: np.ndarray | float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Returns the components (y_t1, y_t2, y_n) of the projection of x onto the friction cone
-    ||y_t|| <= mu y_n (uncapped): x itself inside it, else the nearest point of the generator in
-    the plane of n and x (the apex when x is in the polar cone)."""
-    mu = np.asarray(mu, dtype=float)
-    c = _cos_alpha(mu)
-    x_t = np.hypot(x_t1, x_t2)
-    inside = x_t <= mu * x_n
-    along = np.maximum(c * (x_n + mu * x_t), 0.0)
-    to_t = np.where(x_t > 0, along * mu * c / np.where(x_t > 0, x_t, 1.0), 0.0)
-    y_t1 = np.where(inside, x_t1, to_t * x_t1)
-    y_t2 = np.where(inside, x_t2, to_t * x_t2)
-    y_n = np.where(inside, x_n, along * c)
-    return y_t1, y_t2, y_n
 
 
 def bounded_cone_project(
@@ -146,7 +117,7 @@ def bounded_cone_project(
     Returns:
         The nearest points of K (N), x_C's shape.
     """
-    x_t1, x_t2, x_n = _components(x_C, axis)
+    x_t1, x_t2, x_n = components(x_C, axis)
     r = np.asarray(r, dtype=float)
     y_t1, y_t2, y_n = friction_cone_project(x_t1, x_t2, x_n, mu)
     # Onto the ball centred on the apex.
@@ -175,6 +146,6 @@ def bounded_cone_contains(
     Returns:
         Booleans, x_C's shape without `axis`.
     """
-    x_t1, x_t2, x_n = _components(x_C, axis)
+    x_t1, x_t2, x_n = components(x_C, axis)
     x_t = np.hypot(x_t1, x_t2)
     return (np.hypot(x_t, x_n) <= np.asarray(r) + slack) & (x_t <= np.asarray(mu) * x_n + slack)

@@ -84,6 +84,12 @@ def _admissible(f: np.ndarray, mu: float, r: np.ndarray, K: ForceSet) -> np.ndar
     return out
 
 
+def _wrench_error(G: np.ndarray, f: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Returns (G f + w (6, N), its norm (N,)) for batch-last G (6, 12, N) and f (4, 3, N)."""
+    e = np.einsum("ajn,jn->an", G, f.reshape(12, f.shape[-1])) + w[:, None]
+    return e, np.sqrt(np.einsum("an,an->n", e, e))
+
+
 def upper_bound_last(
     G: np.ndarray,
     w: np.ndarray,
@@ -116,8 +122,7 @@ def upper_bound_last(
     r = np.asarray(f_max, dtype=float)[:, None]
     K = force_set(force_bound)
     f_a = _admissible(f, mu, r, K)
-    e_a = np.einsum("ajn,jn->an", G, f_a.reshape(12, n)) + w[:, None]
-    r_a = np.sqrt(np.einsum("an,an->n", e_a, e_a))
+    e_a, r_a = _wrench_error(G, f_a, w)
     if gram_factor is not None:
         v = cholesky_solve(gram_factor, e_a)
     elif gram_inverse is not None:
@@ -126,8 +131,7 @@ def upper_bound_last(
         return r_a, f_a, e_a
     step = np.einsum("ajn,an->jn", G, v)
     f_b = K.project(f_a - step.reshape(4, 3, n), mu, r, axis=1)
-    e_b = np.einsum("ajn,jn->an", G, f_b.reshape(12, n)) + w[:, None]
-    r_b = np.sqrt(np.einsum("an,an->n", e_b, e_b))
+    e_b, r_b = _wrench_error(G, f_b, w)
     better = r_b < r_a
     return np.where(better, r_b, r_a), np.where(better, f_b, f_a), np.where(better, e_b, e_a)
 

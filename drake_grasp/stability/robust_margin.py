@@ -166,10 +166,9 @@ def robust_margin(
     return margin[0] if single else margin
 
 
-def _reference_margins(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
-    """rho* of full-rank grasp matrices G (N, 6, 12) from the one program with every direction
-    (the definition, solved as it stands); the reference of :func:`_margins_by_direction`."""
-    program = _MarginProgram(
+def _margin_program(physics: ContactPhysics, d: np.ndarray, *, solver: str) -> _MarginProgram:
+    """Returns the margin program of `physics` for the (K, 6) scaled directions `d`."""
+    return _MarginProgram(
         mu=physics.mu,
         f_max=physics.f_max,
         w_ext=physics.w_ext,
@@ -178,6 +177,12 @@ def _reference_margins(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *,
         solver=solver,
         force_bound=physics.force_bound,
     )
+
+
+def _reference_margins(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
+    """rho* of full-rank grasp matrices G (N, 6, 12) from the one program with every direction
+    (the definition, solved as it stands); the reference of :func:`_margins_by_direction`."""
+    program = _margin_program(physics, d, solver=solver)
     return np.array([program.solve(G_k) for G_k in G])
 
 
@@ -206,15 +211,7 @@ def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics,
         for i in pending:
             k = int(nxt[i])
             if k not in programs:
-                programs[k] = _MarginProgram(
-                    mu=physics.mu,
-                    f_max=physics.f_max,
-                    w_ext=physics.w_ext,
-                    threshold=physics.threshold,
-                    disturbances=d[k : k + 1],
-                    solver=solver,
-                    force_bound=physics.force_bound,
-                )
+                programs[k] = _margin_program(physics, d[k : k + 1], solver=solver)
             rho_k = programs[k].solve(G[i])
             solved[i, k] = True
             if np.isnan(rho_k):

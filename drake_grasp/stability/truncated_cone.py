@@ -27,7 +27,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_grasp.stability.bounded_cone import _components, friction_cone_project
+from drake_grasp.stability._friction_cone import (
+    components,
+    friction_cone_project,
+    tangent_direction,
+)
 
 __all__ = [
     "truncated_cone_contains",
@@ -51,7 +55,7 @@ def truncated_cone_support(
     Returns:
         Support values (N times the unit of d), d_C's shape without `axis`.
     """
-    d_t1, d_t2, d_n = _components(d_C, axis)
+    d_t1, d_t2, d_n = components(d_C, axis)
     rim = d_n + np.asarray(mu, dtype=float) * np.hypot(d_t1, d_t2)
     return np.asarray(F, dtype=float) * np.maximum(rim, 0.0)
 
@@ -70,13 +74,10 @@ def truncated_cone_support_point(
     Returns:
         Points of K_n in contact-frame coordinates (N), d_C's shape.
     """
-    d_t1, d_t2, d_n = _components(d_C, axis)
+    d_t1, d_t2, d_n = components(d_C, axis)
     mu = np.asarray(mu, dtype=float)
     F = np.asarray(F, dtype=float)
-    d_t = np.hypot(d_t1, d_t2)
-    safe_t = np.where(d_t > 0, d_t, 1.0)
-    u_t1 = np.where(d_t > 0, d_t1 / safe_t, 1.0)  # tangent direction of d (x_C if none)
-    u_t2 = np.where(d_t > 0, d_t2 / safe_t, 0.0)
+    d_t, u_t1, u_t2 = tangent_direction(d_t1, d_t2)
     on_rim = d_n + mu * d_t > 0
     out = [
         np.where(on_rim, mu * F * u_t1, 0.0),
@@ -100,7 +101,7 @@ def truncated_cone_project(
     Returns:
         The nearest points of K_n (N), x_C's shape.
     """
-    x_t1, x_t2, x_n = _components(x_C, axis)
+    x_t1, x_t2, x_n = components(x_C, axis)
     mu = np.asarray(mu, dtype=float)
     F = np.asarray(F, dtype=float)
     y_t1, y_t2, y_n = friction_cone_project(x_t1, x_t2, x_n, mu)
@@ -136,6 +137,6 @@ def truncated_cone_contains(
     Returns:
         Booleans, x_C's shape without `axis`.
     """
-    x_t1, x_t2, x_n = _components(x_C, axis)
+    x_t1, x_t2, x_n = components(x_C, axis)
     x_t = np.hypot(x_t1, x_t2)
     return (x_n <= np.asarray(F) + slack) & (x_t <= np.asarray(mu) * x_n + slack)
