@@ -9,6 +9,7 @@ are X_WG of the object where it is, and ``drake-grasp evaluate FILE`` scores the
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from learning.samplers import (
     max_energy,
     on_region,
     parse_target_region,
+    region_pairs,
 )
 from learning.se3 import nearest_rotation
 from learning.trainer import load_checkpoint
@@ -110,8 +112,11 @@ def object_cloud(obj, count: int, seed: int) -> np.ndarray:
     return np.asarray(points, float)
 
 
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "cgdf_small.pt"
+
+
 def generate(
-    ckpt: str | os.PathLike,
+    ckpt: str | os.PathLike | None = None,
     *,
     n: int,
     out: str | os.PathLike | None = None,
@@ -120,7 +125,7 @@ def generate(
     mesh: str | os.PathLike | None = None,
     scale: float | None = None,
     points: np.ndarray | str | os.PathLike | None = None,
-    target_region: TargetRegion | str | None = None,
+    target_region: TargetRegion | str | Sequence[TargetRegion | str] | None = None,
     region_mode: str = "guided",
     pairs: bool = False,
     seed: int = 0,
@@ -129,12 +134,15 @@ def generate(
     """Generates grasps on one object with a CGDF checkpoint.
 
     Args:
-        ckpt: the checkpoint (``drake-grasp train cgdf``).
+        ckpt: the checkpoint (``drake-grasp train cgdf``); None: the ``small`` checkpoint that
+            ships with the package (``SHIPPED_CHECKPOINT``, see learning/checkpoints/README.md).
         n: grasps to sample (pairs: pairs wanted; 2 n singles are sampled for them).
         out: generated-grasps file to write (``.h5``), or None.
         object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
             ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
-        target_region: sample on this region (``TargetRegion`` or its text).
+        target_region: sample on this region (``TargetRegion`` or its text), or on each of
+            two regions, one per arm (with ``pairs``: n grasps on each region, paired across
+            them by summed energy; the singles written are both regions' grasps).
         region_mode: "guided" (part-guided diffusion) or "filter" (the naive alternative of
             the sample-efficiency ablation: sample on the whole object, keep the grasps whose
             centre is within the TG threshold, 6 cm, of a part point).
@@ -142,12 +150,13 @@ def generate(
         seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
 
     Raises:
-        ValueError: not exactly one of object, mesh and points (naming them).
+        ValueError: not exactly one of object, mesh and points (naming them); more than two
+            regions, or two without ``pairs``.
     """
     given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
     if len(given) != 1:
         raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
-    ckpt = Path(ckpt)
+    ckpt = Path(SHIPPED_CHECKPOINT if ckpt is None else ckpt)
     model, config, state = load_checkpoint(ckpt, device=device)
     gripper = drake_grasp.load_gripper(state["gripper"])
     num_points = config.data.num_points
@@ -169,27 +178,35 @@ def generate(
         cloud = object_cloud(obj, num_points, seed)
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
-    part = None
-    if target_region is not None:
-        region = (
-            parse_target_region(target_region) if isinstance(target_region, str) else target_region
+    regions = _regions(target_region)
+    if len(regions) == 2 and not pairs:
+        raise ValueError("two target regions (one per arm) need --pairs")
+    parts = [region.part(cloud, config.sampler.part_points) for region in regions]
+    guided = bool(parts) and region_mode == "guided"
+    count = n if len(parts) == 2 else (2 * n if pairs else n)
+    sampled = 0
+    X_parts, energy_parts = [], []
+    # Each region's chains get their own seed so that region B's are not region A's copy.
+    for index, part in enumerate(parts or [None]):
+        X, energy = sample_grasps(
+            model, cloud, count, config=config, seed=seed + index, part=part if guided else None
         )
-        part = region.part(cloud, config.sampler.part_points)
-    count = 2 * n if pairs else n
-    guided = part is not None and region_mode == "guided"
-    X, energy = sample_grasps(
-        model, cloud, count, config=config, seed=seed, part=part if guided else None
-    )
-    sampled = len(X)
-    keep = energy_filter(energy, config.sampler.energy_quantile)
-    if part is not None and not guided:
-        keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
-    X, energy = X[keep], energy[keep]
+        sampled += len(X)
+        keep = energy_filter(energy, config.sampler.energy_quantile)
+        if part is not None and not guided:
+            keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
+        X_parts.append(X[keep])
+        energy_parts.append(energy[keep])
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
     pair_X = pair_energy = None
-    if pairs:
+    if pairs and len(parts) == 2:
+        in_left = np.arange(len(X)) < len(X_parts[0])
+        pair_X, pair_energy = region_pairs(X, energy, in_left, (gripper, gripper), n)
+    elif pairs:
         pair_X, pair_energy = farthest_region_pairs(
             X, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
         )
+    part = np.concatenate(parts) if parts else None
     result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
     if out is not None:
         meta = {
@@ -203,10 +220,11 @@ def generate(
             "sampler": dict(vars(config.sampler)),
             "diffusion": dict(vars(config.diffusion)),
             "part_guided": guided,
-            "region_filter": part is not None and not guided,
+            "region_filter": bool(parts) and not guided,
             "sampled": sampled,
             "kept": len(X),
-            "pairs": "farthest_regions" if pairs else None,
+            "regions": len(parts),
+            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
             "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
         }
         result.path = write_generated_file(
@@ -225,3 +243,15 @@ def generate(
             ),
         )
     return result
+
+
+def _regions(target_region) -> list[TargetRegion]:
+    """0, 1 or 2 ``TargetRegion`` from None, one region (or its text) or a sequence of them."""
+    if target_region is None:
+        return []
+    if isinstance(target_region, (str, TargetRegion)):
+        target_region = [target_region]
+    regions = [parse_target_region(r) if isinstance(r, str) else r for r in target_region]
+    if len(regions) > 2:
+        raise ValueError(f"give one or two target regions (one per arm), got {len(regions)}")
+    return regions

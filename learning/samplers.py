@@ -222,7 +222,6 @@ def farthest_region_pairs(
         from the farthest apart, and in each the grasp combinations by their summed energy,
         skipping those whose grippers collide; each single grasp is used once.
     """
-    from drake_grasp.pairing import grippers_collide
     from drake_grasp.poses import grasp_centers
 
     seeds = cloud[farthest_point_sampling(cloud, regions)]
@@ -232,28 +231,84 @@ def farthest_region_pairs(
     a, b = np.triu_indices(len(seeds), 1)
     order = np.argsort(-np.linalg.norm(seeds[a] - seeds[b], axis=1), kind="stable")
     used = np.zeros(len(X_WG), bool)
-    pairs, energies = [], []
+    pairs: list[np.ndarray] = []
     for ra, rb in zip(a[order], b[order], strict=True):
-        left = np.flatnonzero((label == ra) & ~used)
-        right = np.flatnonzero((label == rb) & ~used)
-        if len(left) == 0 or len(right) == 0:
+        pairs += energy_ranked_pairs(
+            X_WG, energy, label == ra, label == rb, grippers, count - len(pairs), used
+        )
+        if len(pairs) == count:
+            break
+    return _stacked(X_WG, energy, pairs)
+
+
+def energy_ranked_pairs(
+    X_WG: np.ndarray,
+    energy: np.ndarray,
+    left_mask: np.ndarray,
+    right_mask: np.ndarray,
+    grippers: tuple,
+    count: int,
+    used: np.ndarray,
+) -> list[tuple[int, int]]:
+    """Up to ``count`` (left, right) index pairs by summed energy, gripper-collision free.
+
+    Left grasps come from ``left_mask``, right from ``right_mask``; each grasp is used once
+    (``used`` (M,) bool is updated in place, so successive calls never reuse a grasp).
+    """
+    from drake_grasp.pairing import grippers_collide
+
+    left = np.flatnonzero(left_mask & ~used)
+    right = np.flatnonzero(right_mask & ~used)
+    if count <= 0 or len(left) == 0 or len(right) == 0:
+        return []
+    i, j = np.meshgrid(left, right, indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    keep = i != j
+    i, j = i[keep], j[keep]
+    rank = np.lexsort((j, i, energy[i] + energy[j]))
+    i, j = i[rank], j[rank]
+    collide = grippers_collide(X_WG[i], X_WG[j], grippers)
+    chosen = []
+    for ii, jj, hit in zip(i, j, collide, strict=True):
+        if hit or used[ii] or used[jj]:
             continue
-        i, j = np.meshgrid(left, right, indexing="ij")
-        i, j = i.ravel(), j.ravel()
-        rank = np.lexsort((j, i, energy[i] + energy[j]))
-        i, j = i[rank], j[rank]
-        collide = grippers_collide(X_WG[i], X_WG[j], grippers)
-        for ii, jj, hit in zip(i, j, collide, strict=True):
-            if hit or used[ii] or used[jj]:
-                continue
-            used[ii] = used[jj] = True
-            pairs.append(np.stack([X_WG[ii], X_WG[jj]]))
-            energies.append(energy[ii] + energy[jj])
-            if len(pairs) == count:
-                return np.array(pairs), np.array(energies)
+        used[ii] = used[jj] = True
+        chosen.append((int(ii), int(jj)))
+        if len(chosen) == count:
+            break
+    return chosen
+
+
+def region_pairs(
+    X_WG: np.ndarray,
+    energy: np.ndarray,
+    in_left_region: np.ndarray,
+    grippers: tuple,
+    count: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs for one target region per arm: left grasps from one region, right from the other.
+
+    Args:
+        X_WG: (M, 4, 4) grasps sampled on the two regions. energy: (M,).
+        in_left_region: (M,) bool, the grasps sampled for the left arm's region.
+        grippers: (left, right) ``GripperSpec``. count: pairs wanted.
+
+    Returns:
+        As ``farthest_region_pairs``: (pairs (N, 2, 4, 4), summed energy (N,)), N <= count.
+    """
+    in_left_region = np.asarray(in_left_region, bool)
+    used = np.zeros(len(X_WG), bool)
+    pairs = energy_ranked_pairs(
+        X_WG, energy, in_left_region, ~in_left_region, grippers, count, used
+    )
+    return _stacked(X_WG, energy, pairs)
+
+
+def _stacked(X_WG, energy, pairs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     if not pairs:
         return np.zeros((0, 2, 4, 4)), np.zeros(0)
-    return np.array(pairs), np.array(energies)
+    i, j = np.array(pairs).T
+    return np.stack([X_WG[i], X_WG[j]], axis=1), energy[i] + energy[j]
 
 
 def on_region(X_WG: np.ndarray, region: np.ndarray, tcp_offset: float, threshold: float):

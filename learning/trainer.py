@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -195,6 +196,11 @@ def train(
         if not checkpoint_path.is_file():
             raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
         state = read_checkpoint(checkpoint_path)
+        if "optimizer" not in state:
+            raise ValueError(
+                f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
+                "resume from the run folder's own checkpoint"
+            )
         stored = config_from_dict(state["config"])
         if config is not None and load_config(config).to_dict() != stored.to_dict():
             raise ValueError(
@@ -219,7 +225,9 @@ def train(
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
     losses: list[list[float]] = []
     done = 0
+    seconds_before = 0.0
     if state is not None:
+        seconds_before = float(state.get("train_seconds", 0.0))
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimizer"])
         losses = [list(row) for row in state["losses"]]
@@ -253,6 +261,8 @@ def train(
             "torch_version": torch.__version__,
             "seed": seed,
             "world_size": world,
+            "train_seconds": seconds_before + time.monotonic() - loop_started,
+            "machine": machine_description(torch_device),
             "final": final,
         }
         out.mkdir(parents=True, exist_ok=True)
@@ -267,7 +277,7 @@ def train(
         from tqdm import tqdm
 
         bar = tqdm(total=total_steps, initial=done, desc="train cgdf", file=sys.stderr, unit="step")
-    last_save = time.monotonic()
+    last_save = loop_started = time.monotonic()
     model.train()
     # This process's object slots of every step's global batch.
     slots = np.arange(cfg.train.objects_per_batch)[rank::world]
@@ -316,6 +326,41 @@ def train(
         seconds=time.monotonic() - started,
         dataset_hash=dataset.hash,
     )
+
+
+def machine_description(device: torch.device) -> str:
+    """Where a run trained, for the record: CPU count, torch threads, or the GPU's name."""
+    if device.type == "cuda":
+        return f"{torch.cuda.get_device_name(device)} (CUDA {torch.version.cuda})"
+    return (
+        f"{platform.machine()} CPU, {os.cpu_count()} cores, {torch.get_num_threads()} torch "
+        f"thread(s), {platform.system()}"
+    )
+
+
+def release_checkpoint(
+    path: str | os.PathLike, out: str | os.PathLike, *, command: str = ""
+) -> Path:
+    """Writes a checkpoint's weights-only copy to ship: no optimiser state, so it cannot resume.
+
+    Args:
+        path: a ``drake-grasp train`` checkpoint. out: the released file (written atomically).
+        command: the training command line, stored for the record.
+
+    Returns:
+        ``out``. Its record keeps the config, the loss history, the step count, the data set
+        hash and files, the training seconds and machine, and adds ``released_from`` and
+        ``command``.
+    """
+    state = read_checkpoint(Path(path))
+    state.pop("optimizer", None)
+    state["losses"] = np.asarray(state["losses"], np.float32)
+    state["released_from"] = Path(path).name
+    state["command"] = command
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _save_checkpoint(out, state)
+    return out
 
 
 def read_checkpoint(path: Path) -> dict:

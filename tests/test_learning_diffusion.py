@@ -26,6 +26,7 @@ from learning.samplers import (
     langevin,
     max_energy,
     parse_target_region,
+    region_pairs,
 )
 from learning.se3 import noise_std, poses_to_coordinates
 
@@ -196,3 +197,24 @@ def test_farthest_region_pairs_pair_the_ends_without_collisions():
     assert (np.sign(centres[:, 0, 0]) != np.sign(centres[:, 1, 0])).all()
     np.testing.assert_allclose(pair_energy, [0.5, 3.0])
     assert not grippers_collide(pairs[:, 0], pairs[:, 1], (gripper, gripper)).any()
+
+
+def test_region_pairs_join_one_grasp_of_each_region_by_energy():
+    gripper = dg.load_gripper("panda_hand")
+
+    def grasp_at(x):  # approach -z from above, fingertip centre at (x, 0, 0)
+        X = np.eye(4)
+        X[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        X[:3, 3] = [x, 0.0, gripper.tcp_offset]
+        return X
+
+    xs = [-0.5, -0.4, -0.3, 0.3, 0.4, 0.5]
+    X = np.array([grasp_at(x) for x in xs])
+    energy = np.array([3.0, 1.0, 2.0, 0.0, 5.0, 1.0])
+    in_left = np.array([True, True, True, False, False, False])
+    pairs, pair_energy = region_pairs(X, energy, in_left, (gripper, gripper), 5)
+    # Three disjoint pairs at most; by summed energy: (1 + 0), (2 + 1), (3 + 5).
+    np.testing.assert_allclose(pair_energy, [1.0, 3.0, 8.0])
+    centres = grasp_centers(pairs, gripper.tcp_offset)
+    assert (centres[:, 0, 0] < 0).all() and (centres[:, 1, 0] > 0).all()
+    np.testing.assert_allclose(centres[:, :, 0], [[-0.4, 0.3], [-0.3, 0.5], [-0.5, 0.4]])

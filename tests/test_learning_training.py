@@ -27,6 +27,7 @@ from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation import evaluate_file
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.objects import export_object
+from drake_grasp.poses import grasp_centers
 from learning.configs import config_from_dict, load_config, preset_config
 from learning.data import CACHE_FOLDER, ObjectDataset
 from learning.generation import generate
@@ -206,6 +207,32 @@ def test_part_guided_generation_writes_the_part_and_pairs(trained, tmp_path):
         assert f["grasps/grasps"].shape[1:] == (2, 4, 4)
 
 
+def test_two_target_regions_give_pairs_across_them(trained, tmp_path):
+    gripper = dg.load_gripper("panda_hand")
+    bar = dg.load_object("bar")
+    low, high = bar.mesh.bounds
+    ends = [
+        np.where(np.arange(3) == np.argmax(high - low), v, 0.5 * (low + high)) for v in (low, high)
+    ]
+    regions = [TargetRegion(centre=end) for end in ends]
+    out = tmp_path / "two.h5"
+    result = generate(
+        trained.checkpoint, object="bar", n=8, pairs=True, target_region=regions, out=out
+    )
+    parts = [r.part(result.cloud, preset_config("tiny").sampler.part_points) for r in regions]
+    assert len(result.singles) == 16 and len(result.pairs) > 0
+    # Each pair's left grasp was sampled on the first region, its right on the second: part
+    # guidance starts each region's chains about its part, at opposite ends of the bar.
+    centres = grasp_centers(result.pairs, gripper.tcp_offset)
+    for arm in (0, 1):
+        d = [np.linalg.norm(centres[:, arm, None] - p[None], axis=-1).min(1) for p in parts]
+        assert (d[arm] < d[1 - arm]).mean() >= 0.75
+    with h5py.File(out) as f:
+        assert json.loads(f["meta/config"][()])["pairs"] == "regions"
+    with pytest.raises(ValueError, match="need --pairs"):
+        generate(trained.checkpoint, object="bar", n=4, target_region=regions)
+
+
 def test_region_filter_keeps_only_grasps_near_the_part(trained):
     gripper = dg.load_gripper("panda_hand")
     unguided = generate(trained.checkpoint, object="bar", n=24)
@@ -327,3 +354,23 @@ def test_generate_from_a_bare_cloud_is_scored_with_a_mesh(trained, tmp_path, cap
     assert "--mesh" in capsys.readouterr().err
     argv = ["evaluate", str(out), "--metrics", "gcr", "--mesh", str(tmp_path / "bar.obj")]
     assert main(argv + ["--json"]) == 0
+
+
+def test_released_checkpoint_generates_the_same_grasps_and_cannot_resume(trained, tmp_path):
+    from learning.trainer import release_checkpoint
+
+    state = torch.load(trained.checkpoint, weights_only=False)
+    assert state["train_seconds"] > 0 and "CPU" in state["machine"]
+    released = release_checkpoint(trained.checkpoint, tmp_path / "r.pt", command="drake-grasp x")
+    assert released.stat().st_size < trained.checkpoint.stat().st_size
+    record = torch.load(released, weights_only=False)
+    assert "optimizer" not in record and record["command"] == "drake-grasp x"
+    assert record["step"] == 100 and record["losses"].shape == (100, 3)
+    a = generate(trained.checkpoint, object="bar", n=5, seed=3)
+    b = generate(released, object="bar", n=5, seed=3)
+    np.testing.assert_array_equal(a.singles, b.singles)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(released.read_bytes())
+    with pytest.raises(ValueError, match="released"):
+        train(trained.checkpoint.parent, out=run, steps=101, resume=True, progress=False)

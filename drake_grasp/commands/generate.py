@@ -1,11 +1,13 @@
-"""``drake-grasp generate cgdf --ckpt CKPT --object NAME --n N --out FILE.h5``: sample grasps.
+"""``drake-grasp generate cgdf [--ckpt CKPT] --object NAME --n N --out FILE.h5``: sample grasps.
 
 The object is a library object (``--object NAME [--seed S]``), a mesh (``--mesh M [--scale
 K]``) or a bare point cloud (``--points CLOUD.npy``, (P, 3) in m; the evaluator then needs
 ``--mesh``). ``--target-region R`` samples with part guidance on a region: "x,y,z" (the nearest
 cloud points, 100 by default), "x,y,z,r" (a ball), "box:x0,y0,z0,x1,y1,z1", or a file of (K, 3)
 points, in metres in the object's frame. ``--pairs`` adds dual-arm pairs by the farthest-region
-heuristic. The output is a generated-grasps file that ``drake-grasp evaluate FILE`` scores.
+heuristic; with ``--target-region`` given twice, one region per arm, N grasps are sampled on each
+and paired across the two. The output is a generated-grasps file that ``drake-grasp evaluate
+FILE`` scores.
 torch is imported only when the command runs.
 """
 
@@ -29,7 +31,11 @@ def register(subparsers) -> None:
         description=__doc__.splitlines()[0],
     )
     generate.add_argument("model", choices=("cgdf",), help="the learner")
-    generate.add_argument("--ckpt", required=True, help="checkpoint (drake-grasp train)")
+    generate.add_argument(
+        "--ckpt",
+        help="checkpoint (drake-grasp train); default: the small CGDF checkpoint shipped with "
+        "the package",
+    )
     source = generate.add_mutually_exclusive_group(required=True)
     source.add_argument("--object", help="library object name")
     source.add_argument("--mesh", help="object mesh file")
@@ -37,7 +43,12 @@ def register(subparsers) -> None:
     generate.add_argument("--seed", type=int, default=0, help="library object's seed")
     generate.add_argument("--scale", type=positive_float, help="mesh scale (0.001 for mm files)")
     generate.add_argument("--n", type=positive_int, required=True, help="grasps (or pairs)")
-    generate.add_argument("--target-region", metavar="R", help="part-guided sampling region")
+    generate.add_argument(
+        "--target-region",
+        metavar="R",
+        action="append",
+        help="part-guided sampling region; give it twice (with --pairs) for one region per arm",
+    )
     generate.add_argument(
         "--region-mode",
         choices=("guided", "filter"),

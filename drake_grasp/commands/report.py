@@ -1,6 +1,7 @@
 """``drake-grasp report DATA_DIR --out REPORT_DIR``: stability plots, tables, pictures, one page.
 
-DATA_DIR is a folder of data set files made by ``drake-grasp build``. For each file a seeded
+DATA_DIR is a folder of data set files made by ``drake-grasp build`` (generated-grasps files
+there are scored as ``drake-grasp evaluate`` scores them). For each data set file a seeded
 subset of its pairs is lifted in the Drake simulation, and thesis Table 4.3's three pairings are
 formed from its single-arm grasps and scored; then the stability plots, the tables (Markdown and
 LaTeX), a picture per object, a gallery and a few Meshcat recordings are written, all linked from
@@ -59,7 +60,11 @@ def add_options(report: argparse.ArgumentParser) -> None:
     from drake_grasp.commands.common import config_defaults
     from drake_grasp.reporting import ReportConfig
 
-    report.add_argument("data_dir", metavar="DATA_DIR", help="folder of data set files (.h5)")
+    report.add_argument(
+        "data_dir",
+        metavar="DATA_DIR",
+        help="folder of data set files (.h5); generated-grasps files are scored like evaluate",
+    )
     report.add_argument("--out", required=True, metavar="REPORT_DIR", help="report folder")
     report.add_argument(
         "--config",

@@ -126,7 +126,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import drake_grasp as dg
     from drake_grasp.evaluation import rigid_pose_mask
-    from drake_grasp.files import writable_file, write_text_atomic
+    from drake_grasp.files import writable_file
     from drake_grasp.simulation import LiftConfig, ShakeConfig, simulate_pair
 
     # Every input is checked before the (slow) simulation.
@@ -163,12 +163,19 @@ def run(args: argparse.Namespace) -> int:
         return _print_outcome(args, outcome, note="not simulated: a gripper pose is not rigid")
 
     meshcat = None
-    if args.meshcat or args.html:
+    if args.meshcat:  # --html alone opens no port: its page is written without Meshcat
         from pydrake.geometry import Meshcat, MeshcatParams
 
         meshcat = Meshcat(MeshcatParams(host="localhost"))
     result = simulate_pair(
-        obj, grippers, pair, meshcat=meshcat, config=config, seed=args.seed, index=args.index
+        obj,
+        grippers,
+        pair,
+        meshcat=meshcat,
+        html=args.html,
+        config=config,
+        seed=args.seed,
+        index=args.index,
     )
     outcome |= {
         "success": bool(result.success[0]),
@@ -178,7 +185,6 @@ def run(args: argparse.Namespace) -> int:
         "simulated_s": float(result.end_time[0]),
     }
     if args.html:
-        write_text_atomic(args.html, meshcat.StaticHtml())
         outcome["html"] = str(args.html)
     _print_outcome(args, outcome)
     if args.meshcat:

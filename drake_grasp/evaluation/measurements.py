@@ -421,6 +421,7 @@ def measure_folder(
     log: Callable[[dict], None] | None = None,
     progress: Callable[[str], None] | None = None,
     executor=None,
+    files: list[Path] | None = None,
 ) -> FolderMeasurements:
     """Measures every data set file of a folder (or one file) with one kept-open lift pool.
 
@@ -433,13 +434,14 @@ def measure_folder(
         progress: called with one line per file.
         executor: an executor with ``map`` for the lifts (e.g. one reporting progress, over
             a ``lift_worker_pool``); None: a ``lift_worker_pool`` kept open for the folder.
+        files: the files of ``path`` to measure (default: all, ``data_set_files(path)``).
 
     Raises:
         FileNotFoundError: as ``data_set_files``.
     """
     from drake_grasp.simulation import lift_worker_pool
 
-    files = data_set_files(path)
+    files = data_set_files(path) if files is None else list(files)
     say = progress or (lambda _: None)
     note = log or (lambda _: None)
     start = time.perf_counter()

@@ -3,10 +3,12 @@
 Reporting lays out measurements; it does not measure (``drake_grasp.evaluation`` does: the
 lifts, Table 4.3's pairings and their scores). ``write_report(data_dir, out_dir)``
 (``drake-grasp report``) asks the evaluation for the measurements and writes the pages
-(``report_content``); the modules can be used alone: ``stability_plots`` (plots from
-``PairRecords``; their numbers in ``stability_numbers``, the ROC curve in ``roc``), ``tables``
-(the thesis' tables from evaluation JSON; the table model and its Markdown/LaTeX in
-``table_format``), ``pictures`` (an object's pairs by label, the gallery).
+(``report_content``); generated-grasps files in the folder, which carry no labels, are scored by
+the evaluator as ``drake-grasp evaluate`` scores them (``generated_files``). The modules can be
+used alone: ``stability_plots`` (plots from ``PairRecords``; their numbers in
+``stability_numbers``, the ROC curve in ``roc``), ``tables`` (the thesis' tables from evaluation
+JSON; the table model and its Markdown/LaTeX in ``table_format``), ``pictures`` (an object's
+pairs by label, the gallery).
 """
 
 from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords

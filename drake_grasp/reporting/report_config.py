@@ -24,7 +24,9 @@ class ReportConfig:
 
     Attributes:
         sim_pairs, table_pairs, table_sim_pairs, seed, workers, lift: the measurements (see
-            ``drake_grasp.evaluation.MeasurementConfig``, whose defaults these are).
+            ``drake_grasp.evaluation.MeasurementConfig``, whose defaults these are). A
+            generated-grasps file's pairs are scored for FCE and GCR on up to ``table_pairs``
+            and lifted on up to ``sim_pairs`` (``drake_grasp.reporting.generated_files``).
         picture_pairs: pairs of each label (stable, unstable) drawn in an object's picture.
         html_pairs: lifted pairs recorded as Meshcat HTML for the whole report.
         gallery_objects: most objects in the gallery picture.

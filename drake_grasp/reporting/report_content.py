@@ -170,12 +170,14 @@ def headline(
 
 def headline_lines(h: dict) -> list[str]:
     """The headline numbers as sentences (the index page's list and the command's output)."""
-    lines = [
-        f"{h['objects']} objects, {h['pairs_labelled']:,} candidate pairs labelled, "
-        f"{h['pairs_lifted']} pairs lifted in the Drake simulation (measured in "
-        f"{h['measurement_seconds']:.0f} s; this run {h['seconds']:.0f} s). Rates: % (count/"
-        "total) [95 % Wilson interval]."
-    ]
+    lines = []
+    if h["objects"]:
+        lines.append(
+            f"{h['objects']} objects, {h['pairs_labelled']:,} candidate pairs labelled, "
+            f"{h['pairs_lifted']} pairs lifted in the Drake simulation (measured in "
+            f"{h['measurement_seconds']:.0f} s; this run {h['seconds']:.0f} s). Rates: % "
+            "(count/total) [95 % Wilson interval]."
+        )
     for p, rates in h["table_4_3"].items():
         lines.append(
             f"{PAIRING_TITLES[p]}: FCE {rate_text(rates['fce'])}, GSR {rate_text(rates['gsr'])}"
@@ -193,6 +195,30 @@ def headline_lines(h: dict) -> list[str]:
             f"of the lifted pairs (lift success of the pairs labelled stable "
             f"{rate_text(confusion['success_given_stable'])}, of the others "
             f"{rate_text(confusion['success_given_unstable'])})"
+        )
+    return lines + generated_lines(h.get("generated"))
+
+
+def generated_lines(generated: dict | None) -> list[str]:
+    """The generated files' headline numbers (``generated_headline``) as sentences."""
+    if not generated:
+        return []
+    lines = [
+        f"{generated['files']} generated-grasps files (no labels of their own), scored by the "
+        f"evaluator as drake-grasp evaluate scores them; {generated['pairs_lifted']} of their "
+        "pairs lifted. Rates: % (count/total) [95 % Wilson interval]."
+    ]
+    if "pairs" in generated:
+        rates = generated["pairs"]
+        lines.append(
+            f"Generated pairs ({generated['pair_files']} files): FCE {rate_text(rates['fce'])}, "
+            f"GSR {rate_text(rates['gsr'])}, GCR (lower is better) {rate_text(rates['gcr'])}"
+        )
+    if "singles" in generated:
+        lines.append(
+            f"Generated single-arm grasps ({generated['single_arm_files']} files): GCR (lower "
+            f"is better) {rate_text(generated['singles']['gcr'])}; FCE and GSR are dual-arm "
+            "metrics, not applicable"
         )
     return lines
 
@@ -238,27 +264,47 @@ def build_failures(data_dir: Path) -> list[tuple[str, str]]:
 def page_blocks(
     headline_numbers: dict,
     tables: dict[str, WrittenTable],
-    plots: StabilityPlots,
+    plots: StabilityPlots | None,
     pictures: dict[str, Path],
     recordings: list[Recording],
     errors: list[tuple[str, str]],
     failures: list[tuple[str, str]],
+    *,
+    absent: tuple[str, ...] = (),
 ) -> list[Block]:
-    """The index page's content, in reading order."""
+    """The index page's content, in reading order.
+
+    The data set sections (Table 4.3, stability plots, lifted pairs, data set) appear where
+    ``tables`` holds them and ``plots`` is given; ``absent`` says why the label-dependent ones
+    are missing or partial (generated files); the generated files' tables follow them.
+    """
     blocks: list[Block] = [
         Heading("drake-grasp report", 1),
         Bullets(tuple(headline_lines(headline_numbers))),
     ]
-    table, *files = tables["table_4_3"]
-    blocks += [TableBlock(table, tuple(files)), Heading("Stability plots")]
-    blocks.append(Images(tuple((p.stem, p) for p in plots.paths)))
-    table, *files = tables["lifted_per_object"]
-    blocks.append(TableBlock(table, tuple(files)))
-    table, *files = tables["dataset"]
-    blocks += [Heading("Data set"), TableBlock(table, tuple(files))]
+    if absent:
+        blocks.append(Bullets(absent))
+    if "table_4_3" in tables:
+        table, *files = tables["table_4_3"]
+        blocks.append(TableBlock(table, tuple(files)))
+    if plots is not None:
+        blocks += [Heading("Stability plots"), Images(tuple((p.stem, p) for p in plots.paths))]
+    if "lifted_per_object" in tables:
+        table, *files = tables["lifted_per_object"]
+        blocks.append(TableBlock(table, tuple(files)))
+    if "dataset" in tables:
+        table, *files = tables["dataset"]
+        blocks += [Heading("Data set"), TableBlock(table, tuple(files))]
     if failures:
         blocks.append(Bullets(tuple(f"not built: {n}: {r}" for n, r in failures)))
-    blocks += [Heading("Grasp pictures"), Images(tuple(pictures.items()))]
+    generated = [k for k in ("generated", "generated_singles") if k in tables]
+    if generated:
+        blocks.append(Heading("Generated grasps"))
+    for key in generated:
+        table, *files = tables[key]
+        blocks.append(TableBlock(table, tuple(files)))
+    if pictures:
+        blocks += [Heading("Grasp pictures"), Images(tuple(pictures.items()))]
     if recordings:
         blocks.append(Heading("Lift recordings (Meshcat)"))
         links = [

@@ -1,0 +1,352 @@
+"""CGDF on held-out objects, in the layout of thesis Tables 3.1 and 3.2 (issue 13).
+
+Every number here comes from objects that training never saw: the held-out instances (seeds
+100-101 of the training categories) and the held-out categories (chair, ladder) that
+``analysis/build_learning_dataset.py`` builds. Per object, five grasp files are written (all
+generated-grasps files, so one evaluator scores every method the same way) and evaluated by
+``drake_grasp.evaluation.evaluate_file``, the code behind ``drake-grasp evaluate``:
+
+* ``antipodal_random``, ``antipodal_farthest``: the baselines, random pairs and farthest
+  pairs (no single reused) of the data set pipeline's antipodal singles of that object's file;
+* ``cgdf_farthest``: CGDF pairs by the farthest-region heuristic (Table 5.1's CGDF row);
+* ``cgdf_regions``: the constrained setting, one target region per arm: part-guided sampling
+  on each region and pairs across them (TG against both regions, matched in either order);
+* ``cgdf_guided`` and ``cgdf_unguided`` (single grasps): the sample-efficiency ablation of
+  Table 3.2, the share of sampled grasps within the TG threshold (6 cm) of the first region with
+  part guidance, and without it (the naive "sample on the whole object, keep those on the
+  region", whose kept share is exactly this rate).
+
+The two target regions of an object are its two extremes on the cloud the model sees: the
+first two farthest-point samples (the cloud point farthest from the mean, then the point
+farthest from it), each grown to the ``sampler.part_points`` nearest cloud points. They are fixed
+by the object and the seed, never chosen by looking at results.
+
+Evaluations are cached per method and object (``OUT/evaluations/``), keyed by the grasp file's
+hash and the settings, so a rerun (or ``--methods`` in stages) reads them back. ``OUT/README.md``
+gets the tables, with the training budget read from the checkpoint.
+
+Usage: python analysis/cgdf_held_out.py --data DATA_ROOT --out NAME [--ckpt CKPT]
+       [--pairs 20] [--singles 64] [--methods ...] [--workers 2] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_grasp.dataset import read_grasp_file
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from drake_grasp.evaluation import evaluate_file, json_text
+from drake_grasp.evaluation.measurements import file_digest
+from drake_grasp.evaluation.metrics import METRICS, Rate
+from drake_grasp.evaluation.pairings import table_pairs
+from drake_grasp.files import write_text_atomic
+from drake_grasp.grippers import load_gripper
+from drake_grasp.objects import load_object
+from drake_grasp.simulation import lift_worker_pool
+
+ANALYSIS = Path(__file__).resolve().parent
+SPLITS = ("held_out_instances", "held_out_categories")
+PAIR_METHODS = ("antipodal_random", "antipodal_farthest", "cgdf_farthest", "cgdf_regions")
+SINGLE_METHODS = ("cgdf_guided", "cgdf_unguided")
+METHODS = PAIR_METHODS + SINGLE_METHODS
+CACHE_VERSION = 1
+
+
+def out_folder(text: str) -> Path:
+    """``analysis/NAME`` for a bare name, the path itself otherwise."""
+    path = Path(text)
+    return path if len(path.parts) > 1 or path.is_absolute() else ANALYSIS / path
+
+
+def held_out_files(data_root: Path) -> list[tuple[str, Path]]:
+    """(split, file) of every held-out data set file under ``data_root``."""
+    found = []
+    for split in SPLITS:
+        folder = data_root / split
+        if not folder.is_dir():
+            raise FileNotFoundError(
+                f"no folder {folder}: build it with analysis/build_learning_dataset.py"
+            )
+        found += [(split, path) for path in sorted(folder.glob("*.h5"))]
+    return found
+
+
+def object_regions(cloud: np.ndarray, part_points: int) -> list[np.ndarray]:
+    """The two target regions of an object: its two cloud extremes, part_points points each."""
+    from learning.samplers import TargetRegion, farthest_point_sampling
+
+    first, second = farthest_point_sampling(cloud, 2)
+    return [TargetRegion(centre=cloud[i]).part(cloud, part_points) for i in (first, second)]
+
+
+def write_baselines(data_file: Path, folder: Path, *, pairs: int, seed: int) -> dict[str, Path]:
+    """The antipodal baselines of one data set file as generated-grasps files."""
+    data = read_grasp_file(data_file)
+    names = tuple(data.config["build"]["grippers"])
+    grippers = tuple(load_gripper(n) for n in names)
+    chosen = table_pairs(data, grippers, count=pairs, seed=seed, pairings=("random", "farthest"))
+    out = {}
+    for pairing, X_WG in chosen.items():
+        method = f"antipodal_{pairing}"
+        path = folder / method / data_file.name
+        if not path.exists():
+            write_generated_file(
+                path,
+                GeneratedGrasps(
+                    object_file=data.category,
+                    object_seed=library_seed(data),
+                    category=data.category,
+                    gripper_names=names,
+                    pairs=X_WG,
+                    config={
+                        "generator": method,
+                        "source": str(data_file),
+                        "source_sha256": file_digest(data_file),
+                        "seed": seed,
+                    },
+                ),
+            )
+        out[method] = path
+    return out
+
+
+def write_cgdf(
+    data_file: Path,
+    folder: Path,
+    regions: list[np.ndarray],
+    *,
+    ckpt: Path,
+    pairs: int,
+    singles: int,
+    seed: int,
+) -> dict[str, Path]:
+    """CGDF's four files of one held-out object (``regions``: its two target regions)."""
+    import learning
+    from learning.samplers import TargetRegion
+
+    data = read_grasp_file(data_file)
+    targets = [TargetRegion(points=points) for points in regions]
+    runs = {
+        "cgdf_farthest": {"n": pairs, "pairs": True},
+        "cgdf_regions": {"n": pairs, "pairs": True, "target_region": targets},
+        "cgdf_guided": {"n": singles, "target_region": targets[0]},
+        "cgdf_unguided": {"n": singles},
+    }
+    out = {}
+    for method, options in runs.items():
+        path = folder / method / data_file.name
+        if not path.exists():
+            learning.generate(
+                ckpt,
+                object=data.category,
+                object_seed=library_seed(data),
+                seed=seed,
+                out=path,
+                **options,
+            )
+        out[method] = path
+    return out
+
+
+def library_seed(data) -> int:
+    """The library dimension seed a data set file was built from."""
+    return int(data.config["object"]["object_seed"])
+
+
+def evaluation_of(
+    method: str, grasp_file: Path, regions, cache: Path, *, seed: int, pool, workers: int
+) -> dict:
+    """One method's evaluation of one object (cached): rates as counts, and the failures."""
+    tg_regions = [regions[0]] if method in SINGLE_METHODS else regions
+    key = {
+        "version": CACHE_VERSION,
+        "file": file_digest(grasp_file),
+        "seed": seed,
+        "regions": hashlib.sha256(np.concatenate(tg_regions).tobytes()).hexdigest(),
+    }
+    cached = cache / method / f"{grasp_file.stem}.json"
+    if cached.exists():
+        stored = json.loads(cached.read_text())
+        if stored.get("key") == key:
+            return stored
+    row = evaluate_file(
+        grasp_file, target_regions=tg_regions, seed=seed, workers=workers, executor=pool
+    )
+    record = {
+        "key": key,
+        "object": row.name,
+        "method": method,
+        "rates": {m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in METRICS},
+        "failures": row.failures,
+        "pairs": row.pairs_in_file,
+    }
+    write_text_atomic(cached, json_text(record) + "\n")
+    return record
+
+
+def pooled(records: list[dict], metric: str) -> Rate:
+    """A metric's rate over several objects' records."""
+    rates = [
+        Rate(r["rates"][metric]["count"], r["rates"][metric]["total"])
+        if r["rates"][metric]["computed"]
+        else Rate.missing("")
+        for r in records
+    ]
+    return Rate.pooled(rates)
+
+
+def cell(rate: Rate) -> str:
+    """'61.2 (245/400)' or '-' when not computed."""
+    if rate.value is None:
+        return "-"
+    return f"{100 * rate.value:.1f} ({rate.count}/{rate.total})"
+
+
+def budget_line(ckpt: Path) -> str:
+    """The training budget of a checkpoint, for the tables' captions."""
+    import learning
+
+    _, config, state = learning.load_checkpoint(ckpt)
+    minutes = float(state.get("train_seconds", float("nan"))) / 60
+    return (
+        f"CGDF `{config.preset}` checkpoint `{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
+        f"{int(state['step'])} steps of {config.train.objects_per_batch} objects x "
+        f"{config.data.grasps_per_object} grasps, {minutes:.1f} min on "
+        f"{state.get('machine', '?')}, "
+        f"data set hash {state['dataset_hash'][:12]} ({len(state['dataset_files'])} files)"
+    )
+
+
+def tables_markdown(records: dict, *, budget: str, command: str, seconds: float) -> str:
+    """Tables 3.1 and 3.2 per split, from the evaluation records."""
+    lines = [
+        "# CGDF on held-out objects (thesis Tables 3.1 and 3.2)",
+        "",
+        "Written by `analysis/cgdf_held_out.py`; every object here is one training never saw.",
+        "Cells: percent (count/total); FCE and GSR out of all pairs written, GCR the share of",
+        "pairs in collision (lower is better), TG the share of grasps within 6 cm of their",
+        "target region. Unconstrained CGDF pairs: the farthest-region heuristic; constrained: one",
+        "target region per arm (the object's two extremes), part-guided. The baselines pair the",
+        "data set pipeline's antipodal singles of the same object (random; farthest, no single",
+        "reused); they have no constrained form here.",
+        "",
+        f"Training budget: {budget}.",
+        "",
+        f"Command: `{command}` ({seconds / 60:.1f} min for the evaluations not read from cache).",
+        "",
+    ]
+    for split in SPLITS:
+        rows = {m: records.get((split, m), []) for m in METHODS}
+        objects = len(rows["cgdf_farthest"]) or len(rows["antipodal_random"])
+        lines += [f"## {split.replace('_', ' ')} ({objects} objects)", ""]
+        lines += ["| Metric | Method | Unconstrained | Constrained |", "|---|---|---|---|"]
+        for metric, title in (("fce", "FCE (%) ↑"), ("gsr", "GSR (%) ↑"), ("gcr", "GCR (%) ↓")):
+            for label, free, bound in (
+                ("antipodal random", "antipodal_random", None),
+                ("antipodal farthest", "antipodal_farthest", None),
+                ("CGDF", "cgdf_farthest", "cgdf_regions"),
+            ):
+                constrained = cell(pooled(rows[bound], metric)) if bound else "-"
+                lines.append(
+                    f"| {title} | {label} | {cell(pooled(rows[free], metric))} | {constrained} |"
+                )
+        tg_free = cell(pooled(rows["cgdf_farthest"], "tg"))
+        tg_bound = cell(pooled(rows["cgdf_regions"], "tg"))
+        lines.append(
+            f"| TG (%) ↑ | CGDF | {tg_free} (chance: same regions, no guidance) | {tg_bound} |"
+        )
+        guided = pooled(rows["cgdf_guided"], "tg")
+        unguided = pooled(rows["cgdf_unguided"], "tg")
+        ratio = (
+            f"{guided.value / unguided.value:.1f}x"
+            if guided.value is not None and unguided.value
+            else "-"
+        )
+        lines += [
+            "",
+            "Sample efficiency (Table 3.2, single grasps on the first region): share of the",
+            "sampled grasps that lie on the region.",
+            "",
+            "| Modification | Metric | Ours (part-guided) | Modified (filter) | Ratio |",
+            "|---|---|---|---|---|",
+            f"| w/o PD | SE (%) ↑ | {cell(guided)} | {cell(unguided)} | {ratio} |",
+            "",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True, type=Path, help="build_learning_dataset's --out")
+    parser.add_argument("--out", required=True, help="folder under analysis/ (or a path)")
+    parser.add_argument("--ckpt", type=Path, help="CGDF checkpoint (default: the shipped one)")
+    parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
+    parser.add_argument("--pairs", type=int, default=20, help="pairs per object and method")
+    parser.add_argument("--singles", type=int, default=64, help="single grasps, Table 3.2")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    import learning
+    from learning.generation import object_cloud
+
+    ckpt = args.ckpt or learning.generation.SHIPPED_CHECKPOINT
+    out = out_folder(args.out)
+    files_root = args.files or args.data / "cgdf_eval"
+    command = "python analysis/cgdf_held_out.py " + shlex.join(argv or sys.argv[1:])
+    _, config, _ = learning.load_checkpoint(ckpt)
+    start = time.monotonic()
+    records: dict[tuple[str, str], list[dict]] = {}
+    wanted = set(args.methods)
+    with lift_worker_pool(args.workers) as pool:
+        for k, (split, data_file) in enumerate(held_out_files(args.data)):
+            data = read_grasp_file(data_file)
+            obj = load_object(data.category, seed=library_seed(data))
+            # The cloud generate() draws for this object and seed, so the regions are its own.
+            cloud = object_cloud(obj, config.data.num_points, args.seed)
+            regions = object_regions(cloud, config.sampler.part_points)
+            files = {}
+            if wanted & {"antipodal_random", "antipodal_farthest"}:
+                files |= write_baselines(data_file, files_root, pairs=args.pairs, seed=args.seed)
+            if wanted & set(PAIR_METHODS[2:] + SINGLE_METHODS):
+                files |= write_cgdf(
+                    data_file,
+                    files_root,
+                    regions,
+                    ckpt=ckpt,
+                    pairs=args.pairs,
+                    singles=args.singles,
+                    seed=args.seed,
+                )
+            for method in METHODS:
+                if method not in wanted or method not in files:
+                    continue
+                record = evaluation_of(
+                    method,
+                    files[method],
+                    regions,
+                    out / "evaluations",
+                    seed=args.seed,
+                    pool=pool,
+                    workers=args.workers,
+                )
+                records.setdefault((split, method), []).append(record)
+            print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
+    text = tables_markdown(
+        records, budget=budget_line(ckpt), command=command, seconds=time.monotonic() - start
+    )
+    write_text_atomic(out / "README.md", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
