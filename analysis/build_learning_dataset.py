@@ -10,9 +10,11 @@ Three folders under ``--out``:
 
 Each folder is one ``drake-grasp build --resume`` (DG16M's 500 singles per gripper, preset
 ``physical``, the Franka hand on both arms), so an interrupted run continues where it stopped.
-The wall time of each folder goes to ``build_times.json``. Expected time on the 2-core machine,
-from the build benchmark's 12.7-19.3 s per object with 2 workers (benchmarks/RESULTS.md): about
-35-50 minutes for the 154 objects; not measured at full size yet.
+The wall time of each folder goes to ``build_times.json``. Measured on the 2-core machine
+(2026-12-16, ``--out /work/exp/cgdf``, default options): train 467.9 s for 120 objects (3.9 s per
+object, 11.2 M pairs labelled, 46.1 % passing), held-out instances 234.3 s for 24, held-out
+categories 132.9 s for 10 (both while CGDF's SDF cache was being filled on the same cores):
+13.9 minutes in all.
 
 Usage: python analysis/build_learning_dataset.py --out data/cgdf [--workers 2] [--singles 500]
        [--train-seeds 0 1 ...] [--dry-run]

@@ -2,19 +2,23 @@
 
 Every number here comes from objects that training never saw: the held-out instances (seeds
 100-101 of the training categories) and the held-out categories (chair, ladder) that
-``analysis/build_learning_dataset.py`` builds. Per object, five grasp files are written (all
-generated-grasps files, so one evaluator scores every method the same way) and evaluated by
+``analysis/build_learning_dataset.py`` builds. Per object, up to seven grasp files are written
+(all generated-grasps files, so one evaluator scores every method the same way) and evaluated by
 ``drake_grasp.evaluation.evaluate_file``, the code behind ``drake-grasp evaluate``:
 
 * ``antipodal_random``, ``antipodal_farthest``: the baselines, random pairs and farthest
   pairs (no single reused) of the data set pipeline's antipodal singles of that object's file;
-* ``cgdf_farthest``: CGDF pairs by the farthest-region heuristic (Table 5.1's CGDF row);
+* ``cgdf_farthest``: CGDF pairs by the farthest-region heuristic (Table 5.1's CGDF row), and
+  ``se3dif_farthest`` the same with SE(3)-DiF (CGDF's model with the global encoder: the
+  baseline of Table 3.1 and the "w/o conv" ablation) when ``--se3dif-ckpt`` is given;
 * ``cgdf_regions``: the constrained setting, one target region per arm: part-guided sampling
   on each region and pairs across them (TG against both regions, matched in either order);
 * ``cgdf_guided`` and ``cgdf_unguided`` (single grasps): the sample-efficiency ablation of
   Table 3.2, the share of sampled grasps within the TG threshold (6 cm) of the first region with
   part guidance, and without it (the naive "sample on the whole object, keep those on the
-  region", whose kept share is exactly this rate).
+  region", whose kept share is exactly this rate);
+* ``cgdf_chamfer``, ``se3dif_chamfer``: Table 3.2's first row, the Chamfer distance of the SDF
+  head's zero level set to the true mesh (``learning.reconstruction``).
 
 The two target regions of an object are its two extremes on the cloud the model sees: the
 first two farthest-point samples (the cloud point farthest from the mean, then the point
@@ -26,7 +30,7 @@ hash and the settings, so a rerun (or ``--methods`` in stages) reads them back. 
 gets the tables, with the training budget read from the checkpoint.
 
 Usage: python analysis/cgdf_held_out.py --data DATA_ROOT --out NAME [--ckpt CKPT]
-       [--pairs 20] [--singles 64] [--methods ...] [--workers 2] [--seed 0]
+       [--se3dif-ckpt CKPT] [--pairs 20] [--singles 64] [--methods ...] [--workers 2] [--seed 0]
 """
 
 from __future__ import annotations
@@ -54,10 +58,19 @@ from drake_grasp.simulation import lift_worker_pool
 
 ANALYSIS = Path(__file__).resolve().parent
 SPLITS = ("held_out_instances", "held_out_categories")
-PAIR_METHODS = ("antipodal_random", "antipodal_farthest", "cgdf_farthest", "cgdf_regions")
+PAIR_METHODS = (
+    "antipodal_random",
+    "antipodal_farthest",
+    "se3dif_farthest",
+    "cgdf_farthest",
+    "cgdf_regions",
+)
 SINGLE_METHODS = ("cgdf_guided", "cgdf_unguided")
-METHODS = PAIR_METHODS + SINGLE_METHODS
+CHAMFER_METHODS = ("cgdf_chamfer", "se3dif_chamfer")
+METHODS = PAIR_METHODS + SINGLE_METHODS + CHAMFER_METHODS
+GENERATED = ("se3dif_farthest", "cgdf_farthest", "cgdf_regions") + SINGLE_METHODS
 CACHE_VERSION = 1
+LEARNER_NAMES = {"cgdf": "CGDF", "se3dif": "SE(3)-DiF"}
 
 
 def out_folder(text: str) -> Path:
@@ -118,34 +131,39 @@ def write_baselines(data_file: Path, folder: Path, *, pairs: int, seed: int) -> 
     return out
 
 
-def write_cgdf(
+def write_generated(
     data_file: Path,
     folder: Path,
     regions: list[np.ndarray],
     *,
-    ckpt: Path,
+    checkpoints: dict[str, Path],
+    methods: set[str],
     pairs: int,
     singles: int,
     seed: int,
 ) -> dict[str, Path]:
-    """CGDF's four files of one held-out object (``regions``: its two target regions)."""
+    """The learners' files of one held-out object (``regions``: its two target regions)."""
     import learning
     from learning.samplers import TargetRegion
 
     data = read_grasp_file(data_file)
     targets = [TargetRegion(points=points) for points in regions]
     runs = {
-        "cgdf_farthest": {"n": pairs, "pairs": True},
-        "cgdf_regions": {"n": pairs, "pairs": True, "target_region": targets},
-        "cgdf_guided": {"n": singles, "target_region": targets[0]},
-        "cgdf_unguided": {"n": singles},
+        "se3dif_farthest": ("se3dif", {"n": pairs, "pairs": True}),
+        "cgdf_farthest": ("cgdf", {"n": pairs, "pairs": True}),
+        "cgdf_regions": ("cgdf", {"n": pairs, "pairs": True, "target_region": targets}),
+        "cgdf_guided": ("cgdf", {"n": singles, "target_region": targets[0]}),
+        "cgdf_unguided": ("cgdf", {"n": singles}),
     }
     out = {}
-    for method, options in runs.items():
+    for method, (learner, options) in runs.items():
+        if method not in methods or learner not in checkpoints:
+            continue
         path = folder / method / data_file.name
         if not path.exists():
             learning.generate(
-                ckpt,
+                checkpoints[learner],
+                learner=learner,
                 object=data.category,
                 object_seed=library_seed(data),
                 seed=seed,
@@ -154,6 +172,30 @@ def write_cgdf(
             )
         out[method] = path
     return out
+
+
+def chamfer_record(method: str, ckpt: Path, data_file: Path, cache: Path, *, seed: int) -> dict:
+    """Table 3.2's first row for one object (cached): the SDF surface's Chamfer distance, m."""
+    from learning.reconstruction import reconstruction_chamfer
+
+    data = read_grasp_file(data_file)
+    key = {"version": CACHE_VERSION, "checkpoint": file_digest(ckpt), "seed": seed}
+    cached = cache / method / f"{data_file.stem}.json"
+    if cached.exists():
+        stored = json.loads(cached.read_text())
+        if stored.get("key") == key:
+            return stored
+    record = {"key": key, "object": data_file.stem, "method": method}
+    try:
+        result = reconstruction_chamfer(
+            ckpt, object=data.category, object_seed=library_seed(data), seed=seed
+        )
+        record["chamfer_m"] = float(result.chamfer)
+    except ValueError as error:  # no zero level set: the model predicts no surface at all
+        record["chamfer_m"] = None
+        record["error"] = str(error)
+    write_text_atomic(cached, json_text(record) + "\n")
+    return record
 
 
 def library_seed(data) -> int:
@@ -217,7 +259,8 @@ def budget_line(ckpt: Path) -> str:
     _, config, state = learning.load_checkpoint(ckpt)
     minutes = float(state.get("train_seconds", float("nan"))) / 60
     return (
-        f"CGDF `{config.preset}` checkpoint `{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
+        f"{LEARNER_NAMES[state.get('learner', 'cgdf')]} `{config.preset}` checkpoint "
+        f"`{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
         f"{int(state['step'])} steps of {config.train.objects_per_batch} objects x "
         f"{config.data.grasps_per_object} grasps, {minutes:.1f} min on "
         f"{state.get('machine', '?')}, "
@@ -225,13 +268,14 @@ def budget_line(ckpt: Path) -> str:
     )
 
 
-def tables_markdown(records: dict, *, budget: str, command: str, seconds: float) -> str:
+def tables_markdown(records: dict, *, budget: str, command: str, seconds: float, asked: int) -> str:
     """Tables 3.1 and 3.2 per split, from the evaluation records."""
     lines = [
         "# CGDF on held-out objects (thesis Tables 3.1 and 3.2)",
         "",
         "Written by `analysis/cgdf_held_out.py`; every object here is one training never saw.",
-        "Cells: percent (count/total); FCE and GSR out of all pairs written, GCR the share of",
+        "Cells: percent (count/total); FCE and GSR out of the pairs formed (a learner's pairing",
+        "may form fewer than asked: the 'pairs formed' rows), GCR the share of",
         "pairs in collision (lower is better), TG the share of grasps within 6 cm of their",
         "target region. Unconstrained CGDF pairs: the farthest-region heuristic; constrained: one",
         "target region per arm (the object's two extremes), part-guided. The baselines pair the",
@@ -245,24 +289,33 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float)
     ]
     for split in SPLITS:
         rows = {m: records.get((split, m), []) for m in METHODS}
-        objects = len(rows["cgdf_farthest"]) or len(rows["antipodal_random"])
+        objects = max(len(v) for v in rows.values())
         lines += [f"## {split.replace('_', ' ')} ({objects} objects)", ""]
         lines += ["| Metric | Method | Unconstrained | Constrained |", "|---|---|---|---|"]
+        methods = (
+            ("antipodal random", "antipodal_random", None),
+            ("antipodal farthest", "antipodal_farthest", None),
+            ("SE(3)-DiF", "se3dif_farthest", None),
+            ("CGDF", "cgdf_farthest", "cgdf_regions"),
+        )
         for metric, title in (("fce", "FCE (%) ↑"), ("gsr", "GSR (%) ↑"), ("gcr", "GCR (%) ↓")):
-            for label, free, bound in (
-                ("antipodal random", "antipodal_random", None),
-                ("antipodal farthest", "antipodal_farthest", None),
-                ("CGDF", "cgdf_farthest", "cgdf_regions"),
-            ):
+            for label, free, bound in methods:
+                if not rows[free]:
+                    continue
                 constrained = cell(pooled(rows[bound], metric)) if bound else "-"
                 lines.append(
                     f"| {title} | {label} | {cell(pooled(rows[free], metric))} | {constrained} |"
                 )
+        for label, free, bound in methods:
+            if rows[free]:
+                formed = [
+                    f"{sum(r['pairs'] for r in rows[m])}/{asked * len(rows[m])}" if m else "-"
+                    for m in (free, bound)
+                ]
+                lines.append(f"| pairs formed / asked | {label} | {formed[0]} | {formed[1]} |")
         tg_free = cell(pooled(rows["cgdf_farthest"], "tg"))
         tg_bound = cell(pooled(rows["cgdf_regions"], "tg"))
-        lines.append(
-            f"| TG (%) ↑ | CGDF | {tg_free} (chance: same regions, no guidance) | {tg_bound} |"
-        )
+        lines.append(f"| TG (%) ↑ | CGDF | {tg_free} (no guidance; same regions) | {tg_bound} |")
         guided = pooled(rows["cgdf_guided"], "tg")
         unguided = pooled(rows["cgdf_unguided"], "tg")
         ratio = (
@@ -272,15 +325,34 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float)
         )
         lines += [
             "",
-            "Sample efficiency (Table 3.2, single grasps on the first region): share of the",
-            "sampled grasps that lie on the region.",
+            "Table 3.2: Chamfer distance (mm, mean of the two directed mean distances, over the",
+            "objects whose SDF has a zero level set) of the SDF surface to the true mesh; sample",
+            "efficiency, the share of sampled single grasps on the first region.",
             "",
-            "| Modification | Metric | Ours (part-guided) | Modified (filter) | Ratio |",
+            "| Modification | Metric | Ours (CGDF) | Modified | Ratio |",
             "|---|---|---|---|---|",
-            f"| w/o PD | SE (%) ↑ | {cell(guided)} | {cell(unguided)} | {ratio} |",
+        ]
+        chamfer = {m: chamfer_summary(rows[m]) for m in CHAMFER_METHODS}
+        if rows["cgdf_chamfer"] or rows["se3dif_chamfer"]:
+            (ours, ours_text), (theirs, theirs_text) = chamfer.values()
+            ratio_cd = f"{theirs / ours:.1f}x" if ours and theirs else "-"
+            lines.append(f"| w/o Conv | CD (mm) ↓ | {ours_text} | {theirs_text} | {ratio_cd} |")
+        lines += [
+            f"| w/o PD | SE (%) ↑ | {cell(guided)} | {cell(unguided)} (filter) | {ratio} |",
             "",
         ]
     return "\n".join(lines) + "\n"
+
+
+def chamfer_summary(records: list[dict]) -> tuple[float | None, str]:
+    """(mean Chamfer in mm or None, its cell text with the objects counted)."""
+    values = [r["chamfer_m"] for r in records if r.get("chamfer_m") is not None]
+    if not records:
+        return None, "-"
+    if not values:
+        return None, f"no surface (0/{len(records)})"
+    mean = 1000 * float(np.mean(values))
+    return mean, f"{mean:.1f} ({len(values)}/{len(records)} objects)"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -288,6 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", required=True, type=Path, help="build_learning_dataset's --out")
     parser.add_argument("--out", required=True, help="folder under analysis/ (or a path)")
     parser.add_argument("--ckpt", type=Path, help="CGDF checkpoint (default: the shipped one)")
+    parser.add_argument("--se3dif-ckpt", type=Path, help="SE(3)-DiF checkpoint (its rows)")
     parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
     parser.add_argument("--pairs", type=int, default=20, help="pairs per object and method")
     parser.add_argument("--singles", type=int, default=64, help="single grasps, Table 3.2")
@@ -299,6 +372,9 @@ def main(argv: list[str] | None = None) -> int:
     from learning.generation import object_cloud
 
     ckpt = args.ckpt or learning.generation.SHIPPED_CHECKPOINT
+    checkpoints = {"cgdf": ckpt}
+    if args.se3dif_ckpt is not None:
+        checkpoints["se3dif"] = args.se3dif_ckpt
     out = out_folder(args.out)
     files_root = args.files or args.data / "cgdf_eval"
     command = "python analysis/cgdf_held_out.py " + shlex.join(argv or sys.argv[1:])
@@ -316,16 +392,28 @@ def main(argv: list[str] | None = None) -> int:
             files = {}
             if wanted & {"antipodal_random", "antipodal_farthest"}:
                 files |= write_baselines(data_file, files_root, pairs=args.pairs, seed=args.seed)
-            if wanted & set(PAIR_METHODS[2:] + SINGLE_METHODS):
-                files |= write_cgdf(
-                    data_file,
-                    files_root,
-                    regions,
-                    ckpt=ckpt,
-                    pairs=args.pairs,
-                    singles=args.singles,
-                    seed=args.seed,
-                )
+            files |= write_generated(
+                data_file,
+                files_root,
+                regions,
+                checkpoints=checkpoints,
+                methods=wanted,
+                pairs=args.pairs,
+                singles=args.singles,
+                seed=args.seed,
+            )
+            for method in CHAMFER_METHODS:
+                learner = method.split("_")[0]
+                if method in wanted and learner in checkpoints:
+                    records.setdefault((split, method), []).append(
+                        chamfer_record(
+                            method,
+                            checkpoints[learner],
+                            data_file,
+                            out / "evaluations",
+                            seed=args.seed,
+                        )
+                    )
             for method in METHODS:
                 if method not in wanted or method not in files:
                     continue
@@ -340,8 +428,10 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 records.setdefault((split, method), []).append(record)
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
+    budget = "; ".join(budget_line(path) for path in checkpoints.values())
+    seconds = time.monotonic() - start
     text = tables_markdown(
-        records, budget=budget_line(ckpt), command=command, seconds=time.monotonic() - start
+        records, budget=budget, command=command, seconds=seconds, asked=args.pairs
     )
     write_text_atomic(out / "README.md", text)
     print(text)

@@ -10,6 +10,10 @@ other keys are the dataclass fields, e.g.::
     sampler: {steps: 40}
 
 The defaults live here only; the command line passes what the user gave and nothing else.
+
+Each learner has the three presets: ``se3dif`` (SE(3)-DiF, the "w/o conv features" ablation) is
+CGDF's model with the global encoder (``model.encoder = "global"``: one VN-PointNet code per
+cloud, no planes, no U-Net) and everything else of the CGDF preset of the same name.
 """
 
 from __future__ import annotations
@@ -235,12 +239,49 @@ def _tiny() -> CGDFConfig:
 
 PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
 
+# The learners that share CGDF's model, loss and sampler, and the encoder each one uses.
+LEARNER_ENCODERS = {"cgdf": "local", "se3dif": "global"}
+LEARNER_NAMES = {"cgdf": "CGDF", "se3dif": "SE(3)-DiF"}
 
-def preset_config(name: str) -> CGDFConfig:
-    """A fresh copy of a named preset ("tiny", "small", "paper")."""
+
+def check_learner(learner: str) -> str:
+    """``learner`` if it is one of ``LEARNER_ENCODERS``' names.
+
+    Raises:
+        ValueError: another name (naming the choices).
+    """
+    if learner not in LEARNER_ENCODERS:
+        raise ValueError(f"unknown learner {learner!r}; choose from {', '.join(LEARNER_ENCODERS)}")
+    return learner
+
+
+def preset_config(name: str, *, learner: str = "cgdf") -> CGDFConfig:
+    """A fresh copy of a named preset ("tiny", "small", "paper") of a learner.
+
+    ``learner`` "se3dif" gives the CGDF preset with ``model.encoder = "global"``.
+    """
     if name not in PRESETS:
         raise ValueError(f"unknown config preset {name!r}; choose from {', '.join(PRESETS)}")
-    return PRESETS[name]()
+    config = PRESETS[name]()
+    config.model.encoder = LEARNER_ENCODERS[check_learner(learner)]
+    return config
+
+
+def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "config") -> CGDFConfig:
+    """``config`` if its encoder is the learner's.
+
+    Raises:
+        ValueError: another encoder (naming the learner that uses it).
+    """
+    wanted = LEARNER_ENCODERS[check_learner(learner)]
+    if config.model.encoder != wanted:
+        others = [name for name, enc in LEARNER_ENCODERS.items() if enc == config.model.encoder]
+        hint = f"; train {others[0]} instead" if others else ""
+        raise ValueError(
+            f"{where}: model.encoder is {config.model.encoder!r} but the {learner} learner uses "
+            f"{wanted!r}{hint}"
+        )
+    return config
 
 
 def _update(instance, values: dict, where: str):
@@ -264,27 +305,33 @@ def _update(instance, values: dict, where: str):
     return dataclasses.replace(instance, **changes)
 
 
-def config_from_dict(values: dict, *, where: str = "config") -> CGDFConfig:
-    """A config from a mapping: ``preset`` picks the base, the rest override its fields."""
+def config_from_dict(values: dict, *, where: str = "config", learner: str = "cgdf") -> CGDFConfig:
+    """A config from a mapping: ``preset`` picks the learner's base, the rest override it."""
     values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")))
+    base = preset_config(str(values.pop("preset", "tiny")), learner=learner)
     return _update(base, values, where)
 
 
-def load_config(name_or_path: str | os.PathLike | CGDFConfig | None) -> CGDFConfig:
-    """A preset name, a YAML file, a config (returned as is) or None (``small``).
+def load_config(
+    name_or_path: str | os.PathLike | CGDFConfig | None, *, learner: str = "cgdf"
+) -> CGDFConfig:
+    """A preset name, a YAML file, a config (returned as is) or None (``small``) of a learner.
+
+    A preset or a YAML file's base is the learner's (``preset_config``); the result must use
+    the learner's encoder.
 
     Raises:
-        ValueError: an unknown preset or field (naming it and the choices).
+        ValueError: an unknown preset, field or learner (naming it and the choices); an encoder
+            that is not the learner's.
         FileNotFoundError: a path that does not exist.
     """
     if name_or_path is None:
-        return preset_config("small")
+        return preset_config("small", learner=learner)
     if isinstance(name_or_path, CGDFConfig):
-        return name_or_path
+        return check_learner_config(name_or_path, learner)
     text = str(name_or_path)
     if text in PRESETS:
-        return preset_config(text)
+        return preset_config(text, learner=learner)
     path = Path(text)
     if path.suffix.lower() not in (".yaml", ".yml"):
         raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
@@ -293,4 +340,5 @@ def load_config(name_or_path: str | os.PathLike | CGDFConfig | None) -> CGDFConf
     values = yaml.safe_load(path.read_text()) or {}
     if not isinstance(values, dict):
         raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return config_from_dict(values, where=path.name)
+    config = config_from_dict(values, where=path.name, learner=learner)
+    return check_learner_config(config, learner, where=path.name)

@@ -1,4 +1,4 @@
-"""Generating grasps with a trained CGDF checkpoint and writing them as a generated-grasps file.
+"""Generating grasps with a trained CGDF (or SE(3)-DiF) checkpoint, written as a grasps file.
 
 The object is a library object (name, dimension seed), a mesh file (with a scale), or a bare
 point cloud; its cloud of ``data.num_points`` surface points is drawn with the seed. Sampling
@@ -20,6 +20,7 @@ import trimesh
 import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
+from learning.configs import check_learner
 from learning.data import file_digest
 from learning.samplers import (
     TargetRegion,
@@ -32,7 +33,7 @@ from learning.samplers import (
     region_pairs,
 )
 from learning.se3 import nearest_rotation
-from learning.trainer import load_checkpoint
+from learning.trainer import checkpoint_learner, load_checkpoint
 
 
 @dataclass
@@ -113,11 +114,32 @@ def object_cloud(obj, count: int, seed: int) -> np.ndarray:
 
 
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "cgdf_small.pt"
+# The ``small`` checkpoint of each learner, where the package ships one.
+SHIPPED_CHECKPOINTS = {
+    "cgdf": SHIPPED_CHECKPOINT,
+    "se3dif": SHIPPED_CHECKPOINT.with_name("se3dif_small.pt"),
+}
+
+
+def shipped_checkpoint(learner: str = "cgdf") -> Path:
+    """The learner's shipped ``small`` checkpoint.
+
+    Raises:
+        FileNotFoundError: the package ships none for this learner (naming the fix).
+    """
+    path = SHIPPED_CHECKPOINTS[check_learner(learner)]
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no shipped {learner} checkpoint ({path} is missing); train one with drake-grasp "
+            f"train {learner} and pass it with --ckpt"
+        )
+    return path
 
 
 def generate(
     ckpt: str | os.PathLike | None = None,
     *,
+    learner: str = "cgdf",
     n: int,
     out: str | os.PathLike | None = None,
     object: str | None = None,  # noqa: A002 (the command line's --object)
@@ -131,11 +153,14 @@ def generate(
     seed: int = 0,
     device: str = "cpu",
 ) -> GenerationResult:
-    """Generates grasps on one object with a CGDF checkpoint.
+    """Generates grasps on one object with a CGDF or SE(3)-DiF checkpoint.
 
     Args:
-        ckpt: the checkpoint (``drake-grasp train cgdf``); None: the ``small`` checkpoint that
-            ships with the package (``SHIPPED_CHECKPOINT``, see learning/checkpoints/README.md).
+        ckpt: the checkpoint (``drake-grasp train LEARNER``); None: the learner's ``small``
+            checkpoint that ships with the package (``SHIPPED_CHECKPOINTS``, see
+            learning/checkpoints/README.md).
+        learner: "cgdf" or "se3dif": the learner the checkpoint must be of; the file's
+            ``meta/config`` "generator" names it.
         n: grasps to sample (pairs: pairs wanted; 2 n singles are sampled for them).
         out: generated-grasps file to write (``.h5``), or None.
         object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
@@ -151,13 +176,20 @@ def generate(
 
     Raises:
         ValueError: not exactly one of object, mesh and points (naming them); more than two
-            regions, or two without ``pairs``.
+            regions, or two without ``pairs``; a checkpoint of another learner.
+        FileNotFoundError: no checkpoint file (or none shipped for the learner).
     """
     given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
     if len(given) != 1:
         raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
-    ckpt = Path(SHIPPED_CHECKPOINT if ckpt is None else ckpt)
+    ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
+    check_learner(learner)
     model, config, state = load_checkpoint(ckpt, device=device)
+    if checkpoint_learner(state) != learner:
+        raise ValueError(
+            f"checkpoint {str(ckpt)!r} is a {checkpoint_learner(state)} checkpoint, not "
+            f"{learner}; generate with drake-grasp generate {checkpoint_learner(state)}"
+        )
     gripper = drake_grasp.load_gripper(state["gripper"])
     num_points = config.data.num_points
     if points is not None:
@@ -210,7 +242,7 @@ def generate(
     result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
     if out is not None:
         meta = {
-            "generator": "cgdf",
+            "generator": learner,
             "checkpoint": str(ckpt),
             "checkpoint_sha256": file_digest(ckpt),
             "checkpoint_steps": int(state["step"]),

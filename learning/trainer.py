@@ -1,5 +1,8 @@
 """Training CGDF: the loop, checkpoints, resume, loss curves, DistributedDataParallel.
 
+SE(3)-DiF (``learner="se3dif"``) trains through the same loop: it is CGDF's model with the
+global encoder (``learning.configs``), and its checkpoint record names it (``"learner"``).
+
 Every random draw of step k comes from generators seeded by (seed, k) (objects, grasps, noise,
 dropout), and a checkpoint holds the model, the optimiser and the loss history, so a run killed
 at any moment and resumed from its last checkpoint continues with the same losses as a run that
@@ -31,7 +34,14 @@ import torch
 
 import drake_grasp
 from drake_grasp.files import atomic_output
-from learning.configs import CGDFConfig, config_from_dict, load_config
+from learning.configs import (
+    LEARNER_NAMES,
+    CGDFConfig,
+    check_learner,
+    check_learner_config,
+    config_from_dict,
+    load_config,
+)
 from learning.data import ObjectDataset
 from learning.losses import denoising_loss, sdf_loss
 from learning.models import CGDF, MODEL_VERSION, gripper_query_points
@@ -157,6 +167,7 @@ def train(
     data: str | os.PathLike,
     *,
     out: str | os.PathLike,
+    learner: str = "cgdf",
     config: str | os.PathLike | CGDFConfig | None = None,
     steps: int | None = None,
     minutes: float | None = None,
@@ -165,13 +176,15 @@ def train(
     device: str = "cpu",
     progress: bool = True,
 ) -> TrainResult:
-    """Trains CGDF on a data set folder.
+    """Trains CGDF (or SE(3)-DiF) on a data set folder.
 
     Args:
         data: data set folder (``drake-grasp build``'s output) or a list of its files.
         out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``).
-        config: preset name, YAML file or config (None: ``small``, or the checkpoint's when
-            resuming).
+        learner: "cgdf" or "se3dif" (CGDF's model with the global encoder); its presets are
+            ``learning.configs.preset_config(name, learner=...)``.
+        config: preset name, YAML file or config of the learner (None: ``small``, or the
+            checkpoint's when resuming).
         steps: total steps (resumed ones included). minutes: train for this long instead
             (one of the two; neither: 1000 steps).
         resume: continue from ``out``'s checkpoint (its config, data set and seed must match).
@@ -182,11 +195,13 @@ def train(
         The run's ``TrainResult``.
 
     Raises:
-        ValueError: both steps and minutes; a resume whose checkpoint disagrees (naming what).
+        ValueError: both steps and minutes; a resume whose checkpoint disagrees (naming what);
+            an unknown learner, or a config whose encoder is not the learner's.
         FileNotFoundError: no data, or ``resume`` without a checkpoint.
     """
     if steps is not None and minutes is not None:
         raise ValueError("give --steps or --minutes, not both")
+    check_learner(learner)
     started = time.monotonic()
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
@@ -201,8 +216,18 @@ def train(
                 f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
                 "resume from the run folder's own checkpoint"
             )
-        stored = config_from_dict(state["config"])
-        if config is not None and load_config(config).to_dict() != stored.to_dict():
+        if checkpoint_learner(state) != learner:
+            raise ValueError(
+                f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume it "
+                f"with drake-grasp train {checkpoint_learner(state)}"
+            )
+        stored = check_learner_config(
+            config_from_dict(state["config"]), learner, where=str(checkpoint_path)
+        )
+        if (
+            config is not None
+            and load_config(config, learner=learner).to_dict() != stored.to_dict()
+        ):
             raise ValueError(
                 f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
                 "and other values; resume with the same --config"
@@ -211,7 +236,7 @@ def train(
             raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
         cfg = stored
     else:
-        cfg = load_config(config)
+        cfg = load_config(config, learner=learner)
     dataset = ObjectDataset(
         data, cfg.data, split="train", seed=seed, progress=progress and rank == 0
     )
@@ -258,6 +283,7 @@ def train(
             "gripper": dataset.gripper,
             "code_version": drake_grasp.__version__,
             "model_version": MODEL_VERSION,
+            "learner": learner,
             "torch_version": torch.__version__,
             "seed": seed,
             "world_size": world,
@@ -270,13 +296,19 @@ def train(
         with atomic_output(out / "config.json") as temporary:
             temporary.write_text(json.dumps(cfg.to_dict(), indent=2, sort_keys=True))
         if losses:
-            _plot_curve(out / CURVE_NAME, np.array(losses), f"CGDF {cfg.preset}, {done} steps")
+            _plot_curve(
+                out / CURVE_NAME,
+                np.array(losses),
+                f"{LEARNER_NAMES[learner]} {cfg.preset}, {done} steps",
+            )
 
     bar = None
     if progress and rank == 0:
         from tqdm import tqdm
 
-        bar = tqdm(total=total_steps, initial=done, desc="train cgdf", file=sys.stderr, unit="step")
+        bar = tqdm(
+            total=total_steps, initial=done, desc=f"train {learner}", file=sys.stderr, unit="step"
+        )
     last_save = loop_started = time.monotonic()
     model.train()
     # This process's object slots of every step's global batch.
@@ -380,8 +412,15 @@ def read_checkpoint(path: Path) -> dict:
     return state
 
 
+def checkpoint_learner(state: dict) -> str:
+    """The learner a checkpoint record is of ("cgdf" for records older than the field)."""
+    return str(state.get("learner", "cgdf"))
+
+
 def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu"):
     """(model in eval mode, config, checkpoint record) of a checkpoint file.
+
+    The record's learner is ``checkpoint_learner(record)``.
 
     Raises:
         FileNotFoundError: no such file.

@@ -31,6 +31,7 @@ from drake_grasp.commands.common import (
     positive_float,
     positive_int,
     print_json,
+    replace_field,
 )
 from drake_grasp.stability.presets import PRESETS
 
@@ -43,6 +44,9 @@ CONFIG_FIELDS = {
     "max_passing": "labels.max_passing",
     "seed": "seed",
 }
+
+# --labels: label sources stored beside ours, as the quality (a LabelConfig metric) holding them.
+LABEL_SOURCES = {"ours": None, "da2": "da2_force_closure"}
 
 
 def register(subparsers) -> None:
@@ -98,6 +102,14 @@ def add_options(build: argparse.ArgumentParser) -> None:
         "--preset",
         choices=tuple(PRESETS),
         help="physics preset of the force-closure labels",
+    )
+    build.add_argument(
+        "--labels",
+        nargs="+",
+        choices=tuple(LABEL_SOURCES),
+        metavar="SOURCE",
+        help="label sources of the kept pairs: ours (always) and da2 (DA2's released "
+        "force-closure test, stored as grasps/qualities/da2_force_closure)",
     )
     build.add_argument(
         "--gripper",
@@ -168,7 +180,22 @@ def make_config(args: argparse.Namespace):
         except (ValueError, FileNotFoundError) as error:
             raise ValueError(f"--gripper {name}: {error}") from None
     args.gripper = [args.gripper[0], args.gripper[-1]]
-    return apply_flags(args.loaded_config or BuildConfig(), args, CONFIG_FIELDS)
+    config = apply_flags(args.loaded_config or BuildConfig(), args, CONFIG_FIELDS)
+    return with_label_sources(config, args.labels or ())
+
+
+def with_label_sources(config, sources):
+    """The config whose ``labels.metrics`` also compute the label ``sources`` (e.g. ["da2"]).
+
+    The metrics are part of the stored build configuration, so a file built without a source
+    never counts as built with it: the build refuses to replace it without ``--overwrite``,
+    and ``--resume`` does not skip it.
+    """
+    wanted = [LABEL_SOURCES[s] for s in sources if LABEL_SOURCES[s] is not None]
+    missing = [m for m in dict.fromkeys(wanted) if m not in config.labels.metrics]
+    if not missing:
+        return config
+    return replace_field(config, "labels.metrics", [*config.labels.metrics, *missing])
 
 
 def make_jobs(args: argparse.Namespace):

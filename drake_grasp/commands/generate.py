@@ -1,4 +1,6 @@
-"""``drake-grasp generate cgdf [--ckpt CKPT] --object NAME --n N --out FILE.h5``: sample grasps.
+"""``drake-grasp generate cgdf|se3dif [--ckpt CKPT] --object NAME --n N --out F.h5``: sample.
+
+The checkpoint must be of the learner named (``drake-grasp train cgdf`` or ``se3dif``).
 
 The object is a library object (``--object NAME [--seed S]``), a mesh (``--mesh M [--scale
 K]``) or a bare point cloud (``--points CLOUD.npy``, (P, 3) in m; the evaluator then needs
@@ -30,11 +32,11 @@ def register(subparsers) -> None:
         help="sample grasps (and pairs) with a trained learner, written as a grasp file",
         description=__doc__.splitlines()[0],
     )
-    generate.add_argument("model", choices=("cgdf",), help="the learner")
+    generate.add_argument("model", choices=("cgdf", "se3dif"), help="the learner")
     generate.add_argument(
         "--ckpt",
-        help="checkpoint (drake-grasp train); default: the small CGDF checkpoint shipped with "
-        "the package",
+        help="checkpoint (drake-grasp train, of the same learner); default: the learner's small "
+        "checkpoint shipped with the package",
     )
     source = generate.add_mutually_exclusive_group(required=True)
     source.add_argument("--object", help="library object name")
@@ -69,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     learning = import_learning(args)
     result = learning.generate(
         args.ckpt,
+        learner=args.model,
         n=args.n,
         out=args.out,
         object=args.object,

@@ -1,8 +1,10 @@
-"""``drake-grasp train cgdf --data DIR --out RUN_DIR``: train a learner on a data set folder.
+"""``drake-grasp train cgdf|se3dif --data DIR --out RUN_DIR``: train a learner on a data set.
 
-The learner is CGDF (thesis chapter 3) on the single-arm grasps of the data set's
-force-closure pairs. ``--config`` picks a preset (``tiny`` for tests, ``small`` for a CPU,
-``paper`` the released sizes, for a GPU) or a YAML file (``learning.configs``). A checkpoint
+The learner is CGDF (thesis chapter 3) or SE(3)-DiF (CGDF's model with one global shape code
+instead of the tri-plane features: the "w/o conv features" ablation) on the single-arm grasps of
+the data set's force-closure pairs; both take the same options. ``--config`` picks the learner's
+preset (``tiny`` for tests, ``small`` for a CPU, ``paper`` the released sizes, for a GPU) or a
+YAML file (``learning.configs``). A checkpoint
 (``RUN_DIR/checkpoint.pt``: weights, optimiser, losses, config, data set hash, seed) is written
 atomically every few minutes and at the end, with ``loss_curve.png``; ``--resume`` continues a
 run that was stopped, even by SIGKILL, with the same losses as an uninterrupted one (CPU).
@@ -27,15 +29,16 @@ from drake_grasp.commands.common import (
 def register(subparsers) -> None:
     train = subparsers.add_parser(
         "train",
-        help="train a learner (CGDF) on a data set folder",
+        help="train a learner (CGDF, SE(3)-DiF) on a data set folder",
         description=__doc__.splitlines()[0],
     )
-    train.add_argument("model", choices=("cgdf",), help="the learner")
+    train.add_argument("model", choices=("cgdf", "se3dif"), help="the learner")
     train.add_argument("--data", required=True, help="data set folder (drake-grasp build)")
     train.add_argument("--out", required=True, help="run folder (checkpoint, loss curve)")
     train.add_argument(
         "--config",
-        help="tiny, small, paper or a YAML file (default: small; with --resume the run's own)",
+        help="tiny, small, paper (the learner's preset) or a YAML file (default: small; with "
+        "--resume the run's own)",
     )
     budget = train.add_mutually_exclusive_group()
     budget.add_argument(
@@ -54,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     result = learning.train(
         args.data,
         out=args.out,
+        learner=args.model,
         config=args.config,
         steps=args.steps,
         minutes=args.minutes,

@@ -38,6 +38,7 @@ import numpy as np
 from drake_grasp.protocols import PhysicalObject
 from drake_grasp.stability import (
     ContactPhysics,
+    da2_force_closure,
     ferrari_canny,
     force_closure,
     grasp_matrix,
@@ -48,6 +49,9 @@ from drake_grasp.stability import (
 )
 
 ALL_METRICS = ("q_volume", "min_singular", "ferrari_canny", "robust_margin")
+# Computed only when listed in LabelConfig.metrics (`drake-grasp build --labels da2`): DA2's
+# released force-closure label (drake_grasp.stability.da2), bool per kept pair.
+OPTIONAL_METRICS = ("da2_force_closure",)
 RESIDUAL_MODES = ("kept", "all")
 LABEL_METHODS = ("batched", "mathematicalprogram")
 
@@ -69,7 +73,8 @@ class LabelConfig:
         failed_per_passing: failures kept per passing pair kept (-).
         min_failed: failures kept at least (when there are that many).
         chunk_size: pairs labelled per chunk (peak memory about 1 kB per pair).
-        metrics: quality metrics computed on the kept pairs (subset of ALL_METRICS).
+        metrics: quality metrics computed on the kept pairs (subset of ALL_METRICS, plus
+            OPTIONAL_METRICS, which the default leaves out).
         ferrari_canny_cone_edges: edges of the polyhedral friction cones of the Ferrari-Canny
             metric. 4 (a pyramid) by default: Qhull's cost grows steeply with the 6-D point
             count (6 and 8 edges cost 2.6x and 6.6x as much per pair, benchmarks/RESULTS.md).
@@ -105,10 +110,11 @@ class LabelConfig:
                 f"LabelConfig.residuals={self.residuals!r} is not known; choose one of "
                 f"{RESIDUAL_MODES}"
             )
-        unknown = sorted(set(self.metrics) - set(ALL_METRICS))
+        unknown = sorted(set(self.metrics) - set(ALL_METRICS) - set(OPTIONAL_METRICS))
         if unknown:
             raise ValueError(
-                f"LabelConfig.metrics: unknown metrics {unknown}; choose from {ALL_METRICS}"
+                f"LabelConfig.metrics: unknown metrics {unknown}; choose from "
+                f"{ALL_METRICS + OPTIONAL_METRICS}"
             )
         for name in ("max_passing", "min_failed", "chunk_size", "ferrari_canny_cone_edges"):
             if int(getattr(self, name)) < (0 if name == "min_failed" else 1):
@@ -389,6 +395,11 @@ def compute_qualities(
         if ok.size:
             margin[ok] = robust_margin(pairs.p_WC[ok], pairs.n_WC[ok], obj, physics=physics)
         out["robust_margin"] = margin
+    if "da2_force_closure" in config.metrics:
+        # DA2 takes moments about the mesh's surface centroid (see stability/da2.py).
+        out["da2_force_closure"] = da2_force_closure(
+            pairs.p_WC, pairs.n_WC, obj.mesh.centroid
+        ).stable
     return out
 
 

@@ -15,7 +15,9 @@ Modules, one job each:
 * :mod:`batched_solver` and :mod:`certificates`: the vectorised, certified solver;
 * :mod:`force_closure`: the public test, choosing the path and falling back;
 * :mod:`metrics`: Q(G), the smallest singular value, the Ferrari-Canny epsilon;
-* :mod:`robust_margin`: the largest disturbance resisted in every direction.
+* :mod:`robust_margin`: the largest disturbance resisted in every direction;
+* :mod:`da2`: DA2's released dual-arm force-closure test (unit normals, no wrench), for
+  comparing label sources.
 """
 
 from drake_grasp.stability.batched_solver import BatchedSolution, solve_force_closure_batched
@@ -26,6 +28,14 @@ from drake_grasp.stability.bounded_cone import (
     bounded_cone_support_point,
 )
 from drake_grasp.stability.certificates import residual_lower_bound, residual_upper_bound
+from drake_grasp.stability.da2 import (
+    DA2_QUALITY,
+    DA2_RULES,
+    DA2Result,
+    da2_force_closure,
+    da2_grasp_matrix,
+    label_disagreement,
+)
 from drake_grasp.stability.force_closure import (
     METHODS,
     STATUSES,
@@ -64,6 +74,8 @@ from drake_grasp.stability.truncated_cone import (
 
 __all__ = [
     "AXIS_DISTURBANCES",
+    "DA2_QUALITY",
+    "DA2_RULES",
     "DG16M",
     "DG16M_RELEASED",
     "FORCE_BOUNDS",
@@ -74,6 +86,7 @@ __all__ = [
     "STATUSES",
     "BatchedSolution",
     "ContactPhysics",
+    "DA2Result",
     "ForceClosureProgram",
     "ForceClosureResult",
     "StabilityPreset",
@@ -82,6 +95,8 @@ __all__ = [
     "bounded_cone_support",
     "bounded_cone_support_point",
     "contact_frames",
+    "da2_force_closure",
+    "da2_grasp_matrix",
     "ferrari_canny",
     "force_closure",
     "get_preset",
@@ -89,6 +104,7 @@ __all__ = [
     "grasp_matrix_rank",
     "grasp_quality_volume",
     "gravity_wrench",
+    "label_disagreement",
     "min_singular_value",
     "replace_preset",
     "residual_lower_bound",

@@ -1,0 +1,187 @@
+"""SE(3)-DiF as a named learner at ``tiny`` size: presets, training, checkpoints, generation.
+
+SE(3)-DiF is CGDF's model with the global encoder (one VN-PointNet code per cloud, no planes,
+no U-Net); these tests check that the name picks that model and nothing else, and that a
+checkpoint of one learner is never used as the other's. One small data set (the library bar,
+dimension seeds 0 and 1, a few seconds to build) serves every test here.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+import drake_grasp as dg
+import learning
+from drake_grasp.cli import main
+from learning.configs import LEARNER_ENCODERS, PRESETS, load_config, preset_config
+from learning.encoders import GlobalEncoder, TriPlaneEncoder
+from learning.generation import SHIPPED_CHECKPOINT, SHIPPED_CHECKPOINTS, generate
+from learning.models import gripper_query_points
+from learning.trainer import build_model, load_checkpoint, train
+
+torch.set_num_threads(1)
+STEPS = 60
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("se3dif_data")
+    argv = ["build", "--objects", "bar", "--object-seeds", "0", "1", "--singles", "40"]
+    argv += ["--max-passing", "20", "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained(data, tmp_path_factory):
+    """A tiny SE(3)-DiF run through the Python API."""
+    out = tmp_path_factory.mktemp("se3dif_run")
+    return learning.train(
+        data, out=out, learner="se3dif", config="tiny", steps=STEPS, seed=0, progress=False
+    )
+
+
+@pytest.fixture(scope="module")
+def cgdf_checkpoint(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cgdf_run")
+    return train(data, out=out, config="tiny", steps=2, progress=False).checkpoint
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_se3dif_presets_are_the_cgdf_presets_with_the_global_encoder(name):
+    cgdf = preset_config(name).to_dict()
+    se3dif = preset_config(name, learner="se3dif").to_dict()
+    assert cgdf["model"]["encoder"] == "local" and se3dif["model"]["encoder"] == "global"
+    se3dif["model"]["encoder"] = "local"
+    assert se3dif == cgdf  # every other size, loss weight and sampler setting is CGDF's
+    assert load_config(name, learner="se3dif").model.encoder == "global"
+    assert load_config(None, learner="se3dif").preset == "small"
+
+
+def test_a_config_must_use_its_learners_encoder(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("preset: small\nsampler: {steps: 7}\n")
+    config = load_config(path, learner="se3dif")
+    assert config.model.encoder == "global" and config.sampler.steps == 7
+    assert config.model.c_dim == preset_config("small").model.c_dim
+    path.write_text("preset: tiny\nmodel: {encoder: local}\n")
+    with pytest.raises(ValueError, match="se3dif learner uses 'global'; train cgdf instead"):
+        load_config(path, learner="se3dif")
+    with pytest.raises(ValueError, match="cgdf learner uses 'local'; train se3dif instead"):
+        load_config(preset_config("tiny", learner="se3dif"), learner="cgdf")
+    with pytest.raises(ValueError, match="unknown learner 'vcgs'"):
+        preset_config("tiny", learner="vcgs")
+    assert set(LEARNER_ENCODERS) == {"cgdf", "se3dif"}
+
+
+def test_se3dif_model_is_cgdfs_without_planes_or_unet():
+    config = preset_config("tiny", learner="se3dif")
+    se3dif = build_model(config, "panda_hand")
+    cgdf = build_model(preset_config("tiny"), "panda_hand")
+    assert isinstance(se3dif.encoder, GlobalEncoder)
+    assert isinstance(cgdf.encoder, TriPlaneEncoder)
+    assert not [key for key in se3dif.state_dict() if "unet" in key]
+    # The same query points (from the gripper's geometry), feature net and energy head.
+    expected = gripper_query_points(dg.load_gripper("panda_hand"), config.model.query_points)
+    np.testing.assert_allclose(se3dif.query_points_G.numpy(), expected, atol=1e-7)
+    np.testing.assert_array_equal(se3dif.query_points_G, cgdf.query_points_G)
+
+    def shapes(model):
+        return {
+            k: tuple(v.shape) for k, v in model.state_dict().items() if not k.startswith("encoder.")
+        }
+
+    assert shapes(se3dif) == shapes(cgdf)
+    # One code per cloud: the feature of every query point is the same before the MLP.
+    cloud = torch.randn(2, 64, 3)
+    code = se3dif.encoder.encode(cloud)
+    z = se3dif.encoder.query(code, torch.randn(2, 5, 3))
+    torch.testing.assert_close(z, code[:, None].expand(-1, 5, -1))
+
+
+def test_se3dif_trains_and_its_checkpoint_names_the_learner(trained):
+    state = torch.load(trained.checkpoint, weights_only=False)
+    assert state["learner"] == "se3dif" and state["step"] == STEPS
+    assert state["config"]["model"]["encoder"] == "global"
+    assert (trained.checkpoint.parent / "loss_curve.png").is_file()
+    sdf = trained.losses[:, 2]
+    assert sdf[-10:].mean() < 0.5 * sdf[:10].mean()
+    model, config, record = load_checkpoint(trained.checkpoint)
+    assert isinstance(model.encoder, GlobalEncoder) and config.preset == "tiny"
+    assert record["learner"] == "se3dif"
+
+
+def test_resume_continues_se3dif_and_refuses_the_other_learner(data, trained, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(trained.checkpoint.read_bytes())
+    with pytest.raises(
+        ValueError, match="is a se3dif run; resume it with drake-grasp train se3dif"
+    ):
+        train(data, out=run, steps=STEPS + 2, resume=True, progress=False)
+    resumed = train(data, out=run, learner="se3dif", steps=STEPS + 2, resume=True, progress=False)
+    assert resumed.steps == STEPS + 2
+    np.testing.assert_array_equal(resumed.losses[:STEPS], trained.losses)
+
+
+def test_se3dif_samples_are_valid_poses_deterministically(trained):
+    a = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3)
+    b = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3)
+    np.testing.assert_array_equal(a.singles, b.singles)
+    R = a.singles[:, :3, :3]
+    np.testing.assert_allclose(
+        np.swapaxes(R, 1, 2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    np.testing.assert_allclose(a.singles[:, 3], np.broadcast_to([0, 0, 0, 1.0], (10, 4)))
+    assert np.isfinite(a.energy).all()
+
+
+def test_generate_refuses_a_checkpoint_of_another_learner(trained, cgdf_checkpoint, tmp_path):
+    with pytest.raises(ValueError, match="is a se3dif checkpoint, not cgdf"):
+        generate(trained.checkpoint, object="bar", n=2)
+    with pytest.raises(ValueError, match="is a cgdf checkpoint, not se3dif"):
+        generate(cgdf_checkpoint, learner="se3dif", object="bar", n=2)
+    # A record from before the "learner" field is CGDF's.
+    state = torch.load(cgdf_checkpoint, weights_only=False)
+    del state["learner"]
+    old = tmp_path / "old.pt"
+    torch.save(state, old)
+    assert len(generate(old, object="bar", n=2).singles) == 2
+    with pytest.raises(ValueError, match="is a cgdf checkpoint"):
+        generate(old, learner="se3dif", object="bar", n=2)
+
+
+def test_commands_train_generate_evaluate_se3dif(data, trained, tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = ["train", "se3dif", "--data", str(data), "--config", "tiny", "--steps", "3"]
+    assert main(argv + ["--out", str(run), "--no-progress", "--threads", "1"]) == 0
+    assert torch.load(run / "checkpoint.pt", weights_only=False)["learner"] == "se3dif"
+    out = tmp_path / "g.h5"
+    argv = ["generate", "se3dif", "--ckpt", str(trained.checkpoint), "--object", "bar"]
+    assert main(argv + ["--n", "4", "--pairs", "--out", str(out)]) == 0
+    with h5py.File(out) as f:
+        meta = json.loads(f["meta/config"][()])
+        assert meta["generator"] == "se3dif" and meta["checkpoint_steps"] == STEPS
+        assert f["singles/transforms"].shape == (8, 4, 4)
+    capsys.readouterr()
+    assert main(["evaluate", str(out), "--metrics", "gcr", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)  # scored like any generated file
+    argv = ["generate", "cgdf", "--ckpt", str(trained.checkpoint), "--object", "bar"]
+    assert main(argv + ["--n", "4", "--out", str(tmp_path / "x.h5")]) == 2
+    assert "se3dif checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_each_learner_has_its_shipped_checkpoint_path():
+    assert SHIPPED_CHECKPOINTS["cgdf"] == SHIPPED_CHECKPOINT
+    assert SHIPPED_CHECKPOINTS["se3dif"].parent == SHIPPED_CHECKPOINT.parent
+    if SHIPPED_CHECKPOINTS["se3dif"].is_file():
+        pytest.skip("the se3dif checkpoint ships: nothing to refuse")
+    with pytest.raises(FileNotFoundError, match="no shipped se3dif checkpoint.*--ckpt"):
+        generate(None, learner="se3dif", object="bar", n=2)
