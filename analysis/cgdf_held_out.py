@@ -368,8 +368,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
+    import torch
+
     import learning
     from learning.generation import object_cloud
+
+    # The lift workers take the other cores; more torch threads only oversubscribe them.
+    torch.set_num_threads(1)
 
     ckpt = args.ckpt or learning.generation.SHIPPED_CHECKPOINT
     checkpoints = {"cgdf": ckpt}

@@ -1,4 +1,4 @@
-"""CGDF's learning curve on held-out objects: loss and FCE of training snapshots (issue 13).
+"""A learner's curve on held-out objects: loss and FCE of training snapshots (issues 13, 14).
 
 A folder of snapshots (``step_<N>.pt``, copies of one run's checkpoint taken as it trained, e.g.
 by resuming ``drake-grasp train cgdf --steps N`` segment by segment, which gives the same steps
@@ -10,10 +10,11 @@ as one uninterrupted run) is measured, in step order, on:
   of ``drake-grasp evaluate`` (no lifts: FCE is the cheap, label-free measure of the curve).
 
 Nothing is selected by these numbers: the released checkpoint is the run's last step, fixed
-before they were measured. Output: ``OUT/learning_curve.json`` and ``OUT/learning_curve.png``.
+before they were measured. Output: ``OUT/<name>.json`` and ``OUT/<name>.png`` (``--name``,
+default ``learning_curve``).
 
 Usage: python analysis/cgdf_learning_curve.py --snapshots RUN/snapshots --data DATA_ROOT
-       --out NAME [--draws 8] [--pairs 10] [--seed 0]
+       --out NAME [--draws 16] [--pairs 10] [--seed 0]
 """
 
 from __future__ import annotations
@@ -58,8 +59,8 @@ def mean_losses(model, dataset, config, *, draws: int, seed: int) -> tuple[float
     return tuple(np.mean(values, axis=0))
 
 
-def held_out_fce(ckpt: Path, files: list[Path], *, pairs: int, seed: int) -> dict:
-    """Pooled FCE and GCR counts of CGDF farthest-region pairs on held-out data set files."""
+def held_out_fce(ckpt: Path, learner: str, files: list[Path], *, pairs: int, seed: int) -> dict:
+    """Pooled FCE and GCR counts of farthest-region pairs on held-out data set files."""
     import learning
     from drake_grasp.dataset import read_grasp_file
 
@@ -70,6 +71,7 @@ def held_out_fce(ckpt: Path, files: list[Path], *, pairs: int, seed: int) -> dic
             out = Path(folder) / file.name
             learning.generate(
                 ckpt,
+                learner=learner,
                 object=data.category,
                 object_seed=int(data.config["object"]["object_seed"]),
                 n=pairs,
@@ -121,12 +123,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--snapshots", required=True, type=Path)
     parser.add_argument("--data", required=True, type=Path, help="build_learning_dataset's --out")
     parser.add_argument("--out", required=True, help="folder under analysis/ (or a path)")
-    parser.add_argument("--draws", type=int, default=8, help="fixed loss batches per split")
+    parser.add_argument("--draws", type=int, default=16, help="fixed loss batches per split")
     parser.add_argument("--pairs", type=int, default=10, help="pairs per held-out instance")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--name", help="output stem (default: learning_curve)")
     args = parser.parse_args(argv)
     import learning
     from learning.data import ObjectDataset
+    from learning.trainer import checkpoint_learner
 
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -143,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     instances = sorted((args.data / "held_out_instances").glob("*.h5"))
     rows = []
     for step, path in found:
-        model, config, _ = learning.load_checkpoint(path)
+        model, config, state = learning.load_checkpoint(path)
         train_denoise, train_sdf = mean_losses(
             model, train_set, config, draws=args.draws, seed=args.seed
         )
@@ -157,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
             "held_out_denoise": held_denoise,
             "held_out_sdf": held_sdf,
         }
-        row |= held_out_fce(path, instances, pairs=args.pairs, seed=args.seed)
+        learner = checkpoint_learner(state)
+        row |= held_out_fce(path, learner, instances, pairs=args.pairs, seed=args.seed)
         rows.append(row)
         print(json_text(row, indent=None), file=sys.stderr, flush=True)
     record = {
@@ -168,8 +173,11 @@ def main(argv: list[str] | None = None) -> int:
         "pairs_per_instance": args.pairs,
         "rows": rows,
     }
-    write_text_atomic(out / "learning_curve.json", json_text(record) + "\n")
-    plot(out / "learning_curve.png", rows, f"CGDF {config.preset}: held-out learning curve")
+    name = f"{checkpoint_learner(state)} {config.preset}"
+    stem = args.name or "learning_curve"
+    record["learner"] = name
+    write_text_atomic(out / f"{stem}.json", json_text(record) + "\n")
+    plot(out / f"{stem}.png", rows, f"{name}: held-out learning curve")
     print(json_text(record))
     return 0
 

@@ -107,10 +107,15 @@ class DiffusionConfig:
     Attributes:
         sigma: s of std(t) = sqrt((s^(2t) - 1) / (2 ln s)).
         t_min: smallest training time.
+        translation_scale: k, 1/m: the diffusion runs in [k p, w], so std(t) is in units of
+            1/k m. The released code multiplies every length by 8; here only the diffusion's
+            coordinates are scaled (the encoder and the SDF stay metric). With k = 8 the
+            final phase's std(1e-3) is 4 mm, not 3 cm: the precision of a grasp on a 5 mm wall.
     """
 
     sigma: float = 0.5
     t_min: float = 1e-5
+    translation_scale: float = 8.0
 
 
 @dataclass

@@ -42,6 +42,7 @@ def denoising_loss(
     generator: torch.Generator | None = None,
     t: torch.Tensor | None = None,
     z: torch.Tensor | None = None,
+    translation_scale: float = 1.0,
 ) -> torch.Tensor:
     """Mean L1(dE/dx~, z / std) over the grasps and the 6 coordinates.
 
@@ -51,8 +52,9 @@ def denoising_loss(
         sigma, t_min: the noise schedule (``DiffusionConfig``).
         generator: of t and z, where they are not given.
         t: (...,) times in (0, 1] and z: (..., 6) standard normal noise, drawn by the caller.
+        translation_scale: k of the coordinates [k p, w] (``DiffusionConfig``).
     """
-    x = poses_to_coordinates(X_WG).detach()
+    x = poses_to_coordinates(X_WG, translation_scale).detach()
     if t is None or z is None:
         x_noisy, t, std, z = perturb(x, sigma=sigma, t_min=t_min, generator=generator)
     else:
@@ -60,7 +62,7 @@ def denoising_loss(
         std = noise_std(t, sigma)
         x_noisy = x + std[..., None] * z
     x_noisy = x_noisy.detach().requires_grad_(True)
-    energy = energy_fn(coordinates_to_poses(x_noisy), t)
+    energy = energy_fn(coordinates_to_poses(x_noisy, translation_scale), t)
     (grad,) = torch.autograd.grad(energy.sum(), x_noisy, create_graph=True)
     return (grad - z / std[..., None]).abs().mean()
 

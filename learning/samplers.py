@@ -42,19 +42,24 @@ def step_size(phase: float, sampler: SamplerConfig, diffusion: DiffusionConfig) 
     return float(sampler.base_step * (std[0] / std[1]) ** 2)
 
 
-def energy_gradient(energy_fn: EnergyFn, X: torch.Tensor, t: torch.Tensor):
-    """(energies (M,), dE/dx (M, 6)) of poses X (M, 4, 4) in the coordinates [p, w]."""
-    x = poses_to_coordinates(X).detach().requires_grad_(True)
+def energy_gradient(
+    energy_fn: EnergyFn, X: torch.Tensor, t: torch.Tensor, translation_scale: float = 1.0
+):
+    """(energies (M,), dE/dx (M, 6)) of poses X (M, 4, 4) in the coordinates x = [k p, w]."""
+    x = poses_to_coordinates(X, translation_scale).detach().requires_grad_(True)
     with torch.enable_grad():
-        energy = energy_fn(coordinates_to_poses(x), t)
+        energy = energy_fn(coordinates_to_poses(x, translation_scale), t)
         (grad,) = torch.autograd.grad(energy.sum(), x)
     return energy.detach(), grad
 
 
-def langevin_update(X: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
-    """Poses moved by (M, 6) steps [dp, dw]: p + dp and exp(dw) R (rotation on the left)."""
+def langevin_update(
+    X: torch.Tensor, delta: torch.Tensor, translation_scale: float = 1.0
+) -> torch.Tensor:
+    """Poses moved by (M, 6) steps [k dp, dw] in the coordinates [k p, w]: p + dp and
+    exp(dw) R (rotation on the left)."""
     out = X.clone()
-    out[:, :3, 3] = X[:, :3, 3] + delta[:, :3]
+    out[:, :3, 3] = X[:, :3, 3] + delta[:, :3] / translation_scale
     out[:, :3, :3] = so3_exp(delta[:, 3:]) @ X[:, :3, :3]
     return out
 
@@ -90,19 +95,20 @@ def langevin(
     def noise() -> torch.Tensor:
         return torch.randn(n, 6, generator=generator, dtype=dtype).to(device)
 
+    k = diffusion.translation_scale
     T = sampler.steps
     for i in range(T):
         phase = (T - i) / T + FINAL_PHASE
         c = step_size(phase, sampler, diffusion)
         t = torch.full((n,), phase, dtype=dtype, device=device)
         for _ in range(sampler.inner_steps):
-            _, grad = energy_gradient(energy_fn, X, t)
-            X = langevin_update(X, -0.5 * c * grad + 0.5 * c**0.5 * noise())
+            _, grad = energy_gradient(energy_fn, X, t, k)
+            X = langevin_update(X, -0.5 * c * grad + 0.5 * c**0.5 * noise(), k)
     t = torch.full((n,), FINAL_PHASE, dtype=dtype, device=device)
     for _ in range(sampler.fit_steps):
-        _, grad = energy_gradient(energy_fn, X, t)
-        X = langevin_update(X, -0.5 * sampler.fit_step_size * grad)
-    energy, _ = energy_gradient(energy_fn, X, t)
+        _, grad = energy_gradient(energy_fn, X, t, k)
+        X = langevin_update(X, -0.5 * sampler.fit_step_size * grad, k)
+    energy, _ = energy_gradient(energy_fn, X, t, k)
     return X.detach(), energy
 
 

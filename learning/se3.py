@@ -98,15 +98,16 @@ def _log_near_pi(R: torch.Tensor, theta: torch.Tensor, vee: torch.Tensor) -> tor
     return sign * u * theta[..., None]
 
 
-def poses_to_coordinates(X: torch.Tensor) -> torch.Tensor:
-    """(..., 4, 4) poses -> (..., 6) diffusion coordinates [p, w] (m, rad)."""
-    return torch.cat([X[..., :3, 3], so3_log(X[..., :3, :3])], -1)
+def poses_to_coordinates(X: torch.Tensor, translation_scale: float = 1.0) -> torch.Tensor:
+    """(..., 4, 4) poses -> (..., 6) diffusion coordinates [k p, w] (k = translation_scale / m,
+    p in m, w in rad)."""
+    return torch.cat([translation_scale * X[..., :3, 3], so3_log(X[..., :3, :3])], -1)
 
 
-def coordinates_to_poses(x: torch.Tensor) -> torch.Tensor:
-    """(..., 6) [p, w] (m, rad) -> (..., 4, 4) poses; twice differentiable in x."""
+def coordinates_to_poses(x: torch.Tensor, translation_scale: float = 1.0) -> torch.Tensor:
+    """(..., 6) [k p, w] -> (..., 4, 4) poses (p in m); twice differentiable in x."""
     R = so3_exp(x[..., 3:6])
-    top = torch.cat([R, x[..., :3, None]], -1)
+    top = torch.cat([R, x[..., :3, None] / translation_scale], -1)
     bottom = torch.zeros(*x.shape[:-1], 1, 4, dtype=x.dtype, device=x.device)
     bottom[..., 0, 3] = 1
     return torch.cat([top, bottom], -2)

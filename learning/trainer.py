@@ -115,6 +115,7 @@ def step_losses(model, batch: dict, config: CGDFConfig):
         t_min=config.diffusion.t_min,
         t=batch["t"],
         z=batch["z"],
+        translation_scale=config.diffusion.translation_scale,
     )
     sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], config.train.sdf_clip)
     total = config.train.denoise_weight * denoise + config.train.sdf_weight * sdf

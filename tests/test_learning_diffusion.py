@@ -35,10 +35,14 @@ SIGMA = 0.5
 X0 = torch.tensor([0.3, -0.2, 0.1, 0.2, 0.1, -0.3], dtype=torch.float64)
 
 
-def quadratic_energy(x0: torch.Tensor, sign: float = 1.0):
+def quadratic_energy(x0: torch.Tensor, sign: float = 1.0, k: float = 1.0):
+    """The exact perturbed log density of a point mass at pose x0 = [p0 (m), w0], in the
+    diffusion's coordinates [k p, w]."""
+    scale = torch.tensor([k, k, k, 1.0, 1.0, 1.0], dtype=x0.dtype)
+
     def energy(X, t):
-        x = poses_to_coordinates(X)
-        return sign * ((x - x0) ** 2).sum(-1) / (2 * noise_std(t, SIGMA) ** 2)
+        x = poses_to_coordinates(X, k)
+        return sign * ((x - scale * x0) ** 2).sum(-1) / (2 * noise_std(t, SIGMA) ** 2)
 
     return energy
 
@@ -49,14 +53,18 @@ def _pose(x: torch.Tensor) -> torch.Tensor:
     return coordinates_to_poses(x)
 
 
-def test_denoising_target_vanishes_on_the_exact_energy_and_catches_a_flipped_sign():
+@pytest.mark.parametrize("k", [1.0, 8.0])
+def test_denoising_target_vanishes_on_the_exact_energy_and_catches_a_flipped_sign(k):
     g = torch.Generator().manual_seed(0)
     X = _pose(X0.expand(64, 6))
     t = 1e-4 + 0.1 * torch.rand(64, generator=g, dtype=torch.float64)
     z = torch.randn(64, 6, generator=g, dtype=torch.float64)
-    kwargs = {"sigma": SIGMA, "t_min": 1e-5, "t": t, "z": z}
-    exact = denoising_loss(quadratic_energy(X0), X, **kwargs)
-    flipped = denoising_loss(quadratic_energy(X0, -1.0), X, **kwargs)
+    kwargs = {"sigma": SIGMA, "t_min": 1e-5, "t": t, "z": z, "translation_scale": k}
+    exact = denoising_loss(quadratic_energy(X0, k=k), X, **kwargs)
+    flipped = denoising_loss(quadratic_energy(X0, -1.0, k=k), X, **kwargs)
+    # A loss in scaled coordinates whose energy is metric (k ignored) does not vanish.
+    if k != 1.0:
+        assert float(denoising_loss(quadratic_energy(X0), X, **kwargs).detach()) > 0.1
     assert float(exact.detach()) < 1e-8
     expected = 2 * (z / noise_std(t, SIGMA)[:, None]).abs().mean()  # |-g - g| = 2 |z / std|
     assert float(flipped.detach()) == pytest.approx(float(expected), rel=1e-9)
@@ -75,21 +83,22 @@ def _sampler(**changes) -> SamplerConfig:
     return SamplerConfig(**values)
 
 
-def _run(energy, n=64, seed=0, centre=None, **changes):
+def _run(energy, n=64, seed=0, centre=None, k=1.0, **changes):
     centre = torch.zeros(3, dtype=torch.float64) if centre is None else centre
     return langevin(
         energy,
         n,
         sampler=_sampler(**changes),
-        diffusion=DiffusionConfig(sigma=SIGMA),
+        diffusion=DiffusionConfig(sigma=SIGMA, translation_scale=k),
         centre=centre,
         generator=torch.Generator().manual_seed(seed),
     )
 
 
-def test_langevin_moves_samples_to_the_minimum():
+@pytest.mark.parametrize("k", [1.0, 8.0])
+def test_langevin_moves_samples_to_the_minimum(k):
     # The last annealing step leaves a spread of ~std(1/T); the noise-free steps halve it.
-    X, energy = _run(quadratic_energy(X0), fit_steps=20)
+    X, energy = _run(quadratic_energy(X0, k=k), fit_steps=20, k=k)
     p = X[:, :3, 3].numpy()
     # Started with translations N(0, 0.25^2) and uniform rotations; end at x0.
     np.testing.assert_allclose(p, np.broadcast_to(X0[:3].numpy(), p.shape), atol=1e-4)
@@ -101,8 +110,8 @@ def test_langevin_moves_samples_to_the_minimum():
     )
     assert energy.shape == (64,)
     # The flipped energy pushes them away instead.
-    X_flipped, _ = _run(quadratic_energy(X0, -1.0), steps=3, fit_steps=0)
-    assert np.linalg.norm(X_flipped[:, :3, 3] - X0[:3], axis=1).min() > 0.5
+    X_flipped, _ = _run(quadratic_energy(X0, -1.0, k=k), steps=3, fit_steps=0, k=k)
+    assert np.linalg.norm(X_flipped[:, :3, 3] - X0[:3], axis=1).min() > 0.5 / k
 
 
 def test_langevin_is_deterministic_for_a_seed():
