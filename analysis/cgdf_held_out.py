@@ -48,13 +48,12 @@ import numpy as np
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation import evaluate_file, json_text
-from drake_grasp.evaluation.measurements import file_digest
+from drake_grasp.evaluation.measurements import file_digest, lift_pool
 from drake_grasp.evaluation.metrics import METRICS, Rate
 from drake_grasp.evaluation.pairings import table_pairs
 from drake_grasp.files import write_text_atomic
 from drake_grasp.grippers import load_gripper
 from drake_grasp.objects import load_object
-from drake_grasp.simulation import lift_worker_pool
 
 ANALYSIS = Path(__file__).resolve().parent
 SPLITS = ("held_out_instances", "held_out_categories")
@@ -325,18 +324,15 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float,
         )
         lines += [
             "",
-            "Table 3.2: Chamfer distance (mm, mean of the two directed mean distances, over the",
-            "objects whose SDF has a zero level set) of the SDF surface to the true mesh; sample",
-            "efficiency, the share of sampled single grasps on the first region.",
+            "Table 3.2: Chamfer distance (mm, the mean of the two directed mean distances) of the",
+            "SDF head's zero level set to the true mesh; sample efficiency, the share of sampled",
+            "single grasps on the first region.",
             "",
             "| Modification | Metric | Ours (CGDF) | Modified | Ratio |",
             "|---|---|---|---|---|",
         ]
-        chamfer = {m: chamfer_summary(rows[m]) for m in CHAMFER_METHODS}
         if rows["cgdf_chamfer"] or rows["se3dif_chamfer"]:
-            (ours, ours_text), (theirs, theirs_text) = chamfer.values()
-            ratio_cd = f"{theirs / ours:.1f}x" if ours and theirs else "-"
-            lines.append(f"| w/o Conv | CD (mm) ↓ | {ours_text} | {theirs_text} | {ratio_cd} |")
+            lines.append(chamfer_row(rows["cgdf_chamfer"], rows["se3dif_chamfer"]))
         lines += [
             f"| w/o PD | SE (%) ↑ | {cell(guided)} | {cell(unguided)} (filter) | {ratio} |",
             "",
@@ -344,15 +340,23 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float,
     return "\n".join(lines) + "\n"
 
 
-def chamfer_summary(records: list[dict]) -> tuple[float | None, str]:
-    """(mean Chamfer in mm or None, its cell text with the objects counted)."""
-    values = [r["chamfer_m"] for r in records if r.get("chamfer_m") is not None]
-    if not records:
-        return None, "-"
-    if not values:
-        return None, f"no surface (0/{len(records)})"
-    mean = 1000 * float(np.mean(values))
-    return mean, f"{mean:.1f} ({len(values)}/{len(records)} objects)"
+def chamfer_row(ours: list[dict], modified: list[dict]) -> str:
+    """Table 3.2's Chamfer row: means (mm) over the objects where both SDFs have a surface."""
+
+    def surfaces(records):
+        return {r["object"]: r["chamfer_m"] for r in records if r.get("chamfer_m") is not None}
+
+    a, b = surfaces(ours), surfaces(modified)
+    common = sorted(set(a) & set(b))
+    counts = f"surface on {len(a)}/{len(ours)} and {len(b)}/{len(modified)} objects"
+    if not common:
+        return f"| w/o Conv | CD (mm) ↓ | - | - | - ({counts}, none in common) |"
+    mean_a = 1000 * float(np.mean([a[o] for o in common]))
+    mean_b = 1000 * float(np.mean([b[o] for o in common]))
+    return (
+        f"| w/o Conv | CD (mm) ↓ | {mean_a:.1f} | {mean_b:.1f} | {mean_b / mean_a:.1f}x "
+        f"(mean over the {len(common)} objects with a surface in both; {counts}) |"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -387,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
     wanted = set(args.methods)
-    with lift_worker_pool(args.workers) as pool:
+    with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data)):
             data = read_grasp_file(data_file)
             obj = load_object(data.category, seed=library_seed(data))

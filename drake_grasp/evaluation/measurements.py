@@ -48,6 +48,15 @@ CACHE_VERSION = 2
 QUALITY_NAMES = ("q_volume", "min_singular", "ferrari_canny", "robust_margin")
 
 
+def lift_pool(workers: int | None = None):
+    """A kept-open lift worker pool (``drake_grasp.simulation.lift_worker_pool``), to pass as
+    ``executor=`` to ``evaluate_file`` or ``measure_file`` over many files, for callers outside
+    the measuring stages (reporting, analysis). A context manager; yields None for one worker."""
+    from drake_grasp.simulation import lift_worker_pool
+
+    return lift_worker_pool(workers)
+
+
 def resolve_lift_config(lift: LiftConfig | str | os.PathLike | None) -> LiftConfig:
     """A lift protocol from a ``LiftConfig``, a YAML file of one (``LiftConfig.from_yaml``), or
     None (the default protocol)."""

@@ -127,7 +127,7 @@ def write_report(
         FileNotFoundError: no such folder, or a folder without data set files.
         RuntimeError: no file of the folder could be measured (each one's reason is logged).
     """
-    from drake_grasp.simulation import lift_worker_pool
+    from drake_grasp.evaluation.measurements import lift_pool
 
     config = config or ReportConfig()
     say = progress or (lambda _: None)
@@ -144,7 +144,7 @@ def write_report(
     # One kept-open lift pool for the data set files and the generated ones.
     with (
         open(out / "report_log.jsonl", "a") as log,
-        given or lift_worker_pool(config.workers) as pool,
+        given or lift_pool(config.workers) as pool,
     ):
 
         def log_line(entry: dict) -> None:
