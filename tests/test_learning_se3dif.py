@@ -178,10 +178,10 @@ def test_commands_train_generate_evaluate_se3dif(data, trained, tmp_path, capsys
     assert not (tmp_path / "x.h5").exists()
 
 
-def test_each_learner_has_its_shipped_checkpoint_path():
+def test_each_learner_has_its_shipped_checkpoint_path(tmp_path, monkeypatch):
     assert SHIPPED_CHECKPOINTS["cgdf"] == SHIPPED_CHECKPOINT
     assert SHIPPED_CHECKPOINTS["se3dif"].parent == SHIPPED_CHECKPOINT.parent
-    if SHIPPED_CHECKPOINTS["se3dif"].is_file():
-        pytest.skip("the se3dif checkpoint ships: nothing to refuse")
+    # An install without the file (a stripped wheel) names the fix.
+    monkeypatch.setitem(SHIPPED_CHECKPOINTS, "se3dif", tmp_path / "missing.pt")
     with pytest.raises(FileNotFoundError, match="no shipped se3dif checkpoint.*--ckpt"):
         generate(None, learner="se3dif", object="bar", n=2)
