@@ -24,14 +24,18 @@ import pytest
 
 from drake_grasp.dataset.readers import read_grasp_file
 
-# Enough objects that some are still queued or running when the first one is logged.
+# Enough objects that some are still queued or running when the first one is logged, even when
+# the test process is descheduled for seconds on a loaded machine (6 objects of 60 singles were
+# once all built between two polls: about 1 s each since the labelling speed-ups).
 OBJECTS = ["bucket", "crate", "stool", "tray", "saucepan", "monitor"]
+SEEDS = ["0", "1", "2", "3"]
 STARTUP_TIMEOUT_S = 600.0  # the machine may be shared: building the first object can be slow
 EXIT_TIMEOUT_S = 60.0
 
 
 def _start_build(out: Path, *extra: str) -> subprocess.Popen:
     argv = [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", *OBJECTS]
+    argv += ["--object-seeds", *SEEDS]
     argv += ["--out", str(out), "--singles", "60", "--workers", "2", "--no-progress", *extra]
     # A session of its own: the signals of the test reach only the processes it names.
     return subprocess.Popen(
@@ -97,7 +101,7 @@ def test_sigint_stops_the_build_logs_what_finished_and_leaves_no_worker(tmp_path
         time.sleep(0.2)
     assert not [pid for pid in workers if _alive(pid)], "workers survived the interrupt"
     done = {e["name"] for e in _log_entries(out) if e["status"] == "done"}
-    assert done and len(done) < len(OBJECTS)
+    assert done and len(done) < len(OBJECTS) * len(SEEDS)
     files = {p.stem for p in out.glob("*.h5")}
     assert files == done, "the log and the folder disagree"
     assert not list(out.glob("*.partial")), "a partial file was left behind"
@@ -164,15 +168,16 @@ def test_second_build_into_a_folder_in_use_fails_at_once(tmp_path):
 def test_sigint_stops_the_report_and_its_lift_workers(tmp_path):
     data = tmp_path / "data"
     built = subprocess.run(
-        [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", "crate", "--out"]
-        + [str(data), "--singles", "30", "--workers", "1", "--no-progress"],
+        [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", "crate", "bucket"]
+        + ["--out", str(data), "--singles", "30", "--workers", "1", "--no-progress"],
         capture_output=True,
         timeout=STARTUP_TIMEOUT_S,
         check=False,
     )
     assert built.returncode == 0, built.stderr.decode()
     argv = [sys.executable, "-m", "drake_grasp.cli", "report", str(data), "--out"]
-    argv += [str(tmp_path / "report"), "--sim-pairs", "24", "--workers", "2", "--quiet"]
+    # Enough lifts that the report is still running a second after its workers start.
+    argv += [str(tmp_path / "report"), "--sim-pairs", "80", "--workers", "2", "--quiet"]
     process = subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
     )
