@@ -33,13 +33,23 @@ STARTUP_TIMEOUT_S = 600.0  # the machine may be shared: building the first objec
 EXIT_TIMEOUT_S = 60.0
 
 
+def _default_sigint() -> None:
+    # A test run started in the background (`cmd &` without job control, nohup) ignores SIGINT,
+    # and a child inherits that: Python then installs no KeyboardInterrupt handler at all.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_build(out: Path, *extra: str) -> subprocess.Popen:
     argv = [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", *OBJECTS]
     argv += ["--object-seeds", *SEEDS]
     argv += ["--out", str(out), "--singles", "60", "--workers", "2", "--no-progress", *extra]
     # A session of its own: the signals of the test reach only the processes it names.
     return subprocess.Popen(
-        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
     )
 
 
@@ -179,7 +189,11 @@ def test_sigint_stops_the_report_and_its_lift_workers(tmp_path):
     # Enough lifts that the report is still running a second after its workers start.
     argv += [str(tmp_path / "report"), "--sim-pairs", "80", "--workers", "2", "--quiet"]
     process = subprocess.Popen(
-        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
     )
     # The lift workers start with the first lifts (with, on Linux, the pool's resource tracker).
     _wait_for(lambda: len(_children(process.pid)) >= 2, STARTUP_TIMEOUT_S, "lifts", process)
