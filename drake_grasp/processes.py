@@ -83,12 +83,6 @@ def stop_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
             if process.is_alive():
                 process.kill()
                 process.join(1.0)
-    # Python 3.11's exit hook wakes every pool's manager thread through a pipe the thread closes
-    # as it ends; racing it printed "Bad file descriptor" tracebacks after a Ctrl-C (seen once
-    # in about ten interrupted reports). A manager thread that has ended cannot race.
-    manager = getattr(pool, "_executor_manager_thread", None)
-    if manager is not None and manager is not threading.current_thread():
-        manager.join(TERMINATE_GRACE_S + 1.0)
 
 
 @contextlib.contextmanager
