@@ -99,9 +99,9 @@ def object_regions(cloud: np.ndarray, part_points: int) -> list[np.ndarray]:
     return [TargetRegion(centre=cloud[i]).part(cloud, part_points) for i in (first, second)]
 
 
-def write_baselines(data_file: Path, folder: Path, *, pairs: int, seed: int) -> dict[str, Path]:
-    """The antipodal baselines of one data set file as generated-grasps files."""
-    data = read_grasp_file(data_file)
+def write_baselines(data, folder: Path, *, pairs: int, seed: int) -> dict[str, Path]:
+    """The antipodal baselines of one data set file (a ``GraspDataset``) as generated files."""
+    data_file = Path(data.path)
     names = tuple(data.config["build"]["grippers"])
     grippers = tuple(load_gripper(n) for n in names)
     chosen = table_pairs(data, grippers, count=pairs, seed=seed, pairings=("random", "farthest"))
@@ -114,7 +114,7 @@ def write_baselines(data_file: Path, folder: Path, *, pairs: int, seed: int) -> 
                 path,
                 GeneratedGrasps(
                     object_file=data.category,
-                    object_seed=library_seed(data),
+                    object_seed=data.object_seed,
                     category=data.category,
                     gripper_names=names,
                     pairs=X_WG,
@@ -131,7 +131,7 @@ def write_baselines(data_file: Path, folder: Path, *, pairs: int, seed: int) -> 
 
 
 def write_generated(
-    data_file: Path,
+    data,
     folder: Path,
     regions: list[np.ndarray],
     *,
@@ -141,11 +141,11 @@ def write_generated(
     singles: int,
     seed: int,
 ) -> dict[str, Path]:
-    """The learners' files of one held-out object (``regions``: its two target regions)."""
+    """The learners' files of one held-out object (``data``: its data set file's
+    ``GraspDataset``; ``regions``: its two target regions)."""
     import learning
     from learning.samplers import TargetRegion
 
-    data = read_grasp_file(data_file)
     targets = [TargetRegion(points=points) for points in regions]
     runs = {
         "se3dif_farthest": ("se3dif", {"n": pairs, "pairs": True}),
@@ -158,13 +158,13 @@ def write_generated(
     for method, (learner, options) in runs.items():
         if method not in methods or learner not in checkpoints:
             continue
-        path = folder / method / data_file.name
+        path = folder / method / Path(data.path).name
         if not path.exists():
             learning.generate(
                 checkpoints[learner],
                 learner=learner,
                 object=data.category,
-                object_seed=library_seed(data),
+                object_seed=data.object_seed,
                 seed=seed,
                 out=path,
                 **options,
@@ -173,33 +173,37 @@ def write_generated(
     return out
 
 
-def chamfer_record(method: str, ckpt: Path, data_file: Path, cache: Path, *, seed: int) -> dict:
+def chamfer_record(method: str, ckpt: Path, data, cache: Path, *, seed: int) -> dict:
     """Table 3.2's first row for one object (cached): the SDF surface's Chamfer distance, m."""
     from learning.reconstruction import reconstruction_chamfer
 
-    data = read_grasp_file(data_file)
+    stem = Path(data.path).stem
     key = {"version": CACHE_VERSION, "checkpoint": file_digest(ckpt), "seed": seed}
-    cached = cache / method / f"{data_file.stem}.json"
-    if cached.exists():
-        stored = json.loads(cached.read_text())
+
+    def compute() -> dict:
+        record = {"key": key, "object": stem, "method": method}
+        try:
+            result = reconstruction_chamfer(
+                ckpt, object=data.category, object_seed=data.object_seed, seed=seed
+            )
+            record["chamfer_m"] = float(result.chamfer)
+        except ValueError as error:  # no zero level set: the model predicts no surface at all
+            record["chamfer_m"] = None
+            record["error"] = str(error)
+        return record
+
+    return cached_record(cache / method / f"{stem}.json", key, compute)
+
+
+def cached_record(path: Path, key: dict, compute) -> dict:
+    """The JSON record at ``path`` if it was made with ``key``; else ``compute()``, written."""
+    if path.exists():
+        stored = json.loads(path.read_text())
         if stored.get("key") == key:
             return stored
-    record = {"key": key, "object": data_file.stem, "method": method}
-    try:
-        result = reconstruction_chamfer(
-            ckpt, object=data.category, object_seed=library_seed(data), seed=seed
-        )
-        record["chamfer_m"] = float(result.chamfer)
-    except ValueError as error:  # no zero level set: the model predicts no surface at all
-        record["chamfer_m"] = None
-        record["error"] = str(error)
-    write_text_atomic(cached, json_text(record) + "\n")
+    record = compute()
+    write_text_atomic(path, json_text(record) + "\n")
     return record
-
-
-def library_seed(data) -> int:
-    """The library dimension seed a data set file was built from."""
-    return int(data.config["object"]["object_seed"])
 
 
 def evaluation_of(
@@ -213,24 +217,23 @@ def evaluation_of(
         "seed": seed,
         "regions": hashlib.sha256(np.concatenate(tg_regions).tobytes()).hexdigest(),
     }
-    cached = cache / method / f"{grasp_file.stem}.json"
-    if cached.exists():
-        stored = json.loads(cached.read_text())
-        if stored.get("key") == key:
-            return stored
-    row = evaluate_file(
-        grasp_file, target_regions=tg_regions, seed=seed, workers=workers, executor=pool
-    )
-    record = {
-        "key": key,
-        "object": row.name,
-        "method": method,
-        "rates": {m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in METRICS},
-        "failures": row.failures,
-        "pairs": row.pairs_in_file,
-    }
-    write_text_atomic(cached, json_text(record) + "\n")
-    return record
+
+    def compute() -> dict:
+        row = evaluate_file(
+            grasp_file, target_regions=tg_regions, seed=seed, workers=workers, executor=pool
+        )
+        return {
+            "key": key,
+            "object": row.name,
+            "method": method,
+            "rates": {
+                m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in METRICS
+            },
+            "failures": row.failures,
+            "pairs": row.pairs_in_file,
+        }
+
+    return cached_record(cache / method / f"{grasp_file.stem}.json", key, compute)
 
 
 def pooled(records: list[dict], metric: str) -> Rate:
@@ -394,15 +397,15 @@ def main(argv: list[str] | None = None) -> int:
     with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data)):
             data = read_grasp_file(data_file)
-            obj = load_object(data.category, seed=library_seed(data))
+            obj = load_object(data.category, seed=data.object_seed)
             # The cloud generate() draws for this object and seed, so the regions are its own.
             cloud = object_cloud(obj, config.data.num_points, args.seed)
             regions = object_regions(cloud, config.sampler.part_points)
             files = {}
             if wanted & {"antipodal_random", "antipodal_farthest"}:
-                files |= write_baselines(data_file, files_root, pairs=args.pairs, seed=args.seed)
+                files |= write_baselines(data, files_root, pairs=args.pairs, seed=args.seed)
             files |= write_generated(
-                data_file,
+                data,
                 files_root,
                 regions,
                 checkpoints=checkpoints,
@@ -418,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
                         chamfer_record(
                             method,
                             checkpoints[learner],
-                            data_file,
+                            data,
                             out / "evaluations",
                             seed=args.seed,
                         )

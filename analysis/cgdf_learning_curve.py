@@ -73,7 +73,7 @@ def held_out_fce(ckpt: Path, learner: str, files: list[Path], *, pairs: int, see
                 ckpt,
                 learner=learner,
                 object=data.category,
-                object_seed=int(data.config["object"]["object_seed"]),
+                object_seed=data.object_seed,
                 n=pairs,
                 pairs=True,
                 seed=seed,

@@ -56,7 +56,7 @@ def main() -> None:
     n = agree = port_n = port_agree = released_and_ours = released_stable = 0
     for path in sorted(args.data_dir.glob("*.h5")):
         data = read_grasp_file(path)
-        seed = int(data.config["object"]["object_seed"])
+        seed = data.object_seed
         obj = dg.load_object(data.config["object"]["source"], seed=seed)
         ours = force_closure(data.contact_points, data.contact_normals, obj, preset="dg16m")
         released = force_closure(

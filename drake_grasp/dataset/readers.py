@@ -85,6 +85,12 @@ class GraspDataset:
     def dual_arm(self) -> bool:
         return self.X_WG.ndim == 4
 
+    @property
+    def object_seed(self) -> int:
+        """The library dimension seed our build made the object with; -1 when none is recorded
+        (a mesh file's data set, a foreign layout)."""
+        return int(self.config.get("object", {}).get("object_seed", -1))
+
 
 def detect_format(f: h5py.File) -> str:
     """The layout of an open file (one of FORMATS).
