@@ -47,7 +47,7 @@ def snapshots(folder: Path) -> list[tuple[int, Path]]:
 
 def mean_losses(model, dataset, config, *, draws: int, seed: int) -> tuple[float, float]:
     """(denoising, SDF) loss averaged over ``draws`` fixed batches of a dataset (eval mode)."""
-    from learning.trainer import draw_step, step_losses
+    from learning.cgdf_learner import draw_step, step_losses
 
     model.eval()
     values = []

@@ -30,7 +30,8 @@ from learning.configs import preset_config
 from learning.generation import sample_grasps
 from learning.models import CGDF, gripper_query_points
 from learning.se3 import random_rotations
-from learning.trainer import resolve_device, step_losses
+from learning.cgdf_learner import step_losses
+from learning.trainer import resolve_device
 
 
 def synthetic_batch(config, device, generator) -> dict:

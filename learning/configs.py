@@ -289,7 +289,7 @@ def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "conf
     return config
 
 
-def _update(instance, values: dict, where: str):
+def update_dataclass(instance, values: dict, where: str):
     """``instance`` with the fields of ``values`` replaced (nested dataclasses recursively)."""
     names = {f.name: f for f in dataclasses.fields(instance)}
     changes = {}
@@ -302,7 +302,7 @@ def _update(instance, values: dict, where: str):
         if dataclasses.is_dataclass(current):
             if not isinstance(value, dict):
                 raise ValueError(f"{where}.{key}: expected a mapping, got {value!r}")
-            changes[key] = _update(current, value, f"{where}.{key}")
+            changes[key] = update_dataclass(current, value, f"{where}.{key}")
         elif isinstance(current, tuple):
             changes[key] = tuple(value)
         else:
@@ -314,7 +314,7 @@ def config_from_dict(values: dict, *, where: str = "config", learner: str = "cgd
     """A config from a mapping: ``preset`` picks the learner's base, the rest override it."""
     values = dict(values)
     base = preset_config(str(values.pop("preset", "tiny")), learner=learner)
-    return _update(base, values, where)
+    return update_dataclass(base, values, where)
 
 
 def load_config(

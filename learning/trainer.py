@@ -1,7 +1,9 @@
-"""Training CGDF: the loop, checkpoints, resume, loss curves, DistributedDataParallel.
+"""The one training loop of every learner: checkpoints, resume, loss curves, distributed steps.
 
-SE(3)-DiF (``learner="se3dif"``) trains through the same loop: it is CGDF's model with the
-global encoder (``learning.configs``), and its checkpoint record names it (``"learner"``).
+What a learner is (its config, data set, model, batch draw and losses) comes from its
+``learning.learners.LearnerSpec``; the loop, the checkpoint record and loading are the same for
+all of them (CGDF, SE(3)-DiF, DAGDiff, VCGS, the stability classifiers), and the record names
+its learner (``"learner"``).
 
 Every random draw of step k comes from generators seeded by (seed, k) (objects, grasps, noise,
 dropout), and a checkpoint holds the model, the optimiser and the loss history, so a run killed
@@ -34,17 +36,9 @@ import torch
 
 import drake_grasp
 from drake_grasp.files import atomic_output
-from learning.configs import (
-    LEARNER_NAMES,
-    CGDFConfig,
-    check_learner,
-    check_learner_config,
-    config_from_dict,
-    load_config,
-)
-from learning.data import ObjectDataset
-from learning.losses import denoising_loss, sdf_loss
-from learning.models import CGDF, MODEL_VERSION, gripper_query_points
+from learning.configs import update_dataclass
+from learning.learners import learner_spec
+from learning.models import MODEL_VERSION
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_NAME = "loss_curve.png"
@@ -56,7 +50,7 @@ class TrainResult:
 
     Attributes:
         checkpoint: the checkpoint file. steps: total steps done (resumed ones included).
-        losses: (steps, 3) total, denoising and SDF loss of every step.
+        losses: (steps, L) the learner's losses of every step (``loss_names``, total first).
         seconds: wall-clock seconds of this invocation. dataset_hash: sha256 of the files.
     """
 
@@ -78,56 +72,12 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def build_model(config: CGDFConfig, gripper_name: str) -> CGDF:
-    """A fresh CGDF for a gripper (its query points from the gripper's SDF geometry)."""
-    gripper = drake_grasp.load_gripper(gripper_name)
-    return CGDF(config.model, gripper_query_points(gripper, config.model.query_points))
-
-
-def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, slots) -> dict:
-    """The batch of some object slots of a step: data, diffusion times t and noise z.
-
-    Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
-    """
-    t_min = config.diffusion.t_min
-    items = []
-    for j in slots:
-        rng = np.random.default_rng([seed, step, int(j)])
-        item = dataset.draw(int(rng.integers(len(dataset))), rng)
-        shape = item["grasps"].shape[0]
-        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(shape), dtype=torch.float32)
-        item["z"] = torch.as_tensor(rng.standard_normal((shape, 6)), dtype=torch.float32)
-        items.append(item)
-    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
-
-
-def step_losses(model, batch: dict, config: CGDFConfig):
-    """(total, denoising, sdf) losses of one batch (``draw_step``)."""
-    context = model.encode(batch["cloud"])
-
-    def energy(X, t):
-        return model.energy(context, X, t)
-
-    denoise = denoising_loss(
-        energy,
-        batch["grasps"],
-        sigma=config.diffusion.sigma,
-        t_min=config.diffusion.t_min,
-        t=batch["t"],
-        z=batch["z"],
-        translation_scale=config.diffusion.translation_scale,
-    )
-    sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], config.train.sdf_clip)
-    total = config.train.denoise_weight * denoise + config.train.sdf_weight * sdf
-    return total, denoise, sdf
-
-
 def _save_checkpoint(path: Path, state: dict) -> None:
     with atomic_output(path) as temporary:
         torch.save(state, temporary)
 
 
-def _plot_curve(path: Path, losses: np.ndarray, title: str) -> None:
+def _plot_curve(path: Path, losses: np.ndarray, names: tuple[str, ...], title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -136,12 +86,13 @@ def _plot_curve(path: Path, losses: np.ndarray, title: str) -> None:
     figure, axis = plt.subplots(figsize=(6, 3.5))
     steps = np.arange(1, len(losses) + 1)
     window = max(1, len(losses) // 50)
-    for column, name in enumerate(("total", "denoising", "SDF")):
+    for column, name in enumerate(names):
         values = losses[:, column]
         if window > 1:
             values = np.convolve(values, np.ones(window) / window, mode="valid")
         axis.plot(steps[: len(values)] + window - 1, values, label=name)
-    axis.set_yscale("log")
+    if (losses > 0).all():
+        axis.set_yscale("log")
     axis.set_xlabel("step")
     axis.set_ylabel(f"loss (mean of {window} steps)")
     axis.set_title(title)
@@ -169,7 +120,8 @@ def train(
     *,
     out: str | os.PathLike,
     learner: str = "cgdf",
-    config: str | os.PathLike | CGDFConfig | None = None,
+    config=None,
+    overrides: dict | None = None,
     steps: int | None = None,
     minutes: float | None = None,
     resume: bool = False,
@@ -177,15 +129,16 @@ def train(
     device: str = "cpu",
     progress: bool = True,
 ) -> TrainResult:
-    """Trains CGDF (or SE(3)-DiF) on a data set folder.
+    """Trains a learner on a data set folder.
 
     Args:
         data: data set folder (``drake-grasp build``'s output) or a list of its files.
         out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``).
-        learner: "cgdf" or "se3dif" (CGDF's model with the global encoder); its presets are
-            ``learning.configs.preset_config(name, learner=...)``.
+        learner: a name of ``learning.learners.LEARNER_SPECS`` ("cgdf", "se3dif", ...).
         config: preset name, YAML file or config of the learner (None: ``small``, or the
             checkpoint's when resuming).
+        overrides: config fields set on top of ``config`` (nested mappings, as in a YAML file,
+            e.g. ``{"labels": "da2"}``): how command-line flags reach the config.
         steps: total steps (resumed ones included). minutes: train for this long instead
             (one of the two; neither: 1000 steps).
         resume: continue from ``out``'s checkpoint (its config, data set and seed must match).
@@ -197,16 +150,21 @@ def train(
 
     Raises:
         ValueError: both steps and minutes; a resume whose checkpoint disagrees (naming what);
-            an unknown learner, or a config whose encoder is not the learner's.
+            an unknown learner, or a config that is not the learner's.
         FileNotFoundError: no data, or ``resume`` without a checkpoint.
     """
     if steps is not None and minutes is not None:
         raise ValueError("give --steps or --minutes, not both")
-    check_learner(learner)
+    spec = learner_spec(learner)
     started = time.monotonic()
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
     rank, world, torch_device = _distributed(resolve_device(device))
+
+    def requested_config():
+        cfg = spec.load_config(config)
+        return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
+
     state = None
     if resume:
         if not checkpoint_path.is_file():
@@ -222,13 +180,8 @@ def train(
                 f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume it "
                 f"with drake-grasp train {checkpoint_learner(state)}"
             )
-        stored = check_learner_config(
-            config_from_dict(state["config"]), learner, where=str(checkpoint_path)
-        )
-        if (
-            config is not None
-            and load_config(config, learner=learner).to_dict() != stored.to_dict()
-        ):
+        stored = spec.load_config(spec.config_from_dict(state["config"]))
+        if (config is not None or overrides) and requested_config().to_dict() != stored.to_dict():
             raise ValueError(
                 f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
                 "and other values; resume with the same --config"
@@ -237,9 +190,9 @@ def train(
             raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
         cfg = stored
     else:
-        cfg = load_config(config, learner=learner)
-    dataset = ObjectDataset(
-        data, cfg.data, split="train", seed=seed, progress=progress and rank == 0
+        cfg = requested_config()
+    dataset = spec.make_dataset(
+        data, cfg, split="train", seed=seed, progress=progress and rank == 0
     )
     if state is not None and state["dataset_hash"] != dataset.hash:
         raise ValueError(
@@ -247,8 +200,21 @@ def train(
             f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
         )
     torch.manual_seed(seed)
-    model = build_model(cfg, dataset.gripper).to(torch_device)
-    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.train.lr)
+    record_fields = spec.dataset_record(dataset)
+    model = spec.build_model(cfg, record_fields)
+    if state is None and spec.prepare_model is not None:
+        spec.prepare_model(model, cfg)
+    model = model.to(torch_device)
+    trained = (
+        list(model.parameters())
+        if spec.trainable_parameters is None
+        else list(spec.trainable_parameters(model, cfg))
+    )
+    optimiser = (
+        torch.optim.Adam(trained, lr=cfg.train.lr)
+        if spec.make_optimiser is None
+        else spec.make_optimiser(trained, cfg)
+    )
     losses: list[list[float]] = []
     done = 0
     seconds_before = 0.0
@@ -274,14 +240,15 @@ def train(
         if rank != 0:
             return
         record = {
+            **record_fields,
             "model": model.state_dict(),
             "optimizer": optimiser.state_dict(),
             "step": done,
             "losses": losses,
+            "loss_names": list(spec.loss_names),
             "config": cfg.to_dict(),
             "dataset_hash": dataset.hash,
             "dataset_files": [o.path.name for o in dataset.objects],
-            "gripper": dataset.gripper,
             "code_version": drake_grasp.__version__,
             "model_version": MODEL_VERSION,
             "learner": learner,
@@ -300,7 +267,8 @@ def train(
             _plot_curve(
                 out / CURVE_NAME,
                 np.array(losses),
-                f"{LEARNER_NAMES[learner]} {cfg.preset}, {done} steps",
+                spec.loss_names,
+                f"{spec.display_name} {cfg.preset}, {done} steps",
             )
 
     bar = None
@@ -316,22 +284,23 @@ def train(
     slots = np.arange(cfg.train.objects_per_batch)[rank::world]
     while (total_steps is None or done < total_steps) and time.monotonic() < deadline:
         batch = {
-            k: v.to(torch_device) for k, v in draw_step(dataset, cfg, seed, done, slots).items()
+            k: v.to(torch_device)
+            for k, v in spec.draw_step(dataset, cfg, seed, done, slots).items()
         }
         torch.manual_seed(int(np.random.default_rng([seed, done, 2**31]).integers(2**62)) + rank)
-        total, denoise, sdf = step_losses(model, batch, cfg)
+        step_values = spec.step_losses(model, batch, cfg)
         optimiser.zero_grad(set_to_none=True)
-        total.backward()
+        step_values[0].backward()
         if world > 1:
-            for parameter in model.parameters():
+            for parameter in trained:
                 if parameter.grad is None:
                     parameter.grad = torch.zeros_like(parameter)
                 torch.distributed.all_reduce(parameter.grad)
                 parameter.grad /= world
         if cfg.train.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.train.grad_clip)
+            torch.nn.utils.clip_grad_norm_(trained, cfg.train.grad_clip)
         optimiser.step()
-        row = torch.stack([total.detach(), denoise.detach(), sdf.detach()])
+        row = torch.stack([value.detach().float() for value in step_values])
         if world > 1:
             torch.distributed.all_reduce(row)
             row = row / world
@@ -355,7 +324,7 @@ def train(
     return TrainResult(
         checkpoint=checkpoint_path,
         steps=done,
-        losses=np.array(losses).reshape(-1, 3),
+        losses=np.array(losses).reshape(-1, len(spec.loss_names)),
         seconds=time.monotonic() - started,
         dataset_hash=dataset.hash,
     )
@@ -418,20 +387,32 @@ def checkpoint_learner(state: dict) -> str:
     return str(state.get("learner", "cgdf"))
 
 
-def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu"):
-    """(model in eval mode, config, checkpoint record) of a checkpoint file.
+def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu", learner: str | None = None):
+    """(model in eval mode, config, checkpoint record) of a checkpoint file of any learner.
 
     The record's learner is ``checkpoint_learner(record)``.
 
+    Args:
+        path: the checkpoint. device: where the model goes.
+        learner: the learner the checkpoint must be of (None: any).
+
     Raises:
         FileNotFoundError: no such file.
+        ValueError: a checkpoint of another learner than ``learner`` (naming both).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
     state = read_checkpoint(path)
-    cfg = config_from_dict(state["config"])
-    model = build_model(cfg, state["gripper"])
+    found = checkpoint_learner(state)
+    if learner is not None and found != learner:
+        raise ValueError(
+            f"checkpoint {str(path)!r} is a {found} checkpoint, not {learner}; train one with "
+            f"drake-grasp train {learner}"
+        )
+    spec = learner_spec(found)
+    cfg = spec.config_from_dict(state["config"])
+    model = spec.build_model(cfg, state)
     model.load_state_dict(state["model"])
     model.to(resolve_device(device)).eval()
     return model, cfg, state

@@ -22,7 +22,8 @@ from learning.configs import LEARNER_ENCODERS, PRESETS, load_config, preset_conf
 from learning.encoders import GlobalEncoder, TriPlaneEncoder
 from learning.generation import SHIPPED_CHECKPOINT, SHIPPED_CHECKPOINTS, generate
 from learning.models import gripper_query_points
-from learning.trainer import build_model, load_checkpoint, train
+from learning.cgdf_learner import build_model
+from learning.trainer import load_checkpoint, train
 
 torch.set_num_threads(1)
 STEPS = 60

@@ -32,7 +32,8 @@ from learning.configs import config_from_dict, load_config, preset_config
 from learning.data import CACHE_FOLDER, ObjectDataset
 from learning.generation import generate
 from learning.samplers import TargetRegion
-from learning.trainer import build_model, draw_step, load_checkpoint, step_losses, train
+from learning.cgdf_learner import build_model, draw_step, step_losses
+from learning.trainer import load_checkpoint, train
 
 torch.set_num_threads(1)
 REPOSITORY = Path(__file__).resolve().parents[1]

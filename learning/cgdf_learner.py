@@ -1,0 +1,80 @@
+"""CGDF's and SE(3)-DiF's hooks of the training loop: model, batch draw, losses (thesis 3.4).
+
+SE(3)-DiF is CGDF's model with the global encoder (``learning.configs``): the two learners share
+every hook here and differ only in the encoder their configs name.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+import drake_grasp
+from learning.configs import CGDFConfig, config_from_dict, load_config
+from learning.data import ObjectDataset
+from learning.learners import LearnerSpec
+from learning.losses import denoising_loss, sdf_loss
+from learning.models import CGDF, gripper_query_points
+
+
+def build_model(config: CGDFConfig, gripper_name: str) -> CGDF:
+    """A fresh CGDF for a gripper (its query points from the gripper's SDF geometry)."""
+    gripper = drake_grasp.load_gripper(gripper_name)
+    return CGDF(config.model, gripper_query_points(gripper, config.model.query_points))
+
+
+def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, slots) -> dict:
+    """The batch of some object slots of a step: data, diffusion times t and noise z.
+
+    Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
+    """
+    t_min = config.diffusion.t_min
+    items = []
+    for j in slots:
+        rng = np.random.default_rng([seed, step, int(j)])
+        item = dataset.draw(int(rng.integers(len(dataset))), rng)
+        shape = item["grasps"].shape[0]
+        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(shape), dtype=torch.float32)
+        item["z"] = torch.as_tensor(rng.standard_normal((shape, 6)), dtype=torch.float32)
+        items.append(item)
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def step_losses(model, batch: dict, config: CGDFConfig):
+    """(total, denoising, sdf) losses of one batch (``draw_step``)."""
+    context = model.encode(batch["cloud"])
+
+    def energy(X, t):
+        return model.energy(context, X, t)
+
+    denoise = denoising_loss(
+        energy,
+        batch["grasps"],
+        sigma=config.diffusion.sigma,
+        t_min=config.diffusion.t_min,
+        t=batch["t"],
+        z=batch["z"],
+        translation_scale=config.diffusion.translation_scale,
+    )
+    sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], config.train.sdf_clip)
+    total = config.train.denoise_weight * denoise + config.train.sdf_weight * sdf
+    return total, denoise, sdf
+
+
+def _spec(learner: str, display_name: str) -> LearnerSpec:
+    return LearnerSpec(
+        name=learner,
+        display_name=display_name,
+        loss_names=("total", "denoising", "SDF"),
+        load_config=lambda config: load_config(config, learner=learner),
+        config_from_dict=lambda values: config_from_dict(values, learner=learner),
+        make_dataset=lambda data, config, **kw: ObjectDataset(data, config.data, **kw),
+        dataset_record=lambda dataset: {"gripper": dataset.gripper},
+        build_model=lambda config, record: build_model(config, record["gripper"]),
+        draw_step=draw_step,
+        step_losses=step_losses,
+    )
+
+
+CGDF_SPEC = _spec("cgdf", "CGDF")
+SE3DIF_SPEC = _spec("se3dif", "SE(3)-DiF")

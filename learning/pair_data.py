@@ -1,0 +1,274 @@
+"""The dual-arm learning data set: per object its labelled pairs, both label sources, the cloud.
+
+DAGDiff (chapter 5) and the stability classifiers (chapter 4) learn from pairs, passing and
+failing alike, where CGDF learns from the single grasps of the passing ones
+(``learning.data``). Per object file:
+
+* the labelled pairs ``grasps/grasps`` (N, 2, 4, 4) with our force-closure label (the file's
+  ``fc_passing_indices``) and DA2's (``grasps/qualities/da2_force_closure`` where the build
+  stored it, ``build --labels da2``; otherwise DA2's rule on the stored contacts, the same
+  function: ``drake_grasp.stability.da2.da2_force_closure``), so both label sources sit on the
+  same candidate pairs;
+* the file's single grasps, and the surface pool and SDF points of ``learning.data`` (the same
+  cache beside the data set).
+
+Splits are ``learning.data``'s (by object seed and category).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drake_grasp.evaluation.sources import load_source
+from drake_grasp.stability.da2 import DA2_QUALITY, da2_force_closure
+from learning.configs import DataConfig
+from learning.data import (
+    augmentation_rotation,
+    data_files,
+    dataset_hash,
+    is_held_out,
+    load_object_data,
+)
+
+
+@dataclass
+class PairObjectData:
+    """One object's labelled pairs (metres, in the file's frame W).
+
+    Attributes:
+        name, category, object_seed, path: as ``learning.data.ObjectData``.
+        gripper_names: (left, right) gripper models of the pairs.
+        pairs: (N, 2, 4, 4) X_WG of every labelled pair. labels: (N,) bool, ours (passes the
+            force-closure SOCP). da2_labels: (N,) bool, DA2's rule.
+        contact_points, contact_normals: (N, 4, 3) in W (inward normals; NaN where not found).
+        singles: (M, 4, 4) the file's single grasps.
+        surface: (P, 3) surface pool. sdf_points: (S, 3). sdf: (S,) m, positive outside.
+    """
+
+    name: str
+    category: str
+    object_seed: int
+    path: Path
+    gripper_names: tuple[str, str]
+    pairs: np.ndarray
+    labels: np.ndarray
+    da2_labels: np.ndarray
+    contact_points: np.ndarray
+    contact_normals: np.ndarray
+    singles: np.ndarray
+    surface: np.ndarray
+    sdf_points: np.ndarray
+    sdf: np.ndarray
+
+    def label_array(self, source: str) -> np.ndarray:
+        """(N,) bool labels of a source: "ours" or "da2".
+
+        Raises:
+            ValueError: another source.
+        """
+        if source == "ours":
+            return self.labels
+        if source == "da2":
+            return self.da2_labels
+        raise ValueError(f"label source must be 'ours' or 'da2', got {source!r}")
+
+
+def da2_labels_of(data, obj) -> np.ndarray:
+    """(N,) bool DA2 labels of a ``GraspDataset``'s pairs: stored, or computed on its contacts.
+
+    Pairs with a contact that was not found (NaN) fail, as DA2's sampler keeps only grasps with
+    both contacts.
+
+    Raises:
+        ValueError: the file stores neither DA2 labels nor contacts (naming it).
+    """
+    stored = data.qualities.get(DA2_QUALITY)
+    if stored is not None:
+        return np.asarray(stored, float) > 0
+    if data.contact_points is None or data.contact_normals is None:
+        raise ValueError(
+            f"{data.path}: no {DA2_QUALITY} labels and no contacts to compute them from; "
+            "rebuild it with drake-grasp build --labels da2"
+        )
+    p, n = np.asarray(data.contact_points, float), np.asarray(data.contact_normals, float)
+    found = np.isfinite(p).all((1, 2)) & np.isfinite(n).all((1, 2))
+    found &= (np.linalg.norm(n, axis=-1) > 0).all(1)
+    labels = np.zeros(len(p), bool)
+    if found.any():
+        # DA2 took moments about trimesh's surface centroid (drake_grasp.stability.da2).
+        labels[found] = da2_force_closure(p[found], n[found], obj.mesh.centroid).stable
+    return labels
+
+
+def load_pair_object(path: Path, config: DataConfig) -> PairObjectData:
+    """One file's ``PairObjectData`` (its surface and SDF from ``learning.data``'s cache).
+
+    Raises:
+        ValueError: a file without dual-arm pairs (naming it).
+    """
+    source = load_source(path)
+    data = source.data
+    X = np.asarray(data.X_WG, float)
+    if not data.dual_arm or X.ndim != 4:
+        raise ValueError(f"{path}: holds no dual-arm pairs (grasps/grasps of shape (N, 2, 4, 4))")
+    single = load_object_data(path, config, source.gripper_names[0], source=source)
+    nan = np.full((len(X), 4, 3), np.nan)
+    singles = data.singles if data.singles is not None else np.zeros((0, 4, 4))
+    return PairObjectData(
+        name=single.name,
+        category=single.category,
+        object_seed=single.object_seed,
+        path=path,
+        gripper_names=tuple(source.gripper_names),
+        pairs=X,
+        labels=np.asarray(data.labels, bool),
+        da2_labels=da2_labels_of(data, source.obj),
+        contact_points=nan if data.contact_points is None else np.asarray(data.contact_points),
+        contact_normals=nan if data.contact_normals is None else np.asarray(data.contact_normals),
+        singles=np.asarray(singles, float),
+        surface=single.surface,
+        sdf_points=single.sdf_points,
+        sdf=single.sdf,
+    )
+
+
+class PairDataset(torch.utils.data.Dataset):
+    """The objects of a data set with their labelled pairs (a torch ``Dataset``).
+
+    Args:
+        data: a data set folder (or a list of files).
+        config: what to serve (``num_points``, SDF sizes, ``augment``, the held-out split).
+        split: "train" (without the held-out objects), "held_out" or "all".
+        seed: of ``__getitem__``'s draws. progress: a tqdm bar on stderr over the files.
+        pairs_per_object: pairs of ``__getitem__``'s draws.
+
+    Raises:
+        ValueError: the split holds no object with labelled pairs; files whose grippers differ.
+    """
+
+    def __init__(
+        self,
+        data: str | os.PathLike | list,
+        config: DataConfig,
+        *,
+        split: str = "train",
+        seed: int = 0,
+        progress: bool = False,
+        pairs_per_object: int = 64,
+    ):
+        if split not in ("train", "held_out", "all"):
+            raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
+        self.config, self.seed, self.pairs_per_object = config, seed, pairs_per_object
+        files = data_files(data)
+        if progress:
+            from tqdm import tqdm
+
+            files = tqdm(files, desc="pair data", unit="object", file=sys.stderr)
+        objects = [load_pair_object(path, config) for path in files]
+        if split != "all":
+            keep_held_out = split == "held_out"
+            objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
+        self.objects = [o for o in objects if len(o.pairs)]
+        if not self.objects:
+            raise ValueError(f"data set {str(data)!r}: no {split} object has labelled pairs")
+        grippers = {o.gripper_names for o in self.objects}
+        if len(grippers) > 1:
+            raise ValueError(
+                f"data set {str(data)!r} mixes gripper pairs {sorted(grippers)}; train on files "
+                "built with one --gripper pair"
+            )
+        self.grippers: tuple[str, str] = self.objects[0].gripper_names
+        self.hash = dataset_hash([o.path for o in self.objects])
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        rng = np.random.default_rng([self.seed, index])
+        return self.draw(index, rng, pairs=self.pairs_per_object)
+
+    def draw(
+        self,
+        index: int,
+        rng: np.random.Generator,
+        *,
+        pairs: int,
+        balance: float | None = 0.5,
+        balance_on: str = "labels",
+        singles: int = 0,
+    ) -> dict[str, torch.Tensor]:
+        """One object's example (float32 tensors, metres, cloud mean at the origin, augmented).
+
+        Args:
+            index: the object. rng: the draw's generator. pairs: K, pairs drawn.
+            balance: the share of the K pairs drawn from those whose ``balance_on`` label is
+                True (the rest from the others; with replacement; a class that is empty gives
+                its share to the other); None: uniform over all pairs.
+            balance_on: "labels" (ours) or "da2_labels".
+            singles: G, single grasps drawn (with replacement; 0: none).
+
+        Returns:
+            cloud (P, 3), pairs (K, 2, 4, 4) X_OG, labels (K,), da2_labels (K,), sdf_points
+            (S, 3), sdf (S,), and singles (G, 4, 4) when asked.
+        """
+        obj, config = self.objects[index], self.config
+        if balance_on not in ("labels", "da2_labels"):
+            raise ValueError(f"balance_on must be 'labels' or 'da2_labels', got {balance_on!r}")
+        cloud = obj.surface[rng.choice(len(obj.surface), config.num_points, replace=False)]
+        chosen = balanced_indices(getattr(obj, balance_on), pairs, balance, rng)
+        X = obj.pairs[chosen].copy()
+        pick = rng.integers(0, len(obj.sdf), config.sdf_points_per_object)
+        sdf_points, sdf = obj.sdf_points[pick], obj.sdf[pick]
+        centre = cloud.mean(0)
+        R = augmentation_rotation(config.augment, rng)
+        item = {
+            "cloud": (cloud - centre) @ R.T,
+            "pairs": moved_poses(X, centre, R),
+            "labels": obj.labels[chosen].astype(float),
+            "da2_labels": obj.da2_labels[chosen].astype(float),
+            "sdf_points": (sdf_points - centre) @ R.T,
+            "sdf": sdf,
+        }
+        if singles:
+            if len(obj.singles) == 0:
+                raise ValueError(f"{obj.path}: no single grasps (singles/transforms) to draw")
+            drawn = obj.singles[rng.integers(0, len(obj.singles), singles)]
+            item["singles"] = moved_poses(drawn, centre, R)
+        return {key: torch.as_tensor(value, dtype=torch.float32) for key, value in item.items()}
+
+
+def balanced_indices(
+    labels: np.ndarray, count: int, balance: float | None, rng: np.random.Generator
+) -> np.ndarray:
+    """(count,) indices, a ``balance`` share of them where ``labels`` is True (with replacement).
+
+    None draws uniformly; a class that is empty leaves all ``count`` to the other.
+    """
+    labels = np.asarray(labels, bool)
+    if balance is None:
+        return rng.integers(0, len(labels), count)
+    positive, negative = np.flatnonzero(labels), np.flatnonzero(~labels)
+    n_positive = int(round(balance * count)) if len(negative) else count
+    n_positive = n_positive if len(positive) else 0
+    return np.concatenate(
+        [
+            positive[rng.integers(0, len(positive), n_positive)] if n_positive else [],
+            negative[rng.integers(0, len(negative), count - n_positive)]
+            if count - n_positive
+            else [],
+        ]
+    ).astype(np.int64)
+
+
+def moved_poses(X_WG: np.ndarray, centre: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Poses (..., 4, 4) in W moved by the draw: X_OG = [R | -R c] X_WG (c the cloud mean)."""
+    X = np.array(X_WG, float, copy=True)
+    X[..., :3, 3] -= centre
+    X[..., :3, :] = R @ X[..., :3, :]
+    return X
