@@ -69,7 +69,6 @@ CHAMFER_METHODS = ("cgdf_chamfer", "se3dif_chamfer")
 METHODS = PAIR_METHODS + SINGLE_METHODS + CHAMFER_METHODS
 GENERATED = ("se3dif_farthest", "cgdf_farthest", "cgdf_regions") + SINGLE_METHODS
 CACHE_VERSION = 1
-LEARNER_NAMES = {"cgdf": "CGDF", "se3dif": "SE(3)-DiF"}
 
 
 def out_folder(text: str) -> Path:
@@ -99,15 +98,22 @@ def object_regions(cloud: np.ndarray, part_points: int) -> list[np.ndarray]:
     return [TargetRegion(centre=cloud[i]).part(cloud, part_points) for i in (first, second)]
 
 
-def write_baselines(data, folder: Path, *, pairs: int, seed: int) -> dict[str, Path]:
-    """The antipodal baselines of one data set file (a ``GraspDataset``) as generated files."""
+def write_baselines(
+    data, folder: Path, *, pairs: int, seed: int, pairings=("random", "farthest")
+) -> dict[str, Path]:
+    """The pipeline's pairs of one data set file (a ``GraspDataset``) as generated files.
+
+    ``pairings``: of ``drake_grasp.evaluation.pairings.table_pairs``; "random" and "farthest"
+    pair the antipodal singles (methods ``antipodal_random``, ``antipodal_farthest``),
+    "fc_selected" takes the file's force-closure passing pairs (method ``fc_selected``).
+    """
     data_file = Path(data.path)
     names = tuple(data.config["build"]["grippers"])
     grippers = tuple(load_gripper(n) for n in names)
-    chosen = table_pairs(data, grippers, count=pairs, seed=seed, pairings=("random", "farthest"))
+    chosen = table_pairs(data, grippers, count=pairs, seed=seed, pairings=tuple(pairings))
     out = {}
     for pairing, X_WG in chosen.items():
-        method = f"antipodal_{pairing}"
+        method = pairing if pairing == "fc_selected" else f"antipodal_{pairing}"
         path = folder / method / data_file.name
         if not path.exists():
             write_generated_file(
@@ -257,14 +263,18 @@ def cell(rate: Rate) -> str:
 def budget_line(ckpt: Path) -> str:
     """The training budget of a checkpoint, for the tables' captions."""
     import learning
+    from learning.learners import learner_spec
 
     _, config, state = learning.load_checkpoint(ckpt)
     minutes = float(state.get("train_seconds", float("nan"))) / 60
+    spec = learner_spec(learning.trainer.checkpoint_learner(state))
+    # CGDF's batches hold grasps per object; the pair learners' and classifiers' hold pairs.
+    batch = f" x {config.data.grasps_per_object} grasps" if spec.name in ("cgdf", "se3dif") else ""
     return (
-        f"{LEARNER_NAMES[state.get('learner', 'cgdf')]} `{config.preset}` checkpoint "
+        f"{spec.display_name} `{config.preset}` checkpoint "
         f"`{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
-        f"{int(state['step'])} steps of {config.train.objects_per_batch} objects x "
-        f"{config.data.grasps_per_object} grasps, {minutes:.1f} min on "
+        f"{int(state['step'])} steps of {config.train.objects_per_batch} objects{batch}, "
+        f"{minutes:.1f} min on "
         f"{state.get('machine', '?')}, "
         f"data set hash {state['dataset_hash'][:12]} ({len(state['dataset_files'])} files)"
     )

@@ -26,11 +26,11 @@ import time
 import torch
 
 import drake_grasp as dg
+from learning.cgdf_learner import step_losses
 from learning.configs import preset_config
 from learning.generation import sample_grasps
 from learning.models import CGDF, gripper_query_points
 from learning.se3 import random_rotations
-from learning.cgdf_learner import step_losses
 from learning.trainer import resolve_device
 
 

@@ -16,8 +16,11 @@ the global encoder (``learner="se3dif"``). Python API::
 """
 
 from learning.configs import LEARNER_ENCODERS, CGDFConfig, load_config, preset_config
+from learning.dagdiff_generation import generate as generate_dagdiff
 from learning.generation import GenerationResult, generate
+from learning.ranking import rank_folder
 from learning.trainer import TrainResult, load_checkpoint, train
+from learning.vcgs_generation import generate as generate_vcgs
 
 __all__ = [
     "CGDFConfig",
@@ -25,8 +28,11 @@ __all__ = [
     "GenerationResult",
     "TrainResult",
     "generate",
+    "generate_dagdiff",
+    "generate_vcgs",
     "load_checkpoint",
     "load_config",
     "preset_config",
+    "rank_folder",
     "train",
 ]

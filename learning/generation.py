@@ -107,6 +107,68 @@ def sample_grasps(
     return X.numpy(), energy.cpu().double().numpy()
 
 
+@dataclass
+class GenerationObject:
+    """The object a generator samples on, as its generated-grasps file names it.
+
+    Attributes:
+        cloud: (P, 3) the cloud the model sees, m in W. name: e.g. "bar_s100" or "cloud".
+        object_file: library name, mesh path or "" (a bare cloud). object_seed: library
+            dimension seed (-1 otherwise). category: library category, "mesh" or "".
+        scale: the mesh scale (1 for a library object or a cloud).
+    """
+
+    cloud: np.ndarray
+    name: str
+    object_file: str
+    object_seed: int
+    category: str
+    scale: float
+
+
+def check_one_object(*, object=None, mesh=None, points=None) -> None:  # noqa: A002
+    """Raises ValueError unless exactly one of object, mesh and points is given (naming them)."""
+    given = [
+        n for n, v in (("object", object), ("mesh", mesh), ("points", points)) if v is not None
+    ]
+    if len(given) != 1:
+        raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
+
+
+def generation_object(
+    *,
+    object: str | None = None,  # noqa: A002 (the command line's --object)
+    object_seed: int = 0,
+    mesh: str | os.PathLike | None = None,
+    scale: float | None = None,
+    points: np.ndarray | str | os.PathLike | None = None,
+    num_points: int,
+    seed: int,
+) -> GenerationObject:
+    """The object of ``generate``'s --object / --mesh / --points and its seeded cloud.
+
+    A library object or mesh gives ``num_points`` surface points drawn with ``seed``; a cloud
+    is used as given.
+
+    Raises:
+        ValueError: not exactly one of the three; a cloud that is not (P, 3).
+    """
+    check_one_object(object=object, mesh=mesh, points=points)
+    if points is not None:
+        cloud = np.asarray(np.load(points) if not isinstance(points, np.ndarray) else points, float)
+        if cloud.ndim != 2 or cloud.shape[1] != 3:
+            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
+        return GenerationObject(cloud, "cloud", "", -1, "", 1.0)
+    if object is not None:
+        obj = drake_grasp.load_object(object, seed=object_seed)
+        cloud = object_cloud(obj, num_points, seed)
+        return GenerationObject(cloud, f"{object}_s{object_seed}", object, object_seed, object, 1.0)
+    obj = drake_grasp.load_object(mesh, scale=scale)
+    scale_out = 1.0 if scale is None else float(scale)
+    cloud = object_cloud(obj, num_points, seed)
+    return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out)
+
+
 def object_cloud(obj, count: int, seed: int) -> np.ndarray:
     """(count, 3) points uniform on a ``GraspObject``'s surface (m, W), seeded."""
     points, _ = trimesh.sample.sample_surface(obj.mesh, count, seed=np.random.default_rng(seed))
@@ -179,9 +241,7 @@ def generate(
             regions, or two without ``pairs``; a checkpoint of another learner.
         FileNotFoundError: no checkpoint file (or none shipped for the learner).
     """
-    given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
-    if len(given) != 1:
-        raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
+    check_one_object(object=object, mesh=mesh, points=points)
     ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
     check_learner(learner)
     model, config, state = load_checkpoint(ckpt, device=device)
@@ -191,26 +251,20 @@ def generate(
             f"{learner}; generate with drake-grasp generate {checkpoint_learner(state)}"
         )
     gripper = drake_grasp.load_gripper(state["gripper"])
-    num_points = config.data.num_points
-    if points is not None:
-        cloud = np.load(points) if not isinstance(points, np.ndarray) else points
-        cloud = np.asarray(cloud, float)
-        if cloud.ndim != 2 or cloud.shape[1] != 3:
-            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
-        name, object_file, object_seed_out, category, scale_out = "cloud", "", -1, "", 1.0
-    else:
-        if object is not None:
-            obj = drake_grasp.load_object(object, seed=object_seed)
-            name, object_file, object_seed_out = f"{object}_s{object_seed}", object, object_seed
-            category, scale_out = object, 1.0
-        else:
-            obj = drake_grasp.load_object(mesh, scale=scale)
-            name, object_file, object_seed_out = Path(mesh).stem, str(mesh), -1
-            category, scale_out = "mesh", 1.0 if scale is None else float(scale)
-        cloud = object_cloud(obj, num_points, seed)
+    source = generation_object(
+        object=object,
+        object_seed=object_seed,
+        mesh=mesh,
+        scale=scale,
+        points=points,
+        num_points=config.data.num_points,
+        seed=seed,
+    )
+    cloud, name, object_file = source.cloud, source.name, source.object_file
+    object_seed_out, category, scale_out = source.object_seed, source.category, source.scale
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
-    regions = _regions(target_region)
+    regions = target_regions(target_region)
     if len(regions) == 2 and not pairs:
         raise ValueError("two target regions (one per arm) need --pairs")
     parts = [region.part(cloud, config.sampler.part_points) for region in regions]
@@ -277,7 +331,7 @@ def generate(
     return result
 
 
-def _regions(target_region) -> list[TargetRegion]:
+def target_regions(target_region) -> list[TargetRegion]:
     """0, 1 or 2 ``TargetRegion`` from None, one region (or its text) or a sequence of them."""
     if target_region is None:
         return []

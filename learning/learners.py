@@ -18,6 +18,7 @@ LEARNER_SPECS = {
     "cgdf": "learning.cgdf_learner:CGDF_SPEC",
     "se3dif": "learning.cgdf_learner:SE3DIF_SPEC",
     "vcgs": "learning.vcgs_training:VCGS_SPEC",
+    "dagdiff": "learning.dagdiff_training:DAGDIFF_SPEC",
     "pointnetgpd": "learning.classifier_training:POINTNETGPD_SPEC",
     "cgdf-classifier": "learning.classifier_training:CGDF_CLASSIFIER_SPEC",
 }

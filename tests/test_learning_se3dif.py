@@ -18,11 +18,11 @@ import torch
 import drake_grasp as dg
 import learning
 from drake_grasp.cli import main
+from learning.cgdf_learner import build_model
 from learning.configs import LEARNER_ENCODERS, PRESETS, load_config, preset_config
 from learning.encoders import GlobalEncoder, TriPlaneEncoder
 from learning.generation import SHIPPED_CHECKPOINT, SHIPPED_CHECKPOINTS, generate
 from learning.models import gripper_query_points
-from learning.cgdf_learner import build_model
 from learning.trainer import load_checkpoint, train
 
 torch.set_num_threads(1)

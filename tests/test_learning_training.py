@@ -28,11 +28,11 @@ from drake_grasp.evaluation import evaluate_file
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.objects import export_object
 from drake_grasp.poses import grasp_centers
+from learning.cgdf_learner import build_model, draw_step, step_losses
 from learning.configs import config_from_dict, load_config, preset_config
 from learning.data import CACHE_FOLDER, ObjectDataset
 from learning.generation import generate
 from learning.samplers import TargetRegion
-from learning.cgdf_learner import build_model, draw_step, step_losses
 from learning.trainer import load_checkpoint, train
 
 torch.set_num_threads(1)

@@ -9,7 +9,10 @@ cloud points, 100 by default), "x,y,z,r" (a ball), "box:x0,y0,z0,x1,y1,z1", or a
 points, in metres in the object's frame. ``--pairs`` adds dual-arm pairs by the farthest-region
 heuristic; with ``--target-region`` given twice, one region per arm, N grasps are sampled on each
 and paired across the two. The output is a generated-grasps file that ``drake-grasp evaluate
-FILE`` scores.
+FILE`` scores. ``generate dagdiff --ckpt CKPT ... [--gripper LEFT RIGHT]`` samples the pairs
+directly (chapter 5; ``--no-fc-guidance`` and ``--no-collision-guidance`` are its ablations).
+``generate vcgs --ckpt CKPT ... [--target-region R [--target-region R2]] [--pairs]`` conditions
+the VCGS VAE on the region's mask (``learning.vcgs_generation``).
 torch is imported only when the command runs.
 """
 
@@ -32,7 +35,9 @@ def register(subparsers) -> None:
         help="sample grasps (and pairs) with a trained learner, written as a grasp file",
         description=__doc__.splitlines()[0],
     )
-    generate.add_argument("model", choices=("cgdf", "se3dif"), help="the learner")
+    generate.add_argument(
+        "model", choices=("cgdf", "se3dif", "dagdiff", "vcgs"), help="the learner"
+    )
     generate.add_argument(
         "--ckpt",
         help="checkpoint (drake-grasp train, of the same learner); default: the learner's small "
@@ -60,6 +65,20 @@ def register(subparsers) -> None:
     )
     generate.add_argument("--pairs", action="store_true", help="also form dual-arm pairs")
     generate.add_argument("--sample-seed", type=int, default=0, help="cloud and sampler seed")
+    generate.add_argument(
+        "--gripper",
+        nargs=2,
+        metavar=("LEFT", "RIGHT"),
+        help="dagdiff: the pair's grippers (default: the checkpoint's)",
+    )
+    generate.add_argument(
+        "--no-fc-guidance", action="store_true", help="dagdiff: sample without the FC head"
+    )
+    generate.add_argument(
+        "--no-collision-guidance",
+        action="store_true",
+        help="dagdiff: sample without collision refinement (the ablation)",
+    )
     add_torch_options(generate)
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
     generate.set_defaults(handler=run)
@@ -68,6 +87,10 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
+    if args.model == "dagdiff":
+        return _run_dagdiff(args)
+    if args.model == "vcgs":
+        return _run_vcgs(args)
     learning = import_learning(args)
     result = learning.generate(
         args.ckpt,
@@ -81,6 +104,66 @@ def run(args: argparse.Namespace) -> int:
         points=args.points,
         target_region=args.target_region,
         region_mode=args.region_mode,
+        pairs=args.pairs,
+        seed=args.sample_seed,
+        device=args.device,
+    )
+    pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
+    print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
+    return 0
+
+
+def _run_dagdiff(args: argparse.Namespace) -> int:
+    """DAGDiff samples pairs directly: no regions, no pairing heuristic, no shipped default."""
+    if args.target_region or args.pairs or args.region_mode != "guided":
+        raise ValueError(
+            "dagdiff generates pairs directly: drop --target-region, --region-mode, --pairs"
+        )
+    if args.ckpt is None:
+        raise ValueError("dagdiff needs --ckpt CKPT (drake-grasp train dagdiff)")
+    import_learning(args)
+    from learning.dagdiff_generation import generate
+
+    result = generate(
+        args.ckpt,
+        n=args.n,
+        out=args.out,
+        object=args.object,
+        object_seed=args.seed,
+        mesh=args.mesh,
+        scale=args.scale,
+        points=args.points,
+        grippers=args.gripper,
+        seed=args.sample_seed,
+        fc_guidance=False if args.no_fc_guidance else None,
+        collision_guidance=False if args.no_collision_guidance else None,
+        device=args.device,
+    )
+    print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
+    return 0
+
+
+def _run_vcgs(args: argparse.Namespace) -> int:
+    """VCGS conditions its VAE on the region's mask: no --region-mode, no shipped default."""
+    if args.region_mode != "guided":
+        raise ValueError("vcgs conditions on the region itself: drop --region-mode")
+    if args.gripper or args.no_fc_guidance or args.no_collision_guidance:
+        raise ValueError("--gripper, --no-fc-guidance, --no-collision-guidance are dagdiff's")
+    if args.ckpt is None:
+        raise ValueError("vcgs needs --ckpt CKPT (drake-grasp train vcgs)")
+    import_learning(args)
+    from learning.vcgs_generation import generate
+
+    result = generate(
+        args.ckpt,
+        n=args.n,
+        out=args.out,
+        object=args.object,
+        object_seed=args.seed,
+        mesh=args.mesh,
+        scale=args.scale,
+        points=args.points,
+        target_region=args.target_region,
         pairs=args.pairs,
         seed=args.sample_seed,
         device=args.device,

@@ -32,8 +32,9 @@ from drake_grasp.commands.common import (
 # before a command runs), and the flags that set a field of some learners' configs.
 LEARNERS = ("cgdf", "se3dif", "dagdiff", "vcgs", "pointnetgpd", "cgdf-classifier")
 CONFIG_FLAGS = {
-    "labels": ("pointnetgpd", "cgdf-classifier"),
+    "labels": ("pointnetgpd", "cgdf-classifier", "dagdiff"),
     "backbone": ("cgdf-classifier", "dagdiff"),
+    "stage": ("dagdiff",),
 }
 
 
@@ -60,14 +61,20 @@ def register(subparsers) -> None:
     train.add_argument(
         "--labels",
         choices=("ours", "da2"),
-        help="stability classifiers: train on our force-closure labels or on DA2's (config "
-        "field labels)",
+        help="stability classifiers and dagdiff (its FC head): train on our force-closure "
+        "labels or on DA2's (config field labels)",
     )
     train.add_argument(
         "--backbone",
         metavar="CKPT",
         help="cgdf-classifier: the CGDF checkpoint whose descriptor it classifies; dagdiff "
         "head stages: the backbone run they train on (config field backbone)",
+    )
+    train.add_argument(
+        "--stage",
+        choices=("backbone", "fc", "collision"),
+        help="dagdiff: the backbone, or a head (FC afterwards, collision) on the frozen "
+        "--backbone (config field stage)",
     )
     train.add_argument("--seed", type=int, default=0, help="seed of every random draw")
     add_torch_options(train)

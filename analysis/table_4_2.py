@@ -1,0 +1,347 @@
+"""Thesis Table 4.2 on held-out objects: stability classifiers trained on our labels vs DA2's.
+
+For every classifier checkpoint given (Dual-PointNetGPD and the CGDF-Classifier, each trained
+with ``--labels ours`` and ``--labels da2``: the learner and label source are read from the
+checkpoint), and for each held-out split (``held_out_instances``, ``held_out_categories`` under
+``--data``), the candidate pairs of every object (the data set file's stored pairs, passing and
+failing) are scored, the top K per object are written as generated-grasps files
+(``learning.ranking``) and scored by ``drake_grasp.evaluation.evaluate_file``, the code behind
+``drake-grasp evaluate``: FCE (force closure, recomputed from the poses) and GSR (the lift).
+
+A ``random`` row ranks the same candidates by a seeded uniform score: the base rate of the
+candidate set. The label disagreement rows count, on the same candidate pairs, how often our
+label and DA2's differ (``learning.pair_data``: DA2's rule on the stored contacts, or the
+stored ``da2_force_closure`` labels).
+
+Evaluations are cached per row and object (``OUT/evaluations/``), keyed by the top-K file's
+hash, the metrics and the seed, so a rerun reads them back. ``OUT/README.md`` gets the tables
+(``drake_grasp.reporting.tables.table_4_2``) and each checkpoint's training budget.
+
+Usage: python analysis/table_4_2.py --data DATA_ROOT --ckpt CKPT [CKPT ...] --out NAME
+       [--k 10] [--workers 2] [--seed 0] [--splits held_out_instances held_out_categories]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from drake_grasp.evaluation import evaluate_file, json_text
+from drake_grasp.evaluation.measurements import file_digest, lift_pool
+from drake_grasp.evaluation.metrics import Rate
+from drake_grasp.files import write_text_atomic
+from drake_grasp.reporting.tables import table_4_2
+
+ANALYSIS = Path(__file__).resolve().parent
+SPLITS = ("held_out_instances", "held_out_categories")
+METRICS = ("fce", "gsr")
+LABEL_COLUMNS = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
+CACHE_VERSION = 1
+
+
+def out_folder(text: str) -> Path:
+    """``analysis/NAME`` for a bare name, the path itself otherwise."""
+    path = Path(text)
+    return path if len(path.parts) > 1 or path.is_absolute() else ANALYSIS / path
+
+
+def cached_record(path: Path, key: dict, compute) -> dict:
+    """The JSON record at ``path`` if it was made with ``key``; else ``compute()``, written."""
+    if path.exists():
+        stored = json.loads(path.read_text())
+        if stored.get("key") == key:
+            return stored
+    record = compute()
+    write_text_atomic(path, json_text(record) + "\n")
+    return record
+
+
+def content_digest(grasp_file: Path) -> str:
+    """sha256 of a generated file's object and pairs (not its bytes: HDF5 may store times)."""
+    with h5py.File(grasp_file) as f:
+        digest = hashlib.sha256(f["object/file"][()])
+        digest.update(np.ascontiguousarray(f["grasps/grasps"][()]).tobytes())
+        digest.update(str(json.loads(f["meta/config"][()])["object"]).encode())
+    return digest.hexdigest()
+
+
+def ranked_files(
+    ckpt: Path, folder: Path, out: Path, *, k: int, seed: int, candidates: int | None, dataset
+) -> list[Path]:
+    """The top-K files of a checkpoint on a folder: reused where an earlier run wrote them
+    with the same checkpoint, K and seed; ranked (``learning.ranking.rank_folder``) otherwise."""
+    from learning.ranking import rank_folder
+
+    digest = file_digest(ckpt)
+    paths = [out / obj.path.name for obj in dataset.objects]
+
+    def current(path: Path) -> bool:
+        if not path.is_file():
+            return False
+        with h5py.File(path) as f:
+            meta = json.loads(f["meta/config"][()])
+        wanted = (digest, k, seed, candidates)
+        return (
+            meta.get("checkpoint_sha256"),
+            meta.get("k"),
+            meta.get("seed"),
+            meta.get("candidates_asked"),
+        ) == wanted
+
+    if all(current(path) for path in paths):
+        return paths
+    return rank_folder(
+        ckpt,
+        folder,
+        out=out,
+        k=k,
+        seed=seed,
+        candidates=candidates,
+        dataset=dataset,
+        meta={"candidates_asked": candidates},
+    )
+
+
+def evaluation_of(grasp_file: Path, cache: Path, *, seed: int, pool, workers: int) -> dict:
+    """FCE and GSR of one top-K file (cached): counts and totals."""
+    key = {"version": CACHE_VERSION, "pairs": content_digest(grasp_file), "seed": seed}
+    key["metrics"] = list(METRICS)
+
+    def compute() -> dict:
+        row = evaluate_file(grasp_file, metrics=METRICS, seed=seed, workers=workers, executor=pool)
+        return {
+            "key": key,
+            "object": row.name,
+            "rates": {
+                m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in METRICS
+            },
+            "failures": row.failures,
+        }
+
+    return cached_record(cache / f"{grasp_file.stem}.json", key, compute)
+
+
+def pooled_evaluation(records: list[dict]) -> dict:
+    """An evaluation dict (``drake-grasp evaluate --json``'s overall rates) pooled over objects."""
+    out = {"objects": len(records)}
+    for metric in METRICS:
+        rates = [
+            Rate(r["rates"][metric]["count"], r["rates"][metric]["total"])
+            if r["rates"][metric]["computed"]
+            else Rate.missing("")
+            for r in records
+        ]
+        rate = Rate.pooled(rates)
+        out[metric] = {"value": rate.value, "count": rate.count, "total": rate.total}
+    return out
+
+
+def describe(ckpt: Path) -> tuple[str, str, str]:
+    """(learner, display name, label source) of a classifier checkpoint."""
+    import learning
+    from learning.learners import learner_spec
+
+    _, config, record = learning.load_checkpoint(ckpt)
+    learner = record.get("learner", "cgdf")
+    if learner not in ("pointnetgpd", "cgdf-classifier"):
+        raise ValueError(f"--ckpt {ckpt}: a {learner} checkpoint, not a stability classifier")
+    return learner, learner_spec(learner).display_name, config.labels
+
+
+def budget_line(ckpt: Path) -> str:
+    """The training budget of a checkpoint, read from its record."""
+    import learning
+
+    _, config, record = learning.load_checkpoint(ckpt)
+    minutes = float(record.get("train_seconds", float("nan"))) / 60
+    losses = np.asarray(record["losses"], float)
+    tail = losses[-max(1, len(losses) // 10) :].mean(0) if len(losses) else [np.nan, np.nan]
+    backbone = ""
+    if record.get("learner") == "cgdf-classifier":
+        backbone = f", frozen backbone `{config.backbone}`"
+    return (
+        f"`{ckpt}` ({record['learner']}, labels {config.labels}, `{config.preset}`): "
+        f"{int(record['step'])} steps of {config.train.objects_per_batch} objects x "
+        f"{config.train.pairs_per_object} pairs, {minutes:.1f} min on "
+        f"{record.get('machine', '?')}, data set hash {record['dataset_hash'][:12]} "
+        f"({len(record['dataset_files'])} files){backbone}; last 10% of steps: BCE "
+        f"{tail[0]:.3f}, batch accuracy {tail[1]:.3f}"
+    )
+
+
+def disagreement(objects, subsets: list[np.ndarray]) -> dict:
+    """Counts of our label vs DA2's on the candidate pairs (``subsets``) of some objects."""
+    ours = np.concatenate([o.labels[i] for o, i in zip(objects, subsets, strict=True)])
+    da2 = np.concatenate([o.da2_labels[i] for o, i in zip(objects, subsets, strict=True)])
+    ours, da2 = ours.astype(bool), da2.astype(bool)
+    return {
+        "n": int(len(ours)),
+        "ours_pass_da2_fail": int(np.sum(ours & ~da2)),
+        "ours_fail_da2_pass": int(np.sum(~ours & da2)),
+        "both_pass": int(np.sum(ours & da2)),
+        "both_fail": int(np.sum(~ours & ~da2)),
+    }
+
+
+def disagreement_lines(counts: dict) -> list[str]:
+    n = counts["n"]
+    agree = counts["both_pass"] + counts["both_fail"]
+    return [
+        "| | DA2 passes | DA2 fails |",
+        "|---|---|---|",
+        f"| ours passes | {counts['both_pass']} | {counts['ours_pass_da2_fail']} |",
+        f"| ours fails | {counts['ours_fail_da2_pass']} | {counts['both_fail']} |",
+        "",
+        f"The labels disagree on {n - agree} of {n} candidate pairs "
+        f"({100 * (n - agree) / max(n, 1):.1f}%).",
+    ]
+
+
+def cell(rate: dict) -> str:
+    if rate["value"] is None:
+        return "-"
+    return f"{100 * rate['value']:.1f} ({rate['count']}/{rate['total']})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True, type=Path, help="folder holding the splits")
+    parser.add_argument("--ckpt", required=True, nargs="+", type=Path, help="classifier runs")
+    parser.add_argument("--out", required=True, help="folder under analysis/ (or a path)")
+    parser.add_argument("--k", type=int, default=10, help="top-ranked pairs kept per object")
+    parser.add_argument(
+        "--candidates",
+        type=int,
+        help="score a seeded subset of this many stored pairs per object (default: all), the "
+        "same subset for every row",
+    )
+    parser.add_argument("--splits", nargs="+", default=list(SPLITS))
+    parser.add_argument("--workers", type=int, default=2, help="lift simulation processes")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    import torch
+
+    from learning.pair_data import PairDataset
+    from learning.ranking import candidate_subset, write_ranked
+    from learning.trainer import load_checkpoint
+
+    # The lift workers take the other cores; more torch threads only oversubscribe them.
+    torch.set_num_threads(1)
+    out = out_folder(args.out)
+    command = "python analysis/table_4_2.py " + shlex.join(argv or sys.argv[1:])
+    rows = [(ckpt, *describe(ckpt)) for ckpt in args.ckpt]
+    start = time.monotonic()
+    sections = []
+    with lift_pool(args.workers) as pool:
+        for split in args.splits:
+            folder = args.data / split
+            datasets = {}  # one PairDataset per data config (the SDF cache key)
+            files: dict[str, list[Path]] = {}
+            for ckpt, learner, _, labels in rows:
+                _, config, _ = load_checkpoint(ckpt)
+                key = json.dumps(config.to_dict()["data"], sort_keys=True)
+                if key not in datasets:
+                    datasets[key] = PairDataset(folder, config.data, split="all")
+                row = f"{learner}_{labels}_{ckpt.parent.name}"
+                files[row] = ranked_files(
+                    ckpt,
+                    folder,
+                    out / "ranked" / split / row,
+                    k=args.k,
+                    seed=args.seed,
+                    candidates=args.candidates,
+                    dataset=datasets[key],
+                )
+            objects = next(iter(datasets.values())).objects
+            rng = np.random.default_rng(args.seed)
+            files["random"], subsets = [], []
+            for obj in objects:
+                index = candidate_subset(
+                    len(obj.pairs), args.candidates, seed=args.seed, name=obj.name
+                )
+                subsets.append(index)
+                files["random"].append(
+                    write_ranked(
+                        obj,
+                        rng.random(len(index)),
+                        out / "ranked" / split / "random" / obj.path.name,
+                        k=args.k,
+                        meta={"generator": "random", "seed": args.seed},
+                        index=index,
+                    )
+                )
+            evaluations = {}
+            for row, paths in files.items():
+                records = [
+                    evaluation_of(
+                        path,
+                        out / "evaluations" / split / row,
+                        seed=args.seed,
+                        pool=pool,
+                        workers=args.workers,
+                    )
+                    for path in paths
+                ]
+                evaluations[row] = pooled_evaluation(records)
+                print(f"{split}/{row}: {evaluations[row]}", file=sys.stderr, flush=True)
+            by_model: dict[str, dict[str, dict]] = {}
+            for ckpt, learner, display, labels in rows:
+                row = f"{learner}_{labels}_{ckpt.parent.name}"
+                by_model.setdefault(display, {})[LABEL_COLUMNS[labels]] = evaluations[row]
+            table = table_4_2(by_model, metrics=METRICS)
+            random = evaluations["random"]
+            sections += [
+                f"## {split.replace('_', ' ')} ({len(objects)} objects, top {args.k} each)",
+                "",
+                table.to_markdown(),
+                "",
+                f"Random {args.k} of the same candidates per object: FCE {cell(random['fce'])}, "
+                f"GSR {cell(random['gsr'])}.",
+                "",
+                "Label disagreement on the candidate pairs of these objects:",
+                "",
+                *disagreement_lines(disagreement(objects, subsets)),
+                "",
+            ]
+    seconds = time.monotonic() - start
+    text = "\n".join(
+        [
+            "# Table 4.2: stability classifiers on our labels vs DA2's (held-out objects)",
+            "",
+            "Written by `analysis/table_4_2.py`. Each classifier scores the stored candidate",
+            "pairs of a held-out object (passing and failing, as the data set file holds them);",
+            f"its top {args.k} per object are evaluated as `drake-grasp evaluate` does (FCE:",
+            "force closure recomputed from the poses; GSR: the lift simulation). Cells: percent",
+            "(count/total) over all objects of the split. Candidates scored per object: "
+            + (
+                "all stored pairs."
+                if args.candidates is None
+                else f"{args.candidates} "
+                "(a seeded subset of the stored pairs, the same for every row)."
+            ),
+            "",
+            "Training budgets:",
+            "",
+            *[f"- {budget_line(ckpt)}" for ckpt, *_ in rows],
+            "",
+            f"Command: `{command}` ({seconds / 60:.1f} min, evaluations read from cache not",
+            "counted again).",
+            "",
+            *sections,
+        ]
+    )
+    write_text_atomic(out / "README.md", text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

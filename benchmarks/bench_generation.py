@@ -1,0 +1,114 @@
+"""Dual-arm pairs generated per second: DAGDiff against CGDF-farthest, per config preset.
+
+For each preset (``small``; ``paper`` too where a CUDA device is present, or when named), on
+one library object's cloud (``--object``, ``data.num_points`` surface points) in one run:
+
+- DAGDiff: ``--pairs`` pairs by the preset's whole guided schedule (T annealing steps x inner
+  steps, T_fit fit steps, S refinement steps with FC and collision guidance);
+- CGDF-farthest: 2 x ``--pairs`` single grasps by CGDF's Langevin schedule, then the
+  farthest-region pairing (``learning.samplers.farthest_region_pairs``, its gripper-collision
+  checks included); pairs/s counts the pairs it returns.
+
+Untrained models of the preset's sizes: the arithmetic, not the weights, sets the time. The
+thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a shared machine
+are noisy: compare the two methods within one run (the ratio).
+
+Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
+       [--device cpu|cuda|auto] [--threads N] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import torch
+
+import drake_grasp as dg
+from learning.cgdf_learner import build_model as build_cgdf
+from learning.configs import preset_config as cgdf_preset
+from learning.dagdiff import build_dagdiff
+from learning.dagdiff_config import preset_config as dagdiff_preset
+from learning.dagdiff_sampler import sample_pairs
+from learning.generation import object_cloud, sample_grasps
+from learning.samplers import farthest_region_pairs
+from learning.trainer import resolve_device
+
+
+def _sync(device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def bench_preset(name: str, *, pairs: int, object_name: str, device) -> dict:
+    """Seconds and pairs/s of both methods at one preset."""
+    torch.manual_seed(0)
+    gripper = dg.load_gripper("panda_hand")
+    dagdiff_config, cgdf_config = dagdiff_preset(name), cgdf_preset(name)
+    cloud = object_cloud(dg.load_object(object_name), dagdiff_config.data.num_points, 0)
+    dagdiff = build_dagdiff(dagdiff_config, (gripper, gripper)).to(device).eval()
+    cgdf = build_cgdf(cgdf_config, gripper.name).to(device).eval()
+
+    _sync(device)
+    started = time.perf_counter()
+    X, _ = sample_pairs(dagdiff, cloud, pairs, config=dagdiff_config, seed=0)
+    _sync(device)
+    dagdiff_seconds = time.perf_counter() - started
+
+    started = time.perf_counter()
+    singles, energy = sample_grasps(cgdf, cloud, 2 * pairs, config=cgdf_config, seed=0)
+    _sync(device)
+    paired, _ = farthest_region_pairs(
+        singles, energy, cloud, (gripper, gripper), pairs, regions=cgdf_config.sampler.regions
+    )
+    cgdf_seconds = time.perf_counter() - started
+    return {
+        "preset": name,
+        "pairs_asked": pairs,
+        "dagdiff_pairs": len(X),
+        "dagdiff_seconds": dagdiff_seconds,
+        "dagdiff_pairs_per_s": len(X) / dagdiff_seconds,
+        "dagdiff_steps": dagdiff_config.sampler.steps * dagdiff_config.sampler.inner_steps
+        + dagdiff_config.sampler.fit_steps
+        + dagdiff_config.sampler.refine_steps,
+        "cgdf_farthest_pairs": len(paired),
+        "cgdf_farthest_seconds": cgdf_seconds,
+        "cgdf_farthest_pairs_per_s": len(paired) / cgdf_seconds,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", help="presets (default: small, + paper on CUDA)")
+    parser.add_argument("--pairs", type=int, default=64, help="pairs asked of each method")
+    parser.add_argument("--object", default="bar", help="library object whose cloud is used")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"))
+    parser.add_argument("--threads", type=int, help="torch CPU threads")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = resolve_device(args.device)
+    presets = args.presets or (["small", "paper"] if device.type == "cuda" else ["small"])
+    where = torch.cuda.get_device_name(device) if device.type == "cuda" else "CPU"
+    print(f"device: {where}, torch threads {torch.get_num_threads()}, object {args.object}")
+    rows = []
+    for name in presets:
+        row = bench_preset(name, pairs=args.pairs, object_name=args.object, device=device)
+        rows.append(row)
+        ratio = row["dagdiff_pairs_per_s"] / max(row["cgdf_farthest_pairs_per_s"], 1e-12)
+        print(
+            f"{name:6s} DAGDiff {row['dagdiff_pairs']} pairs in {row['dagdiff_seconds']:.2f} s "
+            f"({row['dagdiff_pairs_per_s']:.1f} pairs/s, {row['dagdiff_steps']} steps); "
+            f"CGDF-farthest {row['cgdf_farthest_pairs']} pairs in "
+            f"{row['cgdf_farthest_seconds']:.2f} s ({row['cgdf_farthest_pairs_per_s']:.1f} "
+            f"pairs/s); ratio DAGDiff / CGDF-farthest {ratio:.2f}"
+        )
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump(rows, handle, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,168 @@
+"""The stability classifiers' hooks of the training loop: data draw, model, BCE (thesis 4.4).
+
+Both classifiers train on the labelled pairs of a data set (``learning.pair_data.PairDataset``:
+every stored pair, passing and failing) with the label source the config names: ``labels:
+ours`` (the file's force-closure SOCP label) or ``labels: da2`` (DA2's released rule on the same
+pairs). Each step draws ``train.pairs_per_object`` pairs of ``train.objects_per_batch`` objects,
+a share ``train.balance`` of them passing under that same source, and minimises the binary cross
+entropy of the logits; the loss history also keeps the batch accuracy (threshold 0.5).
+
+    drake-grasp train pointnetgpd --data DIR --out RUN --labels da2 --config small
+    drake-grasp train cgdf-classifier --data DIR --out RUN --labels ours \\
+        --backbone learning/checkpoints/cgdf_small.pt
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import drake_grasp
+from learning.classifier_config import (
+    LABEL_KEYS,
+    ClassifierConfig,
+    config_from_dict,
+    load_config,
+)
+from learning.classifiers import CGDFClassifier, DualPointNetGPD
+from learning.learners import LearnerSpec
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+
+
+def label_key(config: ClassifierConfig) -> str:
+    """The batch field of the config's label source ("labels" or "da2_labels")."""
+    return LABEL_KEYS[config.labels]
+
+
+def make_dataset(data, config: ClassifierConfig, *, split="train", seed=0, progress=False):
+    """The labelled pairs of a data set folder (``PairDataset``)."""
+    from learning.pair_data import PairDataset
+
+    return PairDataset(data, config.data, split=split, seed=seed, progress=progress)
+
+
+def dataset_record(dataset) -> dict:
+    """The checkpoint fields the model is rebuilt from: the (left, right) grippers."""
+    return {"grippers": list(dataset.grippers)}
+
+
+def draw_step(dataset, config: ClassifierConfig, seed: int, step: int, slots) -> dict:
+    """The batch of some object slots of a step: clouds, pairs, both label sources, and
+    ``target``, the chosen source's labels as floats (what the loss reads).
+
+    Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
+    """
+    key = label_key(config)
+    items = []
+    for j in slots:
+        rng = np.random.default_rng([seed, step, int(j)])
+        item = dataset.draw(
+            int(rng.integers(len(dataset))),
+            rng,
+            pairs=config.train.pairs_per_object,
+            balance=config.train.balance,
+            balance_on=key,
+        )
+        batch_item = {k: item[k] for k in ("cloud", "pairs", "labels", "da2_labels")}
+        batch_item["target"] = torch.as_tensor(item[key]).float()
+        items.append(batch_item)
+    return {k: torch.stack([item[k] for item in items]) for k in items[0]}
+
+
+def step_losses(model, batch: dict, config: ClassifierConfig):
+    """(BCE, accuracy) of one batch: the loss on the logits and the share classified right."""
+    logits = model(batch["cloud"], batch["pairs"])
+    target = batch["target"]
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, target)
+    accuracy = ((logits.detach() > 0).float() == target).float().mean()
+    return bce, accuracy
+
+
+def resolve_backbone(path: str) -> Path:
+    """The backbone checkpoint file: as given, or relative to the repository root.
+
+    Raises:
+        FileNotFoundError: neither exists (naming the path and the option that sets it).
+    """
+    given = Path(path)
+    for candidate in (given, REPOSITORY / given):
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"backbone checkpoint {path!r} does not exist; name a CGDF checkpoint with --backbone "
+        "(or the config field backbone), e.g. learning/checkpoints/cgdf_small.pt"
+    )
+
+
+def _backbone_state(config: ClassifierConfig) -> dict:
+    from learning.trainer import read_checkpoint
+
+    state = read_checkpoint(resolve_backbone(config.backbone))
+    if state.get("learner", "cgdf") != "cgdf":
+        raise ValueError(
+            f"backbone {config.backbone!r} is a {state['learner']} checkpoint; the "
+            "CGDF-Classifier reads a CGDF one (drake-grasp train cgdf)"
+        )
+    return state
+
+
+def build_pointnetgpd(config: ClassifierConfig, record: dict) -> DualPointNetGPD:
+    """A fresh Dual-PointNetGPD for the record's grippers."""
+    grippers = [drake_grasp.load_gripper(name) for name in record["grippers"]]
+    return DualPointNetGPD(config.pointnet, grippers)
+
+
+def build_cgdf_classifier(config: ClassifierConfig, record: dict) -> CGDFClassifier:
+    """A fresh CGDF-Classifier: the backbone's architecture from its checkpoint (weights:
+    ``prepare_cgdf_classifier`` on a fresh run, the classifier's own state when loading)."""
+    from learning.cgdf_learner import build_model
+    from learning.configs import config_from_dict as cgdf_config
+
+    state = _backbone_state(config)
+    backbone = build_model(cgdf_config(state["config"]), state["gripper"])
+    return CGDFClassifier(config.head, backbone)
+
+
+def prepare_cgdf_classifier(model: CGDFClassifier, config: ClassifierConfig) -> None:
+    """Loads the backbone's trained weights (a fresh run)."""
+    model.backbone.load_state_dict(_backbone_state(config)["model"])
+
+
+def head_parameters(model: CGDFClassifier, config: ClassifierConfig):
+    """The CGDF-Classifier's trainable parameters: the head's (the backbone is frozen)."""
+    return model.head.parameters()
+
+
+def adamw(parameters, config: ClassifierConfig) -> torch.optim.Optimizer:
+    """AdamW at the config's rate and weight decay (Dual-PointNetGPD's released optimiser)."""
+    return torch.optim.AdamW(parameters, lr=config.train.lr, weight_decay=config.train.weight_decay)
+
+
+def _spec(name: str, display_name: str, build_model, **hooks) -> LearnerSpec:
+    return LearnerSpec(
+        name=name,
+        display_name=display_name,
+        loss_names=("BCE", "accuracy"),
+        load_config=load_config,
+        config_from_dict=config_from_dict,
+        make_dataset=make_dataset,
+        dataset_record=dataset_record,
+        build_model=build_model,
+        draw_step=draw_step,
+        step_losses=step_losses,
+        make_optimiser=adamw,
+        **hooks,
+    )
+
+
+POINTNETGPD_SPEC = _spec("pointnetgpd", "Dual-PointNetGPD", build_pointnetgpd)
+CGDF_CLASSIFIER_SPEC = _spec(
+    "cgdf-classifier",
+    "CGDF-Classifier",
+    build_cgdf_classifier,
+    trainable_parameters=head_parameters,
+    prepare_model=prepare_cgdf_classifier,
+)

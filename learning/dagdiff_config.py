@@ -1,0 +1,291 @@
+"""DAGDiff's configuration: sizes, losses, the guided sampler's schedule, ablations, stages.
+
+Presets ``tiny`` (tests), ``small`` (a 2-core CPU, minutes) and ``paper`` (the released sizes
+and schedule, docs/design.md's "Reference parameters"); a YAML file overrides any field of a
+preset through ``learning.configs.update_dataclass``, e.g. the "without the FC head" ablation::
+
+    preset: small
+    fc_head: false
+
+Training runs in stages, each its own run folder and checkpoint:
+
+* ``stage: backbone``: encoder, feature net, pair energy head and SDF (and the force-closure head
+  jointly, unless ``fc_head`` is false or ``fc_stage`` is "after");
+* ``stage: fc``: the force-closure head alone on the frozen backbone named by ``backbone`` (the
+  "FC head trained afterwards" ablation, ``fc_stage: after``);
+* ``stage: collision``: the collision head alone on the frozen ``backbone`` (released: trained
+  after the backbone converges).
+
+A head stage's checkpoint holds the whole model (the backbone's weights and its own head), so the
+last stage's checkpoint is the one to generate with::
+
+    drake-grasp train dagdiff --data D --config small --out runs/backbone
+    drake-grasp train dagdiff --data D --config small --stage collision \
+        --backbone runs/backbone/checkpoint.pt --out runs/dagdiff
+    drake-grasp generate dagdiff --ckpt runs/dagdiff/checkpoint.pt --object bar --n 64 --out g.h5
+
+The "without collision head" ablation samples the same checkpoint with
+``--no-collision-guidance``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from learning.configs import DataConfig, DiffusionConfig, ModelConfig, TrainConfig, update_dataclass
+
+STAGES = ("backbone", "fc", "collision")
+FC_STAGES = ("joint", "after")
+
+
+@dataclass
+class DAGDiffModelConfig(ModelConfig):
+    """CGDF's sizes (``learning.configs.ModelConfig``) plus DAGDiff's heads.
+
+    Attributes:
+        head_widths: hidden widths of the pair energy, force-closure and collision heads (each
+            bias-free Linear + LayerNorm + ELU; released: 512, 256, 128, 64). The pair heads
+            read 2 Q feature_out inputs (420 released), the collision head Q feature_out (210).
+    """
+
+    head_widths: tuple[int, ...] = (512, 256, 128, 64)
+
+
+@dataclass
+class DAGDiffSamplerConfig:
+    """The guided annealed Langevin sampler (``learning.dagdiff_sampler``).
+
+    Attributes:
+        steps: T, annealing steps (released 200). inner_steps: Langevin steps per annealing
+            step (released 1). base_step: c at phase 1e-3 (c = base_step std(phase)^2 /
+            std(1e-3)^2). translation_std: m, std of the initial translations about the cloud
+            mean.
+        fit_steps: T_fit noise-free steps at the final phase (released 25). fit_step_size: c.
+        refine_steps: S, noise-free refinement steps where collision guidance takes over
+            (released 100). refine_scale: w_E = scale (s/S)^2, w_C = scale (1 - (s/S)^2).
+        energy_quantile: pairs are kept at or below this quantile of their energy (1.0: all);
+            ``ceil(n / quantile)`` chains are run for n pairs.
+    """
+
+    steps: int = 200
+    inner_steps: int = 1
+    base_step: float = 1e-3
+    translation_std: float = 0.25
+    fit_steps: int = 25
+    fit_step_size: float = 3e-3
+    refine_steps: int = 100
+    refine_scale: float = 5e-3
+    energy_quantile: float = 1.0
+
+
+@dataclass
+class CollisionNegativesConfig:
+    """Collision-head training data: data set grasps and perturbed ones, labelled by Drake.
+
+    Attributes:
+        perturbations: perturbed copies tried per object and arm (those that collide are the
+            negatives; computed once and cached beside the data set).
+        max_rotation_z: rad, the rotation about z_G is U(-this, this) (released pi/6).
+        max_rotation_y: rad, then about y_G, U(-this, this) (released pi).
+        max_shift_y: m, then the origin moves U(0, this) along y_G (released 0.02).
+        grasps_per_object: grasps per object and step, half positives and half negatives.
+    """
+
+    perturbations: int = 400
+    max_rotation_z: float = math.pi / 6
+    max_rotation_y: float = math.pi
+    max_shift_y: float = 0.02
+    grasps_per_object: int = 64
+
+
+@dataclass
+class DAGDiffTrainConfig(TrainConfig):
+    """The optimisation (``TrainConfig``'s fields) and DAGDiff's loss weights.
+
+    Attributes:
+        pairs_per_object: pairs drawn per object and step (released 64), passing and failing.
+        fc_balance: share of force-closure passing pairs in a draw (None: as in the file).
+        fc_weight: weight of the force-closure BCE (released 1/5). collision_weight: of the
+            collision BCE (1/5). denoise_weight (1/10) and sdf_weight (5) as ``TrainConfig``.
+    """
+
+    lr: float = 1e-4
+    objects_per_batch: int = 8
+    denoise_weight: float = 0.1
+    sdf_weight: float = 5.0
+    pairs_per_object: int = 64
+    fc_balance: float | None = 0.5
+    fc_weight: float = 0.2
+    collision_weight: float = 0.2
+
+
+@dataclass
+class DAGDiffConfig:
+    """Everything that defines a DAGDiff run. ``preset`` names the base it was made from.
+
+    Attributes:
+        data: what the pair data set serves (``learning.data.DataConfig``).
+        labels: "ours" (the file's force-closure labels) or "da2" (DA2's rule) for the FC head.
+        stage: "backbone", "fc" or "collision" (module docstring). backbone: the checkpoint a
+            head stage starts from (and freezes).
+        fc_head: use a force-closure head at all (False: the "without FC head" ablation).
+        fc_stage: "joint" (trained with the backbone) or "after" (its own stage).
+        collision_head: use collision refinement when sampling (False: "without collision").
+    """
+
+    preset: str = "paper"
+    data: DataConfig = field(default_factory=DataConfig)
+    model: DAGDiffModelConfig = field(default_factory=DAGDiffModelConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    sampler: DAGDiffSamplerConfig = field(default_factory=DAGDiffSamplerConfig)
+    collision: CollisionNegativesConfig = field(default_factory=CollisionNegativesConfig)
+    train: DAGDiffTrainConfig = field(default_factory=DAGDiffTrainConfig)
+    labels: str = "ours"
+    stage: str = "backbone"
+    backbone: str = ""
+    fc_head: bool = True
+    fc_stage: str = "joint"
+    collision_head: bool = True
+
+    def to_dict(self) -> dict:
+        """A JSON/YAML-serialisable copy."""
+        return dataclasses.asdict(self)
+
+    @property
+    def trains_fc_jointly(self) -> bool:
+        """Whether the backbone stage trains the force-closure head."""
+        return self.fc_head and self.fc_stage == "joint"
+
+
+def _paper() -> DAGDiffConfig:
+    return DAGDiffConfig(preset="paper", model=DAGDiffModelConfig(plane_half_extent=0.55))
+
+
+def _small() -> DAGDiffConfig:
+    return DAGDiffConfig(
+        preset="small",
+        data=DataConfig(num_points=1000, sdf_points_per_object=500),
+        model=DAGDiffModelConfig(
+            c_dim=16,
+            hidden=32,
+            blocks=3,
+            knn=10,
+            plane_resolution=32,
+            unet_depth=3,
+            unet_filters=16,
+            feature_layers=4,
+            feature_width=128,
+            feature_skip=2,
+            dropout=0.1,
+            head_widths=(128, 64, 32),
+        ),
+        # The released 200 + 25 + 100 steps scaled by 0.3 (64 pairs in seconds on a CPU).
+        sampler=DAGDiffSamplerConfig(steps=60, fit_steps=8, refine_steps=30),
+        collision=CollisionNegativesConfig(perturbations=150, grasps_per_object=32),
+        train=DAGDiffTrainConfig(objects_per_batch=2, pairs_per_object=32, checkpoint_minutes=3.0),
+    )
+
+
+def _tiny() -> DAGDiffConfig:
+    return DAGDiffConfig(
+        preset="tiny",
+        data=DataConfig(num_points=128, sdf_points_per_object=64, sdf_cache_points=2000),
+        model=DAGDiffModelConfig(
+            c_dim=4,
+            hidden=8,
+            blocks=2,
+            knn=8,
+            plane_resolution=8,
+            unet_depth=2,
+            unet_filters=8,
+            query_points=30,
+            feature_layers=2,
+            feature_width=32,
+            feature_skip=1,
+            time_dim=8,
+            dropout=0.0,
+            head_widths=(32, 16),
+        ),
+        sampler=DAGDiffSamplerConfig(steps=4, fit_steps=2, refine_steps=3),
+        collision=CollisionNegativesConfig(perturbations=12, grasps_per_object=8),
+        train=DAGDiffTrainConfig(
+            lr=1e-3, objects_per_batch=2, pairs_per_object=8, checkpoint_minutes=1.0
+        ),
+    )
+
+
+PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
+
+
+def preset_config(name: str) -> DAGDiffConfig:
+    """A fresh copy of a named preset ("tiny", "small", "paper")."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown DAGDiff preset {name!r}; choose from {', '.join(PRESETS)}")
+    return PRESETS[name]()
+
+
+def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConfig:
+    """``config`` if its choices are consistent.
+
+    Raises:
+        ValueError: an unknown stage, fc_stage or labels; a head stage without a backbone; an
+            FC stage for a run without an FC head trained afterwards (each naming the fix).
+    """
+    if config.stage not in STAGES:
+        raise ValueError(f"{where}: stage {config.stage!r}; choose from {', '.join(STAGES)}")
+    if config.fc_stage not in FC_STAGES:
+        raise ValueError(
+            f"{where}: fc_stage {config.fc_stage!r}; choose from {', '.join(FC_STAGES)}"
+        )
+    if config.labels not in ("ours", "da2"):
+        raise ValueError(f"{where}: labels {config.labels!r}; choose 'ours' or 'da2'")
+    if config.stage != "backbone" and not config.backbone:
+        raise ValueError(
+            f"{where}: stage {config.stage!r} trains a head on a frozen backbone; name its "
+            "checkpoint with --backbone CKPT (config field backbone)"
+        )
+    if config.stage == "fc" and not (config.fc_head and config.fc_stage == "after"):
+        raise ValueError(
+            f"{where}: stage 'fc' trains the FC head afterwards; set fc_head: true and "
+            "fc_stage: after"
+        )
+    return config
+
+
+def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
+    """A config from a mapping: ``preset`` picks the base (``tiny`` if absent), the rest
+    override it."""
+    values = dict(values)
+    base = preset_config(str(values.pop("preset", "tiny")))
+    return update_dataclass(base, values, where)
+
+
+def load_config(name_or_path: str | os.PathLike | DAGDiffConfig | None) -> DAGDiffConfig:
+    """A preset name, a YAML file, a config (returned as is) or None (``small``).
+
+    Raises:
+        ValueError: an unknown preset or field (naming it and the choices).
+        FileNotFoundError: a path that does not exist.
+    """
+    if name_or_path is None:
+        return preset_config("small")
+    if isinstance(name_or_path, DAGDiffConfig):
+        return name_or_path
+    text = str(name_or_path)
+    if text in PRESETS:
+        return preset_config(text)
+    path = Path(text)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {text!r} does not exist")
+    values = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(values, dict):
+        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
+    return config_from_dict(values, where=path.name)

@@ -1,0 +1,171 @@
+"""Generating dual-arm pairs with a DAGDiff checkpoint, written as a generated-grasps file.
+
+The object is a library object (name, dimension seed), a mesh file (with a scale) or a bare
+point cloud, as for CGDF (``learning.generation``); sampling runs in the object's frame W, so
+``drake-grasp evaluate FILE`` scores the pairs where they are. The file holds ``grasps/grasps``
+(N, 2, 4, 4) and ``grasps/energy`` (N,), no singles.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import drake_grasp
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from learning.dagdiff_sampler import sample_pairs
+from learning.data import file_digest
+from learning.generation import object_cloud
+from learning.models import gripper_query_points
+from learning.samplers import energy_filter
+from learning.trainer import load_checkpoint
+
+
+@dataclass
+class PairGenerationResult:
+    """Generated pairs (W, metres).
+
+    Attributes:
+        pairs: (N, 2, 4, 4) X_WG after the energy filter, lowest energy first. energy: (N,).
+        cloud: (P, 3) the cloud the model saw. grippers: (left, right) names.
+        fc_guidance, collision_guidance: which guidance the sampler used.
+        path: the file written, or None.
+    """
+
+    pairs: np.ndarray
+    energy: np.ndarray
+    cloud: np.ndarray
+    grippers: tuple[str, str]
+    fc_guidance: bool
+    collision_guidance: bool
+    path: Path | None
+
+
+def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt) -> bool:
+    if asked is None:
+        return trained and enabled
+    if asked and not trained:
+        raise ValueError(
+            f"checkpoint {str(ckpt)!r} has no trained {name} head; train its stage "
+            f"(drake-grasp train dagdiff --stage ...) or sample without {name} guidance"
+        )
+    return bool(asked)
+
+
+def generate(
+    ckpt: str | os.PathLike,
+    *,
+    n: int,
+    out: str | os.PathLike | None = None,
+    object: str | None = None,  # noqa: A002 (the command line's --object)
+    object_seed: int = 0,
+    mesh: str | os.PathLike | None = None,
+    scale: float | None = None,
+    points: np.ndarray | str | os.PathLike | None = None,
+    grippers: Sequence[str] | None = None,
+    seed: int = 0,
+    fc_guidance: bool | None = None,
+    collision_guidance: bool | None = None,
+    device: str = "cpu",
+) -> PairGenerationResult:
+    """Generates n dual-arm pairs on one object with a DAGDiff checkpoint.
+
+    Args:
+        ckpt: the checkpoint (``drake-grasp train dagdiff``; the last stage's holds every head).
+        n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run, the energy filter
+            keeps those at or below the quantile and the n lowest-energy of them are written.
+        out: generated-grasps file to write (``.h5``), or None.
+        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
+            ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
+        grippers: (left, right) gripper names; None: the checkpoint's. Other grippers move
+            their own query points (the model's features are the trained ones).
+        seed: of the cloud draw and the sampler.
+        fc_guidance, collision_guidance: use the FC / collision head (None: where the
+            checkpoint trained it and its config enables it; False: the ablations).
+        device: "cpu", "cuda" or "auto".
+
+    Raises:
+        ValueError: not exactly one of object, mesh and points; a checkpoint of another learner;
+            guidance asked of a head that was not trained; a cloud of the wrong shape.
+        FileNotFoundError: no checkpoint file.
+    """
+    given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
+    if len(given) != 1:
+        raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
+    model, config, state = load_checkpoint(ckpt, device=device, learner="dagdiff")
+    names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
+    if len(names) != 2:
+        raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
+    if grippers is not None:
+        specs = [drake_grasp.load_gripper(g) for g in names]
+        model.set_query_points([gripper_query_points(g, config.model.query_points) for g in specs])
+    trained = [bool(v) for v in model.heads_trained]
+    fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
+    collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
+    if points is not None:
+        cloud = np.load(points) if not isinstance(points, np.ndarray) else points
+        cloud = np.asarray(cloud, float)
+        if cloud.ndim != 2 or cloud.shape[1] != 3:
+            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
+        name, object_file, object_seed_out, category, scale_out = "cloud", "", -1, "", 1.0
+    else:
+        if object is not None:
+            obj = drake_grasp.load_object(object, seed=object_seed)
+            name, object_file, object_seed_out = f"{object}_s{object_seed}", object, object_seed
+            category, scale_out = object, 1.0
+        else:
+            obj = drake_grasp.load_object(mesh, scale=scale)
+            name, object_file, object_seed_out = Path(mesh).stem, str(mesh), -1
+            category, scale_out = "mesh", 1.0 if scale is None else float(scale)
+        cloud = object_cloud(obj, config.data.num_points, seed)
+    quantile = config.sampler.energy_quantile
+    chains = n if quantile >= 1.0 else math.ceil(n / quantile)
+    X, energy = sample_pairs(
+        model,
+        cloud,
+        chains,
+        config=config,
+        seed=seed,
+        fc_guidance=fc,
+        collision_guidance=collision,
+    )
+    keep = np.flatnonzero(energy_filter(energy, quantile))
+    keep = keep[np.argsort(energy[keep], kind="stable")][:n]
+    result = PairGenerationResult(X[keep], energy[keep], cloud, names, fc, collision, None)
+    if out is not None:
+        meta = {
+            "generator": "dagdiff",
+            "checkpoint": str(ckpt),
+            "checkpoint_sha256": file_digest(Path(ckpt)),
+            "checkpoint_steps": int(state["step"]),
+            "dataset_hash": state["dataset_hash"],
+            "seed": int(seed),
+            "n": int(n),
+            "sampler": dict(vars(config.sampler)),
+            "diffusion": dict(vars(config.diffusion)),
+            "fc_guidance": fc,
+            "collision_guidance": collision,
+            "sampled": int(chains),
+            "kept": len(keep),
+            "pairs": "dagdiff",
+            "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
+        }
+        result.path = write_generated_file(
+            out,
+            GeneratedGrasps(
+                object_file=object_file,
+                object_seed=object_seed_out,
+                scale=scale_out,
+                category=category,
+                gripper_names=names,
+                pairs=result.pairs,
+                pairs_energy=result.energy,
+                config=meta,
+            ),
+        )
+    return result

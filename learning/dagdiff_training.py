@@ -1,0 +1,348 @@
+"""DAGDiff's hooks of the training loop: pair data, collision negatives, losses, stages (ch. 5).
+
+Backbone stage (the released losses): per object K pairs from ``learning.pair_data``, passing
+and failing alike (``train.fc_balance`` of them passing), noised in the 12-d pair coordinates
+with one time t per pair; total = denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 +
+fc_weight BCE(FC head on the noisy pair's descriptor at t, the clean pair's label). The FC head
+is a noise-conditional classifier: the sampler guides with it at every phase.
+
+Head stages train one head on the frozen backbone named by ``backbone`` (its encoder and
+feature net in eval mode, no gradient through them):
+
+* ``fc``: the FC BCE alone (the "FC head trained afterwards" ablation);
+* ``collision``: BCE of the collision head at the final phase on single grasps of each arm,
+  half positives (the data set's grasps, collision-free by Drake's query) and half negatives
+  (the data set's grasps perturbed as the released code does, Rz(U(+-pi/6)) Ry(U(+-pi)) in G,
+  then the origin moved U(0, 0.02) m along the perturbed y_G, kept where Drake's scene says the
+  gripper hits the object). The labels come from ``drake_grasp.scene.GraspScene.single_contacts``
+  (each arm with its own gripper), once per object, cached beside the data set like
+  ``learning.data``'s SDF cache (atomic .npz keyed by the file's bytes and the settings).
+
+Every draw of step k, slot j comes from ``np.random.default_rng([seed, k, j])``. One noise
+schedule serves training and sampling (``DiffusionConfig.sigma`` = 0.5): the released DAGDiff
+trains with 0.25 but samples with 0.5, a mismatch not copied here. The released MultiStepLR
+decay is not applied (the shared loop keeps Adam's rate constant).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn.functional import binary_cross_entropy_with_logits as bce
+
+import drake_grasp
+from drake_grasp.files import atomic_output
+from learning.dagdiff import DAGDiff, build_dagdiff
+from learning.dagdiff_config import (
+    CollisionNegativesConfig,
+    DAGDiffConfig,
+    check_config,
+    config_from_dict,
+    load_config,
+)
+from learning.data import CACHE_FOLDER, augmentation_rotation, file_digest
+from learning.learners import LearnerSpec
+from learning.losses import denoising_loss, sdf_loss
+from learning.pair_data import PairDataset, PairObjectData, balanced_indices, moved_poses
+from learning.samplers import FINAL_PHASE
+from learning.se3 import coordinates_to_poses, noise_std, poses_to_coordinates
+
+COLLISION_CACHE_VERSION = 1
+LOSS_NAMES = ("total", "denoising", "SDF", "FC BCE", "collision BCE")
+
+
+@dataclass
+class CollisionSamples:
+    """One object's collision-head data (metres, in the file's frame W).
+
+    Attributes:
+        grasps: (C, 4, 4) X_WG. arms: (C,) 0 (left) or 1 (right): whose gripper.
+        free: (C,) bool, True where Drake's scene finds the gripper clear of the object.
+    """
+
+    grasps: np.ndarray
+    arms: np.ndarray
+    free: np.ndarray
+
+
+def perturbed_grasps(
+    X_WG: np.ndarray, config: CollisionNegativesConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """(M, 4, 4) poses X_WG Rz(a) Ry(b), a ~ U(+-max_rotation_z), b ~ U(+-max_rotation_y), then
+    moved U(0, max_shift_y) m along their y_G (the released code's negatives)."""
+    from scipy.spatial.transform import Rotation
+
+    m = len(X_WG)
+    a = rng.uniform(-config.max_rotation_z, config.max_rotation_z, m)
+    b = rng.uniform(-config.max_rotation_y, config.max_rotation_y, m)
+    R_GP = Rotation.from_euler("ZY", np.stack([a, b], 1)).as_matrix()  # intrinsic: Rz then Ry
+    out = np.array(X_WG, float, copy=True)
+    out[:, :3, :3] = X_WG[:, :3, :3] @ R_GP
+    out[:, :3, 3] += rng.uniform(0, config.max_shift_y, m)[:, None] * out[:, :3, 1]
+    return out
+
+
+def _unique(X: np.ndarray) -> np.ndarray:
+    _, first = np.unique(X.reshape(len(X), -1).round(12), axis=0, return_index=True)
+    return X[np.sort(first)]
+
+
+def compute_collision_samples(
+    obj: PairObjectData, config: CollisionNegativesConfig, rng: np.random.Generator, scene=None
+) -> CollisionSamples:
+    """Positives and negatives of one object, labelled by Drake's collision query.
+
+    ``scene``: a ``GraspScene`` of the object and the pair's grippers (None: built here).
+    """
+    if scene is None:
+        from drake_grasp.evaluation.sources import load_source
+        from drake_grasp.scene import GraspScene
+
+        scene = GraspScene(load_source(obj.path).obj, grippers=obj.gripper_names)
+    grasps, arms, free = [], [], []
+    for arm in (0, 1):
+        base = _unique(obj.pairs[:, arm])
+        tried = perturbed_grasps(
+            base[rng.integers(0, len(base), config.perturbations)], config, rng
+        )
+        for X, keep_free in ((base, True), (tried, False)):
+            hit = scene.single_contacts(X, arm=arm).object_collision[:, arm]
+            # Data set grasps are positives where clear; perturbed ones negatives where they hit.
+            keep = ~hit if keep_free else hit
+            grasps.append(X[keep])
+            arms.append(np.full(int(keep.sum()), arm, np.int64))
+            free.append(np.full(int(keep.sum()), keep_free))
+    return CollisionSamples(np.concatenate(grasps), np.concatenate(arms), np.concatenate(free))
+
+
+def load_collision_samples(obj: PairObjectData, config: CollisionNegativesConfig):
+    """``compute_collision_samples`` of an object, from its cache beside the data set or
+    computed once and cached."""
+    settings = {
+        "version": COLLISION_CACHE_VERSION,
+        "file": file_digest(obj.path),
+        "grippers": list(obj.gripper_names),
+        "negatives": [
+            config.perturbations,
+            config.max_rotation_z,
+            config.max_rotation_y,
+            config.max_shift_y,
+        ],
+    }
+    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+    cache = obj.path.parent / CACHE_FOLDER / f"{obj.path.stem}.collision.{key}.npz"
+    if cache.is_file():
+        stored = np.load(cache)
+        return CollisionSamples(stored["grasps"], stored["arms"], stored["free"])
+    samples = compute_collision_samples(obj, config, np.random.default_rng(int(key, 16)))
+    with atomic_output(cache) as temporary:
+        np.savez(temporary, grasps=samples.grasps, arms=samples.arms, free=samples.free)
+    return samples
+
+
+class DAGDiffDataset:
+    """The pair data set, with each object's collision samples in the collision stage.
+
+    Attributes:
+        pairs: the ``PairDataset``. collision: per object ``CollisionSamples`` (or None).
+        objects, hash, grippers: the pair data set's.
+    """
+
+    def __init__(self, pairs: PairDataset, collision: list[CollisionSamples] | None):
+        self.pairs, self.collision = pairs, collision
+        self.objects, self.hash, self.grippers = pairs.objects, pairs.hash, pairs.grippers
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+
+def make_dataset(data, config: DAGDiffConfig, *, split="train", seed=0, progress=False):
+    """The ``DAGDiffDataset`` of a data set folder (collision samples only for that stage)."""
+    check_config(config)
+    pairs = PairDataset(
+        data,
+        config.data,
+        split=split,
+        seed=seed,
+        progress=progress,
+        pairs_per_object=config.train.pairs_per_object,
+    )
+    collision = None
+    if config.stage == "collision":
+        collision = [load_collision_samples(o, config.collision) for o in pairs.objects]
+        empty = [o.name for o, c in zip(pairs.objects, collision, strict=True) if len(c.free) == 0]
+        if empty:
+            raise ValueError(f"no collision samples for {', '.join(empty)}; rebuild the data set")
+    return DAGDiffDataset(pairs, collision)
+
+
+def build_model(config: DAGDiffConfig, record: dict) -> DAGDiff:
+    """A fresh DAGDiff for the record's (left, right) grippers."""
+    return build_dagdiff(config, [drake_grasp.load_gripper(g) for g in record["grippers"]])
+
+
+def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: int, slots):
+    """The batch of some object slots of a step (module docstring)."""
+    items = []
+    for j in slots:
+        rng = np.random.default_rng([seed, step, int(j)])
+        index = int(rng.integers(len(dataset)))
+        if config.stage == "collision":
+            items.append(_collision_item(dataset, index, config, rng))
+            continue
+        item = dataset.pairs.draw(
+            index,
+            rng,
+            pairs=config.train.pairs_per_object,
+            balance=config.train.fc_balance,
+            balance_on="labels" if config.labels == "ours" else "da2_labels",
+        )
+        labels = item.pop("labels"), item.pop("da2_labels")
+        item["fc_labels"] = labels[0] if config.labels == "ours" else labels[1]
+        K = item["pairs"].shape[0]
+        t_min = config.diffusion.t_min
+        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(K), dtype=torch.float32)
+        item["z"] = torch.as_tensor(rng.standard_normal((K, 2, 6)), dtype=torch.float32)
+        items.append(item)
+    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+
+def _collision_item(dataset: DAGDiffDataset, index: int, config: DAGDiffConfig, rng):
+    """One object's collision example: the cloud and G grasps, half of each class."""
+    obj, samples = dataset.objects[index], dataset.collision[index]
+    cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
+    chosen = balanced_indices(samples.free, config.collision.grasps_per_object, 0.5, rng)
+    centre = cloud.mean(0)
+    R = augmentation_rotation(config.data.augment, rng)
+    return {
+        "cloud": torch.as_tensor((cloud - centre) @ R.T, dtype=torch.float32),
+        "grasps": torch.as_tensor(
+            moved_poses(samples.grasps[chosen], centre, R), dtype=torch.float32
+        ),
+        "arms": torch.as_tensor(samples.arms[chosen]),
+        "free": torch.as_tensor(samples.free[chosen], dtype=torch.float32),
+    }
+
+
+def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
+    """(total, denoising, SDF, FC BCE, collision BCE) of one batch; 0 for the terms a stage
+    does not train."""
+    zero = torch.zeros((), device=batch["cloud"].device)
+    k = config.diffusion.translation_scale
+    weights = config.train
+    if config.stage != "backbone":
+        # The frozen backbone: no dropout, no gradient.
+        model.encoder.eval()
+        model.features.eval()
+        with torch.no_grad():
+            context = model.encode(batch["cloud"])
+            if config.stage == "collision":
+                t = torch.full(batch["arms"].shape, FINAL_PHASE, device=zero.device)
+                descriptor = model.grasp_descriptor(context, batch["grasps"], t, batch["arms"])
+            else:
+                x = poses_to_coordinates(batch["pairs"], k)
+                std = noise_std(batch["t"], config.diffusion.sigma)[..., None, None]
+                noisy = coordinates_to_poses(x + std * batch["z"], k)
+                descriptor = model.pair_descriptor(context, noisy, batch["t"])
+        if config.stage == "collision":
+            logit = model.collision_head(descriptor)[..., 0]
+            collision = bce(logit, batch["free"])
+            return weights.collision_weight * collision, zero, zero, zero, collision
+        logit = model.fc_head(descriptor)[..., 0]
+        fc = bce(logit, batch["fc_labels"])
+        return weights.fc_weight * fc, zero, zero, fc, zero
+    context = model.encode(batch["cloud"])
+    captured = {}
+
+    def energy(X, t):
+        # t: (B, K, 2), both arms at their pair's time.
+        captured["descriptor"] = model.pair_descriptor(context, X, t[..., 0])
+        return model.energy_head(captured["descriptor"])[..., 0]
+
+    t = batch["t"][..., None].expand(*batch["t"].shape, 2)
+    denoise = denoising_loss(
+        energy,
+        batch["pairs"],
+        sigma=config.diffusion.sigma,
+        t_min=config.diffusion.t_min,
+        t=t,
+        z=batch["z"],
+        translation_scale=k,
+    )
+    sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], weights.sdf_clip)
+    total = weights.denoise_weight * denoise + weights.sdf_weight * sdf
+    fc = zero
+    if config.trains_fc_jointly:
+        logit = model.fc_head(captured["descriptor"])[..., 0]
+        fc = bce(logit, batch["fc_labels"])
+        total = total + weights.fc_weight * fc
+    return total, denoise, sdf, fc, zero
+
+
+def trainable_parameters(model: DAGDiff, config: DAGDiffConfig):
+    """The stage's parameters: the backbone (and the FC head if joint), or one head."""
+    if config.stage == "fc":
+        return list(model.fc_head.parameters())
+    if config.stage == "collision":
+        return list(model.collision_head.parameters())
+    heads = [model.fc_head] if config.trains_fc_jointly else []
+    return list(model.backbone_parameters()) + [p for h in heads for p in h.parameters()]
+
+
+def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
+    """Marks the head this run trains; a head stage first loads its backbone checkpoint.
+
+    Raises:
+        FileNotFoundError: no backbone file. ValueError: a backbone of another learner, other
+            model sizes or other grippers (naming the fix).
+    """
+    if config.stage != "backbone":
+        from learning.trainer import checkpoint_learner, read_checkpoint
+
+        path = Path(config.backbone)
+        if not path.is_file():
+            raise FileNotFoundError(f"--backbone {str(path)!r} does not exist")
+        state = read_checkpoint(path)
+        if checkpoint_learner(state) != "dagdiff":
+            raise ValueError(
+                f"--backbone {str(path)!r} is a {checkpoint_learner(state)} checkpoint; give a "
+                "drake-grasp train dagdiff run's checkpoint"
+            )
+        if state["config"]["model"] != config.to_dict()["model"]:
+            raise ValueError(
+                f"--backbone {str(path)!r} has other model sizes (preset "
+                f"{state['config']['preset']!r}); train the head with the backbone's --config"
+            )
+        stored = state["model"]["query_points_arms"].to(model.query_points_arms)
+        if not torch.equal(stored, model.query_points_arms):
+            raise ValueError(
+                f"--backbone {str(path)!r} was trained for grippers {state['grippers']}, "
+                "not this data set's; use a data set of the same gripper pair"
+            )
+        model.load_state_dict(state["model"])
+    with torch.no_grad():
+        if config.stage == "backbone":
+            model.heads_trained[0] = config.trains_fc_jointly
+        else:
+            model.heads_trained[0 if config.stage == "fc" else 1] = True
+
+
+DAGDIFF_SPEC = LearnerSpec(
+    name="dagdiff",
+    display_name="DAGDiff",
+    loss_names=LOSS_NAMES,
+    load_config=load_config,
+    config_from_dict=config_from_dict,
+    make_dataset=make_dataset,
+    dataset_record=lambda dataset: {"grippers": list(dataset.grippers)},
+    build_model=build_model,
+    draw_step=draw_step,
+    step_losses=step_losses,
+    trainable_parameters=trainable_parameters,
+    prepare_model=prepare_model,
+)

@@ -1,0 +1,261 @@
+"""VCGS: a conditional VAE of grasp poses on a target region (Lundell et al., IROS 2023).
+
+Constrained Generative Sampling of 6-DoF grasps conditions 6-DOF GraspNet's VAE on a target
+region: every point of the object cloud carries a mask bit (1 on the region), and
+
+* the encoder q(z | cloud, mask, grasp) is a PointNet over the points, each with its mask bit
+  and the grasp (its translation, its 6-D rotation and the point in the gripper frame, so the
+  shared MLP sees where the point lies relative to the gripper), max-pooled, and the pooled
+  feature with the grasp's 9 numbers through an MLP to the mean and log-variance of z;
+* the decoder p(grasp | cloud, mask, z) is a PointNet over the points, each with its mask bit,
+  max-pooled, and the pooled feature with z through an MLP to a translation and a 6-D rotation
+  (Zhou et al.'s two columns, made orthonormal by Gram-Schmidt, so every decoded R is a
+  rotation). 6-DOF GraspNet concatenates z to every point instead; joined after the pool, one
+  cloud pass serves all of an object's samples, and it trained faster here (tiny bar data set:
+  the control-point loss at step 350 of one batch 0.022 m against 0.036 m with z per point).
+  The translation is predicted
+  relative to the mean of the masked points: with the all-ones mask that is the cloud mean,
+  with a region the region's centre, so that the region conditions where the samples land
+  from the first step of training on (the way CGDF starts its chains about the part);
+* the loss is the reconstruction's control-point L1 (the L1 distance of the gripper's 8
+  bounding-box corners under the decoded and the target pose, mean over the corners, m; 6-DOF
+  GraspNet's pose distance) plus ``kl_weight`` times the KL divergence to N(0, I);
+* at test time z ~ N(0, I).
+
+Kept from the paper: its grasp evaluator, a PointNet of the same form as the encoder giving one
+logit of "a good grasp on the region" per (cloud, mask, grasp); it is trained in the same step
+(its own parameters, so the summed loss trains the VAE and it independently) on the draw's
+positives against perturbed positives and, in constrained draws, positives off the region.
+Sampling decodes ceil(n / keep_fraction) grasps and keeps the n the evaluator scores best; the
+negated logit is the "energy" the generated-grasps file stores and the dual-arm pairing ranks.
+Dropped: VCGS's PointNet++ set abstraction (a plain PointNet here, the same at every size) and
+6-DOF GraspNet's evaluator-gradient refinement of the samples. Lengths enter the networks times
+``model.input_scale`` (10 per m). The paper's KL weight 0.01 collapses the posterior on small
+data and short runs (z unused: one mean grasp per region), hence 0.001 / 0.003 in the tiny /
+small presets (``learning.vcgs_config``).
+
+Frames: the cloud, the grasps and the mask are in the cloud's frame with its mean at the origin
+(``learning.vcgs_training`` centres them, ``learning.vcgs_generation`` undoes it). Units: m.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from learning.vcgs_config import VCGSModelConfig
+
+GRASP_FEATURES = 9  # translation (3) and the 6-D rotation (the first two columns of R)
+
+
+def gripper_control_points(gripper) -> np.ndarray:
+    """(8, 3) control points p_GC: corners of the open gripper's bounding box, metres in G.
+
+    The box bounds the gripper's open collision boxes; corner i under two poses is the same
+    point only if the poses agree, so the mean corner distance is a pose distance.
+    """
+    corners = np.concatenate([box.corners_G() for box in gripper.boxes_open])
+    low, high = corners.min(0), corners.max(0)
+    signs = np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, -1).T
+    return low + signs * (high - low)
+
+
+def rotation_from_6d(r6: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) rotations from (..., 6) two 3-vectors [a, b] by Gram-Schmidt (columns)."""
+    a, b = r6[..., :3], r6[..., 3:]
+    x = nn.functional.normalize(a, dim=-1)
+    y = nn.functional.normalize(b - (x * b).sum(-1, keepdim=True) * x, dim=-1)
+    return torch.stack([x, y, torch.cross(x, y, dim=-1)], dim=-1)
+
+
+def pose_features(X: torch.Tensor) -> torch.Tensor:
+    """(..., 9) [translation, first two columns of R] of (..., 4, 4) poses."""
+    R = X[..., :3, :3]
+    return torch.cat([X[..., :3, 3], R[..., :, 0], R[..., :, 1]], -1)
+
+
+def poses_from_outputs(translation: torch.Tensor, r6: torch.Tensor) -> torch.Tensor:
+    """(..., 4, 4) poses from (..., 3) translations and (..., 6) rotation outputs."""
+    X = torch.zeros(*translation.shape[:-1], 4, 4, dtype=translation.dtype, device=r6.device)
+    X[..., :3, :3] = rotation_from_6d(r6)
+    X[..., :3, 3] = translation
+    X[..., 3, 3] = 1
+    return X
+
+
+class PointNet(nn.Module):
+    """Shared per-point MLP, max pool over the points, MLP head on [pool, extra].
+
+    (..., P, c_in) per-point inputs and (..., c_extra) per-set inputs -> (..., c_out).
+    """
+
+    def __init__(self, c_in: int, c_extra: int, c_out: int, config: VCGSModelConfig):
+        super().__init__()
+        layers, width = [], c_in
+        for w in config.point_widths:
+            layers += [nn.Linear(width, w), nn.ReLU()]
+            width = w
+        self.points = nn.Sequential(*layers)
+        self.head = nn.Sequential(
+            nn.Linear(width + c_extra, config.head_width),
+            nn.ReLU(),
+            nn.Linear(config.head_width, config.head_width),
+            nn.ReLU(),
+            nn.Linear(config.head_width, c_out),
+        )
+
+    def pool(self, x: torch.Tensor) -> torch.Tensor:
+        """(..., width) the max-pooled point features of (..., P, c_in) inputs."""
+        return self.points(x).amax(-2)
+
+    def forward(self, x: torch.Tensor, extra: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.pool(x), extra], -1))
+
+
+def masked_mean(cloud: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(B, 3) mean of the masked points of (B, P, 3) clouds under (B, P) masks (0/1)."""
+    weight = mask[..., None]
+    return (cloud * weight).sum(1) / weight.sum(1).clamp_min(1.0)
+
+
+class VCGS(nn.Module):
+    """The conditional VAE and its grasp evaluator for one gripper.
+
+    Args:
+        config: the sizes.
+        control_points_G: (C, 3) the gripper's control points in G, m
+            (``gripper_control_points``).
+    """
+
+    def __init__(self, config: VCGSModelConfig, control_points_G: np.ndarray | torch.Tensor):
+        super().__init__()
+        self.config = config
+        control = torch.as_tensor(np.asarray(control_points_G), dtype=torch.float32)
+        if control.ndim != 2 or control.shape[1] != 3:
+            raise ValueError(f"control_points_G has shape {tuple(control.shape)}, expected (C, 3)")
+        self.register_buffer("control_points_G", control)
+        self.register_buffer("identity_6d", torch.tensor([1.0, 0, 0, 0, 1, 0]))
+        # Per point: p (3), mask (1), then the grasp's 9 features and p in G (3), or z.
+        self.scale = float(config.input_scale)
+        grasp_in = 4 + GRASP_FEATURES + 3
+        self.encoder = PointNet(grasp_in, GRASP_FEATURES, 2 * config.latent_dim, config)
+        self.decoder = PointNet(4, config.latent_dim, 3 + 6, config)
+        self.evaluator = PointNet(grasp_in, GRASP_FEATURES, 1, config)
+
+    def _grasp_inputs(self, cloud, mask, X) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, G, P, 16) per-point and (B, G, 9) per-grasp inputs of (B, G, 4, 4) grasps on
+        (B, P, 3) clouds."""
+        B, G = X.shape[:2]
+        P = cloud.shape[1]
+        R, t = X[..., :3, :3], X[..., :3, 3]
+        # p_G = R^T (p - t): the point in the gripper's frame, per grasp.
+        p_G = (cloud[:, None] - t[:, :, None]) @ R
+        points = self._points(cloud, mask)[:, None].expand(B, G, P, 4)
+        features = pose_features(X)
+        features = torch.cat([self.scale * features[..., :3], features[..., 3:]], -1)
+        per_point = features[:, :, None].expand(B, G, P, GRASP_FEATURES)
+        return torch.cat([points, per_point, self.scale * p_G], -1), features
+
+    def _points(self, cloud, mask) -> torch.Tensor:
+        """(B, P, 4) per-point inputs [input_scale p, mask]."""
+        return torch.cat([self.scale * cloud, mask[..., None]], -1)
+
+    def encode(self, cloud, mask, X) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, log-variance), each (B, G, latent), of q(z | cloud, mask, grasp)."""
+        out = self.encoder(*self._grasp_inputs(cloud, mask, X))
+        mean, log_var = out.chunk(2, -1)
+        return mean, log_var.clamp(-10.0, 10.0)
+
+    def decode(self, cloud, mask, z) -> torch.Tensor:
+        """(B, G, 4, 4) grasps X_OG of (B, G, latent) codes on (B, P, 3) clouds, (B, P) masks."""
+        pooled = self.decoder.pool(self._points(cloud, mask))[:, None].expand(*z.shape[:2], -1)
+        out = self.decoder.head(torch.cat([pooled, z], -1))
+        translation = masked_mean(cloud, mask)[:, None] + out[..., :3] / self.scale
+        # About the identity at initialisation: Gram-Schmidt of near-zero columns is unstable.
+        return poses_from_outputs(translation, out[..., 3:] + self.identity_6d)
+
+    def score(self, cloud, mask, X) -> torch.Tensor:
+        """(B, G) evaluator logits (high: a good grasp on the masked region)."""
+        return self.evaluator(*self._grasp_inputs(cloud, mask, X))[..., 0]
+
+    def control_points(self, X: torch.Tensor) -> torch.Tensor:
+        """(..., C, 3) the control points under (..., 4, 4) poses, m."""
+        p = self.control_points_G.to(X.dtype)
+        return p @ X[..., :3, :3].transpose(-1, -2) + X[..., None, :3, 3]
+
+
+def control_point_l1(model: VCGS, X: torch.Tensor, X_target: torch.Tensor) -> torch.Tensor:
+    """|p_pred - p_target|_1 (m) of the control points, averaged over points and grasps.
+
+    6-DOF GraspNet's convention (L1 over x, y, z, mean over the points), under which the
+    paper's KL weight 0.01 was chosen.
+    """
+    error = (model.control_points(X) - model.control_points(X_target)).abs().sum(-1)
+    return error.mean()
+
+
+def kl_divergence(mean: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
+    """KL(N(mean, exp(log_var)) || N(0, I)), summed over the latent, averaged over grasps."""
+    return (-0.5 * (1 + log_var - mean**2 - log_var.exp()).sum(-1)).mean()
+
+
+def vcgs_losses(model: VCGS, batch: dict, *, kl_weight: float, evaluator_weight: float):
+    """(total, reconstruction, KL, evaluator) losses of a batch.
+
+    Args:
+        batch: cloud (B, P, 3), mask (B, P), grasps (B, G, 4, 4) targets on the region,
+            eps (B, G, latent) the reparametrisation noise, negatives (B, G, 4, 4).
+    """
+    cloud, mask, X = batch["cloud"], batch["mask"], batch["grasps"]
+    mean, log_var = model.encode(cloud, mask, X)
+    z = mean + (0.5 * log_var).exp() * batch["eps"]
+    reconstruction = control_point_l1(model, model.decode(cloud, mask, z), X)
+    kl = kl_divergence(mean, log_var)
+    candidates = torch.cat([X, batch["negatives"]], 1)
+    labels = torch.cat([torch.ones(X.shape[:2]), torch.zeros(batch["negatives"].shape[:2])], 1)
+    logits = model.score(cloud, mask, candidates)
+    evaluator = nn.functional.binary_cross_entropy_with_logits(logits, labels.to(logits))
+    total = reconstruction + kl_weight * kl + evaluator_weight * evaluator
+    return total, reconstruction, kl, evaluator
+
+
+def sample(
+    model: VCGS,
+    cloud: torch.Tensor,
+    mask: torch.Tensor,
+    n: int,
+    *,
+    generator: torch.Generator,
+    chunk: int = 256,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """n grasps decoded from z ~ N(0, I) on one cloud, with their evaluator logits.
+
+    Args:
+        cloud: (P, 3) in the cloud's frame (mean at the origin), m. mask: (P,) 0/1.
+        generator: CPU generator of z (same seed, same samples).
+        chunk: grasps decoded at once (bounds the (chunk, P, width) activations).
+
+    Returns:
+        (X (n, 4, 4), logits (n,)), on the model's device.
+    """
+    z = torch.randn(n, model.config.latent_dim, generator=generator).to(cloud)
+    X_parts, logit_parts = [], []
+    with torch.no_grad():
+        for start in range(0, n, chunk):
+            z_chunk = z[start : start + chunk][None]
+            X = model.decode(cloud[None], mask[None], z_chunk)
+            X_parts.append(X[0])
+            logit_parts.append(model.score(cloud[None], mask[None], X)[0])
+    if not X_parts:
+        return torch.zeros(0, 4, 4), torch.zeros(0)
+    return torch.cat(X_parts), torch.cat(logit_parts)
+
+
+def sample_count(n: int, keep_fraction: float) -> int:
+    """Grasps to decode so that ``keep_fraction`` of them is n (at least n)."""
+    if not 0 < keep_fraction <= 1:
+        raise ValueError(f"sampler.keep_fraction must be in (0, 1], got {keep_fraction}")
+    return max(n, math.ceil(n / keep_fraction - 1e-9))

@@ -1,0 +1,192 @@
+"""VCGS's configuration: data, model sizes, sampler, training; ``tiny``/``small``/``paper``.
+
+``tiny`` is for the tests (seconds), ``small`` trains on a CPU in minutes, ``paper`` has the
+sizes of the VCGS paper (Lundell et al., IROS 2023: latent size 4, 6-DOF GraspNet's widths, KL
+weight 0.01; a GPU). A YAML file overrides any field of a preset exactly as for CGDF
+(``learning.configs.update_dataclass``): ``preset: small`` at its top picks the base (``tiny``
+by default) and the other keys are the fields, e.g.::
+
+    preset: small
+    train: {lr: 3.0e-4, kl_weight: 0.05}
+    sampler: {keep_fraction: 0.5}
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from learning.configs import DataConfig, update_dataclass
+
+
+@dataclass
+class VCGSModelConfig:
+    """The sizes of VCGS's three PointNets (VAE encoder, decoder, evaluator).
+
+    Attributes:
+        point_widths: widths of the shared per-point MLP (input: the point, its mask bit and
+            the grasp or the latent code) before the max pool.
+        head_width: hidden width of the MLP after the pool.
+        latent_dim: size of z (the paper: 4; 6-DOF GraspNet: 2).
+        input_scale: 1/m, lengths enter the networks times this (and the decoded translation
+            offset leaves divided by it), so that a 10 cm object spans about one unit.
+    """
+
+    point_widths: tuple[int, ...] = (64, 128, 256)
+    head_width: int = 256
+    latent_dim: int = 4
+    input_scale: float = 10.0
+
+
+@dataclass
+class VCGSSamplerConfig:
+    """Sampling and the training draw's regions.
+
+    Attributes:
+        part_points: cloud points of a region given as one point, and of a training region
+            (the ``part_points`` nearest cloud points of a seed point, as CGDF's part).
+        regions: farthest-point-sampled regions of the dual-arm pairing (as CGDF).
+        keep_fraction: the evaluator keeps this share of the samples, the best scored (VCGS
+            samples, scores and keeps the best; 1.0 keeps all). ``n`` grasps are delivered:
+            ceil(n / keep_fraction) are sampled.
+    """
+
+    part_points: int = 100
+    regions: int = 8
+    keep_fraction: float = 0.5
+
+
+@dataclass
+class VCGSTrainConfig:
+    """The optimisation (``lr`` ... ``grad_clip`` as ``learning.configs.TrainConfig``).
+
+    Attributes:
+        lr: Adam learning rate. objects_per_batch: objects per step (each with
+            ``data.grasps_per_object`` target grasps).
+        checkpoint_minutes, checkpoint_steps, grad_clip: as CGDF's.
+        kl_weight: loss = control-point L1 + kl_weight KL + evaluator_weight BCE.
+        evaluator_weight: of the evaluator's binary cross-entropy (its own parameters: the
+            weight only scales its learning rate).
+        unconstrained_fraction: share of draws with the all-ones mask (no constraint).
+        negative_translation_std: m, std of the translation perturbation of a negative.
+        negative_rotation_std: rad, std of the rotation angle of a negative's perturbation.
+    """
+
+    lr: float = 1e-3
+    objects_per_batch: int = 4
+    checkpoint_minutes: float = 5.0
+    checkpoint_steps: int = 0
+    grad_clip: float = 0.0
+    kl_weight: float = 0.01
+    evaluator_weight: float = 1.0
+    unconstrained_fraction: float = 0.3
+    negative_translation_std: float = 0.03
+    negative_rotation_std: float = 0.5
+
+
+@dataclass
+class VCGSConfig:
+    """Everything that defines a VCGS run. ``preset`` names the base it was made from."""
+
+    preset: str = "paper"
+    data: DataConfig = field(default_factory=DataConfig)
+    model: VCGSModelConfig = field(default_factory=VCGSModelConfig)
+    sampler: VCGSSamplerConfig = field(default_factory=VCGSSamplerConfig)
+    train: VCGSTrainConfig = field(default_factory=VCGSTrainConfig)
+
+    def to_dict(self) -> dict:
+        """A JSON/YAML-serialisable copy."""
+        return dataclasses.asdict(self)
+
+
+def _paper() -> VCGSConfig:
+    # 6-DOF GraspNet / VCGS: 64 grasps per object and batch; PointNet++ there, PointNet here.
+    return VCGSConfig(preset="paper", data=DataConfig(grasps_per_object=64))
+
+
+def _small() -> VCGSConfig:
+    return VCGSConfig(
+        preset="small",
+        # CGDF small's cloud and cache sizes: the same cached surface pool (VCGS uses no SDF).
+        # 16 targets (and 16 negatives) per object and a last per-point layer of 64: about
+        # 6 steps/s on one loaded core, three times the rate of 32 grasps and (32, 64, 128).
+        data=DataConfig(num_points=1000, grasps_per_object=16),
+        model=VCGSModelConfig(point_widths=(32, 64, 64), head_width=128, latent_dim=4),
+        # KL weight below the paper's 0.01: with a few hundred positives per object and minutes
+        # of training the paper's weight collapses the posterior (z unused, the decoder's
+        # samples one mean grasp per region); see the tiny preset.
+        train=VCGSTrainConfig(
+            lr=2e-3, objects_per_batch=2, checkpoint_minutes=3.0, kl_weight=0.003
+        ),
+    )
+
+
+def _tiny() -> VCGSConfig:
+    return VCGSConfig(
+        preset="tiny",
+        # CGDF tiny's cloud and cache sizes, so the tests share its cache.
+        data=DataConfig(num_points=128, grasps_per_object=8, sdf_cache_points=2000),
+        model=VCGSModelConfig(point_widths=(32, 64), head_width=64, latent_dim=4),
+        sampler=VCGSSamplerConfig(part_points=24, regions=4),
+        # Measured on the tests' bar data set (800 steps): KL weight 0.01 leaves the KL at
+        # ~1e-3 nats and the reconstruction where it starts; 0.001 halves the reconstruction.
+        train=VCGSTrainConfig(
+            lr=2e-3, objects_per_batch=2, checkpoint_minutes=1.0, kl_weight=0.001
+        ),
+    )
+
+
+PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
+
+
+def preset_config(name: str) -> VCGSConfig:
+    """A fresh copy of a named preset ("tiny", "small", "paper").
+
+    Raises:
+        ValueError: another name (naming the choices).
+    """
+    if name not in PRESETS:
+        raise ValueError(f"unknown VCGS config preset {name!r}; choose from {', '.join(PRESETS)}")
+    return PRESETS[name]()
+
+
+def config_from_dict(values: dict, *, where: str = "config") -> VCGSConfig:
+    """A config from a mapping: ``preset`` picks the base (``tiny``), the rest override it."""
+    values = dict(values)
+    base = preset_config(str(values.pop("preset", "tiny")))
+    return update_dataclass(base, values, where)
+
+
+def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConfig:
+    """A preset name, a YAML file, a config (returned as is) or None (``small``).
+
+    Raises:
+        ValueError: an unknown preset or field (naming it and the choices); a config of
+            another learner.
+        FileNotFoundError: a path that does not exist.
+    """
+    if name_or_path is None:
+        return preset_config("small")
+    if isinstance(name_or_path, VCGSConfig):
+        return name_or_path
+    if dataclasses.is_dataclass(name_or_path):
+        raise ValueError(
+            f"a {type(name_or_path).__name__} is not a VCGS config; pass a VCGSConfig, a preset "
+            f"({', '.join(PRESETS)}) or a YAML file"
+        )
+    text = str(name_or_path)
+    if text in PRESETS:
+        return preset_config(text)
+    path = Path(text)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {text!r} does not exist")
+    values = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(values, dict):
+        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
+    return config_from_dict(values, where=path.name)

@@ -1,0 +1,189 @@
+"""Generating grasps with a trained VCGS checkpoint, written as a generated-grasps file.
+
+The object and its cloud are CGDF's (``learning.generation.generation_object``: a library
+object, a mesh or a bare cloud, ``data.num_points`` surface points drawn with the seed). The
+cloud is centred on its mean for the model (as in training) and the grasps are moved back, so
+the poses written are X_WG of the object where it is. A target region (CGDF's forms,
+``learning.samplers.parse_target_region``) becomes the cloud's mask (each region point marks
+its nearest cloud point); without one the mask is all ones. Per mask, z ~ N(0, I) decodes
+ceil(n / keep_fraction) grasps and the evaluator keeps the best n; the stored energy is the
+negated evaluator logit (low: good, as CGDF's energies). Pairs as CGDF's: by the farthest-region
+rule (``farthest_region_pairs``) over 2 n grasps, or one region per arm (``region_pairs``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import drake_grasp
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from learning.data import file_digest
+from learning.generation import GenerationResult, generation_object, target_regions
+from learning.samplers import TargetRegion, farthest_region_pairs, region_pairs
+from learning.se3 import nearest_rotation
+from learning.trainer import load_checkpoint
+from learning.vcgs import VCGS, sample, sample_count
+from learning.vcgs_training import region_mask
+
+
+def sample_vcgs(
+    model: VCGS,
+    cloud: np.ndarray,
+    n: int,
+    *,
+    keep_fraction: float,
+    seed: int,
+    part: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """n grasps on a cloud, on a part where given, the evaluator's best of those decoded.
+
+    Args:
+        model: a VCGS in eval mode. cloud: (P, 3) in W, m. keep_fraction: the evaluator keeps
+            this share of ceil(n / keep_fraction) decoded grasps. seed: of z.
+        part: (K, 3) target region in W (None: the all-ones mask).
+
+    Returns:
+        (X_WG (n, 4, 4) float64 with exact rotations, energy (n,) the negated logits, the
+        number decoded), best first.
+    """
+    device = next(model.parameters()).device
+    cloud = np.asarray(cloud, float)
+    mask = np.ones(len(cloud)) if part is None else region_mask(cloud, np.asarray(part, float))
+    centre = cloud.mean(0)
+    cloud_t = torch.as_tensor(cloud - centre, dtype=torch.float32, device=device)
+    mask_t = torch.as_tensor(mask, dtype=torch.float32, device=device)
+    count = sample_count(n, keep_fraction)
+    generator = torch.Generator().manual_seed(int(seed))
+    X, logits = sample(model, cloud_t, mask_t, count, generator=generator)
+    X, logits = X.cpu().double(), logits.cpu().double()
+    order = torch.argsort(-logits, stable=True)[:n]
+    X, logits = X[order], logits[order]
+    X[:, :3, :3] = nearest_rotation(X[:, :3, :3])
+    X[:, :3, 3] += torch.as_tensor(centre)
+    return X.numpy(), -logits.numpy(), count
+
+
+def generate(
+    ckpt: str | os.PathLike,
+    *,
+    n: int,
+    out: str | os.PathLike | None = None,
+    object: str | None = None,  # noqa: A002 (the command line's --object)
+    object_seed: int = 0,
+    mesh: str | os.PathLike | None = None,
+    scale: float | None = None,
+    points: np.ndarray | str | os.PathLike | None = None,
+    target_region: TargetRegion | str | Sequence[TargetRegion | str] | None = None,
+    pairs: bool = False,
+    seed: int = 0,
+    device: str = "cpu",
+) -> GenerationResult:
+    """Generates grasps on one object with a VCGS checkpoint (``drake-grasp train vcgs``).
+
+    Args:
+        ckpt: the checkpoint. n: grasps to deliver (pairs: pairs wanted; 2 n singles are
+            sampled for them, or n on each of two regions).
+        out: generated-grasps file to write (``.h5``), or None.
+        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
+            ``points``, a (P, 3) cloud in m (array or ``.npy``).
+        target_region: sample on this region (``TargetRegion`` or its text), or on each of two
+            regions, one per arm (with ``pairs``; the singles written are both regions').
+        pairs: also form dual-arm pairs (farthest regions, or across the two regions).
+        seed: of the cloud draw and of z (region i's samples use seed + i).
+        device: "cpu", "cuda" or "auto".
+
+    Returns:
+        A ``GenerationResult`` (energy: the negated evaluator logits).
+
+    Raises:
+        ValueError: not exactly one of object, mesh and points; more than two regions, or two
+            without ``pairs``; a checkpoint of another learner (naming it).
+        FileNotFoundError: no checkpoint file.
+    """
+    ckpt = Path(ckpt)
+    model, config, state = load_checkpoint(ckpt, device=device, learner="vcgs")
+    source = generation_object(
+        object=object,
+        object_seed=object_seed,
+        mesh=mesh,
+        scale=scale,
+        points=points,
+        num_points=config.data.num_points,
+        seed=seed,
+    )
+    regions = target_regions(target_region)
+    if len(regions) == 2 and not pairs:
+        raise ValueError("two target regions (one per arm) need --pairs")
+    gripper = drake_grasp.load_gripper(state["gripper"])
+    cloud = source.cloud
+    parts = [region.part(cloud, config.sampler.part_points) for region in regions]
+    count = n if len(parts) == 2 else (2 * n if pairs else n)
+    decoded = 0
+    X_parts, energy_parts = [], []
+    # Each region's z gets its own seed so that region B's samples are not region A's copy.
+    for index, part in enumerate(parts or [None]):
+        X, energy, sampled = sample_vcgs(
+            model,
+            cloud,
+            count,
+            keep_fraction=config.sampler.keep_fraction,
+            seed=seed + index,
+            part=part,
+        )
+        decoded += sampled
+        X_parts.append(X)
+        energy_parts.append(energy)
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
+    pair_X = pair_energy = None
+    if pairs and len(parts) == 2:
+        in_left = np.arange(len(X)) < len(X_parts[0])
+        pair_X, pair_energy = region_pairs(X, energy, in_left, (gripper, gripper), n)
+    elif pairs:
+        pair_X, pair_energy = farthest_region_pairs(
+            X, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
+        )
+    part = np.concatenate(parts) if parts else None
+    result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
+    if out is not None:
+        meta = {
+            "generator": "vcgs",
+            "checkpoint": str(ckpt),
+            "checkpoint_sha256": file_digest(ckpt),
+            "checkpoint_steps": int(state["step"]),
+            "dataset_hash": state["dataset_hash"],
+            "seed": int(seed),
+            "n": int(n),
+            "sampler": dict(vars(config.sampler)),
+            "latent_dim": int(config.model.latent_dim),
+            "region_conditioned": bool(parts),
+            "sampled": decoded,
+            "kept": len(X),
+            "regions": len(parts),
+            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
+            "object": {
+                "source": source.object_file,
+                "object_seed": source.object_seed,
+                "name": source.name,
+            },
+        }
+        result.path = write_generated_file(
+            out,
+            GeneratedGrasps(
+                object_file=source.object_file,
+                object_seed=source.object_seed,
+                scale=source.scale,
+                category=source.category,
+                gripper_names=(gripper.name, gripper.name),
+                singles=X,
+                singles_energy=energy,
+                pairs=pair_X,
+                pairs_energy=pair_energy,
+                config=meta,
+            ),
+        )
+    return result

@@ -1,0 +1,353 @@
+"""DAGDiff at ``tiny`` size: pair coordinates, heterogeneous query points, guidance, stages, CLI.
+
+One small data set (the library bar, dimension seeds 0 and 1, as in test_learning_training.py)
+serves the training tests; the sampler tests use untrained float64 models (the guidance
+properties hold for any weights).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+import drake_grasp as dg
+import learning
+from drake_grasp.cli import main
+from drake_grasp.scene import GraspScene
+from learning.dagdiff import build_dagdiff
+from learning.dagdiff_config import load_config, preset_config
+from learning.dagdiff_sampler import guidance_schedule, guided_gradient, guided_step
+from learning.dagdiff_training import (
+    load_collision_samples,
+    make_dataset,
+    perturbed_grasps,
+)
+from learning.models import gripper_query_points
+from learning.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
+from learning.trainer import load_checkpoint
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagdiff_data")
+    argv = ["build", "--objects", "bar", "--object-seeds", "0", "1", "--singles", "40"]
+    argv += ["--max-passing", "20", "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(argv) == 0
+    return out
+
+
+def random_pairs(n: int, seed: int, spread: float = 0.05) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    X = np.zeros((n, 2, 4, 4))
+    X[..., :3, :3] = Rotation.random(2 * n, random_state=seed).as_matrix().reshape(n, 2, 3, 3)
+    X[..., :3, 3] = rng.normal(0, spread, (n, 2, 3))
+    X[..., 3, 3] = 1
+    return X
+
+
+@pytest.fixture(scope="module")
+def model_and_context():
+    """An untrained tiny DAGDiff (float64) for a heterogeneous pair, and a cloud's context."""
+    torch.manual_seed(0)
+    config = preset_config("tiny")
+    grippers = (dg.load_gripper("panda_hand"), dg.load_gripper("robotiq_2f85"))
+    model = build_dagdiff(config, grippers).double().eval()
+    cloud = np.random.default_rng(1).uniform(-0.05, 0.05, (config.data.num_points, 3))
+    with torch.no_grad():
+        context = model.encode(torch.as_tensor(cloud)[None])
+    return model, context, config, grippers
+
+
+def test_pair_coordinates_round_trip_in_the_12d_order_t1_w1_t2_w2():
+    X = random_pairs(16, 0, spread=0.3)
+    x = pairs_to_coordinates(torch.as_tensor(X))
+    assert x.shape == (16, 12)
+    rotvec = Rotation.from_matrix(X[..., :3, :3].reshape(-1, 3, 3)).as_rotvec().reshape(16, 2, 3)
+    np.testing.assert_allclose(x[:, 0:3], X[:, 0, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(x[:, 3:6], rotvec[:, 0], atol=1e-9)
+    np.testing.assert_allclose(x[:, 6:9], X[:, 1, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(x[:, 9:12], rotvec[:, 1], atol=1e-9)
+    np.testing.assert_allclose(coordinates_to_pairs(x).numpy(), X, atol=1e-9)
+    # The sampler's scaled coordinates [k p, w] per arm (k = 8 / m).
+    scaled = poses_to_coordinates(torch.as_tensor(X), 8.0)
+    np.testing.assert_allclose(scaled[:, 1, :3], 8 * X[:, 1, :3, 3], atol=1e-12)
+
+
+def test_heterogeneous_grippers_give_each_arm_its_own_query_points(model_and_context):
+    model, context, config, (panda, robotiq) = model_and_context
+    q_panda = gripper_query_points(panda, config.model.query_points)
+    q_robotiq = gripper_query_points(robotiq, config.model.query_points)
+    assert not np.allclose(q_panda, q_robotiq)  # different boxes, different points
+    np.testing.assert_allclose(model.query_points_arms[0].numpy(), q_panda, atol=1e-7)
+    np.testing.assert_allclose(model.query_points_arms[1].numpy(), q_robotiq, atol=1e-7)
+    X = random_pairs(3, 2)
+    t = torch.full((1, 3), 0.3, dtype=torch.float64)
+    descriptor = model.pair_descriptor(context, torch.as_tensor(X)[None], t)[0]
+    width = config.model.query_points * config.model.feature_out
+    for arm in (0, 1):
+        # Points moved by hand: p_WQ = R_WG p_GQ + p_WG with that arm's gripper's points (as
+        # stored, float32: checked equal to the gripper's above).
+        q = model.query_points_arms[arm].numpy()
+        p = np.einsum("kij,qj->kqi", X[:, arm, :3, :3], q) + X[:, arm, None, :3, 3]
+        p = torch.as_tensor(p.reshape(1, -1, 3), dtype=torch.float64)
+        expected = model.point_outputs(
+            context, p, torch.full(p.shape[:2], 0.3, dtype=torch.float64)
+        )
+        got = descriptor[:, arm * width : (arm + 1) * width]
+        np.testing.assert_allclose(
+            got.detach().numpy(), expected.reshape(3, -1).detach(), atol=1e-9
+        )
+
+
+def test_the_guidance_potential_is_the_heads_weighted_sum(model_and_context):
+    model, context, _, _ = model_and_context
+    X = torch.as_tensor(random_pairs(4, 7))[None]
+    t = torch.full((1, 4), 0.5, dtype=torch.float64)
+    weights = {"energy_weight": 0.5, "fc_weight": 0.25, "collision_weight": 2.0}
+    expected = (
+        0.5 * model.energy(context, X, t)
+        - 0.25 * model.fc_logit(context, X, t)
+        - 2.0 * model.pair_collision_logit(context, X, t)
+    )
+    torch.testing.assert_close(model.potential(context, X, t, **weights), expected)
+
+
+def test_one_fc_guided_step_raises_the_fc_probability(model_and_context):
+    model, context, config, _ = model_and_context
+    schedule = guidance_schedule(config.sampler, config.diffusion)
+    anneal = [s for s in schedule if s.stage == "anneal"]
+    # The last annealing step, with only its FC term (w_FC = phase^2) and no noise.
+    step = dataclasses.replace(anneal[-1], energy_weight=0.0, noise=0.0)
+    assert step.fc_weight == pytest.approx(step.phase**2)
+    X = torch.as_tensor(random_pairs(8, 3))
+    t = torch.full((1, 8), step.phase, dtype=torch.float64)
+    moved = guided_step(
+        model, context, X, step, translation_scale=config.diffusion.translation_scale
+    )
+    before = torch.sigmoid(model.fc_logit(context, X[None], t))
+    after = torch.sigmoid(model.fc_logit(context, moved[None], t))
+    assert (after > before).all()
+
+
+def test_collision_term_is_off_before_refinement_and_on_in_it(model_and_context):
+    model, context, config, _ = model_and_context
+    schedule = guidance_schedule(config.sampler, config.diffusion)
+    stages = [s.stage for s in schedule]
+    S, scale = config.sampler.refine_steps, config.sampler.refine_scale
+    assert (
+        stages
+        == ["anneal"] * config.sampler.steps + ["fit"] * config.sampler.fit_steps + ["refine"] * S
+    )
+    refine = schedule[-S:]
+    assert all(s.collision_weight == 0 for s in schedule[:-S])
+    for s, step in enumerate(refine):
+        # w_E = 5e-3 (s/S)^2, w_C = 5e-3 (1 - (s/S)^2), noise-free.
+        assert step.energy_weight == pytest.approx(scale * (s / S) ** 2)
+        assert step.collision_weight == pytest.approx(scale * (1 - (s / S) ** 2))
+        assert step.collision_weight > 0
+        assert step.noise == 0 and step.fc_weight == 0
+    off = guidance_schedule(config.sampler, config.diffusion, collision_guidance=False)
+    assert all(s.collision_weight == 0 for s in off)
+    # Behaviour: scaling the collision head changes the refinement gradient only.
+    X = torch.as_tensor(random_pairs(4, 4))
+    k = config.diffusion.translation_scale
+    before = [guided_gradient(model, context, X, s, k) for s in (schedule[0], refine[1])]
+    with torch.no_grad():
+        model.collision_head[-1].weight.mul_(10.0)
+    try:
+        after = [guided_gradient(model, context, X, s, k) for s in (schedule[0], refine[1])]
+    finally:
+        with torch.no_grad():
+            model.collision_head[-1].weight.div_(10.0)
+    assert torch.equal(before[0], after[0]) and not torch.allclose(before[1], after[1])
+
+
+def test_one_refinement_step_raises_p_collision_free(model_and_context):
+    model, context, config, _ = model_and_context
+    first = guidance_schedule(config.sampler, config.diffusion)[-config.sampler.refine_steps]
+    assert first.energy_weight == 0 and first.collision_weight > 0
+    X = torch.as_tensor(random_pairs(8, 5))
+    moved = guided_step(model, context, X, first, translation_scale=8.0)
+    t = torch.full((1, 16), first.phase, dtype=torch.float64)
+    arms = torch.arange(2).repeat(8)
+
+    def p_free(pairs):
+        return torch.sigmoid(model.collision_logit(context, pairs.reshape(1, 16, 4, 4), t, arms))
+
+    assert (p_free(moved) > p_free(X)).all()  # each grasp's own p(collision-free)
+
+
+def test_collision_negatives_are_the_released_perturbations():
+    config = preset_config("tiny").collision
+    X = random_pairs(200, 6)[:, 0]
+    out = perturbed_grasps(X, config, np.random.default_rng(0))
+    R, R2 = X[:, :3, :3], out[:, :3, :3]
+    np.testing.assert_allclose(
+        np.einsum("nij,nik->njk", R2, R2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
+    # R2 = R Rz(a) Ry(b): y_G' = R Rz(a) e_y stays normal to z_G, at angle |a| <= pi/6 to y_G.
+    y, y2, z = R[:, :, 1], R2[:, :, 1], R[:, :, 2]
+    np.testing.assert_allclose(np.einsum("ni,ni->n", y2, z), 0, atol=1e-12)
+    cos_a = np.einsum("ni,ni->n", y, y2)
+    assert (cos_a >= np.cos(np.pi / 6) - 1e-12).all() and cos_a.min() < np.cos(np.pi / 8)
+    # z_G' = R Rz(a) (sin b, 0, cos b): cos b spans (-1, 1) for b in +-pi.
+    cos_b = np.einsum("ni,ni->n", z, R2[:, :, 2])
+    assert cos_b.min() < -0.9 and cos_b.max() > 0.9
+    shift = out[:, :3, 3] - X[:, :3, 3]
+    along = np.einsum("ni,ni->n", shift, y2)
+    np.testing.assert_allclose(shift, along[:, None] * y2, atol=1e-12)
+    assert (along >= 0).all() and (along <= 0.02).all() and along.max() > 0.015
+
+
+def test_collision_samples_are_drakes_labels_cached_once(data, monkeypatch):
+    config = dataclasses.replace(preset_config("tiny"), stage="collision", backbone="x")
+    dataset = make_dataset(data, config, split="all")
+    obj, samples = dataset.objects[0], dataset.collision[0]
+    assert samples.free.any() and (~samples.free).any() and set(samples.arms) == {0, 1}
+    # An independent query of Drake's scene agrees with every stored label.
+    scene = GraspScene(dg.load_object("bar", seed=obj.object_seed), grippers=obj.gripper_names)
+    for arm in (0, 1):
+        mine = samples.arms == arm
+        hit = scene.single_contacts(samples.grasps[mine], arm=arm).object_collision[:, arm]
+        np.testing.assert_array_equal(hit, ~samples.free[mine])
+    # The second read is the cache's: no scene query.
+    monkeypatch.setattr(
+        "learning.dagdiff_training.compute_collision_samples",
+        lambda *a, **k: pytest.fail("collision samples recomputed"),
+    )
+    again = load_collision_samples(obj, config.collision)
+    np.testing.assert_array_equal(again.grasps, samples.grasps)
+
+
+def test_presets_and_stage_checks(tmp_path):
+    paper = preset_config("paper")
+    assert paper.model.head_widths == (512, 256, 128, 64) and paper.train.lr == 1e-4
+    assert (paper.sampler.steps, paper.sampler.fit_steps, paper.sampler.refine_steps) == (
+        200,
+        25,
+        100,
+    )
+    model = build_dagdiff(paper, (dg.load_gripper("panda_hand"),) * 2)
+    assert model.energy_head[0].in_features == 420 and model.collision_head[0].in_features == 210
+    assert model.fc_head[0].bias is None
+    path = tmp_path / "c.yaml"
+    path.write_text("preset: tiny\nstage: fc\nbackbone: b.pt\n")
+    with pytest.raises(ValueError, match="fc_stage: after"):
+        make_dataset(tmp_path, load_config(path))
+    with pytest.raises(ValueError, match="--backbone"):
+        make_dataset(tmp_path, dataclasses.replace(preset_config("tiny"), stage="collision"))
+
+
+def test_train_stages_and_generate_through_the_command_line(data, tmp_path, capsys):
+    base = ["--data", str(data), "--config", "", "--no-progress", "--threads", "1"]
+
+    def train(config, out, *extra):
+        argv = ["train", "dagdiff", *base, "--steps", "2", "--out", str(out), *extra]
+        argv[argv.index("--config") + 1] = str(config)
+        assert main(argv) == 0
+        return out / "checkpoint.pt"
+
+    after = tmp_path / "after.yaml"
+    after.write_text("preset: tiny\nfc_stage: after\n")
+    backbone = train("tiny", tmp_path / "backbone")
+    late = train(after, tmp_path / "fc_after_backbone")
+    fc = train(after, tmp_path / "fc", "--stage", "fc", "--backbone", str(late))
+    collision = train(
+        "tiny", tmp_path / "collision", "--stage", "collision", "--backbone", str(backbone)
+    )
+    # A head stage moves only its head; the record names the stage's config.
+    states = {p: torch.load(p, weights_only=False) for p in (backbone, late, fc, collision)}
+    for head_run, start, head in ((collision, backbone, "collision_head"), (fc, late, "fc_head")):
+        changed = {
+            key
+            for key, value in states[head_run]["model"].items()
+            if not torch.equal(value, states[start]["model"][key])
+        }
+        assert changed and {key.split(".")[0] for key in changed} <= {head, "heads_trained"}
+    assert states[backbone]["model"]["heads_trained"].tolist() == [True, False]
+    assert states[late]["model"]["heads_trained"].tolist() == [False, False]
+    assert states[collision]["model"]["heads_trained"].tolist() == [True, True]
+    assert states[backbone]["loss_names"][0] == "total" and states[late]["losses"][0][3] == 0
+    model, config, _ = load_checkpoint(collision, learner="dagdiff")
+    assert config.stage == "collision" and model.collision_head[0].in_features == 210
+
+    outs = [tmp_path / name for name in ("a.h5", "b.h5", "c.h5")]
+    for out, seed in zip(outs, (0, 0, 1), strict=True):
+        argv = ["generate", "dagdiff", "--ckpt", str(collision), "--object", "bar", "--n", "5"]
+        assert main(argv + ["--sample-seed", str(seed), "--out", str(out)]) == 0
+    pairs = []
+    for out in outs:
+        with h5py.File(out) as f:
+            pairs.append(f["grasps/grasps"][()])
+            assert f["grasps/energy"].shape == (5,) and "singles" not in f
+            meta = json.loads(f["meta/config"][()])
+            assert meta["generator"] == "dagdiff" and meta["collision_guidance"] is True
+    X = pairs[0]
+    assert X.shape == (5, 2, 4, 4) and np.isfinite(X).all()
+    R = X[..., :3, :3]
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-9
+    )
+    np.testing.assert_allclose(np.linalg.det(R), 1, atol=1e-9)
+    np.testing.assert_array_equal(pairs[0], pairs[1])  # same seed, same pairs
+    assert not np.allclose(pairs[0], pairs[2])
+    # Heterogeneous grippers at generation; the ablation flag is recorded.
+    out = tmp_path / "h.h5"
+    argv = ["generate", "dagdiff", "--ckpt", str(collision), "--object", "bar", "--n", "2"]
+    argv += [
+        "--gripper",
+        "panda_hand",
+        "robotiq_2f85",
+        "--no-collision-guidance",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    with h5py.File(out) as f:
+        assert [n.decode() if isinstance(n, bytes) else n for n in f["gripper/names"][()]] == [
+            "panda_hand",
+            "robotiq_2f85",
+        ]
+        assert json.loads(f["meta/config"][()])["collision_guidance"] is False
+    capsys.readouterr()
+    assert main(["evaluate", str(outs[0]), "--metrics", "gcr", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)
+    # Asking for guidance by a head the checkpoint never trained is refused.
+    argv = ["generate", "dagdiff", "--ckpt", str(backbone), "--object", "bar", "--n", "2"]
+    assert main(argv + ["--out", str(tmp_path / "x.h5")]) == 0  # no collision head: none used
+    from learning.dagdiff_generation import generate
+
+    with pytest.raises(ValueError, match="no trained collision head"):
+        generate(backbone, object="bar", n=2, collision_guidance=True)
+
+
+def test_resumed_collision_stage_matches_an_uninterrupted_one(data, tmp_path):
+    backbone = learning.train(
+        data, out=tmp_path / "b", learner="dagdiff", config="tiny", steps=1, progress=False
+    ).checkpoint
+    head = {"stage": "collision", "backbone": str(backbone)}
+
+    def run(out, steps, resume=False):
+        return learning.train(
+            data,
+            out=out,
+            learner="dagdiff",
+            config="tiny",
+            overrides=head,
+            steps=steps,
+            resume=resume,
+            progress=False,
+        )
+
+    whole = run(tmp_path / "whole", 4)
+    run(tmp_path / "half", 2)
+    resumed = run(tmp_path / "half", 4, resume=True)
+    np.testing.assert_array_equal(resumed.losses, whole.losses)
