@@ -11,8 +11,11 @@ Every number here comes from objects that training never saw: the held-out insta
 * ``cgdf_farthest``: CGDF pairs by the farthest-region heuristic (Table 5.1's CGDF row), and
   ``se3dif_farthest`` the same with SE(3)-DiF (CGDF's model with the global encoder: the
   baseline of Table 3.1 and the "w/o conv" ablation) when ``--se3dif-ckpt`` is given;
+  ``vcgs_farthest`` the same with VCGS's unconstrained samples (``--vcgs-ckpt``);
 * ``cgdf_regions``: the constrained setting, one target region per arm: part-guided sampling
   on each region and pairs across them (TG against both regions, matched in either order);
+  ``se3dif_regions`` the same with SE(3)-DiF's part guidance, ``vcgs_regions`` with VCGS
+  conditioned on each region's mask;
 * ``cgdf_guided`` and ``cgdf_unguided`` (single grasps): the sample-efficiency ablation of
   Table 3.2, the share of sampled grasps within the TG threshold (6 cm) of the first region with
   part guidance, and without it (the naive "sample on the whole object, keep those on the
@@ -26,11 +29,15 @@ farthest from it), each grown to the ``sampler.part_points`` nearest cloud point
 by the object and the seed, never chosen by looking at results.
 
 Evaluations are cached per method and object (``OUT/evaluations/``), keyed by the grasp file's
-hash and the settings, so a rerun (or ``--methods`` in stages) reads them back. ``OUT/README.md``
-gets the tables, with the training budget read from the checkpoint.
+hash and the settings, so a rerun (or ``--methods`` in stages) reads them back. Each method's
+pooled rates over a split are written as ``OUT/rows/SPLIT/METHOD.json`` in the layout of
+``drake-grasp evaluate --json``, and Table 3.1 is made from them by ``analysis/tables.py``'s
+code (``OUT/table_3_1_SPLIT.md`` and ``.tex``). ``OUT/README.md`` gets the tables, with the
+training budget read from the checkpoints.
 
 Usage: python analysis/cgdf_held_out.py --data DATA_ROOT --out NAME [--ckpt CKPT]
-       [--se3dif-ckpt CKPT] [--pairs 20] [--singles 64] [--methods ...] [--workers 2] [--seed 0]
+       [--se3dif-ckpt CKPT] [--vcgs-ckpt CKPT] [--pairs 20] [--singles 64] [--methods ...]
+       [--workers 2] [--seed 0]
 """
 
 from __future__ import annotations
@@ -60,14 +67,32 @@ SPLITS = ("held_out_instances", "held_out_categories")
 PAIR_METHODS = (
     "antipodal_random",
     "antipodal_farthest",
+    "vcgs_farthest",
+    "vcgs_regions",
     "se3dif_farthest",
+    "se3dif_regions",
     "cgdf_farthest",
     "cgdf_regions",
 )
 SINGLE_METHODS = ("cgdf_guided", "cgdf_unguided")
 CHAMFER_METHODS = ("cgdf_chamfer", "se3dif_chamfer")
 METHODS = PAIR_METHODS + SINGLE_METHODS + CHAMFER_METHODS
-GENERATED = ("se3dif_farthest", "cgdf_farthest", "cgdf_regions") + SINGLE_METHODS
+GENERATED = (
+    "vcgs_farthest",
+    "vcgs_regions",
+    "se3dif_farthest",
+    "se3dif_regions",
+    "cgdf_farthest",
+    "cgdf_regions",
+) + SINGLE_METHODS
+# Table 3.1's rows: label, unconstrained method, constrained method (None: no such setting).
+TABLE_3_1 = (
+    ("antipodal random", "antipodal_random", None),
+    ("antipodal farthest", "antipodal_farthest", None),
+    ("VCGS", "vcgs_farthest", "vcgs_regions"),
+    ("SE(3)-DiF", "se3dif_farthest", "se3dif_regions"),
+    ("CGDF", "cgdf_farthest", "cgdf_regions"),
+)
 CACHE_VERSION = 1
 
 
@@ -154,7 +179,10 @@ def write_generated(
 
     targets = [TargetRegion(points=points) for points in regions]
     runs = {
+        "vcgs_farthest": ("vcgs", {"n": pairs, "pairs": True}),
+        "vcgs_regions": ("vcgs", {"n": pairs, "pairs": True, "target_region": targets}),
         "se3dif_farthest": ("se3dif", {"n": pairs, "pairs": True}),
+        "se3dif_regions": ("se3dif", {"n": pairs, "pairs": True, "target_region": targets}),
         "cgdf_farthest": ("cgdf", {"n": pairs, "pairs": True}),
         "cgdf_regions": ("cgdf", {"n": pairs, "pairs": True, "target_region": targets}),
         "cgdf_guided": ("cgdf", {"n": singles, "target_region": targets[0]}),
@@ -166,9 +194,10 @@ def write_generated(
             continue
         path = folder / method / Path(data.path).name
         if not path.exists():
-            learning.generate(
+            sample = learning.generate_vcgs if learner == "vcgs" else learning.generate
+            sample(
                 checkpoints[learner],
-                learner=learner,
+                **({} if learner == "vcgs" else {"learner": learner}),
                 object=data.category,
                 object_seed=data.object_seed,
                 seed=seed,
@@ -304,12 +333,7 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float,
         objects = max(len(v) for v in rows.values())
         lines += [f"## {split.replace('_', ' ')} ({objects} objects)", ""]
         lines += ["| Metric | Method | Unconstrained | Constrained |", "|---|---|---|---|"]
-        methods = (
-            ("antipodal random", "antipodal_random", None),
-            ("antipodal farthest", "antipodal_farthest", None),
-            ("SE(3)-DiF", "se3dif_farthest", None),
-            ("CGDF", "cgdf_farthest", "cgdf_regions"),
-        )
+        methods = TABLE_3_1
         for metric, title in (("fce", "FCE (%) ↑"), ("gsr", "GSR (%) ↑"), ("gcr", "GCR (%) ↓")):
             for label, free, bound in methods:
                 if not rows[free]:
@@ -325,9 +349,13 @@ def tables_markdown(records: dict, *, budget: str, command: str, seconds: float,
                     for m in (free, bound)
                 ]
                 lines.append(f"| pairs formed / asked | {label} | {formed[0]} | {formed[1]} |")
-        tg_free = cell(pooled(rows["cgdf_farthest"], "tg"))
-        tg_bound = cell(pooled(rows["cgdf_regions"], "tg"))
-        lines.append(f"| TG (%) ↑ | CGDF | {tg_free} (no guidance; same regions) | {tg_bound} |")
+        for label, free, bound in methods:
+            if bound and (rows[free] or rows[bound]):
+                tg_free = cell(pooled(rows[free], "tg"))
+                tg_bound = cell(pooled(rows[bound], "tg"))
+                lines.append(
+                    f"| TG (%) ↑ | {label} | {tg_free} (no guidance; same regions) | {tg_bound} |"
+                )
         guided = pooled(rows["cgdf_guided"], "tg")
         unguided = pooled(rows["cgdf_unguided"], "tg")
         ratio = (
@@ -378,6 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="folder under analysis/ (or a path)")
     parser.add_argument("--ckpt", type=Path, help="CGDF checkpoint (default: the shipped one)")
     parser.add_argument("--se3dif-ckpt", type=Path, help="SE(3)-DiF checkpoint (its rows)")
+    parser.add_argument("--vcgs-ckpt", type=Path, help="VCGS checkpoint (its rows)")
     parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
     parser.add_argument("--pairs", type=int, default=20, help="pairs per object and method")
     parser.add_argument("--singles", type=int, default=64, help="single grasps, Table 3.2")
@@ -397,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
     checkpoints = {"cgdf": ckpt}
     if args.se3dif_ckpt is not None:
         checkpoints["se3dif"] = args.se3dif_ckpt
+    if args.vcgs_ckpt is not None:
+        checkpoints["vcgs"] = args.vcgs_ckpt
     out = out_folder(args.out)
     files_root = args.files or args.data / "cgdf_eval"
     command = "python analysis/cgdf_held_out.py " + shlex.join(argv or sys.argv[1:])
@@ -455,9 +486,60 @@ def main(argv: list[str] | None = None) -> int:
     text = tables_markdown(
         records, budget=budget, command=command, seconds=seconds, asked=args.pairs
     )
+    rows = write_rows(records, out / "rows")
+    text += table_3_1_files(rows, out)
     write_text_atomic(out / "README.md", text)
     print(text)
     return 0
+
+
+def write_rows(records: dict, folder: Path) -> dict[tuple[str, str], Path]:
+    """Each (split, method)'s pooled rates as ``folder/SPLIT/METHOD.json``.
+
+    The layout is ``drake-grasp evaluate --json``'s overall rates (``fce``, ``gcr``, ``gsr``,
+    ``tg``: value, count, total), so ``analysis/tables.py --row LABEL=FILE`` reads them.
+    """
+    paths = {}
+    for (split, method), found in sorted(records.items()):
+        if not found or "rates" not in found[0]:
+            continue
+        rates = {m: pooled(found, m).to_dict() for m in METRICS}
+        record = rates | {"objects": [r["object"] for r in found], "method": method}
+        path = folder / split / f"{method}.json"
+        write_text_atomic(path, json_text(record) + "\n")
+        paths[split, method] = path
+    return paths
+
+
+def shown(path: Path) -> str:
+    """A path as the commands in the README give it: relative to the repository when inside."""
+    path = Path(path).resolve()
+    root = ANALYSIS.parent
+    return str(path.relative_to(root)) if path.is_relative_to(root) else str(path)
+
+
+def table_3_1_files(rows: dict[tuple[str, str], Path], out: Path) -> str:
+    """Table 3.1 per split through ``analysis/tables.py`` (``OUT/table_3_1_SPLIT.md``, .tex);
+    returns the Markdown section naming the files and the command that remakes them."""
+    from drake_grasp.reporting.tables import table_3_1, write_table
+
+    text = ["## Table 3.1 through analysis/tables.py", ""]
+    for split in SPLITS:
+        free = {label: rows[split, m] for label, m, _ in TABLE_3_1 if (split, m) in rows}
+        bound = {label: rows[split, m] for label, _, m in TABLE_3_1 if m and (split, m) in rows}
+        if not free and not bound:
+            continue
+        stem = f"table_3_1_{split}"
+        write_table(table_3_1(free, bound), out, stem)
+        arguments = [f"{label}:unconstrained={shown(path)}" for label, path in free.items()]
+        arguments += [f"{label}:constrained={shown(path)}" for label, path in bound.items()]
+        command = shlex.join(
+            ["python", "analysis/tables.py", "--table", "3.1", "--out", shown(out)]
+            + ["--stem", stem]
+            + [f"--row={a}" for a in arguments]
+        )
+        text += [f"`{stem}.md` / `.tex`: `{command}`", ""]
+    return "\n".join(text) + "\n"
 
 
 if __name__ == "__main__":

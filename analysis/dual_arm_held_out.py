@@ -39,7 +39,9 @@ from cgdf_held_out import (
     object_regions,
     out_folder,
     pooled,
+    shown,
     write_baselines,
+    write_rows,
 )
 
 from drake_grasp.dataset import read_grasp_file
@@ -242,9 +244,32 @@ def main(argv: list[str] | None = None) -> int:
         seconds=time.monotonic() - start,
         asked=args.pairs,
     )
+    text += table_5_files(write_rows(records, out / "rows"), out)
     write_text_atomic(out / "README.md", text)
     print(text)
     return 0
+
+
+def table_5_files(rows: dict[tuple[str, str], Path], out: Path) -> str:
+    """Tables 5.1 and 5.2 per split through ``analysis/tables.py`` (``OUT/table_5_*_SPLIT``
+    .md and .tex); returns the Markdown section naming the files and their commands."""
+    from drake_grasp.reporting.tables import table_5_1, table_5_2, write_table
+
+    text = ["## Tables 5.1 and 5.2 through analysis/tables.py", ""]
+    for split in SPLITS:
+        for number, make, table in (("5.1", table_5_1, TABLE_5_1), ("5.2", table_5_2, TABLE_5_2)):
+            found = {label: rows[split, m] for label, m in table if (split, m) in rows}
+            if not found:
+                continue
+            stem = f"table_{number.replace('.', '_')}_{split}"
+            write_table(make(found), out, stem)
+            command = shlex.join(
+                ["python", "analysis/tables.py", "--table", number, "--out", shown(out)]
+                + ["--stem", stem]
+                + [f"--row={label}={shown(path)}" for label, path in found.items()]
+            )
+            text += [f"`{stem}.md` / `.tex`: `{command}`", ""]
+    return "\n".join(text) + "\n"
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from learning.dagdiff_sampler import sample_pairs
 from learning.data import file_digest
-from learning.generation import object_cloud
+from learning.generation import check_one_object, generation_object, shipped_checkpoint
 from learning.models import gripper_query_points
 from learning.samplers import energy_filter
 from learning.trainer import load_checkpoint
@@ -58,7 +58,7 @@ def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt)
 
 
 def generate(
-    ckpt: str | os.PathLike,
+    ckpt: str | os.PathLike | None = None,
     *,
     n: int,
     out: str | os.PathLike | None = None,
@@ -76,7 +76,8 @@ def generate(
     """Generates n dual-arm pairs on one object with a DAGDiff checkpoint.
 
     Args:
-        ckpt: the checkpoint (``drake-grasp train dagdiff``; the last stage's holds every head).
+        ckpt: the checkpoint (``drake-grasp train dagdiff``; the last stage's holds every head);
+            None: the shipped ``small`` one (learning/checkpoints/README.md).
         n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run, the energy filter
             keeps those at or below the quantile and the n lowest-energy of them are written.
         out: generated-grasps file to write (``.h5``), or None.
@@ -94,9 +95,8 @@ def generate(
             guidance asked of a head that was not trained; a cloud of the wrong shape.
         FileNotFoundError: no checkpoint file.
     """
-    given = [name for name, v in (("object", object), ("mesh", mesh), ("points", points)) if v]
-    if len(given) != 1:
-        raise ValueError(f"give one of --object, --mesh and --points (got {given or 'none'})")
+    ckpt = Path(shipped_checkpoint("dagdiff") if ckpt is None else ckpt)
+    check_one_object(object=object, mesh=mesh, points=points)
     model, config, state = load_checkpoint(ckpt, device=device, learner="dagdiff")
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
@@ -107,22 +107,16 @@ def generate(
     trained = [bool(v) for v in model.heads_trained]
     fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
     collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
-    if points is not None:
-        cloud = np.load(points) if not isinstance(points, np.ndarray) else points
-        cloud = np.asarray(cloud, float)
-        if cloud.ndim != 2 or cloud.shape[1] != 3:
-            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
-        name, object_file, object_seed_out, category, scale_out = "cloud", "", -1, "", 1.0
-    else:
-        if object is not None:
-            obj = drake_grasp.load_object(object, seed=object_seed)
-            name, object_file, object_seed_out = f"{object}_s{object_seed}", object, object_seed
-            category, scale_out = object, 1.0
-        else:
-            obj = drake_grasp.load_object(mesh, scale=scale)
-            name, object_file, object_seed_out = Path(mesh).stem, str(mesh), -1
-            category, scale_out = "mesh", 1.0 if scale is None else float(scale)
-        cloud = object_cloud(obj, config.data.num_points, seed)
+    source = generation_object(
+        object=object,
+        object_seed=object_seed,
+        mesh=mesh,
+        scale=scale,
+        points=points,
+        num_points=config.data.num_points,
+        seed=seed,
+    )
+    cloud = source.cloud
     quantile = config.sampler.energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
     X, energy = sample_pairs(
@@ -141,7 +135,7 @@ def generate(
         meta = {
             "generator": "dagdiff",
             "checkpoint": str(ckpt),
-            "checkpoint_sha256": file_digest(Path(ckpt)),
+            "checkpoint_sha256": file_digest(ckpt),
             "checkpoint_steps": int(state["step"]),
             "dataset_hash": state["dataset_hash"],
             "seed": int(seed),
@@ -153,15 +147,19 @@ def generate(
             "sampled": int(chains),
             "kept": len(keep),
             "pairs": "dagdiff",
-            "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
+            "object": {
+                "source": source.object_file,
+                "object_seed": source.object_seed,
+                "name": source.name,
+            },
         }
         result.path = write_generated_file(
             out,
             GeneratedGrasps(
-                object_file=object_file,
-                object_seed=object_seed_out,
-                scale=scale_out,
-                category=category,
+                object_file=source.object_file,
+                object_seed=source.object_seed,
+                scale=source.scale,
+                category=source.category,
                 gripper_names=names,
                 pairs=result.pairs,
                 pairs_energy=result.energy,

@@ -180,6 +180,8 @@ SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "cgdf_sma
 SHIPPED_CHECKPOINTS = {
     "cgdf": SHIPPED_CHECKPOINT,
     "se3dif": SHIPPED_CHECKPOINT.with_name("se3dif_small.pt"),
+    "vcgs": SHIPPED_CHECKPOINT.with_name("vcgs_small.pt"),
+    "dagdiff": SHIPPED_CHECKPOINT.with_name("dagdiff_small.pt"),
 }
 
 
@@ -189,7 +191,12 @@ def shipped_checkpoint(learner: str = "cgdf") -> Path:
     Raises:
         FileNotFoundError: the package ships none for this learner (naming the fix).
     """
-    path = SHIPPED_CHECKPOINTS[check_learner(learner)]
+    if learner not in SHIPPED_CHECKPOINTS:
+        raise FileNotFoundError(
+            f"the package ships no {learner} checkpoint (only {', '.join(SHIPPED_CHECKPOINTS)}); "
+            f"train one with drake-grasp train {learner} and pass it with --ckpt"
+        )
+    path = SHIPPED_CHECKPOINTS[learner]
     if not path.is_file():
         raise FileNotFoundError(
             f"no shipped {learner} checkpoint ({path} is missing); train one with drake-grasp "

@@ -23,7 +23,12 @@ import torch
 import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from learning.data import file_digest
-from learning.generation import GenerationResult, generation_object, target_regions
+from learning.generation import (
+    GenerationResult,
+    generation_object,
+    shipped_checkpoint,
+    target_regions,
+)
 from learning.samplers import TargetRegion, farthest_region_pairs, region_pairs
 from learning.se3 import nearest_rotation
 from learning.trainer import load_checkpoint
@@ -69,7 +74,7 @@ def sample_vcgs(
 
 
 def generate(
-    ckpt: str | os.PathLike,
+    ckpt: str | os.PathLike | None = None,
     *,
     n: int,
     out: str | os.PathLike | None = None,
@@ -86,8 +91,9 @@ def generate(
     """Generates grasps on one object with a VCGS checkpoint (``drake-grasp train vcgs``).
 
     Args:
-        ckpt: the checkpoint. n: grasps to deliver (pairs: pairs wanted; 2 n singles are
-            sampled for them, or n on each of two regions).
+        ckpt: the checkpoint (None: the shipped ``small`` one).
+        n: grasps to deliver (pairs: pairs wanted; 2 n singles are sampled for them, or n on
+            each of two regions).
         out: generated-grasps file to write (``.h5``), or None.
         object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
             ``points``, a (P, 3) cloud in m (array or ``.npy``).
@@ -105,7 +111,7 @@ def generate(
             without ``pairs``; a checkpoint of another learner (naming it).
         FileNotFoundError: no checkpoint file.
     """
-    ckpt = Path(ckpt)
+    ckpt = Path(shipped_checkpoint("vcgs") if ckpt is None else ckpt)
     model, config, state = load_checkpoint(ckpt, device=device, learner="vcgs")
     source = generation_object(
         object=object,

@@ -114,13 +114,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_dagdiff(args: argparse.Namespace) -> int:
-    """DAGDiff samples pairs directly: no regions, no pairing heuristic, no shipped default."""
+    """DAGDiff samples pairs directly: no regions, no pairing heuristic."""
     if args.target_region or args.pairs or args.region_mode != "guided":
         raise ValueError(
             "dagdiff generates pairs directly: drop --target-region, --region-mode, --pairs"
         )
-    if args.ckpt is None:
-        raise ValueError("dagdiff needs --ckpt CKPT (drake-grasp train dagdiff)")
     import_learning(args)
     from learning.dagdiff_generation import generate
 
@@ -144,13 +142,11 @@ def _run_dagdiff(args: argparse.Namespace) -> int:
 
 
 def _run_vcgs(args: argparse.Namespace) -> int:
-    """VCGS conditions its VAE on the region's mask: no --region-mode, no shipped default."""
+    """VCGS conditions its VAE on the region's mask: no --region-mode."""
     if args.region_mode != "guided":
         raise ValueError("vcgs conditions on the region itself: drop --region-mode")
     if args.gripper or args.no_fc_guidance or args.no_collision_guidance:
         raise ValueError("--gripper, --no-fc-guidance, --no-collision-guidance are dagdiff's")
-    if args.ckpt is None:
-        raise ValueError("vcgs needs --ckpt CKPT (drake-grasp train vcgs)")
     import_learning(args)
     from learning.vcgs_generation import generate
 
