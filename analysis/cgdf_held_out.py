@@ -50,6 +50,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from drake_grasp.dataset import read_grasp_file
@@ -193,7 +194,7 @@ def write_generated(
         if method not in methods or learner not in checkpoints:
             continue
         path = folder / method / Path(data.path).name
-        if not path.exists():
+        if not generated_by(path, checkpoints[learner]):
             sample = learning.generate_vcgs if learner == "vcgs" else learning.generate
             sample(
                 checkpoints[learner],
@@ -228,6 +229,16 @@ def chamfer_record(method: str, ckpt: Path, data, cache: Path, *, seed: int) -> 
         return record
 
     return cached_record(cache / method / f"{stem}.json", key, compute)
+
+
+def generated_by(path: Path, ckpt: Path) -> bool:
+    """Whether a generated-grasps file exists and was sampled from this checkpoint's bytes
+    (a file left by an earlier checkpoint is sampled again, not evaluated)."""
+    if not path.exists():
+        return False
+    with h5py.File(path, "r") as f:
+        config = json.loads(f["meta/config"][()])
+    return config.get("checkpoint_sha256") == file_digest(ckpt)
 
 
 def cached_record(path: Path, key: dict, compute) -> dict:

@@ -35,6 +35,7 @@ from cgdf_held_out import (
     budget_line,
     cell,
     evaluation_of,
+    generated_by,
     held_out_files,
     object_regions,
     out_folder,
@@ -67,7 +68,7 @@ TABLE_5_2 = (
 METHODS = tuple(dict.fromkeys(m for _, m in TABLE_5_1 + TABLE_5_2))
 BASELINES = {"antipodal_random": "random", "antipodal_farthest": "farthest", "fc_selected": None}
 # Methods whose files and evaluations analysis/cgdf_held_out.py already made (same keys).
-SHARED_WITH_CGDF = ("cgdf_farthest", "antipodal_random", "antipodal_farthest")
+SHARED_WITH_CGDF = ("cgdf_farthest", "vcgs_farthest", "antipodal_random", "antipodal_farthest")
 
 
 def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
@@ -84,13 +85,14 @@ def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
 
 
 def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> bool:
-    """Writes one learner method's grasp file for a held-out object; False: not configured."""
-    if path.exists():
-        return True
+    """Writes one learner method's grasp file for a held-out object (unless it is there, from
+    the same checkpoint); False: the method's checkpoint was not given."""
     if method in runs:
         from learning.dagdiff_generation import generate
 
         ckpt, options = runs[method]
+        if generated_by(path, ckpt):
+            return True
         generate(
             ckpt,
             n=args.pairs,
@@ -104,6 +106,8 @@ def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> boo
     if method == "vcgs_farthest" and args.vcgs_ckpt:
         from learning.vcgs_generation import generate
 
+        if generated_by(path, args.vcgs_ckpt):
+            return True
         generate(
             args.vcgs_ckpt,
             n=args.pairs,
@@ -117,6 +121,8 @@ def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> boo
     if method == "cgdf_farthest":
         import learning
 
+        if generated_by(path, args.cgdf_ckpt):
+            return True
         learning.generate(
             args.cgdf_ckpt,
             learner="cgdf",

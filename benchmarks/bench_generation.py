@@ -14,7 +14,7 @@ thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a s
 are noisy: compare the two methods within one run (the ratio).
 
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
-       [--device cpu|cuda|auto] [--threads N] [--json OUT]
+       [--device cpu|cuda|auto] [--threads N] [--repeats 3] [--json OUT]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import argparse
 import json
 import time
 
+import numpy as np
 import torch
 
 import drake_grasp as dg
@@ -41,8 +42,8 @@ def _sync(device) -> None:
         torch.cuda.synchronize()
 
 
-def bench_preset(name: str, *, pairs: int, object_name: str, device) -> dict:
-    """Seconds and pairs/s of both methods at one preset."""
+def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: int) -> dict:
+    """Median seconds and pairs/s of both methods at one preset (runs interleaved)."""
     torch.manual_seed(0)
     gripper = dg.load_gripper("panda_hand")
     dagdiff_config, cgdf_config = dagdiff_preset(name), cgdf_preset(name)
@@ -50,19 +51,31 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device) -> dict:
     dagdiff = build_dagdiff(dagdiff_config, (gripper, gripper)).to(device).eval()
     cgdf = build_cgdf(cgdf_config, gripper.name).to(device).eval()
 
-    _sync(device)
-    started = time.perf_counter()
-    X, _ = sample_pairs(dagdiff, cloud, pairs, config=dagdiff_config, seed=0)
-    _sync(device)
-    dagdiff_seconds = time.perf_counter() - started
+    def run_dagdiff():
+        X, _ = sample_pairs(dagdiff, cloud, pairs, config=dagdiff_config, seed=0)
+        return X
 
-    started = time.perf_counter()
-    singles, energy = sample_grasps(cgdf, cloud, 2 * pairs, config=cgdf_config, seed=0)
-    _sync(device)
-    paired, _ = farthest_region_pairs(
-        singles, energy, cloud, (gripper, gripper), pairs, regions=cgdf_config.sampler.regions
-    )
-    cgdf_seconds = time.perf_counter() - started
+    def run_cgdf():
+        singles, energy = sample_grasps(cgdf, cloud, 2 * pairs, config=cgdf_config, seed=0)
+        paired, _ = farthest_region_pairs(
+            singles, energy, cloud, (gripper, gripper), pairs, regions=cgdf_config.sampler.regions
+        )
+        return paired
+
+    times: dict[str, list[float]] = {"dagdiff": [], "cgdf": []}
+    for _ in range(repeats):
+        for method, run in (("dagdiff", run_dagdiff), ("cgdf", run_cgdf)):
+            _sync(device)
+            started = time.perf_counter()
+            result = run()
+            _sync(device)
+            times[method].append(time.perf_counter() - started)
+            if method == "dagdiff":
+                X = result
+            else:
+                paired = result
+    dagdiff_seconds = float(np.median(times["dagdiff"]))
+    cgdf_seconds = float(np.median(times["cgdf"]))
     return {
         "preset": name,
         "pairs_asked": pairs,
@@ -75,6 +88,9 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device) -> dict:
         "cgdf_farthest_pairs": len(paired),
         "cgdf_farthest_seconds": cgdf_seconds,
         "cgdf_farthest_pairs_per_s": len(paired) / cgdf_seconds,
+        "repeats": repeats,
+        "dagdiff_seconds_all": times["dagdiff"],
+        "cgdf_farthest_seconds_all": times["cgdf"],
     }
 
 
@@ -85,6 +101,7 @@ def main() -> None:
     parser.add_argument("--object", default="bar", help="library object whose cloud is used")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"))
     parser.add_argument("--threads", type=int, help="torch CPU threads")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each (medians)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args()
     if args.threads:
@@ -95,11 +112,14 @@ def main() -> None:
     print(f"device: {where}, torch threads {torch.get_num_threads()}, object {args.object}")
     rows = []
     for name in presets:
-        row = bench_preset(name, pairs=args.pairs, object_name=args.object, device=device)
+        row = bench_preset(
+            name, pairs=args.pairs, object_name=args.object, device=device, repeats=args.repeats
+        )
         rows.append(row)
         ratio = row["dagdiff_pairs_per_s"] / max(row["cgdf_farthest_pairs_per_s"], 1e-12)
         print(
-            f"{name:6s} DAGDiff {row['dagdiff_pairs']} pairs in {row['dagdiff_seconds']:.2f} s "
+            f"{name:6s} (medians of {args.repeats}) DAGDiff {row['dagdiff_pairs']} pairs in "
+            f"{row['dagdiff_seconds']:.2f} s "
             f"({row['dagdiff_pairs_per_s']:.1f} pairs/s, {row['dagdiff_steps']} steps); "
             f"CGDF-farthest {row['cgdf_farthest_pairs']} pairs in "
             f"{row['cgdf_farthest_seconds']:.2f} s ({row['cgdf_farthest_pairs_per_s']:.1f} "

@@ -201,6 +201,8 @@ def train(
         )
     torch.manual_seed(seed)
     record_fields = spec.dataset_record(dataset)
+    # A head stage's record says how the backbone it was trained on was trained, in turn.
+    record_fields["backbone_record"] = backbone_lineage(getattr(cfg, "backbone", ""))
     model = spec.build_model(cfg, record_fields)
     if state is None and spec.prepare_model is not None:
         spec.prepare_model(model, cfg)
@@ -340,6 +342,44 @@ def machine_description(device: torch.device) -> str:
     )
 
 
+def backbone_lineage(backbone: str) -> dict | None:
+    """How a backbone checkpoint was trained, for the record of a run built on it.
+
+    Args:
+        backbone: the checkpoint's path as the config names it (absolute, relative to the
+            working folder or to the repository), or "" (none).
+
+    Returns:
+        None for "" or a file that is not there; else its path, sha256, learner, steps,
+        training seconds and machine, data set hash, the mean of its last 200 loss rows, and
+        the lineage of its own backbone (``backbone_record``).
+    """
+    if not backbone:
+        return None
+    path = Path(backbone)
+    if not path.is_file():
+        path = Path(__file__).resolve().parents[1] / backbone
+    if not path.is_file():
+        return None
+    from learning.data import file_digest
+
+    state = read_checkpoint(path)
+    losses = np.asarray(state.get("losses", []), float).reshape(len(state.get("losses", [])), -1)
+    return {
+        "path": str(backbone),
+        "sha256": file_digest(path),
+        "learner": checkpoint_learner(state),
+        "step": int(state["step"]),
+        "train_seconds": float(state.get("train_seconds", float("nan"))),
+        "machine": state.get("machine", ""),
+        "dataset_hash": state.get("dataset_hash", ""),
+        "loss_names": list(state.get("loss_names", ["total", "denoising", "SDF"])),
+        "final_losses": losses[-200:].mean(0).tolist() if len(losses) else [],
+        "backbone_record": state.get("backbone_record")
+        or backbone_lineage(state["config"].get("backbone", "")),
+    }
+
+
 def release_checkpoint(
     path: str | os.PathLike, out: str | os.PathLike, *, command: str = ""
 ) -> Path:
@@ -351,11 +391,14 @@ def release_checkpoint(
 
     Returns:
         ``out``. Its record keeps the config, the loss history, the step count, the data set
-        hash and files, the training seconds and machine, and adds ``released_from`` and
-        ``command``.
+        hash and files, the training seconds and machine, how its backbone was trained
+        (``backbone_record``, for head stages), and adds ``released_from`` and ``command``.
     """
     state = read_checkpoint(Path(path))
     state.pop("optimizer", None)
+    if not state.get("backbone_record"):
+        # Records written before the field: the backbone is read where the config names it.
+        state["backbone_record"] = backbone_lineage(state["config"].get("backbone", ""))
     state["losses"] = np.asarray(state["losses"], np.float32)
     state["released_from"] = Path(path).name
     state["command"] = command

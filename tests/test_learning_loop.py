@@ -31,6 +31,7 @@ torch.set_num_threads(1)
 class ToyConfig:
     preset: str = "tiny"
     frozen_init: float = 0.5
+    backbone: str = ""
     train: TrainConfig = field(default_factory=lambda: TrainConfig(lr=0.2, checkpoint_steps=5))
 
     def to_dict(self) -> dict:
@@ -133,6 +134,26 @@ def test_overrides_reach_the_config_and_a_resume_must_match_them(toy, tmp_path):
         )
     with pytest.raises(ValueError, match="unknown field 'nope'"):
         train("unused", out=tmp_path / "x", learner=toy, overrides={"nope": 1}, progress=False)
+
+
+def test_a_run_on_a_backbone_records_how_the_backbone_was_trained(toy, tmp_path):
+    import hashlib
+
+    first = train("unused", out=tmp_path / "first", learner=toy, steps=7, progress=False)
+    second = train(
+        "unused",
+        out=tmp_path / "second",
+        learner=toy,
+        overrides={"backbone": str(first.checkpoint)},
+        steps=3,
+        progress=False,
+    )
+    lineage = torch.load(second.checkpoint, weights_only=False)["backbone_record"]
+    assert lineage["step"] == 7 and lineage["learner"] == "toy"
+    assert lineage["sha256"] == hashlib.sha256(first.checkpoint.read_bytes()).hexdigest()
+    assert lineage["final_losses"] == pytest.approx(first.losses.mean(0).tolist())
+    assert lineage["backbone_record"] is None
+    assert torch.load(first.checkpoint, weights_only=False)["backbone_record"] is None
 
 
 def test_load_checkpoint_refuses_another_learner(toy, tmp_path):
