@@ -323,16 +323,17 @@ def budget_line(ckpt: Path) -> str:
 def tables_markdown(records: dict, *, budget: str, command: str, seconds: float, asked: int) -> str:
     """Tables 3.1 and 3.2 per split, from the evaluation records."""
     lines = [
-        "# CGDF on held-out objects (thesis Tables 3.1 and 3.2)",
+        "# CGDF, SE(3)-DiF and VCGS on held-out objects (thesis Tables 3.1 and 3.2)",
         "",
         "Written by `analysis/cgdf_held_out.py`; every object here is one training never saw.",
         "Cells: percent (count/total); FCE and GSR out of the pairs formed (a learner's pairing",
         "may form fewer than asked: the 'pairs formed' rows), GCR the share of",
         "pairs in collision (lower is better), TG the share of grasps within 6 cm of their",
-        "target region. Unconstrained CGDF pairs: the farthest-region heuristic; constrained: one",
-        "target region per arm (the object's two extremes), part-guided. The baselines pair the",
-        "data set pipeline's antipodal singles of the same object (random; farthest, no single",
-        "reused); they have no constrained form here.",
+        "target region. Unconstrained learner pairs: the farthest-region heuristic; constrained:",
+        "one target region per arm (the object's two extremes), part-guided (CGDF, SE(3)-DiF) or",
+        "conditioned on the region's mask (VCGS). The baselines pair the data set pipeline's",
+        "antipodal singles of the same object (random; farthest, no single reused); they have no",
+        "constrained form here.",
         "",
         f"Training budget: {budget}.",
         "",
