@@ -20,11 +20,13 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import yaml
-
-from learning.configs import DataConfig, TrainConfig, update_dataclass
+from learning.configs import (
+    DataConfig,
+    TrainConfig,
+    config_from_mapping,
+    load_preset_or_yaml,
+)
 
 LABEL_SOURCES = ("ours", "da2")
 # The PairDataset field each label source reads.
@@ -219,9 +221,9 @@ def preset_config(name: str) -> ClassifierConfig:
 def config_from_dict(values: dict, *, where: str = "config") -> ClassifierConfig:
     """A config from a mapping: ``preset`` picks the base (default ``tiny``), the rest override
     it."""
-    values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")))
-    return check_classifier_config(update_dataclass(base, values, where), where=where)
+    return check_classifier_config(
+        config_from_mapping(values, preset_config, where=where), where=where
+    )
 
 
 def load_config(name_or_path: str | os.PathLike | ClassifierConfig | None) -> ClassifierConfig:
@@ -231,19 +233,12 @@ def load_config(name_or_path: str | os.PathLike | ClassifierConfig | None) -> Cl
         ValueError: an unknown preset or field, or unusable values (naming them).
         FileNotFoundError: a path that does not exist.
     """
-    if name_or_path is None:
-        return preset_config("small")
-    if isinstance(name_or_path, ClassifierConfig):
-        return check_classifier_config(name_or_path)
-    text = str(name_or_path)
-    if text in PRESETS:
-        return preset_config(text)
-    path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {text!r} does not exist")
-    values = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return config_from_dict(values, where=path.name)
+    return check_classifier_config(
+        load_preset_or_yaml(
+            name_or_path,
+            config_type=ClassifierConfig,
+            presets=PRESETS,
+            preset_config=preset_config,
+            from_dict=config_from_dict,
+        )
+    )

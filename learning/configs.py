@@ -310,11 +310,56 @@ def update_dataclass(instance, values: dict, where: str):
     return dataclasses.replace(instance, **changes)
 
 
+def config_from_mapping(values: dict, preset_config, *, where: str):
+    """A config from a mapping: ``preset`` picks the base (``tiny`` if absent) through
+    ``preset_config(name)``, the other keys override its fields (``update_dataclass``)."""
+    values = dict(values)
+    base = preset_config(str(values.pop("preset", "tiny")))
+    return update_dataclass(base, values, where)
+
+
+def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_config, from_dict):
+    """The rules of every learner's ``load_config``, in one place.
+
+    Args:
+        name_or_path: None (the ``small`` preset), a config of ``config_type`` (returned as
+            is), a preset name, or a YAML file (``preset:`` and overrides, ``from_dict``).
+        config_type: the learner's config dataclass. presets: its preset names.
+        preset_config: name -> a fresh preset. from_dict: (mapping, where=) -> a config.
+
+    Raises:
+        ValueError: a config of another type, an unknown preset or field, a file that is not
+            YAML or not a mapping (naming it and the choices).
+        FileNotFoundError: a path that does not exist.
+    """
+    if name_or_path is None:
+        return preset_config("small")
+    if isinstance(name_or_path, config_type):
+        return name_or_path
+    if dataclasses.is_dataclass(name_or_path):
+        raise ValueError(
+            f"a {type(name_or_path).__name__} is not a {config_type.__name__}; pass one, a "
+            f"preset ({', '.join(presets)}) or a YAML file"
+        )
+    text = str(name_or_path)
+    if text in presets:
+        return preset_config(text)
+    path = Path(text)
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"--config {text!r}: expected one of {', '.join(presets)} or a .yaml file")
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {text!r} does not exist")
+    values = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(values, dict):
+        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
+    return from_dict(values, where=path.name)
+
+
 def config_from_dict(values: dict, *, where: str = "config", learner: str = "cgdf") -> CGDFConfig:
     """A config from a mapping: ``preset`` picks the learner's base, the rest override it."""
-    values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")), learner=learner)
-    return update_dataclass(base, values, where)
+    return config_from_mapping(
+        values, lambda name: preset_config(name, learner=learner), where=where
+    )
 
 
 def load_config(
@@ -330,20 +375,12 @@ def load_config(
             that is not the learner's.
         FileNotFoundError: a path that does not exist.
     """
-    if name_or_path is None:
-        return preset_config("small", learner=learner)
-    if isinstance(name_or_path, CGDFConfig):
-        return check_learner_config(name_or_path, learner)
-    text = str(name_or_path)
-    if text in PRESETS:
-        return preset_config(text, learner=learner)
-    path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {text!r} does not exist")
-    values = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    config = config_from_dict(values, where=path.name, learner=learner)
-    return check_learner_config(config, learner, where=path.name)
+    where = Path(str(name_or_path)).name if isinstance(name_or_path, str | os.PathLike) else ""
+    config = load_preset_or_yaml(
+        name_or_path,
+        config_type=CGDFConfig,
+        presets=PRESETS,
+        preset_config=lambda name: preset_config(name, learner=learner),
+        from_dict=lambda values, where: config_from_dict(values, where=where, learner=learner),
+    )
+    return check_learner_config(config, learner, where=where or "config")

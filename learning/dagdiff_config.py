@@ -34,11 +34,15 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import yaml
-
-from learning.configs import DataConfig, DiffusionConfig, ModelConfig, TrainConfig, update_dataclass
+from learning.configs import (
+    DataConfig,
+    DiffusionConfig,
+    ModelConfig,
+    TrainConfig,
+    config_from_mapping,
+    load_preset_or_yaml,
+)
 
 STAGES = ("backbone", "fc", "collision")
 FC_STAGES = ("joint", "after")
@@ -261,9 +265,7 @@ def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConf
 def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
     """A config from a mapping: ``preset`` picks the base (``tiny`` if absent), the rest
     override it."""
-    values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")))
-    return update_dataclass(base, values, where)
+    return config_from_mapping(values, preset_config, where=where)
 
 
 def load_config(name_or_path: str | os.PathLike | DAGDiffConfig | None) -> DAGDiffConfig:
@@ -273,19 +275,10 @@ def load_config(name_or_path: str | os.PathLike | DAGDiffConfig | None) -> DAGDi
         ValueError: an unknown preset or field (naming it and the choices).
         FileNotFoundError: a path that does not exist.
     """
-    if name_or_path is None:
-        return preset_config("small")
-    if isinstance(name_or_path, DAGDiffConfig):
-        return name_or_path
-    text = str(name_or_path)
-    if text in PRESETS:
-        return preset_config(text)
-    path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {text!r} does not exist")
-    values = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return config_from_dict(values, where=path.name)
+    return load_preset_or_yaml(
+        name_or_path,
+        config_type=DAGDiffConfig,
+        presets=PRESETS,
+        preset_config=preset_config,
+        from_dict=config_from_dict,
+    )

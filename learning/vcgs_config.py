@@ -16,11 +16,8 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import yaml
-
-from learning.configs import DataConfig, update_dataclass
+from learning.configs import DataConfig, config_from_mapping, load_preset_or_yaml
 
 
 @dataclass
@@ -156,9 +153,7 @@ def preset_config(name: str) -> VCGSConfig:
 
 def config_from_dict(values: dict, *, where: str = "config") -> VCGSConfig:
     """A config from a mapping: ``preset`` picks the base (``tiny``), the rest override it."""
-    values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")))
-    return update_dataclass(base, values, where)
+    return config_from_mapping(values, preset_config, where=where)
 
 
 def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConfig:
@@ -169,24 +164,10 @@ def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConf
             another learner.
         FileNotFoundError: a path that does not exist.
     """
-    if name_or_path is None:
-        return preset_config("small")
-    if isinstance(name_or_path, VCGSConfig):
-        return name_or_path
-    if dataclasses.is_dataclass(name_or_path):
-        raise ValueError(
-            f"a {type(name_or_path).__name__} is not a VCGS config; pass a VCGSConfig, a preset "
-            f"({', '.join(PRESETS)}) or a YAML file"
-        )
-    text = str(name_or_path)
-    if text in PRESETS:
-        return preset_config(text)
-    path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--config {text!r}: expected one of {', '.join(PRESETS)} or a .yaml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {text!r} does not exist")
-    values = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return config_from_dict(values, where=path.name)
+    return load_preset_or_yaml(
+        name_or_path,
+        config_type=VCGSConfig,
+        presets=PRESETS,
+        preset_config=preset_config,
+        from_dict=config_from_dict,
+    )

@@ -408,3 +408,32 @@ def test_the_shipped_se3dif_checkpoint_generates_without_a_ckpt(tmp_path):
     assert main(argv + ["--out", str(out)]) == 0
     with h5py.File(out) as f:
         assert json.loads(f["meta/config"][()])["generator"] == "se3dif"
+
+
+@pytest.mark.parametrize("learner", ["vcgs", "dagdiff"])
+def test_the_shipped_pair_learner_checkpoints_generate_without_a_ckpt(learner, tmp_path):
+    from learning.generation import SHIPPED_CHECKPOINTS
+
+    record = torch.load(SHIPPED_CHECKPOINTS[learner], weights_only=False)
+    assert record["learner"] == learner and record["config"]["preset"] == "small"
+    assert "optimizer" not in record  # released: weights only
+    if learner == "dagdiff":
+        # The collision stage ships; its record names the backbone run it was trained on.
+        assert record["config"]["stage"] == "collision"
+        assert record["backbone_record"]["learner"] == "dagdiff"
+        assert record["backbone_record"]["step"] > 0
+    out = tmp_path / f"{learner}.h5"
+    argv = ["generate", learner, "--object", "bar", "--n", "3", "--threads", "1"]
+    argv += ["--pairs"] if learner == "vcgs" else []
+    assert main(argv + ["--out", str(out)]) == 0
+    data = read_grasp_file(out)
+    with h5py.File(out) as f:
+        config = json.loads(f["meta/config"][()])
+    assert config["generator"] == learner
+    assert config["checkpoint"] == str(SHIPPED_CHECKPOINTS[learner])
+    X = np.asarray(data.X_WG)
+    assert X.shape[1:] == (2, 4, 4) and 0 < len(X) <= 3 and np.isfinite(X).all()
+    R = X[..., :3, :3]
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-9
+    )

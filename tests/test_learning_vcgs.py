@@ -81,7 +81,7 @@ def test_presets_load_and_yaml_overrides(tmp_path):
     path.write_text("preset: tiny\ntrain: {denoise_weight: 1.0}\n")
     with pytest.raises(ValueError, match="unknown field 'denoise_weight'"):
         load_config(path)
-    with pytest.raises(ValueError, match="not a VCGS config"):
+    with pytest.raises(ValueError, match="CGDFConfig is not a VCGSConfig"):
         load_config(learning.preset_config("tiny"))
 
 

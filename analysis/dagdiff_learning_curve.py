@@ -1,0 +1,135 @@
+"""DAGDiff's held-out learning curve: FCE, GSR and GCR against the backbone's training steps.
+
+Each checkpoint given is a DAGDiff run with its heads (the collision stage's checkpoint, whose
+``backbone_record`` names the backbone's steps); its pairs on every held-out instance are
+generated and evaluated exactly as ``analysis/dual_arm_held_out.py`` does for Table 5.1 (same
+files root, same evaluation cache layout, same pairs per object), so the curve's last point can
+be the table's row. Writes ``OUT/learning_curve_dagdiff.png`` and ``.json``.
+
+Usage: python analysis/dagdiff_learning_curve.py --data DATA_ROOT --ckpt CKPT [CKPT ...]
+       [--out dual_arm_held_out] [--split held_out_instances] [--pairs 20] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from cgdf_held_out import (
+    evaluation_of,
+    held_out_files,
+    object_regions,
+    out_folder,
+    pooled,
+    shown,
+)
+from dual_arm_held_out import write_method_file
+
+from drake_grasp.dataset import read_grasp_file
+from drake_grasp.evaluation import json_text
+from drake_grasp.evaluation.measurements import file_digest, lift_pool
+from drake_grasp.files import atomic_output, write_text_atomic
+from drake_grasp.objects import load_object
+
+METRICS = (("fce", "FCE"), ("gsr", "GSR"), ("gcr", "GCR"))
+
+
+def curve_point(ckpt: Path, args, pool, out: Path) -> dict:
+    """One checkpoint's pooled rates over the split, and its training budget."""
+    import torch
+
+    import learning
+    from learning.generation import object_cloud
+
+    record = torch.load(ckpt, map_location="cpu", weights_only=False)
+    backbone = record.get("backbone_record") or {}
+    # Files and cache entries are per checkpoint: its hash names the method folder.
+    method = f"dagdiff_{file_digest(ckpt)[:12]}"
+    runs = {method: (ckpt, {})}
+    _, cgdf_config, _ = learning.load_checkpoint(learning.generation.SHIPPED_CHECKPOINT)
+    records = []
+    for split, data_file in held_out_files(args.data):
+        if split != args.split:
+            continue
+        data = read_grasp_file(data_file)
+        obj = load_object(data.category, seed=data.object_seed)
+        cloud = object_cloud(obj, cgdf_config.data.num_points, args.seed)
+        regions = object_regions(cloud, cgdf_config.sampler.part_points)
+        path = args.files / method / data_file.name
+        write_method_file(method, data, path, args, runs=runs)
+        records.append(
+            evaluation_of(
+                method,
+                path,
+                regions,
+                out / "evaluations",
+                seed=args.seed,
+                pool=pool,
+                workers=args.workers,
+            )
+        )
+    rates = {m: pooled(records, m).to_dict() for m, _ in METRICS}
+    return {
+        "checkpoint": shown(ckpt),
+        "sha256": file_digest(ckpt),
+        "backbone_steps": int(backbone.get("step", record["step"])),
+        "backbone_seconds": float(backbone.get("train_seconds", float("nan"))),
+        "head_steps": int(record["step"]),
+        "objects": len(records),
+        "rates": rates,
+    }
+
+
+def plot(points: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(6, 3.5))
+    steps = [p["backbone_steps"] for p in points]
+    for metric, name in METRICS:
+        values = [100 * (p["rates"][metric]["value"] or 0.0) for p in points]
+        axis.plot(steps, values, marker="o", label=name)
+    axis.set_xlabel("backbone training steps (small)")
+    axis.set_ylabel("% of pairs (held out)")
+    axis.set_title(title)
+    axis.legend()
+    figure.tight_layout()
+    with atomic_output(path) as temporary:
+        figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True, type=Path, help="build_learning_dataset's --out")
+    parser.add_argument("--ckpt", required=True, nargs="+", type=Path, help="DAGDiff checkpoints")
+    parser.add_argument("--out", default="dual_arm_held_out", help="folder under analysis/")
+    parser.add_argument("--split", default="held_out_instances")
+    parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
+    parser.add_argument("--pairs", type=int, default=20, help="pairs per object")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)  # the lift workers take the other cores
+    args.files = args.files or args.data / "cgdf_eval"
+    out = out_folder(args.out)
+    with lift_pool(args.workers) as pool:
+        points = [curve_point(ckpt, args, pool, out) for ckpt in args.ckpt]
+    points.sort(key=lambda p: p["backbone_steps"])
+    command = "python analysis/dagdiff_learning_curve.py " + shlex.join(argv or sys.argv[1:])
+    result = {"command": command, "split": args.split, "pairs_per_object": args.pairs}
+    write_text_atomic(out / "learning_curve_dagdiff.json", json_text(result | {"points": points}))
+    plot(points, out / "learning_curve_dagdiff.png", f"DAGDiff small, {args.split}")
+    print(json.dumps(points, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
