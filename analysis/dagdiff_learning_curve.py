@@ -43,9 +43,11 @@ def curve_point(ckpt: Path, args, pool, out: Path) -> dict:
 
     import learning
     from learning.generation import object_cloud
+    from learning.trainer import backbone_lineage
 
     record = torch.load(ckpt, map_location="cpu", weights_only=False)
-    backbone = record.get("backbone_record") or {}
+    # Runs written before records held their backbone's: read it where the config names it.
+    backbone = record.get("backbone_record") or backbone_lineage(record["config"]["backbone"]) or {}
     # Files and cache entries are per checkpoint: its hash names the method folder.
     method = f"dagdiff_{file_digest(ckpt)[:12]}"
     runs = {method: (ckpt, {})}
