@@ -17,10 +17,14 @@ from pathlib import Path
 import numpy as np
 
 import drake_grasp
-from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from learning.dagdiff_sampler import sample_pairs
-from learning.data import file_digest
-from learning.generation import check_one_object, generation_object, shipped_checkpoint
+from learning.generation import (
+    check_one_object,
+    checkpoint_meta,
+    generation_object,
+    shipped_checkpoint,
+    write_generation,
+)
 from learning.models import gripper_query_points
 from learning.samplers import energy_filter
 from learning.trainer import load_checkpoint
@@ -132,14 +136,7 @@ def generate(
     keep = keep[np.argsort(energy[keep], kind="stable")][:n]
     result = PairGenerationResult(X[keep], energy[keep], cloud, names, fc, collision, None)
     if out is not None:
-        meta = {
-            "generator": "dagdiff",
-            "checkpoint": str(ckpt),
-            "checkpoint_sha256": file_digest(ckpt),
-            "checkpoint_steps": int(state["step"]),
-            "dataset_hash": state["dataset_hash"],
-            "seed": int(seed),
-            "n": int(n),
+        meta = checkpoint_meta("dagdiff", ckpt, state, seed=seed, n=n) | {
             "sampler": dict(vars(config.sampler)),
             "diffusion": dict(vars(config.diffusion)),
             "fc_guidance": fc,
@@ -147,23 +144,8 @@ def generate(
             "sampled": int(chains),
             "kept": len(keep),
             "pairs": "dagdiff",
-            "object": {
-                "source": source.object_file,
-                "object_seed": source.object_seed,
-                "name": source.name,
-            },
         }
-        result.path = write_generated_file(
-            out,
-            GeneratedGrasps(
-                object_file=source.object_file,
-                object_seed=source.object_seed,
-                scale=source.scale,
-                category=source.category,
-                gripper_names=names,
-                pairs=result.pairs,
-                pairs_energy=result.energy,
-                config=meta,
-            ),
+        result.path = write_generation(
+            out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy
         )
     return result

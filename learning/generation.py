@@ -175,6 +175,83 @@ def object_cloud(obj, count: int, seed: int) -> np.ndarray:
     return np.asarray(points, float)
 
 
+def pair_singles(
+    X_parts: list[np.ndarray],
+    energy_parts: list[np.ndarray],
+    cloud: np.ndarray,
+    gripper,
+    count: int,
+    *,
+    regions: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dual-arm pairs of a single-arm learner's samples (same gripper on both arms).
+
+    Args:
+        X_parts: (M_i, 4, 4) X_WG of each target region's samples (two regions: one per arm,
+            paired across them by summed energy), or one array (pairs by the farthest-region
+            heuristic over ``regions`` regions). energy_parts: their (M_i,) energies.
+        cloud: (P, 3) the object cloud, m in W. gripper: the ``GripperSpec``. count: pairs.
+
+    Returns:
+        (pairs (N, 2, 4, 4), pair energies (N,)), N <= count.
+    """
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
+    if len(X_parts) == 2:
+        in_left = np.arange(len(X)) < len(X_parts[0])
+        return region_pairs(X, energy, in_left, (gripper, gripper), count)
+    return farthest_region_pairs(X, energy, cloud, (gripper, gripper), count, regions=regions)
+
+
+def checkpoint_meta(generator: str, ckpt: Path, state: dict, *, seed: int, n: int) -> dict:
+    """The ``meta/config`` fields every generated file has: generator, checkpoint (path,
+    sha256, steps), data set hash, seed and n."""
+    return {
+        "generator": generator,
+        "checkpoint": str(ckpt),
+        "checkpoint_sha256": file_digest(ckpt),
+        "checkpoint_steps": int(state["step"]),
+        "dataset_hash": state["dataset_hash"],
+        "seed": int(seed),
+        "n": int(n),
+    }
+
+
+def write_generation(
+    out,
+    source: GenerationObject,
+    gripper_names: tuple[str, str],
+    meta: dict,
+    *,
+    singles: np.ndarray | None = None,
+    singles_energy: np.ndarray | None = None,
+    pairs: np.ndarray | None = None,
+    pairs_energy: np.ndarray | None = None,
+) -> Path:
+    """Writes a generated-grasps file of ``source``'s object; ``meta`` gains its "object"."""
+    meta = meta | {
+        "object": {
+            "source": source.object_file,
+            "object_seed": source.object_seed,
+            "name": source.name,
+        }
+    }
+    return write_generated_file(
+        out,
+        GeneratedGrasps(
+            object_file=source.object_file,
+            object_seed=source.object_seed,
+            scale=source.scale,
+            category=source.category,
+            gripper_names=gripper_names,
+            singles=singles,
+            singles_energy=singles_energy,
+            pairs=pairs,
+            pairs_energy=pairs_energy,
+            config=meta,
+        ),
+    )
+
+
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "cgdf_small.pt"
 # The ``small`` checkpoint of each learner, where the package ships one.
 SHIPPED_CHECKPOINTS = {
@@ -267,8 +344,7 @@ def generate(
         num_points=config.data.num_points,
         seed=seed,
     )
-    cloud, name, object_file = source.cloud, source.name, source.object_file
-    object_seed_out, category, scale_out = source.object_seed, source.category, source.scale
+    cloud = source.cloud
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
     regions = target_regions(target_region)
@@ -292,24 +368,14 @@ def generate(
         energy_parts.append(energy[keep])
     X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
     pair_X = pair_energy = None
-    if pairs and len(parts) == 2:
-        in_left = np.arange(len(X)) < len(X_parts[0])
-        pair_X, pair_energy = region_pairs(X, energy, in_left, (gripper, gripper), n)
-    elif pairs:
-        pair_X, pair_energy = farthest_region_pairs(
-            X, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
+    if pairs:
+        pair_X, pair_energy = pair_singles(
+            X_parts, energy_parts, cloud, gripper, n, regions=config.sampler.regions
         )
     part = np.concatenate(parts) if parts else None
     result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
     if out is not None:
-        meta = {
-            "generator": learner,
-            "checkpoint": str(ckpt),
-            "checkpoint_sha256": file_digest(ckpt),
-            "checkpoint_steps": int(state["step"]),
-            "dataset_hash": state["dataset_hash"],
-            "seed": int(seed),
-            "n": int(n),
+        meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
             "sampler": dict(vars(config.sampler)),
             "diffusion": dict(vars(config.diffusion)),
             "part_guided": guided,
@@ -318,22 +384,16 @@ def generate(
             "kept": len(X),
             "regions": len(parts),
             "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
-            "object": {"source": object_file, "object_seed": object_seed_out, "name": name},
         }
-        result.path = write_generated_file(
+        result.path = write_generation(
             out,
-            GeneratedGrasps(
-                object_file=object_file,
-                object_seed=object_seed_out,
-                scale=scale_out,
-                category=category,
-                gripper_names=(gripper.name, gripper.name),
-                singles=X,
-                singles_energy=energy,
-                pairs=pair_X,
-                pairs_energy=pair_energy,
-                config=meta,
-            ),
+            source,
+            (gripper.name, gripper.name),
+            meta,
+            singles=X,
+            singles_energy=energy,
+            pairs=pair_X,
+            pairs_energy=pair_energy,
         )
     return result
 

@@ -21,15 +21,16 @@ import numpy as np
 import torch
 
 import drake_grasp
-from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
-from learning.data import file_digest
 from learning.generation import (
     GenerationResult,
+    checkpoint_meta,
     generation_object,
+    pair_singles,
     shipped_checkpoint,
     target_regions,
+    write_generation,
 )
-from learning.samplers import TargetRegion, farthest_region_pairs, region_pairs
+from learning.samplers import TargetRegion
 from learning.se3 import nearest_rotation
 from learning.trainer import load_checkpoint
 from learning.vcgs import VCGS, sample, sample_count
@@ -146,24 +147,14 @@ def generate(
         energy_parts.append(energy)
     X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
     pair_X = pair_energy = None
-    if pairs and len(parts) == 2:
-        in_left = np.arange(len(X)) < len(X_parts[0])
-        pair_X, pair_energy = region_pairs(X, energy, in_left, (gripper, gripper), n)
-    elif pairs:
-        pair_X, pair_energy = farthest_region_pairs(
-            X, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
+    if pairs:
+        pair_X, pair_energy = pair_singles(
+            X_parts, energy_parts, cloud, gripper, n, regions=config.sampler.regions
         )
     part = np.concatenate(parts) if parts else None
     result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
     if out is not None:
-        meta = {
-            "generator": "vcgs",
-            "checkpoint": str(ckpt),
-            "checkpoint_sha256": file_digest(ckpt),
-            "checkpoint_steps": int(state["step"]),
-            "dataset_hash": state["dataset_hash"],
-            "seed": int(seed),
-            "n": int(n),
+        meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
             "sampler": dict(vars(config.sampler)),
             "latent_dim": int(config.model.latent_dim),
             "region_conditioned": bool(parts),
@@ -171,25 +162,15 @@ def generate(
             "kept": len(X),
             "regions": len(parts),
             "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
-            "object": {
-                "source": source.object_file,
-                "object_seed": source.object_seed,
-                "name": source.name,
-            },
         }
-        result.path = write_generated_file(
+        result.path = write_generation(
             out,
-            GeneratedGrasps(
-                object_file=source.object_file,
-                object_seed=source.object_seed,
-                scale=source.scale,
-                category=source.category,
-                gripper_names=(gripper.name, gripper.name),
-                singles=X,
-                singles_energy=energy,
-                pairs=pair_X,
-                pairs_energy=pair_energy,
-                config=meta,
-            ),
+            source,
+            (gripper.name, gripper.name),
+            meta,
+            singles=X,
+            singles_energy=energy,
+            pairs=pair_X,
+            pairs_energy=pair_energy,
         )
     return result
