@@ -78,14 +78,6 @@ PAIR_METHODS = (
 SINGLE_METHODS = ("cgdf_guided", "cgdf_unguided")
 CHAMFER_METHODS = ("cgdf_chamfer", "se3dif_chamfer")
 METHODS = PAIR_METHODS + SINGLE_METHODS + CHAMFER_METHODS
-GENERATED = (
-    "vcgs_farthest",
-    "vcgs_regions",
-    "se3dif_farthest",
-    "se3dif_regions",
-    "cgdf_farthest",
-    "cgdf_regions",
-) + SINGLE_METHODS
 # Table 3.1's rows: label, unconstrained method, constrained method (None: no such setting).
 TABLE_3_1 = (
     ("antipodal random", "antipodal_random", None),

@@ -42,6 +42,7 @@ from cgdf_held_out import (
     pooled,
     shown,
     write_baselines,
+    write_generated,
     write_rows,
 )
 
@@ -85,14 +86,14 @@ def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
 
 
 def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> bool:
-    """Writes one learner method's grasp file for a held-out object (unless it is there, from
-    the same checkpoint); False: the method's checkpoint was not given."""
-    if method in runs:
-        from learning.dagdiff_generation import generate
+    """Writes a DAGDiff method's grasp file for a held-out object (unless it is there, from the
+    same checkpoint); False: the method's checkpoint was not given."""
+    if method not in runs:
+        return False
+    from learning.dagdiff_generation import generate
 
-        ckpt, options = runs[method]
-        if generated_by(path, ckpt):
-            return True
+    ckpt, options = runs[method]
+    if not generated_by(path, ckpt):
         generate(
             ckpt,
             n=args.pairs,
@@ -102,39 +103,7 @@ def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> boo
             out=path,
             **options,
         )
-        return True
-    if method == "vcgs_farthest" and args.vcgs_ckpt:
-        from learning.vcgs_generation import generate
-
-        if generated_by(path, args.vcgs_ckpt):
-            return True
-        generate(
-            args.vcgs_ckpt,
-            n=args.pairs,
-            object=data.category,
-            object_seed=data.object_seed,
-            pairs=True,
-            seed=args.seed,
-            out=path,
-        )
-        return True
-    if method == "cgdf_farthest":
-        import learning
-
-        if generated_by(path, args.cgdf_ckpt):
-            return True
-        learning.generate(
-            args.cgdf_ckpt,
-            learner="cgdf",
-            n=args.pairs,
-            object=data.category,
-            object_seed=data.object_seed,
-            pairs=True,
-            seed=args.seed,
-            out=path,
-        )
-        return True
-    return False
+    return True
 
 
 def tables_markdown(records: dict, *, budgets: list[str], command: str, seconds: float, asked):
@@ -208,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python analysis/dual_arm_held_out.py " + shlex.join(argv or sys.argv[1:])
     _, cgdf_config, _ = learning.load_checkpoint(args.cgdf_ckpt)
     runs = dagdiff_runs(args)
+    single_arm = {"cgdf": args.cgdf_ckpt} | ({"vcgs": args.vcgs_ckpt} if args.vcgs_ckpt else {})
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
     with lift_pool(args.workers) as pool:
@@ -220,6 +190,17 @@ def main(argv: list[str] | None = None) -> int:
             pairings = tuple(p or m for m, p in BASELINES.items() if m in args.methods)
             files = write_baselines(
                 data, files_root, pairs=args.pairs, seed=args.seed, pairings=pairings
+            )
+            # The single-arm learners' files are cgdf_held_out's (same paths, same rule).
+            files |= write_generated(
+                data,
+                files_root,
+                regions,
+                checkpoints=single_arm,
+                methods=set(args.methods),
+                pairs=args.pairs,
+                singles=0,
+                seed=args.seed,
             )
             for method in args.methods:
                 path = files_root / method / data_file.name

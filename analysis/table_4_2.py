@@ -33,8 +33,9 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from cgdf_held_out import cached_record, out_folder
 
-from drake_grasp.evaluation import evaluate_file, json_text
+from drake_grasp.evaluation import evaluate_file
 from drake_grasp.evaluation.measurements import file_digest, lift_pool
 from drake_grasp.evaluation.metrics import Rate
 from drake_grasp.files import write_text_atomic
@@ -45,23 +46,6 @@ SPLITS = ("held_out_instances", "held_out_categories")
 METRICS = ("fce", "gsr")
 LABEL_COLUMNS = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
 CACHE_VERSION = 1
-
-
-def out_folder(text: str) -> Path:
-    """``analysis/NAME`` for a bare name, the path itself otherwise."""
-    path = Path(text)
-    return path if len(path.parts) > 1 or path.is_absolute() else ANALYSIS / path
-
-
-def cached_record(path: Path, key: dict, compute) -> dict:
-    """The JSON record at ``path`` if it was made with ``key``; else ``compute()``, written."""
-    if path.exists():
-        stored = json.loads(path.read_text())
-        if stored.get("key") == key:
-            return stored
-    record = compute()
-    write_text_atomic(path, json_text(record) + "\n")
-    return record
 
 
 def content_digest(grasp_file: Path) -> str:

@@ -175,6 +175,67 @@ def object_cloud(obj, count: int, seed: int) -> np.ndarray:
     return np.asarray(points, float)
 
 
+def region_parts(
+    target_region, cloud: np.ndarray, *, part_points: int, pairs: bool, n: int
+) -> tuple[list[np.ndarray], int]:
+    """The target parts of a single-arm generator's ``target_region`` and the samples per part.
+
+    Returns:
+        (parts: 0, 1 or 2 (K, 3) point sets in W, samples to draw for each part (or for the whole
+        object): n, or 2 n where one set of samples must give n pairs).
+
+    Raises:
+        ValueError: two regions without ``pairs``; more than two (``target_regions``).
+    """
+    regions = target_regions(target_region)
+    if len(regions) == 2 and not pairs:
+        raise ValueError("two target regions (one per arm) need --pairs")
+    parts = [region.part(cloud, part_points) for region in regions]
+    return parts, n if len(parts) == 2 else (2 * n if pairs else n)
+
+
+def single_arm_result(
+    X_parts: list[np.ndarray],
+    energy_parts: list[np.ndarray],
+    parts: list[np.ndarray],
+    *,
+    source: GenerationObject,
+    gripper,
+    n: int,
+    pairs: bool,
+    regions: int,
+    out,
+    meta: dict,
+) -> GenerationResult:
+    """A single-arm generator's result from its samples per part: the pairs (``pair_singles``)
+    where asked, and the file written (``meta`` gains kept, regions and the pairing)."""
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
+    pair_X = pair_energy = None
+    if pairs:
+        pair_X, pair_energy = pair_singles(
+            X_parts, energy_parts, source.cloud, gripper, n, regions=regions
+        )
+    part = np.concatenate(parts) if parts else None
+    result = GenerationResult(X, energy, pair_X, pair_energy, source.cloud, part, None)
+    if out is not None:
+        meta = meta | {
+            "kept": len(X),
+            "regions": len(parts),
+            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
+        }
+        result.path = write_generation(
+            out,
+            source,
+            (gripper.name, gripper.name),
+            meta,
+            singles=X,
+            singles_energy=energy,
+            pairs=pair_X,
+            pairs_energy=pair_energy,
+        )
+    return result
+
+
 def pair_singles(
     X_parts: list[np.ndarray],
     energy_parts: list[np.ndarray],
@@ -347,12 +408,10 @@ def generate(
     cloud = source.cloud
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
-    regions = target_regions(target_region)
-    if len(regions) == 2 and not pairs:
-        raise ValueError("two target regions (one per arm) need --pairs")
-    parts = [region.part(cloud, config.sampler.part_points) for region in regions]
+    parts, count = region_parts(
+        target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
+    )
     guided = bool(parts) and region_mode == "guided"
-    count = n if len(parts) == 2 else (2 * n if pairs else n)
     sampled = 0
     X_parts, energy_parts = [], []
     # Each region's chains get their own seed so that region B's are not region A's copy.
@@ -366,36 +425,25 @@ def generate(
             keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
         X_parts.append(X[keep])
         energy_parts.append(energy[keep])
-    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
-    pair_X = pair_energy = None
-    if pairs:
-        pair_X, pair_energy = pair_singles(
-            X_parts, energy_parts, cloud, gripper, n, regions=config.sampler.regions
-        )
-    part = np.concatenate(parts) if parts else None
-    result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
-    if out is not None:
-        meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
-            "sampler": dict(vars(config.sampler)),
-            "diffusion": dict(vars(config.diffusion)),
-            "part_guided": guided,
-            "region_filter": bool(parts) and not guided,
-            "sampled": sampled,
-            "kept": len(X),
-            "regions": len(parts),
-            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
-        }
-        result.path = write_generation(
-            out,
-            source,
-            (gripper.name, gripper.name),
-            meta,
-            singles=X,
-            singles_energy=energy,
-            pairs=pair_X,
-            pairs_energy=pair_energy,
-        )
-    return result
+    meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
+        "sampler": dict(vars(config.sampler)),
+        "diffusion": dict(vars(config.diffusion)),
+        "part_guided": guided,
+        "region_filter": bool(parts) and not guided,
+        "sampled": sampled,
+    }
+    return single_arm_result(
+        X_parts,
+        energy_parts,
+        parts,
+        source=source,
+        gripper=gripper,
+        n=n,
+        pairs=pairs,
+        regions=config.sampler.regions,
+        out=out,
+        meta=meta,
+    )
 
 
 def target_regions(target_region) -> list[TargetRegion]:

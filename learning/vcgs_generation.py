@@ -25,10 +25,9 @@ from learning.generation import (
     GenerationResult,
     checkpoint_meta,
     generation_object,
-    pair_singles,
+    region_parts,
     shipped_checkpoint,
-    target_regions,
-    write_generation,
+    single_arm_result,
 )
 from learning.samplers import TargetRegion
 from learning.se3 import nearest_rotation
@@ -123,13 +122,11 @@ def generate(
         num_points=config.data.num_points,
         seed=seed,
     )
-    regions = target_regions(target_region)
-    if len(regions) == 2 and not pairs:
-        raise ValueError("two target regions (one per arm) need --pairs")
     gripper = drake_grasp.load_gripper(state["gripper"])
     cloud = source.cloud
-    parts = [region.part(cloud, config.sampler.part_points) for region in regions]
-    count = n if len(parts) == 2 else (2 * n if pairs else n)
+    parts, count = region_parts(
+        target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
+    )
     decoded = 0
     X_parts, energy_parts = [], []
     # Each region's z gets its own seed so that region B's samples are not region A's copy.
@@ -145,32 +142,21 @@ def generate(
         decoded += sampled
         X_parts.append(X)
         energy_parts.append(energy)
-    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
-    pair_X = pair_energy = None
-    if pairs:
-        pair_X, pair_energy = pair_singles(
-            X_parts, energy_parts, cloud, gripper, n, regions=config.sampler.regions
-        )
-    part = np.concatenate(parts) if parts else None
-    result = GenerationResult(X, energy, pair_X, pair_energy, cloud, part, None)
-    if out is not None:
-        meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
-            "sampler": dict(vars(config.sampler)),
-            "latent_dim": int(config.model.latent_dim),
-            "region_conditioned": bool(parts),
-            "sampled": decoded,
-            "kept": len(X),
-            "regions": len(parts),
-            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
-        }
-        result.path = write_generation(
-            out,
-            source,
-            (gripper.name, gripper.name),
-            meta,
-            singles=X,
-            singles_energy=energy,
-            pairs=pair_X,
-            pairs_energy=pair_energy,
-        )
-    return result
+    meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
+        "sampler": dict(vars(config.sampler)),
+        "latent_dim": int(config.model.latent_dim),
+        "region_conditioned": bool(parts),
+        "sampled": decoded,
+    }
+    return single_arm_result(
+        X_parts,
+        energy_parts,
+        parts,
+        source=source,
+        gripper=gripper,
+        n=n,
+        pairs=pairs,
+        regions=config.sampler.regions,
+        out=out,
+        meta=meta,
+    )

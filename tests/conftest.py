@@ -1,6 +1,9 @@
-"""Shared fixtures: primitive objects written as mesh files and loaded through load_object."""
+"""Shared fixtures: primitive objects written as mesh files and loaded through load_object, and
+the learners' tiny data set."""
 
 from __future__ import annotations
+
+import shutil
 
 import numpy as np
 import pytest
@@ -57,3 +60,23 @@ def cylinder_object(tmp_path_factory):
     T[:3, 3] = [0.0, 0.0, 0.2]
     mesh.apply_transform(T)
     return _write_and_load(mesh, tmp_path_factory.mktemp("cylinder"), "cylinder", 1.0)
+
+
+@pytest.fixture(scope="session")
+def _bar_learning_build(tmp_path_factory):
+    from drake_grasp.cli import main
+
+    out = tmp_path_factory.mktemp("bar_learning_build")
+    argv = ["build", "--objects", "bar", "--object-seeds", "0", "1", "--singles", "40"]
+    argv += ["--max-passing", "20", "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def bar_learning_data(_bar_learning_build, tmp_path_factory):
+    """The learners' tiny data set (the library bar, dimension seeds 0 and 1): built once per
+    session, copied for each test module so that no module sees another's caches."""
+    out = tmp_path_factory.mktemp("bar_learning_data") / "data"
+    shutil.copytree(_bar_learning_build, out)
+    return out

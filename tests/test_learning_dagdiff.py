@@ -36,12 +36,8 @@ torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    out = tmp_path_factory.mktemp("dagdiff_data")
-    argv = ["build", "--objects", "bar", "--object-seeds", "0", "1", "--singles", "40"]
-    argv += ["--max-passing", "20", "--out", str(out), "--workers", "1", "--no-progress"]
-    assert main(argv) == 0
-    return out
+def data(bar_learning_data):
+    return bar_learning_data
 
 
 def random_pairs(n: int, seed: int, spread: float = 0.05) -> np.ndarray:

@@ -40,12 +40,8 @@ HELD_OUT_SEED = 100
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    out = tmp_path_factory.mktemp("vcgs_data")
-    argv = ["build", "--objects", "bar", "--object-seeds", "0", "1", "--singles", "40"]
-    argv += ["--max-passing", "20", "--out", str(out), "--workers", "1", "--no-progress"]
-    assert main(argv) == 0
-    return out
+def data(bar_learning_data):
+    return bar_learning_data
 
 
 @pytest.fixture(scope="module")

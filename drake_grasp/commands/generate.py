@@ -87,83 +87,57 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
-    if args.model == "dagdiff":
-        return _run_dagdiff(args)
-    if args.model == "vcgs":
-        return _run_vcgs(args)
+    _check_learner_flags(args)
     learning = import_learning(args)
-    result = learning.generate(
-        args.ckpt,
-        learner=args.model,
-        n=args.n,
-        out=args.out,
-        object=args.object,
-        object_seed=args.seed,
-        mesh=args.mesh,
-        scale=args.scale,
-        points=args.points,
-        target_region=args.target_region,
-        region_mode=args.region_mode,
-        pairs=args.pairs,
-        seed=args.sample_seed,
-        device=args.device,
-    )
+    common = {
+        "n": args.n,
+        "out": args.out,
+        "object": args.object,
+        "object_seed": args.seed,
+        "mesh": args.mesh,
+        "scale": args.scale,
+        "points": args.points,
+        "seed": args.sample_seed,
+        "device": args.device,
+    }
+    if args.model == "dagdiff":
+        from learning.dagdiff_generation import generate
+
+        result = generate(
+            args.ckpt,
+            **common,
+            grippers=args.gripper,
+            fc_guidance=False if args.no_fc_guidance else None,
+            collision_guidance=False if args.no_collision_guidance else None,
+        )
+        print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
+        return 0
+    regions = {"target_region": args.target_region, "pairs": args.pairs}
+    if args.model == "vcgs":
+        result = learning.generate_vcgs(args.ckpt, **common, **regions)
+    else:
+        result = learning.generate(
+            args.ckpt, learner=args.model, **common, **regions, region_mode=args.region_mode
+        )
     pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
     print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
     return 0
 
 
-def _run_dagdiff(args: argparse.Namespace) -> int:
-    """DAGDiff samples pairs directly: no regions, no pairing heuristic."""
-    if args.target_region or args.pairs or args.region_mode != "guided":
+def _check_learner_flags(args: argparse.Namespace) -> None:
+    """Refuses the flags the chosen learner has no use for, before torch is imported.
+
+    DAGDiff samples pairs directly (no regions, no pairing heuristic); VCGS conditions on the
+    region itself (no --region-mode) and has none of DAGDiff's flags.
+    """
+    if args.model == "dagdiff" and (
+        args.target_region or args.pairs or args.region_mode != "guided"
+    ):
         raise ValueError(
             "dagdiff generates pairs directly: drop --target-region, --region-mode, --pairs"
         )
-    import_learning(args)
-    from learning.dagdiff_generation import generate
-
-    result = generate(
-        args.ckpt,
-        n=args.n,
-        out=args.out,
-        object=args.object,
-        object_seed=args.seed,
-        mesh=args.mesh,
-        scale=args.scale,
-        points=args.points,
-        grippers=args.gripper,
-        seed=args.sample_seed,
-        fc_guidance=False if args.no_fc_guidance else None,
-        collision_guidance=False if args.no_collision_guidance else None,
-        device=args.device,
-    )
-    print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
-    return 0
-
-
-def _run_vcgs(args: argparse.Namespace) -> int:
-    """VCGS conditions its VAE on the region's mask: no --region-mode."""
-    if args.region_mode != "guided":
-        raise ValueError("vcgs conditions on the region itself: drop --region-mode")
-    if args.gripper or args.no_fc_guidance or args.no_collision_guidance:
-        raise ValueError("--gripper, --no-fc-guidance, --no-collision-guidance are dagdiff's")
-    import_learning(args)
-    from learning.vcgs_generation import generate
-
-    result = generate(
-        args.ckpt,
-        n=args.n,
-        out=args.out,
-        object=args.object,
-        object_seed=args.seed,
-        mesh=args.mesh,
-        scale=args.scale,
-        points=args.points,
-        target_region=args.target_region,
-        pairs=args.pairs,
-        seed=args.sample_seed,
-        device=args.device,
-    )
-    pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
-    print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
-    return 0
+    if args.model == "vcgs":
+        if args.region_mode != "guided":
+            raise ValueError("vcgs conditions on the region itself: drop --region-mode")
+        if args.gripper or args.no_fc_guidance or args.no_collision_guidance:
+            raise ValueError("--gripper, --no-fc-guidance, --no-collision-guidance are dagdiff's")
