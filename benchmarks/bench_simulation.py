@@ -7,11 +7,13 @@ of the saved pairs (passing and failing) of each data set file in DIR, as ``drak
 wrote them. Then, in one run, before and after (and their ratio):
 
 - cold: one ``simulate_lift(scene, X_WG)`` call on ``--cold-pairs`` pairs of the first object,
-  pool start-up and diagram builds included. Before: ``LiftConfig(stop_on_slip=False,
+  each in a fresh process (``cold_lift_call.py``, a script that imports only ``drake_grasp`` at
+  its top, as a user's would), pool start-up and diagram builds included; ``--cold-repeats``
+  runs of each, interleaved, medians reported. Before: ``LiftConfig(stop_on_slip=False,
   stop_when_settled=False)`` on a freshly opened ``lift_worker_pool`` of ``--workers``
-  processes (this process waits), as ``simulate_lift`` ran before. After: the default call
-  (``LiftConfig()``: slips stop once decided, held episodes once settled; this process
-  simulates while ``--workers - 1`` spawned workers start);
+  processes (the caller waits), as ``simulate_lift`` ran before. After: the default call
+  (``LiftConfig()``: slips stop once decided, held episodes once settled; the caller simulates
+  while ``--workers - 1`` spawned workers start);
 - warm: all pairs of all objects on one kept-open pool of ``--workers`` processes, start-up
   excluded, before (no early stops) and after (default);
 - with ``--agreement``: the same pairs with the careful reference (``reference_lift_config``,
@@ -19,7 +21,8 @@ wrote them. Then, in one run, before and after (and their ratio):
   (success) and reasons of before and after.
 
 Usage: python benchmarks/bench_simulation.py [--objects ... | --dataset DIR]
-       [--pairs-per-object 10] [--cold-pairs 12] [--workers 2] [--agreement] [--json OUT]
+       [--pairs-per-object 10] [--cold-pairs 12] [--cold-repeats 3] [--workers 2] [--agreement]
+       [--json OUT]
 """
 
 from __future__ import annotations
@@ -33,6 +36,10 @@ import json
 import multiprocessing
 import os
 import resource
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,7 +49,6 @@ import drake_grasp as dg
 from drake_grasp.sampling import antipodal_candidate_poses
 from drake_grasp.simulation import (
     LiftConfig,
-    lift_worker_pool,
     reference_lift_config,
     simulate_lift,
 )
@@ -95,7 +101,7 @@ def sample_graspable_pairs(scene, num_pairs: int, seed: int) -> np.ndarray:
 
 
 def dataset_scenes_and_pairs(folder: str, pairs_per_object: int, seed: int):
-    """(scene, X_WG) for a seeded subset of the saved pairs of each data set file in folder."""
+    """(name, scene, X_WG): a seeded subset of the saved pairs of each data set file in folder."""
     from drake_grasp.evaluation.sources import load_source
 
     rng = np.random.default_rng(seed)
@@ -166,12 +172,59 @@ def _ratio_line(label: str, before: tuple, after: tuple, pairs: int) -> str:
     )
 
 
+def cold_calls(name: str, scene, X_WG: np.ndarray, args) -> dict:
+    """Before and after cold calls, each in a fresh process (``cold_lift_call.py``), interleaved.
+
+    The object is the data set file's (``--dataset``) or the library's; the poses go through a
+    temporary .npy file.
+    """
+    script = Path(__file__).with_name("cold_lift_call.py")
+    runs = {"before": [], "after": []}
+    reasons = {}
+    with tempfile.TemporaryDirectory() as folder:
+        poses = Path(folder) / "poses.npy"
+        np.save(poses, X_WG)
+        if args.dataset:
+            where = ["--source", str(Path(args.dataset) / f"{name}.h5")]
+        else:
+            where = ["--library", name, "--object-seed", str(args.seed), "--grippers"]
+            where += [g.name for g in scene.grippers]
+        for _ in range(args.cold_repeats):
+            for case in ("before", "after"):
+                command = [sys.executable, str(script), str(poses), *where]
+                command += ["--workers", str(args.workers), "--seed", str(args.seed)]
+                command += ["--before"] if case == "before" else []
+                output = subprocess.run(command, check=True, capture_output=True, text=True)
+                record = json.loads(output.stdout.strip().splitlines()[-1])
+                runs[case].append((record["wall_s"], record["cpu_s"]))
+                reasons[case] = np.array(record["reason"], dtype=object)
+
+    def median(case: str) -> tuple[float, float]:
+        return tuple(statistics.median(run[k] for run in runs[case]) for k in (0, 1))
+
+    return {
+        "object": name,
+        "pairs": len(X_WG),
+        "repeats": args.cold_repeats,
+        "before_wall_cpu_s": median("before"),
+        "after_wall_cpu_s": median("after"),
+        "before_runs_wall_cpu_s": runs["before"],
+        "after_runs_wall_cpu_s": runs["after"],
+        "before_episodes_per_s": len(X_WG) / median("before")[0],
+        "after_episodes_per_s": len(X_WG) / median("after")[0],
+        "identical_success": float(
+            np.mean((reasons["before"] == "held") == (reasons["after"] == "held"))
+        ),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", nargs="+", default=DEFAULT_OBJECTS)
     parser.add_argument("--dataset", help="folder of data set files to draw the pairs from")
     parser.add_argument("--pairs-per-object", type=int, default=10)
     parser.add_argument("--cold-pairs", type=int, default=12, help="pairs of the cold call")
+    parser.add_argument("--cold-repeats", type=int, default=3, help="fresh processes per case")
     parser.add_argument("--grippers", nargs=2, default=["panda_hand", "robotiq_2f85"])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--agreement", action="store_true", help="also run the 1 ms reference")
@@ -215,29 +268,22 @@ def main() -> None:
 
     if cold is not None:
         name, scene, X_WG = cold
-        start, cpu = time.perf_counter(), _cpu_seconds()
-        with lift_worker_pool(args.workers) as pool:
-            cold_before = simulate_lift(
-                scene, X_WG, config=before_config, seed=args.seed, executor=pool
-            )
-        cost_before = (time.perf_counter() - start, _cpu_seconds() - cpu)
-        start, cpu = time.perf_counter(), _cpu_seconds()
-        cold_after = simulate_lift(scene, X_WG, workers=args.workers, seed=args.seed)
-        cost_after = (time.perf_counter() - start, _cpu_seconds() - cpu)
-        figures["cold"] = {
-            "object": name,
-            "pairs": len(X_WG),
-            "before_wall_cpu_s": cost_before,
-            "after_wall_cpu_s": cost_after,
-            "before_episodes_per_s": len(X_WG) / cost_before[0],
-            "after_episodes_per_s": len(X_WG) / cost_after[0],
-            "identical_success": float(np.mean(cold_before.success == cold_after.success)),
-        }
+        figures["cold"] = cold_calls(name, scene, X_WG, args)
+        c = figures["cold"]
         print(
             _ratio_line(
-                f"cold call, {len(X_WG)} pairs of {name}", cost_before, cost_after, len(X_WG)
+                f"cold call in a fresh process, {len(X_WG)} pairs of {name} (median of "
+                f"{args.cold_repeats})",
+                c["before_wall_cpu_s"],
+                c["after_wall_cpu_s"],
+                len(X_WG),
             )
-            + f"; identical success {100 * figures['cold']['identical_success']:.0f}%"
+            + f"; identical success {100 * c['identical_success']:.0f}%"
+        )
+        print(
+            "  after, every run: "
+            + ", ".join(f"{len(X_WG) / wall:.2f}" for wall, _ in c["after_runs_wall_cpu_s"])
+            + " pair-episodes/s"
         )
 
     def run(cfg, executor):

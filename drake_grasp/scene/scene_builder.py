@@ -3,14 +3,18 @@
 These builders are shared by every diagram that holds an object and two grippers (the contact
 query scene, the lift simulation): one place decides how the object's mass properties, its true
 mesh and the friction of every contact pair enter Drake.
+
+The object enters as an :class:`ObjectBody`, the plain value of what its Drake body is built
+from (the mesh as OBJ text, the mass properties, the friction). It is what lift tasks carry to
+worker processes, so that a worker builds its diagram without importing trimesh.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 from pydrake.common import MemoryFile
 from pydrake.geometry import (
     AddRigidHydroelasticProperties,
@@ -33,9 +37,52 @@ from pydrake.multibody.tree import (
 )
 
 from drake_grasp.grippers import GripperSpec
-from drake_grasp.objects import GraspObject
+
+if TYPE_CHECKING:
+    from drake_grasp.objects import GraspObject
 
 ARM_NAMES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class ObjectBody:
+    """What the object's Drake body is built from: a picklable value without trimesh.
+
+    Attributes:
+        name: the object's name (model instance and body names derive from it).
+        mesh_obj: the true triangle mesh in W (m) as Wavefront OBJ text, exactly as trimesh
+            exports the object's mesh.
+        mesh_hash: the object's ``mesh_hash`` (identifies the geometry for diagram caches).
+        mass: kg.
+        com: (3,) p_WBcm, centre of mass in W, m.
+        inertia: (3, 3) I_BBcm_W, rotational inertia about the centre of mass in W, kg m^2.
+        friction: Coulomb coefficient mu of the surface.
+    """
+
+    name: str
+    mesh_obj: str
+    mesh_hash: str
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    friction: float
+
+    @staticmethod
+    def of(obj: GraspObject | ObjectBody) -> ObjectBody:
+        """The body of a ``GraspObject`` (an ``ObjectBody`` is returned as it is)."""
+        if isinstance(obj, ObjectBody):
+            return obj
+        return ObjectBody(
+            name=str(obj.name),
+            mesh_obj=obj.mesh.export(
+                file_type="obj", include_normals=False, include_color=False, include_texture=False
+            ),
+            mesh_hash=str(obj.mesh_hash),
+            mass=float(obj.mass),
+            com=np.asarray(obj.com, dtype=float),
+            inertia=np.asarray(obj.inertia, dtype=float),
+            friction=float(obj.friction),
+        )
 
 
 @dataclass(frozen=True)
@@ -71,16 +118,8 @@ def collision_geometry_ids_by_name(
     return ids
 
 
-def mesh_as_drake_shape(mesh: trimesh.Trimesh, name: str) -> Mesh:
-    """Wraps a triangle mesh (metres, in its own frame) as an in-memory Drake Mesh shape."""
-    obj_text = trimesh.exchange.obj.export_obj(
-        mesh, include_normals=False, include_color=False, include_texture=False
-    )
-    return Mesh(InMemoryMesh(mesh_file=MemoryFile(obj_text, ".obj", f"{name}.obj")))
-
-
 def add_object(
-    plant: MultibodyPlant, obj: GraspObject, *, name: str = "object"
+    plant: MultibodyPlant, obj: GraspObject | ObjectBody, *, name: str = "object"
 ) -> tuple[RigidBody, GeometryId]:
     """Adds the object as a free body whose frame coincides with W at the zero pose.
 
@@ -90,12 +129,14 @@ def add_object(
 
     Args:
         plant: a plant that is not finalized, registered with a SceneGraph.
-        obj: a ``GraspObject`` (mesh in W, mass kg, com m, inertia kg m^2 about the com, friction).
+        obj: a ``GraspObject`` (mesh in W, mass kg, com m, inertia kg m^2 about the com,
+            friction), or its ``ObjectBody``.
         name: model instance and body name.
 
     Returns:
         The object's body and its collision geometry id.
     """
+    obj = ObjectBody.of(obj)
     model_instance = plant.AddModelInstance(name)
     inertia = np.asarray(obj.inertia, dtype=float)
     I_BBcm_B = RotationalInertia(
@@ -105,7 +146,7 @@ def add_object(
         float(obj.mass), np.asarray(obj.com, dtype=float), I_BBcm_B
     )
     body = plant.AddRigidBody(name, model_instance, M_BBo_B)
-    shape = mesh_as_drake_shape(obj.mesh, name)
+    shape = Mesh(InMemoryMesh(mesh_file=MemoryFile(obj.mesh_obj, ".obj", f"{name}.obj")))
     properties = ProximityProperties()
     # The resolution hint is unused for a rigid mesh (its triangles are used as they are).
     AddRigidHydroelasticProperties(0.01, properties)

@@ -38,6 +38,7 @@ from drake_grasp.poses import validate_poses
 from drake_grasp.processes import process_pool
 from drake_grasp.protocols import ContactScene
 from drake_grasp.ray_session import ray_session
+from drake_grasp.scene.scene_builder import ObjectBody
 from drake_grasp.simulation.lift_protocol import (
     REASON_INITIAL_PENETRATION,
     DisturbanceConfig,
@@ -47,10 +48,11 @@ from drake_grasp.simulation.lift_protocol import (
 from drake_grasp.simulation.lift_simulator import LiftSimulator
 
 # Most pairs per task: large enough that sending the object to a worker is negligible next to the
-# episodes (about 1 s each); a batch is cut into at least TASKS_PER_WORKER tasks per worker so that
-# the load stays balanced when episodes end early.
+# episodes (0.2-1 s each); a batch is cut into at least TASKS_PER_WORKER tasks per worker so that
+# the load stays balanced when episodes end early (a batch of 16 pairs or fewer on 2 workers
+# goes one pair per task: the last task then keeps one process busy for one episode at most).
 MAX_CHUNK_SIZE = 8
-TASKS_PER_WORKER = 4
+TASKS_PER_WORKER = 8
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,8 @@ class LiftTask:
     """One chunk of lift episodes, a picklable value for a worker process.
 
     Attributes:
-        obj: the object (``GraspObject``).
+        obj: the object's ``ObjectBody`` (mesh, mass properties, friction; a worker unpickles
+            it without importing trimesh).
         grippers: the (left, right) gripper specs.
         config: the lift protocol.
         X_WG: (K, 2, 4, 4) the chunk's grasp pairs, in W.
@@ -69,7 +72,7 @@ class LiftTask:
         masses: (K,) kg, the load of each pair (``LoadConfig``).
     """
 
-    obj: object
+    obj: ObjectBody
     grippers: tuple[GripperSpec, GripperSpec]
     config: LiftConfig
     X_WG: np.ndarray
@@ -202,7 +205,7 @@ def simulate_lift(
         ray_address: run the tasks as Ray tasks, as the data set pipeline does ("local" starts
             a cluster of ``workers`` CPUs; "auto" or "ray://host:port" joins one). Ray's worker
             processes persist, so each builds its diagrams once.
-        chunk_size: pairs per task; by default at most 8, and small enough for 4 tasks per
+        chunk_size: pairs per task; by default at most 8, and small enough for 8 tasks per
             worker.
         capacity: (N,) kg, each pair's capacity (the largest mass it holds), computed by the
             caller (e.g. with the force-closure solver); needed when ``config.load.mode`` is
@@ -228,9 +231,10 @@ def simulate_lift(
         chunk_size = int(
             np.clip(np.ceil(len(to_simulate) / (TASKS_PER_WORKER * workers)), 1, MAX_CHUNK_SIZE)
         )
+    body = ObjectBody.of(scene.obj)
     tasks = [
         LiftTask(
-            obj=scene.obj,
+            obj=body,
             grippers=tuple(scene.grippers),
             config=config,
             X_WG=X_WG[chunk],
