@@ -9,13 +9,14 @@ wrote them. Then, in one run, before and after (and their ratio):
 - cold: one ``simulate_lift(scene, X_WG)`` call on ``--cold-pairs`` pairs of the first object,
   each in a fresh process (``cold_lift_call.py``, a script that imports only ``drake_grasp`` at
   its top, as a user's would), pool start-up and diagram builds included; ``--cold-repeats``
-  runs of each, interleaved, medians reported. Before: ``LiftConfig(stop_on_slip=False,
-  stop_when_settled=False)`` on a freshly opened ``lift_worker_pool`` of ``--workers``
+  runs of each, interleaved, medians reported. Before: ``before_lift_config`` (no early
+  stops, sampled output ports) on a freshly opened ``lift_worker_pool`` of ``--workers``
   processes (the caller waits), as ``simulate_lift`` ran before. After: the default call
-  (``LiftConfig()``: slips stop once decided, held episodes once settled; the caller simulates
-  while ``--workers - 1`` spawned workers start);
+  (``LiftConfig()``: slips stop once decided, held episodes once settled, output ports not
+  sampled; the caller simulates while ``--workers - 1`` spawned workers start). The workers'
+  lean imports are the code's, so they serve both;
 - warm: all pairs of all objects on one kept-open pool of ``--workers`` processes, start-up
-  excluded, before (no early stops) and after (default);
+  excluded, before (``before_lift_config``) and after (default);
 - with ``--agreement``: the same pairs with the careful reference (``reference_lift_config``,
   1 ms steps, every episode run to its end or drop), and the share of identical outcomes
   (success) and reasons of before and after.
@@ -172,6 +173,12 @@ def _ratio_line(label: str, before: tuple, after: tuple, pairs: int) -> str:
     )
 
 
+def before_lift_config(config: LiftConfig) -> LiftConfig:
+    """The path before the speed-ups: no early stops, sampled output ports (same trajectory)."""
+    config = dataclasses.replace(config, stop_on_slip=False, stop_when_settled=False)
+    return config.with_plant(use_sampled_output_ports=True)
+
+
 def cold_calls(name: str, scene, X_WG: np.ndarray, args) -> dict:
     """Before and after cold calls, each in a fresh process (``cold_lift_call.py``), interleaved.
 
@@ -233,7 +240,7 @@ def main() -> None:
     args = parser.parse_args()
 
     after_config = LiftConfig()
-    before_config = dataclasses.replace(after_config, stop_on_slip=False, stop_when_settled=False)
+    before_config = before_lift_config(after_config)
     grippers = tuple(dg.load_gripper(g) for g in args.grippers)
     if args.dataset:
         sources = dataset_scenes_and_pairs(

@@ -38,7 +38,8 @@ def main() -> None:
     parser.add_argument(
         "--before",
         action="store_true",
-        help="the path before the speed-ups: no early stops, a freshly opened pool, caller idle",
+        help="the path before the speed-ups: no early stops, sampled output ports, a freshly "
+        "opened pool, caller idle",
     )
     args = parser.parse_args()
     if args.source:
@@ -57,6 +58,7 @@ def main() -> None:
     start, cpu = time.perf_counter(), cpu_seconds()
     if args.before:
         config = dataclasses.replace(LiftConfig(), stop_on_slip=False, stop_when_settled=False)
+        config = config.with_plant(use_sampled_output_ports=True)
         with lift_worker_pool(args.workers) as pool:
             result = dg.simulate_lift(scene, X_WG, config=config, seed=args.seed, executor=pool)
     else:

@@ -105,7 +105,7 @@ def test_simulators_are_built_once_per_mesh_and_reused_across_masses(box_path, p
     first = cache.get(box(box_path, 2.0), (panda, panda), config)
     second = cache.get(box(box_path, 7.0), (panda, panda), config)
     assert first is second and cache.builds == 1
-    cache.get(box(box_path, 2.0), (panda, panda), config.with_time_step(1e-3))
+    cache.get(box(box_path, 2.0), (panda, panda), config.with_plant(time_step=1e-3))
     assert cache.builds == 2
 
 

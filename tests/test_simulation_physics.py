@@ -107,9 +107,14 @@ def test_contact_forces_are_the_grip_force_and_carry_the_weight(simulator, box_p
     normal = np.linalg.norm(f_W[hold][:, :, :2], axis=2)
     np.testing.assert_allclose(normal, panda.grip_force, rtol=0.05)
     np.testing.assert_allclose(f_W[hold][:, :, 2].sum(axis=1), obj.mass * G, rtol=0.02)
-    # Weightless while closing: the pads carry no vertical load.
+    # Weightless while closing: the pads carry no vertical load, but for the one step in which
+    # they strike the box (fingers at 0.2 m/s; its impulse, -2.5 N over 4 ms, has a vertical
+    # part). The recorded force is that of the step starting at each check, and the first
+    # check, 0.05 s, is the strike here.
     closing = t <= simulator.config.close_duration
-    assert np.abs(f_W[closing][:, :, 2].sum(axis=1)).max() < 0.05 * obj.mass * G
+    vertical = np.abs(f_W[closing][:, :, 2].sum(axis=1))
+    assert vertical[0] < 0.1 * obj.mass * G
+    assert vertical[1:].max() < 0.01 * obj.mass * G
 
 
 def test_one_gripper_on_nothing_drops_a_6_kg_object(box_path, panda):

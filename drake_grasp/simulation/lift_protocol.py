@@ -59,12 +59,18 @@ def default_lift_plant_config() -> MultibodyPlantConfig:
     reference (``reference_lift_config``) on 110 pairs drawn from data set files built by the
     pipeline: 96.4 % identical outcomes, where 4.5 ms gave 94.5 %, 5 ms 93.6 % and 6 ms 94.5 %
     (on 110 randomly paired antipodal grasps 6 ms had given 98.2 %; benchmarks/RESULTS.md).
+
+    The output ports are not sampled: an episode reads contact results at a few checks only,
+    and sampled ports store every step's (7 % of an episode's time; the trajectory is the same
+    to the bit). Recorded pad forces are then those of the step that starts at each check
+    rather than of the step that ended there.
     """
     return MultibodyPlantConfig(
         time_step=4.0e-3,
         discrete_contact_approximation="sap",
         contact_model="hydroelastic_with_fallback",
         sap_near_rigid_threshold=SAP_NEAR_RIGID_THRESHOLD,
+        use_sampled_output_ports=False,
     )
 
 
@@ -389,9 +395,12 @@ class LiftConfig:
         shake = self.shake.duration if self.shake is not None else 0.0
         return self.shake_start + shake
 
-    def with_time_step(self, time_step: float) -> "LiftConfig":
-        """A copy with another plant time step (e.g. the careful reference)."""
-        plant = MultibodyPlantConfig(**{**_struct_fields(self.plant), "time_step": time_step})
+    def with_plant(self, **fields) -> "LiftConfig":
+        """A copy whose plant config has these ``MultibodyPlantConfig`` fields changed.
+
+        For example ``with_plant(time_step=1e-3)``, the careful reference's step.
+        """
+        plant = MultibodyPlantConfig(**{**_struct_fields(self.plant), **fields})
         return dataclasses.replace(self, plant=plant)
 
     def cache_key(self) -> str:
@@ -422,7 +431,7 @@ def reference_lift_config(config: LiftConfig | None = None) -> LiftConfig:
     Every episode runs to its end or its drop (``stop_on_slip`` and ``stop_when_settled`` off),
     so the reference also checks the early stops.
     """
-    reference = (config or LiftConfig()).with_time_step(REFERENCE_TIME_STEP)
+    reference = (config or LiftConfig()).with_plant(time_step=REFERENCE_TIME_STEP)
     return dataclasses.replace(reference, stop_on_slip=False, stop_when_settled=False)
 
 
@@ -444,8 +453,10 @@ class LiftResult:
         end_time: (N,) s, simulated time at which each episode ended.
         forces_time: (T,) s, sample times of ``forces`` (None unless forces were recorded).
         forces: (N, T, 4, 3) N, f_W: total contact force of each finger pad on the object
-            [left finger 1, left finger 2, right finger 1, right finger 2] expressed in W,
-            zero where the episode had ended (None unless recorded).
+            [left finger 1, left finger 2, right finger 1, right finger 2] expressed in W, over
+            the plant step that starts at each sample time (the step that ends there when
+            ``plant.use_sampled_output_ports`` is on); zero where the episode had ended (None
+            unless recorded).
     """
 
     success: np.ndarray
