@@ -19,15 +19,12 @@ import numpy as np
 import drake_grasp
 from learning.dagdiff_sampler import sample_pairs
 from learning.generation import (
-    check_one_object,
     checkpoint_meta,
-    generation_object,
-    shipped_checkpoint,
+    load_generator,
     write_generation,
 )
 from learning.models import gripper_query_points
 from learning.samplers import energy_filter
-from learning.trainer import load_checkpoint
 
 
 @dataclass
@@ -99,9 +96,17 @@ def generate(
             guidance asked of a head that was not trained; a cloud of the wrong shape.
         FileNotFoundError: no checkpoint file.
     """
-    ckpt = Path(shipped_checkpoint("dagdiff") if ckpt is None else ckpt)
-    check_one_object(object=object, mesh=mesh, points=points)
-    model, config, state = load_checkpoint(ckpt, device=device, learner="dagdiff")
+    ckpt, model, config, state, source = load_generator(
+        ckpt,
+        "dagdiff",
+        device=device,
+        object=object,
+        object_seed=object_seed,
+        mesh=mesh,
+        scale=scale,
+        points=points,
+        seed=seed,
+    )
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
         raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
@@ -111,15 +116,6 @@ def generate(
     trained = [bool(v) for v in model.heads_trained]
     fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
     collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
-    source = generation_object(
-        object=object,
-        object_seed=object_seed,
-        mesh=mesh,
-        scale=scale,
-        points=points,
-        num_points=config.data.num_points,
-        seed=seed,
-    )
     cloud = source.cloud
     quantile = config.sampler.energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)

@@ -12,6 +12,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -33,7 +34,7 @@ from learning.samplers import (
     region_pairs,
 )
 from learning.se3 import nearest_rotation
-from learning.trainer import checkpoint_learner, load_checkpoint
+from learning.trainer import load_checkpoint
 
 
 @dataclass
@@ -343,6 +344,64 @@ def shipped_checkpoint(learner: str = "cgdf") -> Path:
     return path
 
 
+class LoadedGenerator(NamedTuple):
+    """A generator's checkpoint and the object it samples on (``load_generator``).
+
+    Attributes:
+        ckpt: the checkpoint file. model: its model, in eval mode. config: its config.
+        state: the checkpoint record. source: the object and its cloud.
+    """
+
+    ckpt: Path
+    model: torch.nn.Module
+    config: object
+    state: dict
+    source: GenerationObject
+
+
+def load_generator(
+    ckpt: str | os.PathLike | None,
+    learner: str,
+    *,
+    device: str,
+    object: str | None,  # noqa: A002 (the command line's --object)
+    object_seed: int,
+    mesh: str | os.PathLike | None,
+    scale: float | None,
+    points: np.ndarray | str | os.PathLike | None,
+    seed: int,
+) -> LoadedGenerator:
+    """What every ``generate`` starts from: ``learner``'s checkpoint and the object's cloud.
+
+    The object arguments are checked before the checkpoint loads; the cloud has the config's
+    ``data.num_points`` points, drawn with ``seed`` (``generation_object``).
+
+    Args:
+        ckpt: the checkpoint; None for the learner's shipped ``small`` one.
+        learner: the learner the checkpoint must be of.
+        device: "cpu", "cuda" or "auto".
+        object, object_seed, mesh, scale, points, seed: as ``generation_object``.
+
+    Raises:
+        ValueError: not exactly one of object, mesh and points; a checkpoint of another
+            learner (naming both).
+        FileNotFoundError: no checkpoint file (or none shipped for the learner).
+    """
+    check_one_object(object=object, mesh=mesh, points=points)
+    ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
+    model, config, state = load_checkpoint(ckpt, device=device, learner=learner)
+    source = generation_object(
+        object=object,
+        object_seed=object_seed,
+        mesh=mesh,
+        scale=scale,
+        points=points,
+        num_points=config.data.num_points,
+        seed=seed,
+    )
+    return LoadedGenerator(ckpt, model, config, state, source)
+
+
 def generate(
     ckpt: str | os.PathLike | None = None,
     *,
@@ -386,25 +445,19 @@ def generate(
             regions, or two without ``pairs``; a checkpoint of another learner.
         FileNotFoundError: no checkpoint file (or none shipped for the learner).
     """
-    check_one_object(object=object, mesh=mesh, points=points)
-    ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
     check_learner(learner)
-    model, config, state = load_checkpoint(ckpt, device=device)
-    if checkpoint_learner(state) != learner:
-        raise ValueError(
-            f"checkpoint {str(ckpt)!r} is a {checkpoint_learner(state)} checkpoint, not "
-            f"{learner}; generate with drake-grasp generate {checkpoint_learner(state)}"
-        )
-    gripper = drake_grasp.load_gripper(state["gripper"])
-    source = generation_object(
+    ckpt, model, config, state, source = load_generator(
+        ckpt,
+        learner,
+        device=device,
         object=object,
         object_seed=object_seed,
         mesh=mesh,
         scale=scale,
         points=points,
-        num_points=config.data.num_points,
         seed=seed,
     )
+    gripper = drake_grasp.load_gripper(state["gripper"])
     cloud = source.cloud
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")

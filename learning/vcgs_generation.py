@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,14 +23,12 @@ import drake_grasp
 from learning.generation import (
     GenerationResult,
     checkpoint_meta,
-    generation_object,
+    load_generator,
     region_parts,
-    shipped_checkpoint,
     single_arm_result,
 )
 from learning.samplers import TargetRegion
 from learning.se3 import nearest_rotation
-from learning.trainer import load_checkpoint
 from learning.vcgs import VCGS, sample, sample_count
 from learning.vcgs_training import region_mask
 
@@ -111,15 +108,15 @@ def generate(
             without ``pairs``; a checkpoint of another learner (naming it).
         FileNotFoundError: no checkpoint file.
     """
-    ckpt = Path(shipped_checkpoint("vcgs") if ckpt is None else ckpt)
-    model, config, state = load_checkpoint(ckpt, device=device, learner="vcgs")
-    source = generation_object(
+    ckpt, model, config, state, source = load_generator(
+        ckpt,
+        "vcgs",
+        device=device,
         object=object,
         object_seed=object_seed,
         mesh=mesh,
         scale=scale,
         points=points,
-        num_points=config.data.num_points,
         seed=seed,
     )
     gripper = drake_grasp.load_gripper(state["gripper"])
