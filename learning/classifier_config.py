@@ -26,6 +26,7 @@ from learning.configs import (
     TrainConfig,
     config_from_mapping,
     load_preset_or_yaml,
+    named_preset,
 )
 
 LABEL_SOURCES = ("ours", "da2")
@@ -213,9 +214,7 @@ def check_classifier_config(config: ClassifierConfig, *, where: str = "config") 
 
 def preset_config(name: str) -> ClassifierConfig:
     """A fresh copy of a named preset ("tiny", "small", "paper")."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown config preset {name!r}; choose from {', '.join(PRESETS)}")
-    return PRESETS[name]()
+    return named_preset(PRESETS, name)
 
 
 def config_from_dict(values: dict, *, where: str = "config") -> ClassifierConfig:

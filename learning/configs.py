@@ -265,11 +265,20 @@ def preset_config(name: str, *, learner: str = "cgdf") -> CGDFConfig:
 
     ``learner`` "se3dif" gives the CGDF preset with ``model.encoder = "global"``.
     """
-    if name not in PRESETS:
-        raise ValueError(f"unknown config preset {name!r}; choose from {', '.join(PRESETS)}")
-    config = PRESETS[name]()
+    config = named_preset(PRESETS, name)
     config.model.encoder = LEARNER_ENCODERS[check_learner(learner)]
     return config
+
+
+def named_preset(presets: dict, name: str, *, kind: str = "config"):
+    """A fresh config from ``presets`` (name -> builder), every learner's preset lookup.
+
+    Raises:
+        ValueError: a name that is not a preset (naming ``kind`` and the choices).
+    """
+    if name not in presets:
+        raise ValueError(f"unknown {kind} preset {name!r}; choose from {', '.join(presets)}")
+    return presets[name]()
 
 
 def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "config") -> CGDFConfig:

@@ -42,6 +42,7 @@ from learning.configs import (
     TrainConfig,
     config_from_mapping,
     load_preset_or_yaml,
+    named_preset,
 )
 
 STAGES = ("backbone", "fc", "collision")
@@ -229,9 +230,7 @@ PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
 
 def preset_config(name: str) -> DAGDiffConfig:
     """A fresh copy of a named preset ("tiny", "small", "paper")."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown DAGDiff preset {name!r}; choose from {', '.join(PRESETS)}")
-    return PRESETS[name]()
+    return named_preset(PRESETS, name, kind="DAGDiff")
 
 
 def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConfig:

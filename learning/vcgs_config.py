@@ -17,7 +17,7 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 
-from learning.configs import DataConfig, config_from_mapping, load_preset_or_yaml
+from learning.configs import DataConfig, config_from_mapping, load_preset_or_yaml, named_preset
 
 
 @dataclass
@@ -146,9 +146,7 @@ def preset_config(name: str) -> VCGSConfig:
     Raises:
         ValueError: another name (naming the choices).
     """
-    if name not in PRESETS:
-        raise ValueError(f"unknown VCGS config preset {name!r}; choose from {', '.join(PRESETS)}")
-    return PRESETS[name]()
+    return named_preset(PRESETS, name, kind="VCGS config")
 
 
 def config_from_dict(values: dict, *, where: str = "config") -> VCGSConfig:
