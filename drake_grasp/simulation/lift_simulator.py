@@ -53,7 +53,7 @@ from drake_grasp.simulation.lift_protocol import (
 # linear extrapolation over-estimates the final motion: on 704 episodes of two seeded draws from
 # the 20-object data set, run to their end, the stop would have changed no outcome with any
 # wait from 0.05 s to 0.4 s; 0.1 s ends held episodes at 1.4 s instead of 1.7 s of 2.3 s
-# (benchmarks/RESULTS.md).
+# (benchmarks/settle_replay.py, benchmarks/RESULTS.md).
 SETTLE_WAIT = 0.1
 SETTLE_WINDOW = 0.2
 SETTLE_MARGIN = 0.7
