@@ -19,7 +19,11 @@ import numpy as np
 import drake_grasp
 from learning.dagdiff_sampler import sample_pairs
 from learning.generation import (
+    DEFAULT_CHUNK,
+    SamplingProgress,
     checkpoint_meta,
+    chunk_sizes,
+    derived_seed,
     load_generator,
     write_generation,
 )
@@ -36,6 +40,7 @@ class PairGenerationResult:
         cloud: (P, 3) the cloud the model saw. grippers: (left, right) names.
         fc_guidance, collision_guidance: which guidance the sampler used.
         path: the file written, or None.
+        shortfall: why fewer pairs than asked were kept, or None (all of them).
     """
 
     pairs: np.ndarray
@@ -45,6 +50,7 @@ class PairGenerationResult:
     fc_guidance: bool
     collision_guidance: bool
     path: Path | None
+    shortfall: str | None = None
 
 
 def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt) -> bool:
@@ -73,6 +79,9 @@ def generate(
     fc_guidance: bool | None = None,
     collision_guidance: bool | None = None,
     device: str = "cpu",
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    overwrite: bool = True,
 ) -> PairGenerationResult:
     """Generates n dual-arm pairs on one object with a DAGDiff checkpoint.
 
@@ -86,16 +95,21 @@ def generate(
             ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
         grippers: (left, right) gripper names; None: the checkpoint's. Other grippers move
             their own query points (the model's features are the trained ones).
-        seed: of the cloud draw and the sampler.
+        seed: of the cloud draw and the sampler (the first chunk's; later chunks' are
+            ``derived_seed(seed, chunk index)``).
         fc_guidance, collision_guidance: use the FC / collision head (None: where the
             checkpoint trained it and its config enables it; False: the ablations).
         device: "cpu", "cuda" or "auto".
+        chunk: pair chains run at once (memory is one chunk's). progress: a tqdm bar on stderr.
 
     Raises:
         ValueError: not exactly one of object, mesh and points; a checkpoint of another learner;
-            guidance asked of a head that was not trained; a cloud of the wrong shape.
+            guidance asked of a head that was not trained; a cloud that cannot be used.
         FileNotFoundError: no checkpoint file.
+        IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
+            (found before any sampling; ``overwrite``: an existing file may be replaced).
     """
+    chunk_sizes(1, chunk)
     ckpt, model, config, state, source = load_generator(
         ckpt,
         "dagdiff",
@@ -106,6 +120,8 @@ def generate(
         scale=scale,
         points=points,
         seed=seed,
+        out=out,
+        overwrite=overwrite,
     )
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
@@ -119,18 +135,36 @@ def generate(
     cloud = source.cloud
     quantile = config.sampler.energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
-    X, energy = sample_pairs(
-        model,
-        cloud,
-        chains,
-        config=config,
-        seed=seed,
-        fc_guidance=fc,
-        collision_guidance=collision,
-    )
+    bar = SamplingProgress(chains, chunk=chunk, unit="pair", enabled=progress)
+    X_chunks, energy_chunks = [np.zeros((0, 2, 4, 4))], [np.zeros(0)]
+    try:
+        for index, size in enumerate(chunk_sizes(chains, chunk)):
+            X, energy = sample_pairs(
+                model,
+                cloud,
+                size,
+                config=config,
+                seed=seed if index == 0 else derived_seed(seed, 0, index),
+                fc_guidance=fc,
+                collision_guidance=collision,
+            )
+            X_chunks.append(X)
+            energy_chunks.append(energy)
+            bar(size)
+    finally:
+        bar.close()
+    X, energy = np.concatenate(X_chunks), np.concatenate(energy_chunks)
     keep = np.flatnonzero(energy_filter(energy, quantile))
     keep = keep[np.argsort(energy[keep], kind="stable")][:n]
-    result = PairGenerationResult(X[keep], energy[keep], cloud, names, fc, collision, None)
+    shortfall = None
+    if len(keep) < n:
+        shortfall = (
+            f"only {len(keep)} of {n} pairs: the energy filter (quantile {quantile:g}) kept "
+            f"{len(keep)} of the {chains} sampled"
+        )
+    result = PairGenerationResult(
+        X[keep], energy[keep], cloud, names, fc, collision, None, shortfall=shortfall
+    )
     if out is not None:
         meta = checkpoint_meta("dagdiff", ckpt, state, seed=seed, n=n) | {
             "sampler": dict(vars(config.sampler)),
@@ -140,6 +174,10 @@ def generate(
             "sampled": int(chains),
             "kept": len(keep),
             "pairs": "dagdiff",
+            "chunk": int(chunk),
+            "pairs_asked": int(n),
+            "pairs_made": len(keep),
+            "pairs_short": shortfall,
         }
         result.path = write_generation(
             out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy

@@ -4,12 +4,28 @@ The object is a library object (name, dimension seed), a mesh file (with a scale
 point cloud; its cloud of ``data.num_points`` surface points is drawn with the seed. Sampling
 runs in the object's frame W (the model centres on the cloud mean itself), so the poses written
 are X_WG of the object where it is, and ``drake-grasp evaluate FILE`` scores them as they are.
+
+What is checked before any sampling: the object (a ``--points`` cloud is read and checked like
+a mesh: finite, (P, 3), in metres, enough points), the gripper asked against the checkpoint's,
+the target regions (finite, on the object) and that the output file can be written. Sampling
+runs ``DEFAULT_CHUNK`` chains at a time, so memory does not grow with n; a ``progress`` bar
+shows the chains done and, for n over one chunk, the cost is said up front. Pairs: 2 n singles
+are sampled (n on each of two regions) and paired, each single used once; where they hold fewer
+than n collision-free pairs, the shortfall and its reason are stated (the result's
+``shortfall``, printed by the command, and ``meta/config``'s pairs_asked / pairs_made /
+pairs_short), never silent. The file stores the mesh's hash and scale
+(``drake_grasp.dataset.generated``) and the target regions, so that ``evaluate`` checks the
+object and recomputes TG from the file alone.
 """
 
 from __future__ import annotations
 
+import math
 import os
-from collections.abc import Sequence
+import resource
+import sys
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -19,8 +35,10 @@ import torch
 import trimesh
 
 import drake_grasp
-from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from drake_grasp.dataset.generated import GeneratedGrasps, mesh_sha256, write_generated_file
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
+from drake_grasp.files import writable_file
+from drake_grasp.objects.mesh_loading import MAX_EXTENT_M
 from learning.configs import check_learner
 from learning.data import file_digest
 from learning.samplers import (
@@ -46,6 +64,7 @@ class GenerationResult:
         pairs: (N, 2, 4, 4) or None. pairs_energy: (N,) or None.
         cloud: (P, 3) the cloud the model saw. part: (K, 3) the target part or None.
         path: the file written, or None.
+        shortfall: why fewer pairs than asked were made, or None (all of them).
     """
 
     singles: np.ndarray
@@ -55,6 +74,110 @@ class GenerationResult:
     cloud: np.ndarray
     part: np.ndarray | None
     path: Path | None
+    shortfall: str | None = None
+
+
+DEFAULT_CHUNK = 256
+"""Chains (grasps, or DAGDiff pairs) sampled at once: the bound on generate's memory.
+
+Every chain holds its activations and gradients through each Langevin step, so memory grows
+with the chains run together; running them in chunks of this many keeps it at one chunk's
+whatever n is. 256 keeps a ``small`` model's chunk well under a gigabyte on the CPU while
+still batching the network's work; ``chunk=`` (``--chunk``) trades memory for batching.
+"""
+
+MIN_CLOUD_SHARE = 0.25
+"""A ``--points`` cloud needs at least this share of the model's ``data.num_points``.
+
+The local encoder's features are of k-nearest-neighbour patches at the training density; on a
+surface a patch's radius grows as sqrt(num_points / P), so a quarter of the points doubles it,
+beyond which the features are not those the model was trained on.
+"""
+
+REGION_TOLERANCE_M = TG_THRESHOLD_M
+"""A target region's points may lie at most this far from the object's cloud, m.
+
+TG counts a grasp on target when its centre is within this distance (6 cm) of the region; a
+region point farther than that from every object point is not where any grasp on the object
+can be, so it is a mistake (another frame, other units), not a request.
+"""
+
+
+def chunk_sizes(n: int, chunk: int) -> list[int]:
+    """The sizes of the chunks of n chains run ``chunk`` at a time (the last one shorter)."""
+    if chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk}")
+    return [min(chunk, n - start) for start in range(0, n, chunk)]
+
+
+def derived_seed(seed: int, *keys: int) -> int:
+    """A seed for a further chunk of a run with ``seed``, unlike any other run's.
+
+    (``seed + 1`` would repeat the run with seed + 1.)
+    """
+    return int(np.random.SeedSequence([int(seed) % 2**64, *keys]).generate_state(1)[0])
+
+
+class SamplingProgress:
+    """A tqdm bar on stderr over the chains sampled; for n over one chunk, the cost up front.
+
+    Before sampling it says how many chunks there will be (memory: one chunk's, whatever n);
+    after the first chunk it says how long the rest will take at that pace and the peak memory
+    so far. Disabled, it says nothing.
+
+    Args:
+        total: chains to sample. chunk: chains per chunk. unit: "grasp" or "pair".
+        enabled: show anything at all.
+    """
+
+    def __init__(self, total: int, *, chunk: int, unit: str = "grasp", enabled: bool = True):
+        from tqdm import tqdm
+
+        self._write = tqdm.write
+        self.enabled = enabled
+        self.bar = tqdm(
+            total=total, desc="generate", unit=unit, file=sys.stderr, disable=not enabled
+        )
+        self.chunk, self.unit, self.done = chunk, unit, 0
+        self.started = time.monotonic()
+        self.chunked = total > chunk
+        if self.chunked:
+            self.say(
+                f"{total} {unit}s to sample, {chunk} at a time ({math.ceil(total / chunk)} "
+                "chunks): memory stays at one chunk's, whatever n; the time is estimated after "
+                "the first chunk"
+            )
+
+    def say(self, line: str) -> None:
+        """Prints ``line`` on stderr above the bar (when enabled)."""
+        if self.enabled:
+            self._write(f"generate: {line}", file=sys.stderr)
+
+    def __call__(self, count: int) -> None:
+        """``count`` more chains are done."""
+        first = self.done == 0
+        self.done += count
+        self.bar.update(count)
+        left = self.bar.total - self.done
+        if first and self.chunked and left > 0:
+            elapsed = time.monotonic() - self.started
+            peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+            self.say(
+                f"the first {count} {self.unit}s took {elapsed:.0f} s: about "
+                f"{_duration(elapsed / count * left)} for the other {left}; peak memory "
+                f"{peak_gb:.1f} GB so far (it does not grow with n)"
+            )
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 def sample_grasps(
@@ -65,13 +188,18 @@ def sample_grasps(
     config,
     seed: int,
     part: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """n grasps (X_WG (n, 4, 4), energy (n,)) on a cloud, part-guided where ``part`` is given.
 
     Args:
         model: a CGDF in eval mode. cloud: (P, 3) in W, m. config: its ``CGDFConfig``.
-        seed: of the initial poses and the Langevin noise.
+        seed: of the initial poses and the Langevin noise (one stream through the chunks: n up
+            to ``chunk`` gives the grasps of one batch of n).
         part: (K, 3) target part in W (eqs. 3.13-3.14: each grasp follows the larger energy).
+        chunk: chains run at once (memory is one chunk's). progress: called with each
+            chunk's size when it is done.
     """
     device = next(model.parameters()).device
     cloud_t = torch.as_tensor(np.asarray(cloud), dtype=torch.float32, device=device)[None]
@@ -94,18 +222,27 @@ def sample_grasps(
         energy_fn = max_energy(energy_fn, energy_in(part_context))
         centre = part_context.centre[0]  # start the chains about the part
     generator = torch.Generator().manual_seed(int(seed))
-    X, energy = langevin(
-        energy_fn,
-        n,
-        sampler=config.sampler,
-        diffusion=config.diffusion,
-        centre=centre,
-        generator=generator,
+    X_chunks, energy_chunks = (
+        [torch.zeros(0, 4, 4, dtype=torch.float64)],
+        [torch.zeros(0, dtype=torch.float64)],
     )
-    X = X.cpu().double()
+    for size in chunk_sizes(n, chunk):
+        X, energy = langevin(
+            energy_fn,
+            size,
+            sampler=config.sampler,
+            diffusion=config.diffusion,
+            centre=centre,
+            generator=generator,
+        )
+        X_chunks.append(X.cpu().double())
+        energy_chunks.append(energy.detach().cpu().double())
+        if progress is not None:
+            progress(size)
+    X = torch.cat(X_chunks)
     # Poses leave in float64 with exact rotations: float32 steps drift by ~1e-7 per step.
     X[:, :3, :3] = nearest_rotation(X[:, :3, :3])
-    return X.numpy(), energy.cpu().double().numpy()
+    return X.numpy(), torch.cat(energy_chunks).double().numpy()
 
 
 @dataclass
@@ -117,6 +254,8 @@ class GenerationObject:
         object_file: library name, mesh path or "" (a bare cloud). object_seed: library
             dimension seed (-1 otherwise). category: library category, "mesh" or "".
         scale: the mesh scale (1 for a library object or a cloud).
+        mesh_sha256: ``drake_grasp.dataset.generated.mesh_sha256`` of the object's mesh as
+            loaded ("" for a bare cloud).
     """
 
     cloud: np.ndarray
@@ -125,6 +264,7 @@ class GenerationObject:
     object_seed: int
     category: str
     scale: float
+    mesh_sha256: str = ""
 
 
 def check_one_object(*, object=None, mesh=None, points=None) -> None:  # noqa: A002
@@ -149,25 +289,126 @@ def generation_object(
     """The object of ``generate``'s --object / --mesh / --points and its seeded cloud.
 
     A library object or mesh gives ``num_points`` surface points drawn with ``seed``; a cloud
-    is used as given.
+    is used as given (``read_cloud``, with at least ``MIN_CLOUD_SHARE`` of ``num_points``).
 
     Raises:
-        ValueError: not exactly one of the three; a cloud that is not (P, 3).
+        ValueError: not exactly one of the three; a cloud that cannot be used (``read_cloud``,
+            ``check_cloud_size``).
     """
     check_one_object(object=object, mesh=mesh, points=points)
     if points is not None:
-        cloud = np.asarray(np.load(points) if not isinstance(points, np.ndarray) else points, float)
-        if cloud.ndim != 2 or cloud.shape[1] != 3:
-            raise ValueError(f"--points: expected a (P, 3) array, got shape {cloud.shape}")
+        cloud = read_cloud(points)
+        check_cloud_size(cloud, num_points, label=_cloud_label(points))
         return GenerationObject(cloud, "cloud", "", -1, "", 1.0)
     if object is not None:
         obj = drake_grasp.load_object(object, seed=object_seed)
         cloud = object_cloud(obj, num_points, seed)
-        return GenerationObject(cloud, f"{object}_s{object_seed}", object, object_seed, object, 1.0)
+        name = f"{object}_s{object_seed}"
+        digest = mesh_sha256(obj.mesh)
+        return GenerationObject(cloud, name, object, object_seed, object, 1.0, digest)
     obj = drake_grasp.load_object(mesh, scale=scale)
     scale_out = 1.0 if scale is None else float(scale)
     cloud = object_cloud(obj, num_points, seed)
-    return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out)
+    digest = mesh_sha256(obj.mesh)
+    return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out, digest)
+
+
+def _cloud_label(points) -> str:
+    return "the --points cloud" if isinstance(points, np.ndarray) else f"--points '{points}'"
+
+
+def read_cloud(points: np.ndarray | str | os.PathLike) -> np.ndarray:
+    """A ``--points`` cloud, (P, 3) in metres, checked as ``load_object`` checks a mesh.
+
+    Args:
+        points: an array, or a ``.npy`` file of one.
+
+    Raises:
+        ValueError: the file cannot be read as one array; not (P, 3); rows with NaN or inf;
+            larger than ``MAX_EXTENT_M`` (millimetres, as for a mesh). Each names the input.
+    """
+    label = _cloud_label(points)
+    if isinstance(points, np.ndarray):
+        cloud = points
+    else:
+        path = Path(points)
+        if not path.is_file():
+            raise FileNotFoundError(f"{label} does not exist (or is not a file)")
+        try:
+            cloud = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise ValueError(
+                f"{label} cannot be read as a .npy array ({type(error).__name__}: {error}); "
+                "save the cloud with numpy.save"
+            ) from error
+        if not isinstance(cloud, np.ndarray):
+            raise ValueError(f"{label} holds several arrays (.npz); save the one (P, 3) cloud")
+    try:
+        cloud = np.asarray(cloud, float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{label} is not numeric ({error})") from error
+    if cloud.ndim != 2 or cloud.shape[1] != 3:
+        raise ValueError(f"{label} has shape {cloud.shape}; expected (P, 3) points in metres")
+    bad = int(np.count_nonzero(~np.isfinite(cloud).all(axis=1)))
+    if bad:
+        raise ValueError(f"{label} has {bad} of {len(cloud)} rows with NaN or inf; drop them")
+    extent = float(np.ptp(cloud, axis=0).max()) if len(cloud) else 0.0
+    if extent > MAX_EXTENT_M:
+        raise ValueError(
+            f"{label} is {extent:.1f} across, more than {MAX_EXTENT_M:g} m: it is in "
+            "millimetres (or centimetres); give the points in metres (divide by 1000, or 100)"
+        )
+    return cloud
+
+
+def check_cloud_size(cloud: np.ndarray, num_points: int, *, label: str) -> None:
+    """Raises ValueError unless ``cloud`` has at least ``MIN_CLOUD_SHARE`` of ``num_points``."""
+    minimum = math.ceil(MIN_CLOUD_SHARE * num_points)
+    if len(cloud) < minimum:
+        raise ValueError(
+            f"{label} has {len(cloud)} points; the model expects {num_points} and accepts "
+            f"at least {minimum}"
+        )
+
+
+def check_grippers(asked: Sequence[str] | None, trained: str, ckpt) -> None:
+    """Refuses a ``--gripper`` that is not the one a single-arm checkpoint was trained for.
+
+    A CGDF, SE(3)-DiF or VCGS checkpoint learnt the grasps of one gripper: its samples are that
+    gripper's, and the file must not name another.
+
+    Raises:
+        ValueError: ``asked`` is not (trained, trained) (naming both and the fix).
+    """
+    if asked is None:
+        return
+    asked = list(asked)
+    if len(asked) != 2 or any(name != trained for name in asked):
+        raise ValueError(
+            f"--gripper {' '.join(asked)}: checkpoint '{ckpt}' was trained for {trained} only "
+            f"(its grasps are {trained}'s); drop --gripper, or train a checkpoint on "
+            f"{' and '.join(dict.fromkeys(asked))} data"
+        )
+
+
+def check_output(out, *, overwrite: bool = True) -> Path | None:
+    """The output file, checked writable before any sampling (None: no file).
+
+    Args:
+        out: the file, or None. overwrite: whether an existing file may be replaced.
+
+    Raises:
+        IsADirectoryError: ``out`` is a folder. NotADirectoryError, PermissionError: its folder
+            cannot be created or written. FileExistsError: it exists and not ``overwrite``.
+    """
+    if out is None:
+        return None
+    out = writable_file(out, flag="--out")
+    if out.exists() and not overwrite:
+        raise FileExistsError(
+            f"--out '{out}' exists; pass --overwrite to replace it, or choose another file"
+        )
+    return out
 
 
 def object_cloud(obj, count: int, seed: int) -> np.ndarray:
@@ -191,13 +432,81 @@ def region_parts(
     regions = target_regions(target_region)
     if len(regions) == 2 and not pairs:
         raise ValueError("two target regions (one per arm) need --pairs")
+    for region in regions:
+        check_region(region, cloud)
     parts = [region.part(cloud, part_points) for region in regions]
     return parts, n if len(parts) == 2 else (2 * n if pairs else n)
 
 
+def check_region(region: TargetRegion, cloud: np.ndarray) -> None:
+    """Refuses a region that is not finite or not on the object.
+
+    A points region's points are the part itself (guidance encodes them, TG measures to them):
+    each must lie within ``REGION_TOLERANCE_M`` of the object's cloud. The centre of a
+    nearest-points region only picks the cloud points nearest to it (an empty bucket's middle
+    picks its floor): it must lie within the cloud's bounding box grown by that tolerance. A
+    ball or box must hold a cloud point (``TargetRegion.part``).
+
+    Raises:
+        ValueError: NaN or inf in the region; a point too far from the object (naming it,
+            its distance and the tolerance).
+    """
+    fields = (region.points, region.low, region.high, region.centre, region.radius)
+    values = [np.asarray(v, float).reshape(-1) for v in fields if v is not None]
+    label = describe_region(region)
+    if not all(np.isfinite(v).all() for v in values):
+        raise ValueError(f"target region {label} has NaN or inf coordinates")
+    cloud = np.asarray(cloud, float)
+    fix = "give the region in metres in the object's frame"
+    if region.points is not None:
+        from scipy.spatial import cKDTree
+
+        points = np.asarray(region.points, float).reshape(-1, 3)
+        distance, _ = cKDTree(cloud).query(points)
+        worst = int(np.argmax(distance))
+        if distance[worst] > REGION_TOLERANCE_M:
+            raise ValueError(
+                f"target region {label}: point ({_point(points[worst])}) is "
+                f"{distance[worst]:.2f} m from the object, more than {REGION_TOLERANCE_M:g} m "
+                f"(TG's threshold); {fix}"
+            )
+    elif region.centre is not None and region.radius is None:
+        low, high = cloud.min(axis=0), cloud.max(axis=0)
+        centre = np.asarray(region.centre, float)
+        outside = float(np.linalg.norm(np.maximum(0.0, np.maximum(low - centre, centre - high))))
+        if outside > REGION_TOLERANCE_M:
+            raise ValueError(
+                f"target region {label} is {outside:.2f} m outside the object's bounding box, "
+                f"more than {REGION_TOLERANCE_M:g} m (TG's threshold); {fix}"
+            )
+
+
+def _point(p_W: np.ndarray) -> str:
+    return ", ".join(f"{v:.3g}" for v in p_W)
+
+
+def describe_region(region: TargetRegion) -> str:
+    """A region as the command line writes it (points: their count)."""
+
+    def text(values) -> str:
+        return ",".join(f"{v:g}" for v in np.asarray(values, float).reshape(-1))
+
+    if region.points is not None:
+        return f"of {len(np.asarray(region.points).reshape(-1, 3))} points"
+    if region.low is not None:
+        return f"'box:{text(region.low)},{text(region.high)}'"
+    if region.radius is not None:
+        return f"'{text(region.centre)},{region.radius:g}'"
+    return f"'{text(region.centre)}'"
+
+
+Draw = Callable[[], tuple[list[np.ndarray], list[np.ndarray], int]]
+"""A single-arm generator's sampling: () -> (X_WG (M_i, 4, 4) and energies (M_i,) of each
+part's kept samples, chains run)."""
+
+
 def single_arm_result(
-    X_parts: list[np.ndarray],
-    energy_parts: list[np.ndarray],
+    draw: Draw,
     parts: list[np.ndarray],
     *,
     source: GenerationObject,
@@ -208,22 +517,42 @@ def single_arm_result(
     out,
     meta: dict,
 ) -> GenerationResult:
-    """A single-arm generator's result from its samples per part: the pairs (``pair_singles``)
-    where asked, and the file written (``meta`` gains kept, regions and the pairing)."""
-    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
-    pair_X = pair_energy = None
+    """A single-arm generator's result: its samples, the pairs where asked, the file written.
+
+    Args:
+        draw: samples the request (``Draw``). parts: the 0, 1 or 2 target parts (stored in
+            the file). n: pairs asked (with ``pairs``).
+        meta: the generator's ``meta/config``; it gains kept, sampled, regions, the pairing,
+            and with ``pairs`` pairs_asked, pairs_made and pairs_short (why fewer, or null).
+    """
+    X_parts, energy_parts, sampled = draw()
+    pair_X = pair_energy = shortfall = None
     if pairs:
         pair_X, pair_energy = pair_singles(
             X_parts, energy_parts, source.cloud, gripper, n, regions=regions
         )
+        if len(pair_X) < n:
+            kept = sum(len(X) for X in X_parts)
+            where = "across the two regions" if len(parts) == 2 else f"among {regions} regions"
+            shortfall = (
+                f"only {len(pair_X)} of {n} pairs: the {kept} grasps kept of {sampled} sampled "
+                f"hold no more pairs {where} whose grippers do not collide (each grasp is used "
+                "once); ask for more, or try another --sample-seed"
+            )
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
     part = np.concatenate(parts) if parts else None
-    result = GenerationResult(X, energy, pair_X, pair_energy, source.cloud, part, None)
+    result = GenerationResult(
+        X, energy, pair_X, pair_energy, source.cloud, part, None, shortfall=shortfall
+    )
     if out is not None:
         meta = meta | {
             "kept": len(X),
+            "sampled": int(sampled),
             "regions": len(parts),
             "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
         }
+        if pairs:
+            meta |= {"pairs_asked": int(n), "pairs_made": len(pair_X), "pairs_short": shortfall}
         result.path = write_generation(
             out,
             source,
@@ -233,6 +562,7 @@ def single_arm_result(
             singles_energy=energy,
             pairs=pair_X,
             pairs_energy=pair_energy,
+            target_regions=parts,
         )
     return result
 
@@ -288,14 +618,21 @@ def write_generation(
     singles_energy: np.ndarray | None = None,
     pairs: np.ndarray | None = None,
     pairs_energy: np.ndarray | None = None,
+    target_regions: Sequence[np.ndarray] = (),
 ) -> Path:
-    """Writes a generated-grasps file of ``source``'s object; ``meta`` gains its "object"."""
+    """Writes a generated-grasps file of ``source``'s object and the target regions sampled on.
+
+    ``meta`` gains its "object": source, seed, name, scale and the mesh's sha256 (for the
+    evaluator's check; none for a bare cloud).
+    """
     meta = meta | {
         "object": {
             "source": source.object_file,
             "object_seed": source.object_seed,
             "name": source.name,
+            "scale": float(source.scale),
         }
+        | ({"mesh_sha256": source.mesh_sha256} if source.mesh_sha256 else {})
     }
     return write_generated_file(
         out,
@@ -310,6 +647,7 @@ def write_generation(
             pairs=pairs,
             pairs_energy=pairs_energy,
             config=meta,
+            target_regions=[np.asarray(region, float) for region in target_regions],
         ),
     )
 
@@ -370,26 +708,38 @@ def load_generator(
     scale: float | None,
     points: np.ndarray | str | os.PathLike | None,
     seed: int,
+    out: str | os.PathLike | None = None,
+    overwrite: bool = True,
 ) -> LoadedGenerator:
     """What every ``generate`` starts from: ``learner``'s checkpoint and the object's cloud.
 
-    The object arguments are checked before the checkpoint loads; the cloud has the config's
-    ``data.num_points`` points, drawn with ``seed`` (``generation_object``).
+    The object arguments and a ``points`` cloud (``read_cloud``) are checked before the
+    checkpoint loads, the output file once it has (a checkpoint of another learner is the
+    first thing to say); the cloud has the config's ``data.num_points`` points, drawn with
+    ``seed`` (``generation_object``).
 
     Args:
         ckpt: the checkpoint; None for the learner's shipped ``small`` one.
         learner: the learner the checkpoint must be of.
         device: "cpu", "cuda" or "auto".
         object, object_seed, mesh, scale, points, seed: as ``generation_object``.
+        out: the file that will be written (checked writable), or None. overwrite: whether
+            an existing ``out`` may be replaced.
 
     Raises:
-        ValueError: not exactly one of object, mesh and points; a checkpoint of another
-            learner (naming both).
-        FileNotFoundError: no checkpoint file (or none shipped for the learner).
+        ValueError: not exactly one of object, mesh and points; a cloud that cannot be used;
+            a checkpoint of another learner (naming both).
+        FileNotFoundError: no checkpoint file (or none shipped for the learner), no cloud file.
+        IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written.
     """
     check_one_object(object=object, mesh=mesh, points=points)
+    cloud = None if points is None else read_cloud(points)
     ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
     model, config, state = load_checkpoint(ckpt, device=device, learner=learner)
+    check_output(out, overwrite=overwrite)
+    if cloud is not None:
+        check_cloud_size(cloud, config.data.num_points, label=_cloud_label(points))
+        points = cloud
     source = generation_object(
         object=object,
         object_seed=object_seed,
@@ -418,6 +768,10 @@ def generate(
     pairs: bool = False,
     seed: int = 0,
     device: str = "cpu",
+    grippers: Sequence[str] | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    overwrite: bool = True,
 ) -> GenerationResult:
     """Generates grasps on one object with a CGDF or SE(3)-DiF checkpoint.
 
@@ -437,15 +791,26 @@ def generate(
         region_mode: "guided" (part-guided diffusion) or "filter" (the naive alternative of
             the sample-efficiency ablation: sample on the whole object, keep the grasps whose
             centre is within the TG threshold, 6 cm, of a part point).
-        pairs: also form dual-arm pairs by the farthest-region heuristic.
+        pairs: also form dual-arm pairs by the farthest-region heuristic (at most n; the
+            result's ``shortfall`` says why where fewer).
         seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
+        grippers: (left, right) asked for; both must be the checkpoint's gripper (None: it).
+        chunk: Langevin chains run at once (``DEFAULT_CHUNK``; memory is one chunk's).
+        progress: a tqdm bar on stderr, and for n over one chunk the cost said up front.
+        overwrite: whether an existing ``out`` may be replaced (the command: ``--overwrite``).
 
     Raises:
-        ValueError: not exactly one of object, mesh and points (naming them); more than two
-            regions, or two without ``pairs``; a checkpoint of another learner.
+        ValueError: not exactly one of object, mesh and points (naming them); a cloud, a
+            gripper or a target region that cannot be used; more than two regions, or two
+            without ``pairs``; a checkpoint of another learner.
         FileNotFoundError: no checkpoint file (or none shipped for the learner).
+        IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
+            (found before any sampling).
     """
     check_learner(learner)
+    if region_mode not in ("guided", "filter"):
+        raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
+    chunk_sizes(1, chunk)
     ckpt, model, config, state, source = load_generator(
         ckpt,
         learner,
@@ -456,47 +821,60 @@ def generate(
         scale=scale,
         points=points,
         seed=seed,
+        out=out,
+        overwrite=overwrite,
     )
+    check_grippers(grippers, state["gripper"], ckpt)
     gripper = drake_grasp.load_gripper(state["gripper"])
     cloud = source.cloud
-    if region_mode not in ("guided", "filter"):
-        raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
     parts, count = region_parts(
         target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
     )
     guided = bool(parts) and region_mode == "guided"
-    sampled = 0
-    X_parts, energy_parts = [], []
-    # Each region's chains get their own seed so that region B's are not region A's copy.
-    for index, part in enumerate(parts or [None]):
-        X, energy = sample_grasps(
-            model, cloud, count, config=config, seed=seed + index, part=part if guided else None
-        )
-        sampled += len(X)
-        keep = energy_filter(energy, config.sampler.energy_quantile)
-        if part is not None and not guided:
-            keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
-        X_parts.append(X[keep])
-        energy_parts.append(energy[keep])
+    bar = SamplingProgress(count * max(1, len(parts)), chunk=chunk, enabled=progress)
+
+    def draw():
+        X_parts, energy_parts = [], []
+        # Each region's chains get their own seed so that region B's are not region A's copy.
+        for index, part in enumerate(parts or [None]):
+            X, energy = sample_grasps(
+                model,
+                cloud,
+                count,
+                config=config,
+                seed=seed + index,
+                part=part if guided else None,
+                chunk=chunk,
+                progress=bar,
+            )
+            keep = energy_filter(energy, config.sampler.energy_quantile)
+            if part is not None and not guided:
+                keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
+            X_parts.append(X[keep])
+            energy_parts.append(energy[keep])
+        return X_parts, energy_parts, count * len(X_parts)
+
     meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
         "sampler": dict(vars(config.sampler)),
         "diffusion": dict(vars(config.diffusion)),
         "part_guided": guided,
         "region_filter": bool(parts) and not guided,
-        "sampled": sampled,
+        "chunk": int(chunk),
     }
-    return single_arm_result(
-        X_parts,
-        energy_parts,
-        parts,
-        source=source,
-        gripper=gripper,
-        n=n,
-        pairs=pairs,
-        regions=config.sampler.regions,
-        out=out,
-        meta=meta,
-    )
+    try:
+        return single_arm_result(
+            draw,
+            parts,
+            source=source,
+            gripper=gripper,
+            n=n,
+            pairs=pairs,
+            regions=config.sampler.regions,
+            out=out,
+            meta=meta,
+        )
+    finally:
+        bar.close()
 
 
 def target_regions(target_region) -> list[TargetRegion]:

@@ -14,15 +14,19 @@ rule (``farthest_region_pairs``) over 2 n grasps, or one region per arm (``regio
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
 
 import drake_grasp
 from learning.generation import (
+    DEFAULT_CHUNK,
     GenerationResult,
+    SamplingProgress,
+    check_grippers,
     checkpoint_meta,
+    chunk_sizes,
     load_generator,
     region_parts,
     single_arm_result,
@@ -41,13 +45,17 @@ def sample_vcgs(
     keep_fraction: float,
     seed: int,
     part: np.ndarray | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """n grasps on a cloud, on a part where given, the evaluator's best of those decoded.
 
     Args:
         model: a VCGS in eval mode. cloud: (P, 3) in W, m. keep_fraction: the evaluator keeps
-            this share of ceil(n / keep_fraction) decoded grasps. seed: of z.
+            this share of ceil(n / keep_fraction) decoded grasps. seed: of z (one stream
+            through the chunks).
         part: (K, 3) target region in W (None: the all-ones mask).
+        chunk: grasps decoded at once. progress: called with each chunk's size when done.
 
     Returns:
         (X_WG (n, 4, 4) float64 with exact rotations, energy (n,) the negated logits, the
@@ -61,8 +69,17 @@ def sample_vcgs(
     mask_t = torch.as_tensor(mask, dtype=torch.float32, device=device)
     count = sample_count(n, keep_fraction)
     generator = torch.Generator().manual_seed(int(seed))
-    X, logits = sample(model, cloud_t, mask_t, count, generator=generator)
-    X, logits = X.cpu().double(), logits.cpu().double()
+    X_chunks, logit_chunks = (
+        [torch.zeros(0, 4, 4, dtype=torch.float64)],
+        [torch.zeros(0, dtype=torch.float64)],
+    )
+    for size in chunk_sizes(count, chunk):
+        X, logits = sample(model, cloud_t, mask_t, size, generator=generator, chunk=chunk)
+        X_chunks.append(X.cpu().double())
+        logit_chunks.append(logits.cpu().double())
+        if progress is not None:
+            progress(size)
+    X, logits = torch.cat(X_chunks), torch.cat(logit_chunks)
     order = torch.argsort(-logits, stable=True)[:n]
     X, logits = X[order], logits[order]
     X[:, :3, :3] = nearest_rotation(X[:, :3, :3])
@@ -84,6 +101,10 @@ def generate(
     pairs: bool = False,
     seed: int = 0,
     device: str = "cpu",
+    grippers: Sequence[str] | None = None,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    overwrite: bool = True,
 ) -> GenerationResult:
     """Generates grasps on one object with a VCGS checkpoint (``drake-grasp train vcgs``).
 
@@ -96,18 +117,25 @@ def generate(
             ``points``, a (P, 3) cloud in m (array or ``.npy``).
         target_region: sample on this region (``TargetRegion`` or its text), or on each of two
             regions, one per arm (with ``pairs``; the singles written are both regions').
-        pairs: also form dual-arm pairs (farthest regions, or across the two regions).
+        pairs: also form dual-arm pairs (farthest regions, or across the two regions; at most
+            n, the result's ``shortfall`` says why where fewer).
         seed: of the cloud draw and of z (region i's samples use seed + i).
         device: "cpu", "cuda" or "auto".
+        grippers: (left, right) asked for; both must be the checkpoint's gripper (None: it).
+        chunk: grasps decoded at once. progress: a tqdm bar on stderr.
 
     Returns:
         A ``GenerationResult`` (energy: the negated evaluator logits).
 
     Raises:
-        ValueError: not exactly one of object, mesh and points; more than two regions, or two
-            without ``pairs``; a checkpoint of another learner (naming it).
+        ValueError: not exactly one of object, mesh and points; a cloud, a gripper or a
+            target region that cannot be used; more than two regions, or two without
+            ``pairs``; a checkpoint of another learner (naming it).
         FileNotFoundError: no checkpoint file.
+        IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
+            (found before any sampling; ``overwrite``: an existing file may be replaced).
     """
+    chunk_sizes(1, chunk)
     ckpt, model, config, state, source = load_generator(
         ckpt,
         "vcgs",
@@ -118,42 +146,57 @@ def generate(
         scale=scale,
         points=points,
         seed=seed,
+        out=out,
+        overwrite=overwrite,
     )
+    check_grippers(grippers, state["gripper"], ckpt)
     gripper = drake_grasp.load_gripper(state["gripper"])
     cloud = source.cloud
     parts, count = region_parts(
         target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
     )
-    decoded = 0
-    X_parts, energy_parts = [], []
-    # Each region's z gets its own seed so that region B's samples are not region A's copy.
-    for index, part in enumerate(parts or [None]):
-        X, energy, sampled = sample_vcgs(
-            model,
-            cloud,
-            count,
-            keep_fraction=config.sampler.keep_fraction,
-            seed=seed + index,
-            part=part,
-        )
-        decoded += sampled
-        X_parts.append(X)
-        energy_parts.append(energy)
+    keep_fraction = config.sampler.keep_fraction
+    bar = SamplingProgress(
+        sample_count(count, keep_fraction) * max(1, len(parts)), chunk=chunk, enabled=progress
+    )
+
+    def draw():
+        decoded = 0
+        X_parts, energy_parts = [], []
+        # Each region's z gets its own seed so that region B's samples are not region A's copy.
+        for index, part in enumerate(parts or [None]):
+            X, energy, sampled = sample_vcgs(
+                model,
+                cloud,
+                count,
+                keep_fraction=keep_fraction,
+                seed=seed + index,
+                part=part,
+                chunk=chunk,
+                progress=bar,
+            )
+            decoded += sampled
+            X_parts.append(X)
+            energy_parts.append(energy)
+        return X_parts, energy_parts, decoded
+
     meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
         "sampler": dict(vars(config.sampler)),
         "latent_dim": int(config.model.latent_dim),
         "region_conditioned": bool(parts),
-        "sampled": decoded,
+        "chunk": int(chunk),
     }
-    return single_arm_result(
-        X_parts,
-        energy_parts,
-        parts,
-        source=source,
-        gripper=gripper,
-        n=n,
-        pairs=pairs,
-        regions=config.sampler.regions,
-        out=out,
-        meta=meta,
-    )
+    try:
+        return single_arm_result(
+            draw,
+            parts,
+            source=source,
+            gripper=gripper,
+            n=n,
+            pairs=pairs,
+            regions=config.sampler.regions,
+            out=out,
+            meta=meta,
+        )
+    finally:
+        bar.close()

@@ -48,7 +48,16 @@ def add_options(evaluate: argparse.ArgumentParser) -> None:
     from drake_grasp.evaluation import TG_THRESHOLD_M
 
     evaluate.add_argument("file", help="grasp file (ours, DG16M, DA2, ACRONYM) or a folder")
-    evaluate.add_argument("--mesh", help="object mesh, for files whose object/file is not here")
+    evaluate.add_argument(
+        "--mesh",
+        help="object mesh, for files whose object/file is not here; a generated file's stored "
+        "mesh hash must match it",
+    )
+    evaluate.add_argument(
+        "--allow-mesh-mismatch",
+        action="store_true",
+        help="evaluate even on a mesh that is not the one a generated file was made on (warned)",
+    )
     mesh = evaluate.add_argument_group("with --mesh (overrides of the file's object values)")
     mesh.add_argument("--scale", type=positive_float, help="mesh scale (0.001 for mm files)")
     mesh.add_argument("--mass", type=positive_float, help="object mass, kg")
@@ -69,14 +78,16 @@ def add_options(evaluate: argparse.ArgumentParser) -> None:
         "--metrics",
         type=_metrics,
         default=METRIC_CHOICES,
-        help="comma-separated subset of fce,gcr,gsr,tg (default: all; tg needs --target-region)",
+        help="comma-separated subset of fce,gcr,gsr,tg (default: all; tg needs --target-region "
+        "or a generated file's stored regions)",
     )
     evaluate.add_argument(
         "--target-region",
         action="append",
         metavar="R",
         help="TG target region: a point 'x,y,z' in W (m) or a file of (K, 3) points (.npy or "
-        "text rows); give it twice for one region per arm (matched in either order)",
+        "text rows); give it twice for one region per arm (matched in either order); default: "
+        "a generated file's stored regions",
     )
     evaluate.add_argument(
         "--tg-threshold",
@@ -109,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from drake_grasp.evaluation import evaluate_path, format_report, parse_target_region
-    from drake_grasp.evaluation.evaluate import grasp_files
+    from drake_grasp.evaluation.evaluate import MESH_MISMATCH_NOTE, grasp_files
     from drake_grasp.evaluation.report import report_to_json
     from drake_grasp.simulation import lift_worker_pool
 
@@ -173,10 +184,15 @@ def run(args: argparse.Namespace) -> int:
                 lift_config=lift_config,
                 mesh_overrides=overrides or None,
                 executor=ProgressExecutor(pool, pairs_bar.update, pairs_bar),
+                allow_mesh_mismatch=args.allow_mesh_mismatch,
             )
     finally:
         files_bar.close()
         pairs_bar.close()
+    for row in report.files:
+        for note in row.notes:
+            if note.startswith(MESH_MISMATCH_NOTE):
+                print(f"drake-grasp: warning: {note}", file=sys.stderr)
     if args.json:
         print_json(report_to_json(report, per_pair=args.per_pair))
     else:

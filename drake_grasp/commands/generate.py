@@ -12,7 +12,14 @@ and paired across the two. The output is a generated-grasps file that ``drake-gr
 FILE`` scores. ``generate dagdiff --ckpt CKPT ... [--gripper LEFT RIGHT]`` samples the pairs
 directly (chapter 5; ``--no-fc-guidance`` and ``--no-collision-guidance`` are its ablations).
 ``generate vcgs --ckpt CKPT ... [--target-region R [--target-region R2]] [--pairs]`` conditions
-the VCGS VAE on the region's mask (``learning.vcgs_generation``).
+the VCGS VAE on the region's mask (``learning.vcgs_generation``). A single-arm checkpoint
+(cgdf, se3dif, vcgs) learnt one gripper: ``--gripper`` must name it (or be left out).
+
+Checked before any sampling, each a one-line error with exit status 2: the output (an existing
+file needs ``--overwrite``; a folder or an unwritable place is refused), the cloud of
+``--points`` (readable, (P, 3), finite, in metres, enough points), the gripper, and the target
+regions (finite, on the object). Sampling runs in chunks (``--chunk``) with a progress bar on
+stderr; with ``--pairs``, fewer pairs than asked are said on stderr and in the file's meta.
 torch is imported only when the command runs.
 """
 
@@ -69,7 +76,8 @@ def register(subparsers) -> None:
         "--gripper",
         nargs=2,
         metavar=("LEFT", "RIGHT"),
-        help="dagdiff: the pair's grippers (default: the checkpoint's)",
+        help="the pair's grippers (default: the checkpoint's); dagdiff moves other grippers' "
+        "query points, the single-arm learners accept only the gripper they were trained for",
     )
     generate.add_argument(
         "--no-fc-guidance", action="store_true", help="dagdiff: sample without the FC head"
@@ -80,7 +88,15 @@ def register(subparsers) -> None:
         help="dagdiff: sample without collision refinement (the ablation)",
     )
     add_torch_options(generate)
+    generate.add_argument(
+        "--chunk",
+        type=positive_int,
+        help="chains sampled at once (default: learning.generation.DEFAULT_CHUNK, 256); memory "
+        "grows with it, not with --n",
+    )
+    generate.add_argument("--no-progress", action="store_true", help="no progress output")
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
+    generate.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     generate.set_defaults(handler=run)
 
 
@@ -88,7 +104,12 @@ def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
     _check_learner_flags(args)
+    from drake_grasp.files import writable_file
+
+    writable_file(args.out, flag="--out")  # before torch; --overwrite once the checkpoint is read
     learning = import_learning(args)
+    from learning.generation import DEFAULT_CHUNK
+
     common = {
         "n": args.n,
         "out": args.out,
@@ -99,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
         "points": args.points,
         "seed": args.sample_seed,
         "device": args.device,
+        "chunk": DEFAULT_CHUNK if args.chunk is None else args.chunk,
+        "progress": not args.no_progress,
+        "overwrite": args.overwrite,
     }
     if args.model == "dagdiff":
         from learning.dagdiff_generation import generate
@@ -110,25 +134,38 @@ def run(args: argparse.Namespace) -> int:
             fc_guidance=False if args.no_fc_guidance else None,
             collision_guidance=False if args.no_collision_guidance else None,
         )
+        _say_shortfall(result.shortfall)
         print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
         return 0
     regions = {"target_region": args.target_region, "pairs": args.pairs}
     if args.model == "vcgs":
-        result = learning.generate_vcgs(args.ckpt, **common, **regions)
+        result = learning.generate_vcgs(args.ckpt, **common, **regions, grippers=args.gripper)
     else:
         result = learning.generate(
-            args.ckpt, learner=args.model, **common, **regions, region_mode=args.region_mode
+            args.ckpt,
+            learner=args.model,
+            **common,
+            **regions,
+            region_mode=args.region_mode,
+            grippers=args.gripper,
         )
+    _say_shortfall(result.shortfall)
     pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
     print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
     return 0
+
+
+def _say_shortfall(shortfall: str | None) -> None:
+    if shortfall is not None:
+        print(f"drake-grasp: generate: {shortfall}", file=sys.stderr)
 
 
 def _check_learner_flags(args: argparse.Namespace) -> None:
     """Refuses the flags the chosen learner has no use for, before torch is imported.
 
     DAGDiff samples pairs directly (no regions, no pairing heuristic); VCGS conditions on the
-    region itself (no --region-mode) and has none of DAGDiff's flags.
+    region itself (no --region-mode); only DAGDiff has guidance heads to switch off. (The
+    gripper is checked against the checkpoint, once it is read.)
     """
     if args.model == "dagdiff" and (
         args.target_region or args.pairs or args.region_mode != "guided"
@@ -136,8 +173,7 @@ def _check_learner_flags(args: argparse.Namespace) -> None:
         raise ValueError(
             "dagdiff generates pairs directly: drop --target-region, --region-mode, --pairs"
         )
-    if args.model == "vcgs":
-        if args.region_mode != "guided":
-            raise ValueError("vcgs conditions on the region itself: drop --region-mode")
-        if args.gripper or args.no_fc_guidance or args.no_collision_guidance:
-            raise ValueError("--gripper, --no-fc-guidance, --no-collision-guidance are dagdiff's")
+    if args.model != "dagdiff" and (args.no_fc_guidance or args.no_collision_guidance):
+        raise ValueError("--no-fc-guidance and --no-collision-guidance are dagdiff's")
+    if args.model == "vcgs" and args.region_mode != "guided":
+        raise ValueError("vcgs conditions on the region itself: drop --region-mode")

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_grasp.dataset import PARTIAL_SUFFIX
+from drake_grasp.dataset.generated import mesh_sha256, read_target_regions
 from drake_grasp.evaluation.metrics import (
     INVALID_POSE,
     METRICS,
@@ -33,6 +34,8 @@ from drake_grasp.evaluation.sources import load_source
 from drake_grasp.scene import GraspScene
 
 GRASP_FILE_SUFFIXES = (".h5", ".hdf5")
+MESH_MISMATCH_NOTE = "mesh mismatch allowed"
+"""How the note of a mesh evaluated despite its hash begins (the command also warns)."""
 
 
 @dataclass
@@ -118,8 +121,13 @@ def evaluate_file(
     lift_config=None,
     mesh_overrides: dict[str, float] | None = None,
     executor=None,
+    allow_mesh_mismatch: bool = False,
 ) -> FileEvaluation:
     """Evaluates one grasp file (ours, DG16M, DA2 or ACRONYM); see ``metrics`` for the rules.
+
+    A generated file that stores its mesh's hash (``drake_grasp.dataset.generated``) is
+    evaluated only on that mesh (``check_object``); one that stores its target regions gives
+    TG without ``target_regions``.
 
     Args:
         path: the grasp file.
@@ -127,7 +135,8 @@ def evaluate_file(
         mesh: the object's mesh, for files whose ``object/file`` is not available here.
         grippers: (left, right) gripper models; default from the file (see ``sources``).
         preset: force-closure preset; default from the file's layout.
-        target_regions: one or two (K, 3) regions in W, m, for TG.
+        target_regions: one or two (K, 3) regions in W, m, for TG (None: the file's stored
+            regions, where it has them).
         tg_threshold: m.
         limit: evaluate only this many pairs (None: all).
         subset: "first" (the first ``limit`` pairs) or "random" (a subset drawn with ``seed``).
@@ -136,6 +145,7 @@ def evaluate_file(
         lift_config: ``LiftConfig`` of GSR.
         mesh_overrides: with ``mesh``: scale=, mass=, friction= of the mesh object.
         executor: an executor with ``map`` for the simulation (see ``simulate_lift``).
+        allow_mesh_mismatch: evaluate even on a mesh whose hash is not the file's (noted).
 
     Returns:
         The file's row. A pose that is not a rigid transform (non-finite, bad bottom row,
@@ -143,17 +153,22 @@ def evaluate_file(
         counted as not collision-free).
 
     Raises:
-        FileNotFoundError, ValueError: the file or its object cannot be read (naming them).
+        FileNotFoundError, ValueError: the file or its object cannot be read (naming them); the
+            object is not the mesh the file's grasps were generated on (``check_object``).
     """
     unknown = sorted(set(metrics) - set(METRICS))
     if unknown:
         raise ValueError(f"unknown metrics {unknown}; choose from {', '.join(METRICS)}")
     source = load_source(path, mesh=mesh, grippers=grippers, mesh_overrides=mesh_overrides)
+    notes = check_object(source, given_mesh=mesh is not None, allow_mismatch=allow_mesh_mismatch)
     preset = preset or source.preset
     data = source.data
+    if "tg" in metrics and not target_regions and data.format == "generated":
+        target_regions = read_target_regions(data.path) or None
+        if target_regions:
+            notes.append(f"TG on the file's {len(target_regions)} stored target region(s)")
     index = select_pairs(len(data), limit, subset=subset, seed=seed)
     scene = GraspScene(source.obj, source.gripper_names)
-    notes = []
     if len(index) < len(data):
         notes.append(f"{len(index)} of {len(data)} pairs evaluated ({subset})")
     X_WG = data.X_WG[index]
@@ -198,6 +213,48 @@ def evaluate_file(
         failures=failure_counts(outcomes),
         notes=notes,
     )
+
+
+def check_object(source, *, given_mesh: bool, allow_mismatch: bool = False) -> list[str]:
+    """Compares the object loaded for a file with the mesh hash the file stores.
+
+    Generated files store ``meta/config`` object.mesh_sha256, the hash of the mesh as loaded
+    (scale included) when the grasps were generated; the object loaded now (``--mesh``, the
+    mesh found next to the file, or the library object rebuilt) must hash the same.
+
+    Args:
+        source: the file's ``EvaluationSource``. given_mesh: the object came from ``--mesh``.
+        allow_mismatch: note a mismatch (``MESH_MISMATCH_NOTE``) instead of refusing it.
+
+    Returns:
+        Notes for the file's row: a mismatch allowed; or, for a given mesh and a generated file
+        with no stored hash (an older one), that nothing was checked.
+
+    Raises:
+        ValueError: the hashes differ and not ``allow_mismatch`` (naming the file, the object,
+            both hashes and the scale, and the fix).
+    """
+    info = source.data.config.get("object", {})
+    stored = info.get("mesh_sha256") if isinstance(info, dict) else None
+    if not stored:
+        if given_mesh and source.data.format == "generated":
+            return ["--mesh not checked: the file stores no mesh hash (an older file)"]
+        return []
+    actual = mesh_sha256(source.obj.mesh)
+    if actual == stored:
+        return []
+    scale = float(info.get("scale", source.data.scale))
+    message = (
+        f"'{source.data.path}': object {source.object_source!r} is not the mesh its grasps "
+        f"were generated on (mesh sha256 {actual[:12]}..., the file's {stored[:12]}... at "
+        f"scale {scale:g})"
+    )
+    if not allow_mismatch:
+        raise ValueError(
+            f"{message}; pass that object's mesh with --mesh (and its --scale), or "
+            "--allow-mesh-mismatch to evaluate on this one anyway"
+        )
+    return [f"{MESH_MISMATCH_NOTE}: {message}"]
 
 
 def grasp_files(folder: Path) -> list[Path]:
