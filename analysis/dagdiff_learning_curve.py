@@ -39,13 +39,11 @@ METRICS = (("fce", "FCE"), ("gsr", "GSR"), ("gcr", "GCR"))
 
 def curve_point(ckpt: Path, args, pool, out: Path) -> dict:
     """One checkpoint's pooled rates over the split, and its training budget."""
-    import torch
-
     import learning
     from learning.generation import object_cloud
-    from learning.trainer import backbone_lineage
+    from learning.trainer import backbone_lineage, read_checkpoint
 
-    record = torch.load(ckpt, map_location="cpu", weights_only=False)
+    record = read_checkpoint(ckpt)
     # Runs written before records held their backbone's: read it where the config names it.
     backbone = record.get("backbone_record") or backbone_lineage(record["config"]["backbone"]) or {}
     # Files and cache entries are per checkpoint: its hash names the method folder.

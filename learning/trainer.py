@@ -18,15 +18,24 @@ DDP's documentation excludes. Each object
 slot of the global batch draws its data and noise from its own generator (seed, step, slot), so
 the processes together compute exactly the one-process step (dropout masks aside: they come
 from each process's own stream). Rank 0 alone writes checkpoints and plots.
+
+A run folder is written by one run at a time (rank 0 holds ``drake_grasp.files.folder_lock``),
+and a run never replaces another's checkpoint unless told to (``overwrite``). Ctrl-C (SIGINT,
+one process) ends the step in progress, saves the checkpoint of the steps done, and raises
+``TrainingInterrupted``; a second Ctrl-C stops at once. Checkpoints are plain data, read with
+``weights_only=True`` (``learning.checkpoint_files``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import platform
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +44,8 @@ import numpy as np
 import torch
 
 import drake_grasp
-from drake_grasp.files import atomic_output
+from drake_grasp.files import atomic_output, folder_lock, writable_folder
+from learning.checkpoint_files import read_checkpoint, save_checkpoint
 from learning.configs import update_dataclass
 from learning.learners import learner_spec
 from learning.models import MODEL_VERSION
@@ -52,6 +62,8 @@ class TrainResult:
         checkpoint: the checkpoint file. steps: total steps done (resumed ones included).
         losses: (steps, L) the learner's losses of every step (``loss_names``, total first).
         seconds: wall-clock seconds of this invocation. dataset_hash: sha256 of the files.
+        new_steps: the steps this invocation trained (0: a resumed run already at ``steps``,
+            left as it was).
     """
 
     checkpoint: Path
@@ -59,6 +71,21 @@ class TrainResult:
     losses: np.ndarray
     seconds: float
     dataset_hash: str
+    new_steps: int = 0
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a run after its checkpoint of the steps done was saved.
+
+    Attributes:
+        checkpoint: the saved checkpoint. step: the steps it holds. total: the steps asked
+            (None: a ``minutes`` budget).
+    """
+
+    def __init__(self, checkpoint: Path, step: int, total: int | None) -> None:
+        of = f" of {total}" if total is not None else ""
+        super().__init__(f"checkpoint of step {step}{of} saved in {checkpoint}; resume it")
+        self.checkpoint, self.step, self.total = checkpoint, step, total
 
 
 def resolve_device(device: str) -> torch.device:
@@ -72,9 +99,36 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def _save_checkpoint(path: Path, state: dict) -> None:
-    with atomic_output(path) as temporary:
-        torch.save(state, temporary)
+@contextlib.contextmanager
+def _interrupt_after_step(enabled: bool):
+    """Yields an event that the first SIGINT sets (instead of raising KeyboardInterrupt).
+
+    The loop checks it between steps, so that the checkpoint it saves holds whole steps (a
+    KeyboardInterrupt raised between ``optimiser.step()`` and the step count would save a model
+    one step ahead of its record). The first SIGINT also restores the previous handler: a
+    second one raises at once. Installed only where Python's own handler is (the main thread;
+    not where SIGINT is ignored or handled by the caller) and ``enabled``.
+    """
+    interrupted = threading.Event()
+    installable = (
+        enabled
+        and threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    )
+    if not installable:
+        yield interrupted
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def on_sigint(signum, frame) -> None:
+        interrupted.set()
+        signal.signal(signal.SIGINT, previous)
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield interrupted
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _plot_curve(path: Path, losses: np.ndarray, names: tuple[str, ...], title: str) -> None:
@@ -125,6 +179,7 @@ def train(
     steps: int | None = None,
     minutes: float | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     seed: int = 0,
     device: str = "cpu",
     progress: bool = True,
@@ -133,7 +188,8 @@ def train(
 
     Args:
         data: data set folder (``drake-grasp build``'s output) or a list of its files.
-        out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``).
+        out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``), locked while
+            the run writes it.
         learner: a name of ``learning.learners.LEARNER_SPECS`` ("cgdf", "se3dif", ...).
         config: preset name, YAML file or config of the learner (None: ``small``, or the
             checkpoint's when resuming).
@@ -141,7 +197,11 @@ def train(
             e.g. ``{"labels": "da2"}``): how command-line flags reach the config.
         steps: total steps (resumed ones included). minutes: train for this long instead
             (one of the two; neither: 1000 steps).
-        resume: continue from ``out``'s checkpoint (its config, data set and seed must match).
+        resume: continue from ``out``'s checkpoint (its config, data set and seed must match);
+            a run already at ``steps`` is returned as it is (``new_steps`` 0), unread data
+            and unwritten checkpoint.
+        overwrite: replace a checkpoint already in ``out`` (without it, and without
+            ``resume``, such a folder is refused).
         seed: of every draw. device: "cpu", "cuda" or "auto".
         progress: tqdm bar on stderr with the loss and the time left.
 
@@ -149,12 +209,18 @@ def train(
         The run's ``TrainResult``.
 
     Raises:
-        ValueError: both steps and minutes; a resume whose checkpoint disagrees (naming what);
-            an unknown learner, or a config that is not the learner's.
+        ValueError: both steps and minutes, or resume and overwrite; a resume whose
+            checkpoint disagrees (naming what); an unknown learner, or a config that is not
+            the learner's; a checkpoint that cannot be read (``CheckpointError``).
         FileNotFoundError: no data, or ``resume`` without a checkpoint.
+        FileExistsError: ``out`` holds a checkpoint and neither ``resume`` nor ``overwrite``.
+        drake_grasp.files.FolderInUseError: another run writes ``out``.
+        TrainingInterrupted: Ctrl-C, after the checkpoint of the steps done was saved.
     """
     if steps is not None and minutes is not None:
         raise ValueError("give --steps or --minutes, not both")
+    if resume and overwrite:
+        raise ValueError("give --resume (continue the run) or --overwrite (replace it), not both")
     spec = learner_spec(learner)
     started = time.monotonic()
     out = Path(out)
@@ -165,170 +231,212 @@ def train(
         cfg = spec.load_config(config)
         return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
 
-    state = None
-    if resume:
-        if not checkpoint_path.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
-        state = read_checkpoint(checkpoint_path)
-        if "optimizer" not in state:
-            raise ValueError(
-                f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
-                "resume from the run folder's own checkpoint"
-            )
-        if checkpoint_learner(state) != learner:
-            raise ValueError(
-                f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume it "
-                f"with drake-grasp train {checkpoint_learner(state)}"
-            )
-        stored = spec.load_config(spec.config_from_dict(state["config"]))
-        if (config is not None or overrides) and requested_config().to_dict() != stored.to_dict():
-            raise ValueError(
-                f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
-                "and other values; resume with the same --config"
-            )
-        if int(state["seed"]) != seed:
-            raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
-        cfg = stored
-    else:
-        cfg = requested_config()
-    dataset = spec.make_dataset(
-        data, cfg, split="train", seed=seed, progress=progress and rank == 0
-    )
-    if state is not None and state["dataset_hash"] != dataset.hash:
-        raise ValueError(
-            f"--resume: the data set changed since {checkpoint_path} (hash "
-            f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
-        )
-    torch.manual_seed(seed)
-    record_fields = spec.dataset_record(dataset)
-    # A head stage's record says how the backbone it was trained on was trained, in turn.
-    record_fields["backbone_record"] = backbone_lineage(getattr(cfg, "backbone", ""))
-    model = spec.build_model(cfg, record_fields)
-    if state is None and spec.prepare_model is not None:
-        spec.prepare_model(model, cfg)
-    model = model.to(torch_device)
-    trained = (
-        list(model.parameters())
-        if spec.trainable_parameters is None
-        else list(spec.trainable_parameters(model, cfg))
-    )
-    optimiser = (
-        torch.optim.Adam(trained, lr=cfg.train.lr)
-        if spec.make_optimiser is None
-        else spec.make_optimiser(trained, cfg)
-    )
-    losses: list[list[float]] = []
-    done = 0
-    seconds_before = 0.0
-    if state is not None:
-        seconds_before = float(state.get("train_seconds", 0.0))
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimizer"])
-        losses = [list(row) for row in state["losses"]]
-        done = int(state["step"])
-    if cfg.train.objects_per_batch % world:
-        raise ValueError(
-            f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
-            f"{world} processes; choose a multiple of {world}"
-        )
-    if world > 1:
-        for tensor in model.state_dict().values():
-            torch.distributed.broadcast(tensor, 0)
     total_steps = steps if steps is not None else (None if minutes is not None else 1000)
-    # --minutes counts training only: the first run's SDF cache may take a while to fill.
-    deadline = time.monotonic() + 60 * minutes if minutes is not None else math.inf
-
-    def save(final: bool) -> None:
-        if rank != 0:
-            return
-        record = {
-            **record_fields,
-            "model": model.state_dict(),
-            "optimizer": optimiser.state_dict(),
-            "step": done,
-            "losses": losses,
-            "loss_names": list(spec.loss_names),
-            "config": cfg.to_dict(),
-            "dataset_hash": dataset.hash,
-            "dataset_files": [o.path.name for o in dataset.objects],
-            "code_version": drake_grasp.__version__,
-            "model_version": MODEL_VERSION,
-            "learner": learner,
-            "torch_version": torch.__version__,
-            "seed": seed,
-            "world_size": world,
-            "train_seconds": seconds_before + time.monotonic() - loop_started,
-            "machine": machine_description(torch_device),
-            "final": final,
-        }
-        out.mkdir(parents=True, exist_ok=True)
-        _save_checkpoint(checkpoint_path, record)
-        with atomic_output(out / "config.json") as temporary:
-            temporary.write_text(json.dumps(cfg.to_dict(), indent=2, sort_keys=True))
-        if losses:
-            _plot_curve(
-                out / CURVE_NAME,
-                np.array(losses),
-                spec.loss_names,
-                f"{spec.display_name} {cfg.preset}, {done} steps",
+    with contextlib.ExitStack() as held:
+        if rank == 0:  # the one writer of the folder
+            writable_folder(out, flag="--out")
+            held.enter_context(folder_lock(out, what=f"drake-grasp train {learner}"))
+        # Checked under the lock: no other run can write a checkpoint between check and use.
+        if not resume and not overwrite and checkpoint_path.exists():
+            raise FileExistsError(
+                f"--out {str(out)!r} already holds a run ({checkpoint_path}); --resume "
+                "continues it, --overwrite replaces it, or choose another folder"
             )
-
-    bar = None
-    if progress and rank == 0:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=total_steps, initial=done, desc=f"train {learner}", file=sys.stderr, unit="step"
+        state = None
+        if resume:
+            if not checkpoint_path.is_file():
+                raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
+            state = read_checkpoint(checkpoint_path)
+            if "optimizer" not in state:
+                raise ValueError(
+                    f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
+                    "resume from the run folder's own checkpoint"
+                )
+            if checkpoint_learner(state) != learner:
+                raise ValueError(
+                    f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume "
+                    f"it with drake-grasp train {checkpoint_learner(state)}"
+                )
+            stored = spec.load_config(spec.config_from_dict(state["config"]))
+            if (config is not None or overrides) and (
+                requested_config().to_dict() != stored.to_dict()
+            ):
+                raise ValueError(
+                    f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
+                    "and other values; resume with the same --config"
+                )
+            if int(state["seed"]) != seed:
+                raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
+            if total_steps is not None and int(state["step"]) >= total_steps:
+                # Nothing to train: the run is left as it is, as build --resume skips a built
+                # object (the command says so).
+                return TrainResult(
+                    checkpoint=checkpoint_path,
+                    steps=int(state["step"]),
+                    losses=np.array(state["losses"], float).reshape(-1, len(spec.loss_names)),
+                    seconds=time.monotonic() - started,
+                    dataset_hash=str(state["dataset_hash"]),
+                    new_steps=0,
+                )
+            cfg = stored
+        else:
+            cfg = requested_config()
+        # A head stage's record says how the backbone it was trained on was trained, in turn;
+        # read before the data set, so that a bad backbone file is found before any work.
+        backbone_record = backbone_lineage(getattr(cfg, "backbone", ""))
+        dataset = spec.make_dataset(
+            data, cfg, split="train", seed=seed, progress=progress and rank == 0
         )
-    last_save = loop_started = time.monotonic()
-    model.train()
-    # This process's object slots of every step's global batch.
-    slots = np.arange(cfg.train.objects_per_batch)[rank::world]
-    while (total_steps is None or done < total_steps) and time.monotonic() < deadline:
-        batch = {
-            k: v.to(torch_device)
-            for k, v in spec.draw_step(dataset, cfg, seed, done, slots).items()
-        }
-        torch.manual_seed(int(np.random.default_rng([seed, done, 2**31]).integers(2**62)) + rank)
-        step_values = spec.step_losses(model, batch, cfg)
-        optimiser.zero_grad(set_to_none=True)
-        step_values[0].backward()
+        if state is not None and state["dataset_hash"] != dataset.hash:
+            raise ValueError(
+                f"--resume: the data set changed since {checkpoint_path} (hash "
+                f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
+            )
+        torch.manual_seed(seed)
+        record_fields = spec.dataset_record(dataset)
+        record_fields["backbone_record"] = backbone_record
+        model = spec.build_model(cfg, record_fields)
+        if state is None and spec.prepare_model is not None:
+            spec.prepare_model(model, cfg)
+        model = model.to(torch_device)
+        trained = (
+            list(model.parameters())
+            if spec.trainable_parameters is None
+            else list(spec.trainable_parameters(model, cfg))
+        )
+        optimiser = (
+            torch.optim.Adam(trained, lr=cfg.train.lr)
+            if spec.make_optimiser is None
+            else spec.make_optimiser(trained, cfg)
+        )
+        losses: list[list[float]] = []
+        done = 0
+        seconds_before = 0.0
+        if state is not None:
+            seconds_before = float(state.get("train_seconds", 0.0))
+            model.load_state_dict(state["model"])
+            optimiser.load_state_dict(state["optimizer"])
+            losses = [[float(v) for v in row] for row in state["losses"]]
+            done = int(state["step"])
+        first_step = done
+        if cfg.train.objects_per_batch % world:
+            raise ValueError(
+                f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
+                f"{world} processes; choose a multiple of {world}"
+            )
         if world > 1:
-            for parameter in trained:
-                if parameter.grad is None:
-                    parameter.grad = torch.zeros_like(parameter)
-                torch.distributed.all_reduce(parameter.grad)
-                parameter.grad /= world
-        if cfg.train.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(trained, cfg.train.grad_clip)
-        optimiser.step()
-        row = torch.stack([value.detach().float() for value in step_values])
-        if world > 1:
-            torch.distributed.all_reduce(row)
-            row = row / world
-        losses.append([float(v) for v in row.cpu()])
-        done += 1
+            for tensor in model.state_dict().values():
+                torch.distributed.broadcast(tensor, 0)
+        # --minutes counts training only: the first run's SDF cache may take a while to fill.
+        deadline = time.monotonic() + 60 * minutes if minutes is not None else math.inf
+
+        def save(final: bool) -> None:
+            if rank != 0:
+                return
+            record = {
+                **record_fields,
+                "model": model.state_dict(),
+                "optimizer": optimiser.state_dict(),
+                "step": done,
+                "losses": losses,
+                "loss_names": list(spec.loss_names),
+                "config": cfg.to_dict(),
+                "dataset_hash": dataset.hash,
+                "dataset_files": [o.path.name for o in dataset.objects],
+                "code_version": drake_grasp.__version__,
+                "model_version": MODEL_VERSION,
+                "learner": learner,
+                "torch_version": str(torch.__version__),
+                "seed": seed,
+                "world_size": world,
+                "train_seconds": seconds_before + time.monotonic() - loop_started,
+                "machine": machine_description(torch_device),
+                "final": final,
+            }
+            save_checkpoint(checkpoint_path, record)
+            with atomic_output(out / "config.json") as temporary:
+                temporary.write_text(json.dumps(cfg.to_dict(), indent=2, sort_keys=True))
+            if losses:
+                _plot_curve(
+                    out / CURVE_NAME,
+                    np.array(losses),
+                    spec.loss_names,
+                    f"{spec.display_name} {cfg.preset}, {done} steps",
+                )
+
+        bar = None
+        if progress and rank == 0:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                total=total_steps,
+                initial=done,
+                desc=f"train {learner}",
+                file=sys.stderr,
+                unit="step",
+            )
+        last_save = loop_started = time.monotonic()
+        model.train()
+        # This process's object slots of every step's global batch.
+        slots = np.arange(cfg.train.objects_per_batch)[rank::world]
+        # Under torchrun the processes would have to agree on where to stop: Ctrl-C is plain.
+        with _interrupt_after_step(world == 1) as interrupted:
+            while (
+                (total_steps is None or done < total_steps)
+                and time.monotonic() < deadline
+                and not interrupted.is_set()
+            ):
+                batch = {
+                    k: v.to(torch_device)
+                    for k, v in spec.draw_step(dataset, cfg, seed, done, slots).items()
+                }
+                generator_seed = np.random.default_rng([seed, done, 2**31]).integers(2**62)
+                torch.manual_seed(int(generator_seed) + rank)
+                step_values = spec.step_losses(model, batch, cfg)
+                optimiser.zero_grad(set_to_none=True)
+                step_values[0].backward()
+                if world > 1:
+                    for parameter in trained:
+                        if parameter.grad is None:
+                            parameter.grad = torch.zeros_like(parameter)
+                        torch.distributed.all_reduce(parameter.grad)
+                        parameter.grad /= world
+                if cfg.train.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(trained, cfg.train.grad_clip)
+                optimiser.step()
+                row = torch.stack([value.detach().float() for value in step_values])
+                if world > 1:
+                    torch.distributed.all_reduce(row)
+                    row = row / world
+                losses.append([float(v) for v in row.cpu()])
+                done += 1
+                if bar is not None:
+                    bar.update(1)
+                    postfix = {"loss": f"{losses[-1][0]:.4f}"}
+                    if minutes is not None:
+                        postfix["left"] = f"{max(0.0, deadline - time.monotonic()) / 60:.1f} min"
+                    bar.set_postfix(postfix, refresh=False)
+                every = cfg.train.checkpoint_steps
+                if time.monotonic() - last_save >= 60 * cfg.train.checkpoint_minutes or (
+                    every > 0 and done % every == 0
+                ):
+                    save(final=False)
+                    last_save = time.monotonic()
+            if interrupted.is_set():
+                if bar is not None:
+                    bar.close()
+                save(final=False)
+                raise TrainingInterrupted(checkpoint_path, done, total_steps)
+        save(final=True)
         if bar is not None:
-            bar.update(1)
-            postfix = {"loss": f"{losses[-1][0]:.4f}"}
-            if minutes is not None:
-                postfix["left"] = f"{max(0.0, deadline - time.monotonic()) / 60:.1f} min"
-            bar.set_postfix(postfix, refresh=False)
-        every = cfg.train.checkpoint_steps
-        if time.monotonic() - last_save >= 60 * cfg.train.checkpoint_minutes or (
-            every > 0 and done % every == 0
-        ):
-            save(final=False)
-            last_save = time.monotonic()
-    save(final=True)
-    if bar is not None:
-        bar.close()
+            bar.close()
     return TrainResult(
         checkpoint=checkpoint_path,
         steps=done,
         losses=np.array(losses).reshape(-1, len(spec.loss_names)),
         seconds=time.monotonic() - started,
         dataset_hash=dataset.hash,
+        new_steps=done - first_step,
     )
 
 
@@ -404,25 +512,8 @@ def release_checkpoint(
     state["command"] = command
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    _save_checkpoint(out, state)
+    save_checkpoint(out, state)
     return out
-
-
-def read_checkpoint(path: Path) -> dict:
-    """A checkpoint's record (on the CPU), checked to be of this code's model version.
-
-    Raises:
-        ValueError: another model version (naming both and the fix).
-    """
-    # weights_only=False: the record holds the config and the loss history, plain Python data
-    # of our own making; only load checkpoints you trust.
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    if state.get("model_version") != MODEL_VERSION:
-        raise ValueError(
-            f"checkpoint {str(path)!r} holds model version {state.get('model_version')}, this "
-            f"code reads version {MODEL_VERSION}; retrain it with drake-grasp train"
-        )
-    return state
 
 
 def checkpoint_learner(state: dict) -> str:

@@ -209,3 +209,138 @@ def test_sigint_stops_the_report_and_its_lift_workers(tmp_path):
     while any(map(_alive, children)) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not [pid for pid in children if _alive(pid)], "lift workers survived the interrupt"
+
+
+# Training (issue 24): Ctrl-C used to lose every step since the last periodic checkpoint (no run
+# folder at all before the first), and two trainings into one folder both said "done".
+TRAIN_STEPS = "100000"  # far more than a test waits for
+
+
+def _start_training(data: Path, out: Path, config: Path):
+    """A ``drake-grasp train`` process with its progress bar on, the chunks it writes to
+    stderr (a list that grows) and the thread that reads them."""
+    import threading
+
+    argv = [sys.executable, "-m", "drake_grasp.cli", "train", "cgdf", "--data", str(data)]
+    argv += ["--out", str(out), "--config", str(config), "--steps", TRAIN_STEPS, "--threads", "1"]
+    process = subprocess.Popen(
+        argv,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    chunks: list[bytes] = []
+
+    def read() -> None:
+        while chunk := process.stderr.read1(4096):
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    return process, chunks, reader
+
+
+def _steps_shown(chunks: list[bytes]) -> int:
+    """The last step count the progress bar showed."""
+    import re
+
+    counts = re.findall(rf"(\d+)/{TRAIN_STEPS}", b"".join(chunks).decode(errors="replace"))
+    return int(counts[-1]) if counts else 0
+
+
+@pytest.fixture
+def no_periodic_checkpoint(tmp_path) -> Path:
+    path = tmp_path / "tiny.yaml"
+    path.write_text("preset: tiny\ntrain: {checkpoint_steps: 0, checkpoint_minutes: 1000}\n")
+    return path
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigint_saves_the_training_and_names_the_command_that_resumes_it(
+    bar_learning_data, no_periodic_checkpoint, tmp_path
+):
+    import shlex
+
+    import numpy as np
+    import torch
+
+    from learning.trainer import read_checkpoint, train
+
+    out = tmp_path / "run"
+    process, chunks, reader = _start_training(bar_learning_data, out, no_periodic_checkpoint)
+    _wait_for(lambda: _steps_shown(chunks) >= 3, STARTUP_TIMEOUT_S, "3 steps", process)
+    assert not (out / "checkpoint.pt").exists()  # whatever is saved, the interrupt saved
+    process.send_signal(signal.SIGINT)
+    process.wait(timeout=EXIT_TIMEOUT_S)
+    reader.join(timeout=EXIT_TIMEOUT_S)
+    err = b"".join(chunks).decode()
+    assert process.returncode == 130, err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    prefix = "drake-grasp: interrupted: checkpoint of step "
+    assert last.startswith(prefix), last
+    step = int(last[len(prefix) :].split()[0])
+    assert f"saved in {out / 'checkpoint.pt'}; resume with: drake-grasp train cgdf" in last
+    record = read_checkpoint(out / "checkpoint.pt")
+    assert record["step"] == step >= 3 and record["final"] is False
+    assert len(record["losses"]) == step
+    assert not list(out.glob(".checkpoint*")), "a temporary file was left behind"
+    # The printed command resumes the run (to 3 steps more than it holds), and the resumed
+    # run has the losses of one never interrupted.
+    command = shlex.split(last.split("resume with: ", 1)[1])
+    assert command[:2] == ["drake-grasp", "train"] and command[-1] == "--resume"
+    command[command.index("--steps") + 1] = str(step + 3)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "drake_grasp.cli", *command[1:], "--no-progress"],
+        capture_output=True,
+        timeout=STARTUP_TIMEOUT_S,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        check=False,
+    )
+    assert resumed.returncode == 0, resumed.stderr.decode()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        reference = train(
+            bar_learning_data,
+            out=tmp_path / "reference",
+            config=no_periodic_checkpoint,
+            steps=step + 3,
+            progress=False,
+        )
+    finally:
+        torch.set_num_threads(threads)
+    losses = np.array(read_checkpoint(out / "checkpoint.pt")["losses"])
+    np.testing.assert_array_equal(losses, reference.losses)
+
+
+def test_second_training_into_a_folder_in_use_fails_at_once(
+    bar_learning_data, no_periodic_checkpoint, tmp_path
+):
+    out = tmp_path / "run"
+    first, _, _ = _start_training(bar_learning_data, out, no_periodic_checkpoint)
+    lock = out / ".drake_grasp.lock"
+    try:
+        _wait_for(
+            lambda: lock.is_file() and f"PID {first.pid}" in lock.read_text(),
+            STARTUP_TIMEOUT_S,
+            "the first training's lock",
+            first,
+        )
+        second = subprocess.run(
+            [sys.executable, "-m", "drake_grasp.cli", "train", "cgdf"]
+            + ["--data", str(bar_learning_data), "--out", str(out), "--config", "tiny"]
+            + ["--steps", "2", "--seed", "2", "--no-progress", "--overwrite"],
+            capture_output=True,
+            timeout=STARTUP_TIMEOUT_S,
+            check=False,
+        )
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    err = second.stderr.decode().strip()
+    assert second.returncode == 2, err
+    assert len(err.splitlines()) == 1 and str(out) in err and f"PID {first.pid}" in err
+    assert "drake-grasp train cgdf" in err

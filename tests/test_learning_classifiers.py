@@ -29,7 +29,7 @@ from learning.classifier_training import (
     step_losses,
 )
 from learning.ranking import rank_file, top_k
-from learning.trainer import load_checkpoint, train
+from learning.trainer import load_checkpoint, read_checkpoint, train
 
 torch.set_num_threads(1)
 BACKBONE = "learning/checkpoints/cgdf_small.pt"
@@ -114,7 +114,7 @@ def test_cgdf_classifier_learns_a_separable_labelling_on_a_frozen_backbone(data)
     torch.manual_seed(0)
     model = spec.build_model(config, spec.dataset_record(dataset))
     spec.prepare_model(model, config)
-    shipped = torch.load(BACKBONE, map_location="cpu", weights_only=False)["model"]
+    shipped = read_checkpoint(BACKBONE)["model"]
     optimiser = torch.optim.Adam(spec.trainable_parameters(model, config), lr=config.train.lr)
     model.train()
     assert not model.backbone.training  # its dropout stays off
@@ -141,8 +141,8 @@ def test_cgdf_classifier_run_keeps_the_backbone_and_trains_the_head(data, tmp_pa
         steps=20,
         progress=False,
     )
-    record = torch.load(result.checkpoint, map_location="cpu", weights_only=False)
-    shipped = torch.load(BACKBONE, map_location="cpu", weights_only=False)["model"]
+    record = read_checkpoint(result.checkpoint)
+    shipped = read_checkpoint(BACKBONE)["model"]
     backbone = {k[len("backbone.") :]: v for k, v in record["model"].items() if "backbone." in k}
     assert set(backbone) == set(shipped)
     for name, value in backbone.items():

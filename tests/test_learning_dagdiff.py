@@ -30,7 +30,7 @@ from learning.dagdiff_training import (
 )
 from learning.models import gripper_query_points
 from learning.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
-from learning.trainer import load_checkpoint
+from learning.trainer import load_checkpoint, read_checkpoint
 
 torch.set_num_threads(1)
 
@@ -260,7 +260,7 @@ def test_train_stages_and_generate_through_the_command_line(data, tmp_path, caps
         "tiny", tmp_path / "collision", "--stage", "collision", "--backbone", str(backbone)
     )
     # A head stage moves only its head; the record names the stage's config.
-    states = {p: torch.load(p, weights_only=False) for p in (backbone, late, fc, collision)}
+    states = {p: read_checkpoint(p) for p in (backbone, late, fc, collision)}
     for head_run, start, head in ((collision, backbone, "collision_head"), (fc, late, "fc_head")):
         changed = {
             key

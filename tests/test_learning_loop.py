@@ -22,7 +22,7 @@ from drake_grasp.stability.da2 import DA2_QUALITY
 from learning.configs import DataConfig, TrainConfig, update_dataclass
 from learning.learners import LEARNER_SPECS, LearnerSpec, learner_spec
 from learning.pair_data import PairDataset, balanced_indices, da2_labels_of, moved_poses
-from learning.trainer import load_checkpoint, train
+from learning.trainer import load_checkpoint, read_checkpoint, train
 
 torch.set_num_threads(1)
 
@@ -148,12 +148,12 @@ def test_a_run_on_a_backbone_records_how_the_backbone_was_trained(toy, tmp_path)
         steps=3,
         progress=False,
     )
-    lineage = torch.load(second.checkpoint, weights_only=False)["backbone_record"]
+    lineage = read_checkpoint(second.checkpoint)["backbone_record"]
     assert lineage["step"] == 7 and lineage["learner"] == "toy"
     assert lineage["sha256"] == hashlib.sha256(first.checkpoint.read_bytes()).hexdigest()
     assert lineage["final_losses"] == pytest.approx(first.losses.mean(0).tolist())
     assert lineage["backbone_record"] is None
-    assert torch.load(first.checkpoint, weights_only=False)["backbone_record"] is None
+    assert read_checkpoint(first.checkpoint)["backbone_record"] is None
 
 
 def test_load_checkpoint_refuses_another_learner(toy, tmp_path):

@@ -23,7 +23,7 @@ from learning.configs import LEARNER_ENCODERS, PRESETS, load_config, preset_conf
 from learning.encoders import GlobalEncoder, TriPlaneEncoder
 from learning.generation import SHIPPED_CHECKPOINT, SHIPPED_CHECKPOINTS, generate
 from learning.models import gripper_query_points
-from learning.trainer import load_checkpoint, train
+from learning.trainer import load_checkpoint, read_checkpoint, train
 
 torch.set_num_threads(1)
 STEPS = 60
@@ -102,7 +102,7 @@ def test_se3dif_model_is_cgdfs_without_planes_or_unet():
 
 
 def test_se3dif_trains_and_its_checkpoint_names_the_learner(trained):
-    state = torch.load(trained.checkpoint, weights_only=False)
+    state = read_checkpoint(trained.checkpoint)
     assert state["learner"] == "se3dif" and state["step"] == STEPS
     assert state["config"]["model"]["encoder"] == "global"
     assert (trained.checkpoint.parent / "loss_curve.png").is_file()
@@ -145,7 +145,7 @@ def test_generate_refuses_a_checkpoint_of_another_learner(trained, cgdf_checkpoi
     with pytest.raises(ValueError, match="is a cgdf checkpoint, not se3dif"):
         generate(cgdf_checkpoint, learner="se3dif", object="bar", n=2)
     # A record from before the "learner" field is CGDF's.
-    state = torch.load(cgdf_checkpoint, weights_only=False)
+    state = read_checkpoint(cgdf_checkpoint)
     del state["learner"]
     old = tmp_path / "old.pt"
     torch.save(state, old)
@@ -158,7 +158,7 @@ def test_commands_train_generate_evaluate_se3dif(data, trained, tmp_path, capsys
     run = tmp_path / "run"
     argv = ["train", "se3dif", "--data", str(data), "--config", "tiny", "--steps", "3"]
     assert main(argv + ["--out", str(run), "--no-progress", "--threads", "1"]) == 0
-    assert torch.load(run / "checkpoint.pt", weights_only=False)["learner"] == "se3dif"
+    assert read_checkpoint(run / "checkpoint.pt")["learner"] == "se3dif"
     out = tmp_path / "g.h5"
     argv = ["generate", "se3dif", "--ckpt", str(trained.checkpoint), "--object", "bar"]
     assert main(argv + ["--n", "4", "--pairs", "--out", str(out)]) == 0

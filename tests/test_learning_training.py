@@ -33,7 +33,7 @@ from learning.configs import config_from_dict, load_config, preset_config
 from learning.data import CACHE_FOLDER, ObjectDataset
 from learning.generation import generate
 from learning.samplers import TargetRegion
-from learning.trainer import load_checkpoint, train
+from learning.trainer import load_checkpoint, read_checkpoint, train
 
 torch.set_num_threads(1)
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -171,7 +171,7 @@ def test_a_run_killed_with_sigkill_resumes_with_the_same_losses(data, trained, t
     process.send_signal(signal.SIGKILL)
     process.wait()
     assert checkpoint.is_file(), process.stderr.read().decode()
-    killed_at = torch.load(checkpoint, weights_only=False)["step"]
+    killed_at = read_checkpoint(checkpoint)["step"]
     assert killed_at % 10 == 0 and 10 <= killed_at < 90
     assert not list(tmp_path.glob(".checkpoint*"))  # no temporary file under the final name
     resumed = train(data, out=tmp_path, steps=killed_at + 10, resume=True, progress=False)
@@ -336,7 +336,7 @@ def test_torchrun_with_two_gloo_processes_gives_the_one_process_loss_curve(data,
     done = subprocess.run(command, cwd=REPOSITORY, env=env, capture_output=True, timeout=120)
     assert done.returncode == 0, done.stderr.decode()[-2000:]
     one = train(data, out=tmp_path / "one", config=config, steps=4, progress=False)
-    two = torch.load(tmp_path / "two" / "checkpoint.pt", weights_only=False)
+    two = read_checkpoint(tmp_path / "two" / "checkpoint.pt")
     assert two["world_size"] == 2
     # Gradients summed in another order: equal to float32 rounding, not bit for bit.
     np.testing.assert_allclose(np.array(two["losses"]), one.losses, rtol=1e-5)
@@ -359,11 +359,11 @@ def test_generate_from_a_bare_cloud_is_scored_with_a_mesh(trained, tmp_path, cap
 def test_released_checkpoint_generates_the_same_grasps_and_cannot_resume(trained, tmp_path):
     from learning.trainer import release_checkpoint
 
-    state = torch.load(trained.checkpoint, weights_only=False)
+    state = read_checkpoint(trained.checkpoint)
     assert state["train_seconds"] > 0 and "CPU" in state["machine"]
     released = release_checkpoint(trained.checkpoint, tmp_path / "r.pt", command="drake-grasp x")
     assert released.stat().st_size < trained.checkpoint.stat().st_size
-    record = torch.load(released, weights_only=False)
+    record = read_checkpoint(released)
     assert "optimizer" not in record and record["command"] == "drake-grasp x"
     assert record["step"] == 100 and record["losses"].shape == (100, 3)
     a = generate(trained.checkpoint, object="bar", n=5, seed=3)
@@ -379,7 +379,7 @@ def test_released_checkpoint_generates_the_same_grasps_and_cannot_resume(trained
 def test_the_shipped_small_checkpoint_generates_on_a_library_object(tmp_path, capsys):
     from learning.generation import SHIPPED_CHECKPOINT
 
-    record = torch.load(SHIPPED_CHECKPOINT, weights_only=False)
+    record = read_checkpoint(SHIPPED_CHECKPOINT)
     assert record["config"]["preset"] == "small" and "optimizer" not in record
     assert SHIPPED_CHECKPOINT.stat().st_size < 8 * 2**20
     assert record["command"].startswith("drake-grasp train cgdf")
@@ -397,7 +397,7 @@ def test_the_shipped_small_checkpoint_generates_on_a_library_object(tmp_path, ca
 def test_the_shipped_se3dif_checkpoint_generates_without_a_ckpt(tmp_path):
     from learning.generation import SHIPPED_CHECKPOINTS
 
-    record = torch.load(SHIPPED_CHECKPOINTS["se3dif"], weights_only=False)
+    record = read_checkpoint(SHIPPED_CHECKPOINTS["se3dif"])
     assert record["learner"] == "se3dif" and record["config"]["model"]["encoder"] == "global"
     out = tmp_path / "s.h5"
     argv = ["generate", "se3dif", "--object", "bar", "--n", "3", "--threads", "1"]
@@ -410,7 +410,7 @@ def test_the_shipped_se3dif_checkpoint_generates_without_a_ckpt(tmp_path):
 def test_the_shipped_pair_learner_checkpoints_generate_without_a_ckpt(learner, tmp_path):
     from learning.generation import SHIPPED_CHECKPOINTS
 
-    record = torch.load(SHIPPED_CHECKPOINTS[learner], weights_only=False)
+    record = read_checkpoint(SHIPPED_CHECKPOINTS[learner])
     assert record["learner"] == learner and record["config"]["preset"] == "small"
     assert "optimizer" not in record  # released: weights only
     if learner == "dagdiff":

@@ -11,6 +11,12 @@ YAML file (``learning.configs``). A checkpoint
 (``RUN_DIR/checkpoint.pt``: weights, optimiser, losses, config, data set hash, seed) is written
 atomically every few minutes and at the end, with ``loss_curve.png``; ``--resume`` continues a
 run that was stopped, even by SIGKILL, with the same losses as an uninterrupted one (CPU).
+A folder that holds a run is refused without ``--resume`` or ``--overwrite``, and one run
+writes it at a time (its ``.drake_grasp.lock`` names the PID). Ctrl-C saves the checkpoint of
+the steps done and prints the command that resumes it (exit status 130); a resumed run already
+at ``--steps`` is left as it is, said on stderr (exit status 0, as ``build --resume`` skips a
+built object). A checkpoint that cannot be read (empty, truncated, not ours, or holding
+pickled code) is exit status 2 with one line naming it.
 Under ``torchrun --nproc-per-node K drake-grasp train ...`` each step's objects are split over
 the K processes. torch is imported only when the command runs.
 """
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 
 from drake_grasp.commands.common import (
@@ -57,7 +64,15 @@ def register(subparsers) -> None:
         "--steps", type=positive_int, help="total steps, resumed ones included (default 1000)"
     )
     budget.add_argument("--minutes", type=positive_float, help="train for this long instead")
-    train.add_argument("--resume", action="store_true", help="continue from RUN_DIR's checkpoint")
+    existing = train.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--resume", action="store_true", help="continue from RUN_DIR's checkpoint"
+    )
+    existing.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run RUN_DIR holds (without it, or --resume, such a folder is refused)",
+    )
     train.add_argument(
         "--labels",
         choices=("ours", "da2"),
@@ -92,21 +107,38 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--{flag} applies to {' and '.join(learners)}, not {args.model}")
         overrides[flag] = value
     learning = import_learning(args)
-    result = learning.train(
-        args.data,
-        out=args.out,
-        learner=args.model,
-        config=args.config,
-        overrides=overrides or None,
-        steps=args.steps,
-        minutes=args.minutes,
-        resume=args.resume,
-        seed=args.seed,
-        device=args.device,
-        progress=not args.no_progress,
-    )
+    from learning.trainer import TrainingInterrupted
+
+    try:
+        result = learning.train(
+            args.data,
+            out=args.out,
+            learner=args.model,
+            config=args.config,
+            overrides=overrides or None,
+            steps=args.steps,
+            minutes=args.minutes,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            seed=args.seed,
+            device=args.device,
+            progress=not args.no_progress,
+        )
+    except TrainingInterrupted as stopped:
+        raise KeyboardInterrupt(
+            f"checkpoint of step {stopped.step} saved in {stopped.checkpoint}; resume with: "
+            f"{resume_command(args)}"
+        ) from None
     if os.environ.get("RANK", "0") != "0":
         return 0  # under torchrun the first process reports
+    if result.new_steps == 0 and args.resume:
+        asked = f"--steps {args.steps}" if args.steps is not None else "the default 1000 steps"
+        print(
+            f"{result.checkpoint} already holds {result.steps} steps ({asked} asked): nothing "
+            f"to train; give --steps above {result.steps} to continue it",
+            file=sys.stderr,
+        )
+        return 0
     last = result.losses[-1, 0] if len(result.losses) else float("nan")
     print(
         f"{result.steps} steps, last loss {last:.4f}, {result.seconds:.1f} s; "
@@ -114,3 +146,23 @@ def run(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def resume_command(args: argparse.Namespace) -> str:
+    """The ``drake-grasp train`` command line that resumes the run of ``args``.
+
+    The config and the config flags are the checkpoint's (a resume reads them from it); the
+    budget, seed and torch options are repeated.
+    """
+    words = ["drake-grasp", "train", args.model, "--data", args.data, "--out", args.out]
+    if args.steps is not None:
+        words += ["--steps", str(args.steps)]
+    if args.minutes is not None:
+        words += ["--minutes", str(args.minutes)]
+    if args.seed != 0:
+        words += ["--seed", str(args.seed)]
+    if args.device != "cpu":
+        words += ["--device", args.device]
+    if args.threads is not None:
+        words += ["--threads", str(args.threads)]
+    return shlex.join([*words, "--resume"])
