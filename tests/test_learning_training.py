@@ -237,13 +237,16 @@ def test_region_filter_keeps_only_grasps_near_the_part(trained):
     gripper = dg.load_gripper("panda_hand")
     unguided = generate(trained.checkpoint, object="bar", n=24)
     centres = unguided.singles[:, :3, 3] + gripper.tcp_offset * unguided.singles[:, :3, 2]
-    # A region of two points where two of the samples are: the filter keeps (at least) them.
-    region = TargetRegion(points=centres[[0, 5]] + 0.01)
+    # A region on the object (generate refuses one off it) at the cloud point nearest to the
+    # sample nearest to the object: the filter keeps (at least) that sample.
+    distance = np.linalg.norm(centres[:, None] - unguided.cloud[None], axis=-1)
+    first = int(np.argmin(distance.min(1)))
+    region = TargetRegion(points=unguided.cloud[[int(np.argmin(distance[first]))]])
     result = generate(
         trained.checkpoint, object="bar", n=24, target_region=region, region_mode="filter"
     )
     near = np.linalg.norm(centres[:, None] - region.points[None], axis=-1).min(1) <= 0.06
-    assert near[[0, 5]].all()
+    assert near[first]
     np.testing.assert_array_equal(result.singles, unguided.singles[near])
 
 
