@@ -91,8 +91,8 @@ def register(subparsers) -> None:
     generate.add_argument(
         "--chunk",
         type=positive_int,
-        help="chains sampled at once (default: learning.generation.DEFAULT_CHUNK, 256); memory "
-        "grows with it, not with --n",
+        help="chains sampled at once (default: learning.generation.DEFAULT_CHUNK); memory grows "
+        "with it, not with --n",
     )
     generate.add_argument("--no-progress", action="store_true", help="no progress output")
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
