@@ -18,7 +18,15 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/drake-grasp demo --out demo_output
 
+# The browser tests (tests/test_browser_pages.py) need Chromium: installed here from the
+# distribution's packages when it is missing and apt-get can run as root; otherwise (not root, no
+# apt-get, no network) a note, and those tests are skipped with their reason.
 test: $(STAMP)
+	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
+	  { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+	    >/dev/null 2>&1; } || \
+	  echo "make test: no chromium (installing it needs apt-get as root); browser tests skipped" >&2
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m pytest -n 2 --durations=15
 

@@ -24,7 +24,13 @@ from scipy.spatial.transform import Rotation
 from test_simulation_physics import box, symmetric_pair
 
 from drake_grasp.simulation import LiftConfig, LiftSimulator, write_lift_html
-from drake_grasp.simulation.lift_recording import lift_camera_view
+from drake_grasp.simulation.lift_recording import (
+    LEFT_RGBA,
+    RIGHT_RGBA,
+    SUPPORT_GAP,
+    lift_camera_view,
+)
+from drake_grasp.simulation.static_html import END_HOLD_S
 
 pytest_plugins = ["test_simulation_physics"]
 
@@ -141,7 +147,7 @@ def test_the_html_replays_the_episode_and_opens_no_port(box_path, panda, tmp_pat
     vertices = data["attributes"]["position"]["array"].reshape(-1, 3)
     faces = data["index"]["array"].reshape(-1, 3)
     np.testing.assert_allclose(vertices[faces], obj.mesh.vertices[obj.mesh.faces], atol=1e-6)
-    assert len(objects) == 7  # the object, and each hand's palm and two fingers
+    assert len(objects) == 8  # the object, each hand's palm and two fingers, the support
 
     # One key per frame period up to the episode's end, and the end state.
     (animation,) = [c for c in commands if c["type"] == "set_animation"]
@@ -253,3 +259,49 @@ def test_simulate_html_alone_opens_no_port(box_path, panda, tmp_path, monkeypatc
     assert not watch.seen - before
     assert json.loads(capsys.readouterr().out)["html"] == str(page)
     assert any(c["type"] == "set_animation" for c in page_commands(page))
+
+
+def _rgb(material: dict) -> np.ndarray:
+    return np.array([(material["color"] >> shift) & 255 for shift in (16, 8, 0)]) / 255.0
+
+
+def test_the_replay_loops_tells_the_arms_apart_and_shows_the_support(box_path, panda, tmp_path):
+    obj = box(box_path, 1.0)
+    path = tmp_path / "lift.html"
+    result = write_lift_html(obj, (panda, panda), symmetric_pair(obj, panda), path)
+    text = path.read_text()
+    head = text[: text.index("<script")]
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in head
+    assert "It loops" in head and "left gripper" in head and "right gripper" in head
+    commands = page_commands(path)
+
+    # Repeats for ever (THREE.LoopRepeat, infinite repetitions), each time holding the final
+    # state END_HOLD_S after the episode's end (the clip's duration, s).
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    options = animation["options"]
+    assert options["loopMode"] == 2201 and options["repetitions"] == float("inf")
+    assert options["play"] and not options["clampWhenFinished"]
+    end_time = float(result.end_time[0])
+    for clip in (a["clip"] for a in animation["animations"]):
+        assert clip["duration"] == pytest.approx(end_time + END_HOLD_S)
+        assert clip["tracks"][0]["keys"][-1]["time"] / clip["fps"] == pytest.approx(end_time)
+
+    # Every geometry of the left arm is drawn in its colour, of the right arm in the other.
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    for arm, rgba in (("left", LEFT_RGBA), ("right", RIGHT_RGBA)):
+        materials = [o["materials"][0] for p, o in objects.items() if f"/recording/{arm}/" in p]
+        assert len(materials) == 3  # palm and two fingers
+        for material in materials:
+            np.testing.assert_allclose(_rgb(material), rgba[:3], atol=1 / 255)
+    assert np.abs(np.subtract(LEFT_RGBA, RIGHT_RGBA)[:3]).max() > 0.5
+
+    # The support: a slab whose top is SUPPORT_GAP under the object's lowest point at rest, and
+    # whose top covers the object's footprint.
+    transforms = {c["path"]: c["matrix"] for c in commands if c["type"] == "set_transform"}
+    support = objects["/drake/scenery/support"]["geometries"][0]["data"]
+    vertices_S = support["attributes"]["position"]["array"].reshape(-1, 3).astype(float)
+    X_WS = np.array(transforms["/drake/scenery/support"]).reshape(4, 4).T  # column-major
+    p_WV = vertices_S @ X_WS[:3, :3].T + X_WS[:3, 3]
+    low, high = obj.mesh.bounds
+    assert p_WV[:, 2].max() == pytest.approx(low[2] - SUPPORT_GAP, abs=1e-6)
+    assert np.all(p_WV[:, :2].min(axis=0) < low[:2]) and np.all(p_WV[:, :2].max(axis=0) > high[:2])

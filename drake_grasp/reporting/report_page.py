@@ -80,7 +80,11 @@ def page_markdown(blocks: list[Block], out: Path) -> str:
 
 
 def page_html(blocks: list[Block], out: Path, *, title: str = "drake-grasp report") -> str:
-    """The page as one self-contained HTML file (pictures linked, not embedded)."""
+    """The page as one self-contained HTML file (pictures linked, not embedded).
+
+    Laid out for phones too: a viewport meta tag, tables in horizontally scrolling boxes (their
+    words never broken), figures as wide as the text.
+    """
     body: list[str] = []
     for block in blocks:
         if isinstance(block, Heading):
@@ -138,12 +142,17 @@ _HTML_PAGE = """<!DOCTYPE html>
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{title}</title>
 <style>
 body {{ font-family: sans-serif; max-width: 1100px; margin: 1em auto; padding: 0 1em;
-  line-height: 1.4; overflow-wrap: anywhere; }}
+  line-height: 1.4; }}
+/* Long file names in the text may break anywhere; table cells never do: a table wider than the
+   screen scrolls in its .wide box instead. */
+p, li, h1, h2, h3 {{ overflow-wrap: anywhere; }}
 .wide {{ max-width: 100%; overflow-x: auto; }}
 table {{ border-collapse: collapse; margin: 0.5em 0; }}
-th, td {{ border-bottom: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; }}
-td.num {{ text-align: right; font-variant-numeric: tabular-nums; }}
-img {{ max-width: 100%; }}
+th, td {{ border-bottom: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left;
+  overflow-wrap: normal; }}
+td.num {{ text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }}
+figure {{ margin: 1em 0; }}
+img {{ max-width: 100%; height: auto; }}
 .legend, .notes, .files {{ font-size: 0.85em; color: #444; }}
 </style></head>
 <body>

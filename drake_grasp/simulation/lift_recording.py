@@ -1,7 +1,10 @@
 """One pair's lift episode, optionally drawn in Meshcat and recorded as a replayable HTML page.
 
 The page is written without Meshcat (``static_html``): a live ``Meshcat`` always opens a
-listening port, which a file on disk does not need.
+listening port, which a file on disk does not need. The page draws each arm in its own colour
+(the two grippers are often the same model) and, for reference, the support the object would
+start on: the simulation has none (the object starts free and weightless), so without it the
+object seems to float.
 """
 
 from __future__ import annotations
@@ -10,15 +13,21 @@ import contextlib
 import os
 
 import numpy as np
+import trimesh
 
 from drake_grasp.grippers import GripperSpec
 from drake_grasp.simulation.lift_protocol import LiftConfig, LiftResult
 from drake_grasp.simulation.lift_simulator import LiftSimulator
 from drake_grasp.simulation.simulate_lift import disturbance_directions, shake_axes
 from drake_grasp.simulation.static_html import (
+    RECORDING_ROOT,
+    SCENERY_ROOT,
     CameraView,
     PoseRecorder,
+    PoseRecording,
+    VisualMesh,
     framing_camera,
+    recoloured,
     write_static_html,
 )
 
@@ -31,6 +40,17 @@ OBJECT_VIEW_FRACTION = 0.55
 SWEEP_VIEW_FRACTION = 0.9
 # From the target towards the camera: in front of the object (-y), to its right (+x), above.
 CAMERA_DIRECTION_W = (1.0, -1.0, 0.8)
+# Each arm's colour in the page (all of its gripper's geometry): blue and red, told apart with the
+# common colour-vision deficiencies, and unlike the objects' default tan.
+LEFT_RGBA = (0.15, 0.35, 0.85, 1.0)
+RIGHT_RGBA = (0.85, 0.20, 0.15, 1.0)
+# The drawn support: a slab whose top is SUPPORT_GAP below the object's lowest point at rest (no
+# z-fighting with a flat bottom), SUPPORT_SIZE times the object's largest extent across, and
+# translucent, so that a finger below the object's bottom stays visible through it.
+SUPPORT_RGBA = (0.78, 0.76, 0.72, 0.8)
+SUPPORT_GAP = 5e-4  # m
+SUPPORT_THICKNESS = 0.01  # m
+SUPPORT_SIZE = 3.0
 
 
 def simulate_pair(
@@ -100,8 +120,51 @@ def simulate_pair(
         # a non-finite one (a simulation error) is not drawn, the last finite one ends the replay.
         with contextlib.suppress(RuntimeError):
             recorder.sample(simulator.simulator.get_context())
-        write_static_html(html, recorder.recording(), view)
+        write_lift_page(html, recorder.recording(), obj, view)
     return result
+
+
+def write_lift_page(
+    path: str | os.PathLike, recording: PoseRecording, obj, view: CameraView
+) -> None:
+    """Writes a lift's recording with the arms coloured, the support drawn and their legend."""
+    arms = {f"{RECORDING_ROOT}/left/": LEFT_RGBA, f"{RECORDING_ROOT}/right/": RIGHT_RGBA}
+    legend = (
+        ("left gripper", LEFT_RGBA),
+        ("right gripper", RIGHT_RGBA),
+        (
+            "the object's start height (drawn only: the object starts free, not on a table)",
+            SUPPORT_RGBA,
+        ),
+    )
+    write_static_html(
+        path,
+        recoloured(recording, arms),
+        view,
+        scenery=(support_mesh(obj),),
+        legend=legend,
+        title=f"drake-grasp lift: {obj.name}",
+    )
+
+
+def support_mesh(obj) -> VisualMesh:
+    """The drawn support: its top just below the object's lowest point at rest, centred under it.
+
+    Args:
+        obj: the object (``GraspObject``); its mesh bounds in W, m.
+    """
+    low, high = np.asarray(obj.mesh.bounds, float)
+    side = SUPPORT_SIZE * float(np.max(high - low))
+    slab = trimesh.creation.box(extents=(side, side, SUPPORT_THICKNESS))
+    X_WS = np.eye(4)
+    X_WS[:3, 3] = [*(0.5 * (low + high))[:2], low[2] - SUPPORT_GAP - 0.5 * SUPPORT_THICKNESS]
+    return VisualMesh(
+        path=f"{SCENERY_ROOT}/support",
+        vertices=np.asarray(slab.vertices, float),
+        faces=np.asarray(slab.faces, np.int64),
+        rgba=np.array(SUPPORT_RGBA),
+        X_FG=X_WS,
+    )
 
 
 def recording_period(time_step: float) -> float:

@@ -7,7 +7,11 @@ samples the world pose of every SceneGraph frame that has illustration geometry,
 ``write_static_html`` writes Drake's own viewer page (``meshcat.html`` with ``meshcat.js``
 inlined, as ``StaticHtml`` does) whose script replays msgpack-encoded Meshcat commands in
 order: ``set_object`` (a three.js BufferGeometry per geometry), ``set_transform``, the camera
-and one ``set_animation`` of the sampled poses.
+and one ``set_animation`` of the sampled poses. The replay loops, holding the final state
+``END_HOLD_S`` before it starts again (a replay that plays once at load is over before a reader
+has found it); a caption says so, with a colour legend, and the page has a viewport meta tag so
+that phones lay it out at their own width. Static ``scenery`` (e.g. the support an object starts
+on) is drawn in W and not animated.
 
 Meshcat draws in Drake's world frame W (z up); its camera commands are in three.js's y-up frame,
 (x, y, z)_three = (x, z, -y)_W, as Drake's ``Meshcat.SetCameraPose`` sends them.
@@ -17,11 +21,14 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import html
 import io
 import json
 import os
+import re
 import uuid
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import msgpack
@@ -52,8 +59,26 @@ MESHCAT_FOV_DEG = 75.0
 DEFAULT_RGBA = (0.9, 0.9, 0.9, 1.0)
 # msgpack extension codes that meshcat.js decodes into typed arrays (little-endian).
 _EXT_UINT32, _EXT_FLOAT32 = 22, 23
-_THREE_LOOP_ONCE = 2201  # THREE.LoopOnce
-_ROOT = "/drake/recording"
+_THREE_LOOP_REPEAT = 2201  # THREE.LoopRepeat (THREE.LoopOnce is 2200)
+# s the replay holds the final state before it repeats: time to see the outcome.
+END_HOLD_S = 1.0
+# Meshcat paths: the recorded frames (``<root>/<frame name>``) and the static scenery.
+RECORDING_ROOT = "/drake/recording"
+SCENERY_ROOT = "/drake/scenery"
+_VIEWPORT_META = '<meta name="viewport" content="width=device-width, initial-scale=1">'
+_CAPTION_STYLE = """<style>
+    #recording-caption {
+      position: fixed; left: 0.5em; bottom: 0.5em; box-sizing: border-box;
+      max-width: min(40em, calc(100vw - 1em)); padding: 0.4em 0.6em; border-radius: 4px;
+      font: 13px/1.4 sans-serif; color: #222; background: rgba(255, 255, 255, 0.85);
+      pointer-events: none; /* drags and pinches go to the viewer under it */
+    }
+    #recording-caption p { margin: 0; }
+    #recording-caption .swatch {
+      display: inline-block; width: 0.8em; height: 0.8em; margin: 0 0.25em 0 0.6em;
+      vertical-align: -0.05em; border: 1px solid rgba(0, 0, 0, 0.3);
+    }
+  </style>"""
 
 
 @dataclass(frozen=True)
@@ -164,7 +189,7 @@ class PoseRecorder:
             geometry_ids = inspector.GetGeometries(frame_id, Role.kIllustration)
             if frame_id == inspector.world_frame_id() or not geometry_ids:
                 continue
-            path = f"{_ROOT}/{_meshcat_name(inspector.GetName(frame_id))}"
+            path = f"{RECORDING_ROOT}/{_meshcat_name(inspector.GetName(frame_id))}"
             self._frame_ids.append(frame_id)
             self._paths.append(path)
             for geometry_id in geometry_ids:
@@ -213,7 +238,13 @@ class PoseRecorder:
 
 
 def write_static_html(
-    path: str | os.PathLike, recording: PoseRecording, camera: CameraView
+    path: str | os.PathLike,
+    recording: PoseRecording,
+    camera: CameraView,
+    *,
+    scenery: Sequence[VisualMesh] = (),
+    legend: Sequence[tuple[str, Sequence[float]]] = (),
+    title: str = "Drake MeshCat",
 ) -> None:
     """Writes the recording as one self-contained HTML page (written atomically).
 
@@ -221,24 +252,39 @@ def write_static_html(
         path: the HTML file.
         recording: at least one sample.
         camera: the initial view (the user can orbit and zoom from there).
+        scenery: static geometries, each posed in W (``X_FG`` is X_WG), paths under
+            ``SCENERY_ROOT``.
+        legend: (what, rgba) entries of the caption's colour legend.
+        title: the page's title.
     """
-    write_text_atomic(Path(path), static_html(recording, camera))
+    page = static_html(recording, camera, scenery=scenery, legend=legend, title=title)
+    write_text_atomic(Path(path), page)
 
 
-def static_html(recording: PoseRecording, camera: CameraView) -> str:
-    """The page's text: Drake's viewer page, meshcat.js inlined, replaying ``meshcat_commands``."""
+def static_html(
+    recording: PoseRecording,
+    camera: CameraView,
+    *,
+    scenery: Sequence[VisualMesh] = (),
+    legend: Sequence[tuple[str, Sequence[float]]] = (),
+    title: str = "Drake MeshCat",
+) -> str:
+    """The page's text: Drake's viewer page, meshcat.js inlined, replaying ``meshcat_commands``,
+    with a viewport meta tag and a caption (``caption_html``); arguments as
+    ``write_static_html``."""
     page = Path(FindResourceOrThrow("drake/geometry/meshcat.html")).read_text()
     script = Path(FindResourceOrThrow("drake/geometry/meshcat.js")).read_text()
     tag = '<script type="text/javascript" src="meshcat.js"></script>'
     begin, end = "<!-- CONNECTION BLOCK BEGIN -->", "<!-- CONNECTION BLOCK END -->"
-    if tag not in page or begin not in page or end not in page:
+    head_end, body_start = "</head>", "<body>"
+    if any(marker not in page for marker in (tag, begin, end, head_end, body_start)):
         raise RuntimeError(
-            "this Drake's meshcat.html lacks the meshcat.js tag or its CONNECTION BLOCK markers; "
-            "write the page with Meshcat.StaticHtml() instead"
+            "this Drake's meshcat.html lacks the meshcat.js tag, its CONNECTION BLOCK markers or "
+            "its head and body tags; write the page with Meshcat.StaticHtml() instead"
         )
     commands = [
         base64.b64encode(msgpack.packb(c, use_bin_type=True)).decode("ascii")
-        for c in meshcat_commands(recording, camera)
+        for c in meshcat_commands(recording, camera, scenery=scenery)
     ]
     # Decoded synchronously, in order (StaticHtml's fetch() of data URLs may reorder them).
     replay = (
@@ -248,13 +294,68 @@ def static_html(recording: PoseRecording, camera: CameraView) -> str:
         "      viewer.handle_command_bytearray(bytes);\n"
         "    }\n"
     )
+    # Head and caption first, while the page is Drake's short one (before meshcat.js is in it).
+    page = re.sub(r"<title>.*?</title>", "", page, count=1, flags=re.S)
+    head = f"  {_VIEWPORT_META}\n  <title>{html.escape(title)}</title>\n  {_CAPTION_STYLE}\n"
+    page = page.replace(head_end, head + head_end, 1)
+    caption = caption_html(float(recording.times[-1] - recording.times[0]), legend)
+    page = page.replace(body_start, f"{body_start}\n  {caption}", 1)
     page = page.replace(tag, f'<script type="text/javascript">\n{script}\n</script>')
     i, j = page.index(begin), page.index(end) + len(end)
     return page[:i] + replay + page[j:]
 
 
-def meshcat_commands(recording: PoseRecording, camera: CameraView) -> list[dict]:
-    """The Meshcat commands that draw the recording's first sample, the camera and the animation."""
+def caption_html(duration: float, legend: Sequence[tuple[str, Sequence[float]]] = ()) -> str:
+    """The page's caption: that the replay loops, how to control it, and the colour legend.
+
+    Args:
+        duration: s of simulated time the replay shows.
+        legend: (what, rgba) entries, each shown as a colour swatch and its text.
+    """
+    lines = [
+        f"Replay of {duration:.2f} s of simulation. It loops: the final state is held "
+        f"{END_HOLD_S:g} s, then it starts again. Drag to orbit, scroll or pinch to zoom; "
+        "Open Controls, Animations to pause, reset or scrub."
+    ]
+    if legend:
+        swatches = []
+        for text, rgba in legend:
+            r, g, b = (round(255 * float(c)) for c in rgba[:3])
+            swatches.append(
+                f'<span class="swatch" style="background: rgb({r}, {g}, {b})"></span>'
+                + html.escape(text)
+            )
+        lines.append("".join(swatches))
+    paragraphs = "".join(f"<p>{line}</p>" for line in lines)
+    return f'<div id="recording-caption">{paragraphs}</div>'
+
+
+def recoloured(
+    recording: PoseRecording, rgba_by_prefix: Mapping[str, Sequence[float]]
+) -> PoseRecording:
+    """The recording with every geometry under a path prefix drawn in that prefix's colour.
+
+    Args:
+        recording: the recording.
+        rgba_by_prefix: Meshcat path prefix -> rgba (each in [0, 1]); the geometry's own
+            opacity is kept.
+    """
+    geometries = []
+    for geometry in recording.geometries:
+        for prefix, rgba in rgba_by_prefix.items():
+            if geometry.path.startswith(prefix):
+                rgba = np.r_[np.asarray(rgba, float)[:3], geometry.rgba[3]]
+                geometry = replace(geometry, rgba=rgba)
+                break
+        geometries.append(geometry)
+    return replace(recording, geometries=geometries)
+
+
+def meshcat_commands(
+    recording: PoseRecording, camera: CameraView, *, scenery: Sequence[VisualMesh] = ()
+) -> list[dict]:
+    """The Meshcat commands that draw the scenery, the recording's first sample, the camera and
+    the animation (looping, ``END_HOLD_S`` on the final state)."""
     if len(recording.times) == 0:
         raise ValueError(
             "the recording has no samples: set the recorder as the Simulator's monitor (a "
@@ -263,7 +364,7 @@ def meshcat_commands(recording: PoseRecording, camera: CameraView) -> list[dict]
     commands = []
     for k, frame_path in enumerate(recording.frame_paths):
         commands.append(_set_transform(frame_path, recording.X_WF[0, k]))
-    for geometry in recording.geometries:
+    for geometry in [*scenery, *recording.geometries]:
         commands.append({"type": "set_object", "path": geometry.path, "object": _object(geometry)})
         commands.append(_set_transform(geometry.path, geometry.X_FG))
     commands += [
@@ -284,6 +385,9 @@ def _set_animation(recording: PoseRecording) -> dict:
     times = recording.times
     # Key times are in frames of ``fps``: whole numbers but for the last (the final state).
     fps = 1.0 / recording.period
+    # The clip's duration, s (three.js does not scale it by 1 / fps): past the last key, every
+    # track holds its final value.
+    duration = float(times[-1]) + END_HOLD_S
     animations = []
     for k, frame_path in enumerate(recording.frame_paths):
         X_WF = recording.X_WF[:, k]
@@ -301,13 +405,16 @@ def _set_animation(recording: PoseRecording) -> dict:
             {"name": ".quaternion", "type": "quaternion", "keys": keys_q},
         ]
         animations.append(
-            {"path": frame_path, "clip": {"fps": fps, "name": "default", "tracks": tracks}}
+            {
+                "path": frame_path,
+                "clip": {"fps": fps, "name": "default", "duration": duration, "tracks": tracks},
+            }
         )
     options = {
         "play": True,
-        "loopMode": _THREE_LOOP_ONCE,
-        "repetitions": 1,
-        "clampWhenFinished": True,
+        "loopMode": _THREE_LOOP_REPEAT,
+        "repetitions": float("inf"),  # msgpack float64; meshcat.js reads Infinity
+        "clampWhenFinished": False,
     }
     return {"type": "set_animation", "animations": animations, "options": options}
 
