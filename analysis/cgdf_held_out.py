@@ -55,7 +55,7 @@ import numpy as np
 
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
-from drake_grasp.evaluation import evaluate_file, json_text
+from drake_grasp.evaluation import cache_keys, evaluate_file, json_text
 from drake_grasp.evaluation.measurements import file_digest, lift_pool
 from drake_grasp.evaluation.metrics import METRICS, Rate
 from drake_grasp.evaluation.pairings import table_pairs
@@ -234,14 +234,9 @@ def generated_by(path: Path, ckpt: Path) -> bool:
 
 
 def cached_record(path: Path, key: dict, compute) -> dict:
-    """The JSON record at ``path`` if it was made with ``key``; else ``compute()``, written."""
-    if path.exists():
-        stored = json.loads(path.read_text())
-        if stored.get("key") == key:
-            return stored
-    record = compute()
-    write_text_atomic(path, json_text(record) + "\n")
-    return record
+    """The JSON record at ``path`` if it was made with ``key``; else ``compute()``, written
+    (the package's one keyed cache, ``drake_grasp.evaluation.cache_keys.cached_record``)."""
+    return cache_keys.cached_record(path, key, compute)
 
 
 def evaluation_of(

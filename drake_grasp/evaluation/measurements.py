@@ -11,14 +11,16 @@ method's grasps (``evaluate_pairs``: one definition of FCE, GCR and GSR):
   for FCE and GCR, and a seeded subset of each lifted for GSR.
 
 The result of one file, an ``ObjectMeasurements``, is JSON; ``measure_file`` with a cache
-folder reads it back when the same file was measured with the same settings.
+folder reads it back when what it depends on is unchanged: the key (``measurement_key``) is made
+of digests of exactly what the measurements read (``drake_grasp.evaluation.cache_keys``), not
+of the whole file, so a rebuild whose poses, contacts, labels and object are the same hits the
+cache although its metadata moved on; a miss says which of those parts changed.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import json
 import os
 import time
@@ -28,6 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_grasp.evaluation.cache_keys import (
+    POSE_STEP,
+    QUALITY_BITS,
+    array_digest,
+    file_digest,
+    grid_digest,
+    gripper_digest,
+    lift_physics_key,
+    object_digests,
+    read_cached,
+    significant_digest,
+    value_digest,
+)
 from drake_grasp.evaluation.evaluate import grasp_files
 from drake_grasp.evaluation.metrics import (
     INVALID_POSE,
@@ -36,14 +51,21 @@ from drake_grasp.evaluation.metrics import (
     evaluate_pairs,
     failure_counts,
 )
-from drake_grasp.evaluation.pairings import PAIRINGS, distinct_singles, table_pairs
+from drake_grasp.evaluation.pairings import (
+    MARGIN_QUALITY,
+    PAIRINGS,
+    distinct_singles,
+    margin_ranked_pairs,
+    table_pairs,
+)
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.evaluation.sources import EvaluationSource, load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.scene import GraspScene
 from drake_grasp.simulation import LiftConfig
 
-CACHE_VERSION = 2
+# 3: keyed by the digests of what is read (``measurement_key``); 2 keyed by the file's sha256.
+CACHE_VERSION = 3
 # The stored quality metrics carried with the lifted pairs (the ROC analyses' predictors).
 QUALITY_NAMES = ("q_volume", "min_singular", "ferrari_canny", "robust_margin")
 
@@ -104,7 +126,8 @@ class MeasurementConfig:
             raise ValueError(f"unknown pairings {unknown}; choose from {', '.join(PAIRINGS)}")
 
     def key(self) -> dict:
-        """The settings the measurements depend on (not the workers)."""
+        """The settings the measurements depend on (not the workers); "lift" is the digest of
+        the lift settings that can change an outcome (``cache_keys.lift_physics_key``)."""
         return {
             "version": CACHE_VERSION,
             "sim_pairs": self.sim_pairs,
@@ -112,7 +135,7 @@ class MeasurementConfig:
             "table_sim_pairs": self.table_sim_pairs,
             "seed": self.seed,
             "pairings": list(self.pairings),
-            "lift": self.lift.cache_key(),
+            "lift": lift_physics_key(self.lift),
         }
 
 
@@ -164,7 +187,8 @@ class ObjectMeasurements:
         pairings: pairing name (``PAIRINGS``) -> its measurement.
         colliding_pairs: (C, 2, 4, 4) a few random pairs in collision (for the pictures).
         seconds: time the measurements took, s.
-        key: what the measurements depend on (file digest and ``MeasurementConfig.key``).
+        key: what the measurements depend on (``measurement_key``: the settings and the
+            digests of the parts of the file and its object that were read).
     """
 
     name: str
@@ -226,24 +250,71 @@ class ObjectMeasurements:
         return ObjectMeasurements(**data)
 
 
-def file_digest(path: str | os.PathLike) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+def _sim_index(pairs: int, config: MeasurementConfig) -> np.ndarray:
+    """(K,) the file's kept pairs lifted against their label: a seeded subset, sorted."""
+    rng = np.random.default_rng(config.seed)
+    return np.sort(rng.permutation(pairs)[: config.sim_pairs])
 
 
-def load_cached(cache: Path, key: dict) -> ObjectMeasurements | None:
-    """The measurements cached in ``cache`` when made with ``key``; None otherwise."""
-    if not cache.is_file():
-        return None
-    try:
-        measured = ObjectMeasurements.from_json(json.loads(cache.read_text()))
-    except (OSError, ValueError, TypeError, KeyError):
-        return None  # an unreadable cache is measured again, never trusted
-    return measured if measured.key == key else None
+def measurement_key(source: EvaluationSource, config: MeasurementConfig) -> dict:
+    """What one file's measurements depend on: the settings (``MeasurementConfig.key``) and a
+    digest of each part of the file and its object that they read.
+
+    Parts: "object" (the row's name and category); "poses" (the pairs X_WG and the singles,
+    on ``cache_keys.POSE_STEP``, and the singles' arms); "contacts" (the stored contact points
+    and normals, behind the labels and qualities, on the same grid); "labels" (the labels, the
+    labels' preset, the stored qualities of the lifted kept pairs to
+    ``cache_keys.QUALITY_BITS``, and the margin-ranked selection, which is all the measurements
+    read of the qualities); "counts" (the build's labelled and passing counts); "mesh" and
+    "mass_properties" (the object rebuilt as the lift sees it); "grippers" (names and SDF
+    models). The file's own metadata (config text, versions, dates) is not read, so it is not
+    in the key; nor are the quality values of pairs that are neither lifted nor ranked.
+    """
+    data, obj = source.data, source.obj
+    sim_index = _sim_index(len(data), config)
+    read = {q: np.asarray(v, float)[sim_index] for q, v in sorted(data.qualities.items())}
+    ranked = None
+    if "margin_selected" in config.pairings and MARGIN_QUALITY in data.qualities:
+        ranked = margin_ranked_pairs(data, config.table_pairs)
+    return {
+        **config.key(),
+        "object": value_digest([source.name, data.category or "mesh"]),
+        "poses": value_digest(
+            [grid_digest(data.X_WG, data.singles, step=POSE_STEP), array_digest(data.singles_arm)]
+        ),
+        "contacts": grid_digest(data.contact_points, data.contact_normals, step=POSE_STEP),
+        "labels": value_digest(
+            {
+                "labels": array_digest(np.asarray(data.labels, bool)),
+                "preset": source.preset,
+                "qualities_lifted": {
+                    q: significant_digest(v, bits=QUALITY_BITS) for q, v in read.items()
+                },
+                "margin_ranked": array_digest(ranked),
+            }
+        ),
+        "counts": value_digest(data.counts),
+        **object_digests(obj),
+        "grippers": gripper_digest(source.gripper_names),
+    }
+
+
+def load_cached(
+    cache: Path, key: dict, *, reason: list[str] | None = None
+) -> ObjectMeasurements | None:
+    """The measurements cached in ``cache`` when made with ``key``; None otherwise (with
+    ``reason``, why is appended to it: ``cache_keys.miss_reason``)."""
+    found = read_cached(cache, key)
+    measured = None
+    if found.hit:
+        try:
+            measured = ObjectMeasurements.from_json(found.record)
+        except (ValueError, TypeError, KeyError) as error:
+            # an unreadable cache is measured again, never trusted
+            found = dataclasses.replace(found, reason=f"cached record unreadable ({error})")
+    if measured is None and reason is not None:
+        reason.append(found.reason)
+    return measured
 
 
 def measure_file(
@@ -253,6 +324,7 @@ def measure_file(
     cache_dir: str | os.PathLike | None = None,
     executor=None,
     source: EvaluationSource | None = None,
+    on_miss: Callable[[str], None] | None = None,
 ) -> tuple[ObjectMeasurements, bool]:
     """Measures one data set file (see the module docstring), or reads the cached measurements.
 
@@ -262,6 +334,8 @@ def measure_file(
         cache_dir: folder of the cached measurements (``<file stem>.json``); None: no cache.
         executor: a kept-open simulation pool (``drake_grasp.simulation.lift_worker_pool``).
         source: the file already loaded (``load_source(path)``); loaded when None.
+        on_miss: called with why the cache missed (e.g. "labels, contacts changed") when
+            ``cache_dir`` is given and the file is measured.
 
     Returns:
         The measurements, and whether they came from the cache.
@@ -272,12 +346,6 @@ def measure_file(
         FileNotFoundError: no such file, or its object cannot be rebuilt.
     """
     path = Path(path)
-    key = {"file_sha256": file_digest(path), **config.key()}
-    cache = Path(cache_dir) / f"{path.stem}.json" if cache_dir is not None else None
-    if cache is not None:
-        cached = load_cached(cache, key)
-        if cached is not None:
-            return cached, True
     start = time.perf_counter()
     source = source or load_source(path)
     data = source.data
@@ -286,11 +354,19 @@ def measure_file(
             f"'{path}' is a {data.format} file: the measurements need drake-grasp data set "
             "files (labels, quality metrics and single-arm grasps; see 'drake-grasp build')"
         )
+    key = measurement_key(source, config)
+    cache = Path(cache_dir) / f"{path.stem}.json" if cache_dir is not None else None
+    if cache is not None:
+        reason: list[str] = []
+        cached = load_cached(cache, key, reason=reason)
+        if cached is not None:
+            return cached, True
+        if on_miss is not None:
+            on_miss(reason[0])
     if data.singles is None or len(data.singles) < 2:
         raise ValueError(f"'{path}' stores fewer than two single-arm grasps (singles/transforms)")
     scene = GraspScene(source.obj, source.gripper_names)
-    rng = np.random.default_rng(config.seed)
-    sim_index = np.sort(rng.permutation(len(data))[: config.sim_pairs])
+    sim_index = _sim_index(len(data), config)
     pairs = table_pairs(
         data, scene.grippers, count=config.table_pairs, seed=config.seed, pairings=config.pairings
     )
@@ -439,8 +515,9 @@ def measure_folder(
         config: what to measure.
         cache_dir: folder of cached measurements (see ``measure_file``); None: no cache.
         log: called with one dict per file: {"file", "status": "done"|"cached"|"failed",
-            "object" or "reason"}.
-        progress: called with one line per file.
+            "object" or "reason"}; a file measured with a cache also has "cache": why the
+            cache missed.
+        progress: called with one line per file (a measured one saying why the cache missed).
         executor: an executor with ``map`` for the lifts (e.g. one reporting progress, over
             a ``lift_worker_pool``); None: a ``lift_worker_pool`` kept open for the folder.
         files: the files of ``path`` to measure (default: all, ``data_set_files(path)``).
@@ -459,9 +536,10 @@ def measure_folder(
     with given or lift_worker_pool(config.workers) as pool:
         for k, file in enumerate(files):
             begin = time.perf_counter()
+            missed: list[str] = []
             try:
                 measured, from_cache = measure_file(
-                    file, config, cache_dir=cache_dir, executor=pool
+                    file, config, cache_dir=cache_dir, executor=pool, on_miss=missed.append
                 )
             except (OSError, ValueError, KeyError, RuntimeError) as error:
                 message = f"{type(error).__name__}: {error}"
@@ -472,10 +550,12 @@ def measure_folder(
             objects.append(measured)
             cached.append(from_cache)
             status = "cached" if from_cache else "done"
-            note({"file": str(file), "status": status, "object": measured.name})
+            entry = {"file": str(file), "status": status, "object": measured.name}
+            note(entry | ({"cache": missed[0]} if missed else {}))
             held = Rate(int(measured.sim_gsr.sum()), len(measured.sim_gsr))
+            why = f" (cache: {missed[0]})" if missed else ""
             say(
-                f"[{k + 1}/{len(files)}] {measured.name}: {status}, {measured.lifted} pairs "
+                f"[{k + 1}/{len(files)}] {measured.name}: {status}{why}, {measured.lifted} pairs "
                 f"lifted (kept pairs held {_percent(held)}), {time.perf_counter() - begin:.1f} s"
             )
     return FolderMeasurements(objects, cached, errors, time.perf_counter() - start)
@@ -496,6 +576,7 @@ __all__ = [
     "file_digest",
     "load_cached",
     "measure_file",
+    "measurement_key",
     "measure_folder",
     "resolve_lift_config",
 ]

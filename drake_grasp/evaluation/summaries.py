@@ -3,9 +3,13 @@
 Everything here is computed from ``ObjectMeasurements`` (no file is read, nothing simulated), so
 a report or an experiment page only lays these numbers out:
 
+* ``matched_objects``: the objects over which Table 4.3's rows are compared, those where every
+  row has lifts. An object where one row has none (no pair passes force closure there, so no
+  pair is selected) would otherwise count in the other rows' pools only, and the rows would
+  compare different objects;
 * ``pairing_evaluations``: each Table 4.3 pairing as an evaluation in the schema of
-  ``drake-grasp evaluate --json`` (one row per object, the pooled overall row), and the lifted
-  kept pairs likewise;
+  ``drake-grasp evaluate --json`` (one row per matched object, the pooled overall row), and the
+  lifted kept pairs (every object) likewise;
 * ``LabelAgreement``: the file's stored force-closure label (the prediction) against the lift
   outcome (the truth) on the lifted kept pairs, with Wilson intervals on every rate;
 * ``AucEstimate``: the ROC AUC of a stored quality metric (Q(G), the robust margin, ...) as a
@@ -29,7 +33,7 @@ from drake_grasp.evaluation.metrics import (
     Rate,
     failure_counts,
 )
-from drake_grasp.evaluation.pairings import PAIRINGS
+from drake_grasp.evaluation.pairings import PAIRING_TITLES, PAIRINGS
 from drake_grasp.evaluation.report import report_to_json
 from drake_grasp.evaluation.statistics import auc_interval, roc_auc
 
@@ -62,12 +66,67 @@ def pairings_present(objects: list[ObjectMeasurements]) -> tuple[str, ...]:
     return tuple(p for p in PAIRINGS if objects and all(p in m.pairings for m in objects))
 
 
+@dataclass(frozen=True)
+class MatchedObjects:
+    """The objects over which the pairings are compared, and those left out.
+
+    Attributes:
+        objects: the objects where every pairing has lifted pairs (when no pairing was lifted
+            on any object, where every pairing has scored pairs), in the given order.
+        excluded: name -> why it is left out ("no lifted Force-closure selected (DG16M) pairs").
+        pairings: the pairings compared (``pairings_present``).
+    """
+
+    objects: list[ObjectMeasurements]
+    excluded: dict[str, str]
+    pairings: tuple[str, ...]
+
+    @property
+    def names(self) -> list[str]:
+        return [m.name for m in self.objects]
+
+    def caption(self) -> str:
+        """What the pools are (``pool_caption``)."""
+        return pool_caption(len(self.objects), self.excluded)
+
+
+def pool_caption(matched: int, excluded: dict[str, str]) -> str:
+    """"over the N objects where every row has lifts; excluded: a (why), b (why)"."""
+    text = f"over the {matched} object{'' if matched == 1 else 's'} where every row has lifts"
+    if excluded:
+        text += "; excluded: " + ", ".join(f"{k} ({v})" for k, v in excluded.items())
+    return text
+
+
+def matched_objects(objects: list[ObjectMeasurements]) -> MatchedObjects:
+    """The objects where every pairing present has lifted pairs (see ``MatchedObjects``)."""
+    present = pairings_present(objects)
+    lifted_any = any(m.pairings[p].rates["gsr"].total for m in objects for p in present)
+    metric = "gsr" if lifted_any else "fce"
+    kept, excluded = [], {}
+    for m in objects:
+        lacking = [p for p in present if m.pairings[p].rates[metric].total == 0]
+        if lacking:
+            what = "lifted" if lifted_any else "scored"
+            rows = ", ".join(PAIRING_TITLES[p] for p in lacking)
+            excluded[m.name] = f"no {what} pairs of {rows}"
+        else:
+            kept.append(m)
+    return MatchedObjects(kept, excluded, present)
+
+
 def pairing_evaluations(objects: list[ObjectMeasurements]) -> dict[str, dict]:
-    """Pairing name (and "lifted") -> evaluation JSON (``drake-grasp evaluate --json`` schema)."""
+    """Pairing name (and "lifted") -> evaluation JSON (``drake-grasp evaluate --json`` schema).
+
+    The pairings' rows are the matched objects (``matched_objects``), so that every pairing is
+    pooled over the same objects; "lifted" (the kept pairs lifted against their label) has
+    every object.
+    """
     out = {}
-    for p in pairings_present(objects):
+    matched = matched_objects(objects)
+    for p in matched.pairings:
         rows = []
-        for m in objects:
+        for m in matched.objects:
             measured = m.pairings[p]
             rows.append(
                 _file_row(m, measured.rates, measured.failures, measured.rates["fce"].total)
@@ -216,12 +275,16 @@ class ProtocolSummary:
     Attributes:
         protocol: the protocol's name (as the caller gave it).
         objects: objects measured.
-        pairings: pairing -> "fce", "gcr", "gsr" -> Rate pooled over the objects.
-        distinct_singles: pairing -> distinct single-arm poses its scored pairs use.
+        pairings: pairing -> "fce", "gcr", "gsr" -> Rate pooled over the matched objects
+            (``matched_objects``: every pairing over the same objects).
+        distinct_singles: pairing -> distinct single-arm poses its scored pairs use (matched
+            objects).
         agreement: the stored label against the lift on the lifted kept pairs.
         aucs: predictor -> AUC over the lifted kept pairs.
         aucs_given_stable: predictor -> AUC over the lifted kept pairs labelled stable.
         seconds: time the measurements took (sum over objects, cached ones included), s.
+        matched: the names of the objects the pairings are pooled over.
+        excluded: name -> why an object is not in the pairings' pools.
     """
 
     protocol: str
@@ -232,11 +295,19 @@ class ProtocolSummary:
     aucs: dict[str, AucEstimate]
     aucs_given_stable: dict[str, AucEstimate] = field(default_factory=dict)
     seconds: float = 0.0
+    matched: tuple[str, ...] = ()
+    excluded: dict[str, str] = field(default_factory=dict)
+
+    def matched_caption(self) -> str:
+        """What the pairings' pools are (``pool_caption``)."""
+        return pool_caption(len(self.matched), self.excluded)
 
     def to_dict(self) -> dict:
         return {
             "protocol": self.protocol,
             "objects": self.objects,
+            "pairings_objects": list(self.matched),
+            "pairings_excluded": self.excluded,
             "pairings": {
                 p: {k: r.to_dict() for k, r in rates.items()} for p, rates in self.pairings.items()
             },
@@ -254,21 +325,25 @@ def summarize(
     protocol: str = "default",
     predictors: tuple[str, ...] = PREDICTORS,
 ) -> ProtocolSummary:
-    """The pooled numbers of ``objects`` (measured under one protocol)."""
-    present = pairings_present(objects)
+    """The pooled numbers of ``objects`` (measured under one protocol); the pairings over the
+    matched objects (``matched_objects``), the lifted kept pairs over all."""
+    matched = matched_objects(objects)
+    present, pool = matched.pairings, matched.objects
     return ProtocolSummary(
         protocol=protocol,
         objects=len(objects),
         pairings={
             p: {
-                k: Rate.pooled([m.pairings[p].rates[k] for m in objects])
+                k: Rate.pooled([m.pairings[p].rates[k] for m in pool])
                 for k in ("fce", "gcr", "gsr")
             }
             for p in present
         },
-        distinct_singles={p: sum(m.pairings[p].distinct_singles for m in objects) for p in present},
+        distinct_singles={p: sum(m.pairings[p].distinct_singles for m in pool) for p in present},
         agreement=LabelAgreement.of(objects),
         aucs=predictor_aucs(objects, predictors),
         aucs_given_stable=predictor_aucs(objects, predictors, stable_only=True),
         seconds=sum(m.seconds for m in objects),
+        matched=tuple(matched.names),
+        excluded=matched.excluded,
     )

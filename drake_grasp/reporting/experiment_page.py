@@ -3,8 +3,10 @@
 Made from the pooled numbers of ``drake_grasp.evaluation.summaries`` (``ProtocolSummary``) and the
 pairings' evaluation JSON, one section per lift protocol, then the command lines and the wall
 times. Every rate carries its count and 95 % Wilson interval, every AUC its 95 % Hanley-McNeil
-interval and class sizes; an ordering of the pairings' GSR is called resolved only when the
-intervals do not overlap.
+interval and class sizes. Table 4.3's rows are pooled over the same objects (those where every
+row has lifts, ``drake_grasp.evaluation.summaries.matched_objects``; the caption names the
+others), so the ordering line compares matched pools; an ordering of the pairings' GSR is
+called resolved only when the intervals do not overlap.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ class ProtocolSection:
 
 
 def gsr_ordering(summary: ProtocolSummary, order: tuple[str, ...] = GSR_ORDER) -> str:
-    """Whether GSR rises along ``order`` and whether each step is resolved (intervals apart)."""
+    """Whether GSR rises along ``order`` and whether each step is resolved (intervals apart),
+    over the matched objects (the pools of ``summary.pairings``)."""
     present = [p for p in order if p in summary.pairings]
     rates: list[Rate] = [summary.pairings[p]["gsr"] for p in present]
     if len(rates) < 2 or any(r.value is None for r in rates):
@@ -55,7 +58,11 @@ def gsr_ordering(summary: ProtocolSummary, order: tuple[str, ...] = GSR_ORDER) -
         else:
             relation = "="
         steps.append(f"{a} {relation} {b}")
-    return "GSR ordering (thesis: random < farthest < selected, resolved): " + "; ".join(steps)
+    n = len(summary.matched)
+    return (
+        f"GSR ordering over the same {n} object{'' if n == 1 else 's'} (thesis: random < "
+        "farthest < selected, resolved): " + "; ".join(steps)
+    )
 
 
 def _confusion_lines(summary: ProtocolSummary) -> list[str]:
@@ -108,8 +115,9 @@ def experiment_markdown(
             {PAIRING_TITLES[p]: section.evaluations[p] for p in present},
             ("fce", "gsr", "gcr"),
             title="Table 4.3",
-            caption=f"{s.objects} object{'' if s.objects == 1 else 's'}; FCE and GCR over the "
-            "scored pairs, GSR over the lifted ones.",
+            caption=f"{s.objects} object{'' if s.objects == 1 else 's'} measured; the rows "
+            f"pooled {s.matched_caption()}. FCE and GCR over the scored pairs, GSR over the "
+            "lifted ones.",
             row_header="Generation technique",
         )
         lines += [table.to_markdown(), gsr_ordering(s), ""]

@@ -42,14 +42,20 @@ from drake_grasp.evaluation import (
     json_text,
     report_to_json,
 )
-from drake_grasp.evaluation.measurements import MeasurementConfig, file_digest
+from drake_grasp.evaluation.cache_keys import (
+    file_digest,
+    lift_physics_key,
+    read_cached,
+    write_cached,
+)
+from drake_grasp.evaluation.measurements import MeasurementConfig
 from drake_grasp.evaluation.metrics import METRICS
-from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.pictures import choose_pairs_to_draw
 from drake_grasp.reporting.table_format import Table
 from drake_grasp.reporting.tables import per_object_table, write_table
 
-GENERATED_CACHE_VERSION = 1
+# 2: the lift as ``cache_keys.lift_physics_key`` (the settings that can change an outcome).
+GENERATED_CACHE_VERSION = 2
 CACHE_SUFFIX = ".generated.json"
 
 
@@ -135,14 +141,19 @@ def _rate(entry: dict) -> Rate:
 
 
 def measurement_key(path: Path, config: MeasurementConfig) -> dict:
-    """What a generated file's scores depend on (not the workers)."""
+    """What a generated file's scores depend on (not the workers).
+
+    The file is keyed whole (its sha256), unlike a data set file: ``evaluate_file`` reads it
+    whole (the poses, and the object its ``meta/config`` names), and a generated file is
+    sampled, not rebuilt, so it has no metadata that moves on while its poses stay.
+    """
     return {
         "version": GENERATED_CACHE_VERSION,
         "file_sha256": file_digest(path),
         "table_pairs": config.table_pairs,
         "sim_pairs": config.sim_pairs,
         "seed": config.seed,
-        "lift": config.lift.cache_key(),
+        "lift": lift_physics_key(config.lift),
     }
 
 
@@ -171,13 +182,12 @@ def measure_generated(
     path = Path(path)
     key = measurement_key(path, config)
     cache = Path(cache_dir) / f"{path.stem}{CACHE_SUFFIX}" if cache_dir is not None else None
-    if cache is not None and cache.is_file():
+    found = read_cached(cache, key)
+    if found.hit:
         try:
-            cached = GeneratedMeasurements.from_json(json.loads(cache.read_text()))
-        except (OSError, ValueError, TypeError, KeyError):
-            cached = None  # an unreadable cache is measured again, never trusted
-        if cached is not None and cached.key == key:
-            return cached, True
+            return GeneratedMeasurements.from_json(found.record), True
+        except (ValueError, TypeError, KeyError):
+            pass  # an unreadable cache is measured again, never trusted
     start = time.perf_counter()
     common = {"subset": "random", "seed": config.seed}
     dual_arm = read_grasp_file(path).dual_arm
@@ -209,7 +219,7 @@ def measure_generated(
         r.startswith("simulation_error") for r in lifted.failures.get("gsr", {})
     )
     if cache is not None and not crashed:
-        write_text_atomic(cache, json_text(measured.to_json(), indent=None))
+        write_cached(cache, measured.to_json())
     return measured, False
 
 

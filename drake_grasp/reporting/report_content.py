@@ -16,7 +16,7 @@ from drake_grasp.evaluation import Rate, json_safe, json_text
 from drake_grasp.evaluation.measurements import ObjectMeasurements
 from drake_grasp.evaluation.pairings import PAIRING_TITLES
 from drake_grasp.evaluation.recordings import Recording
-from drake_grasp.evaluation.summaries import ProtocolSummary, pairings_present
+from drake_grasp.evaluation.summaries import ProtocolSummary, pairings_present, pool_caption
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.records import CategoryCounts
 from drake_grasp.reporting.report_page import Block, Bullets, Heading, Images, Links, TableBlock
@@ -58,7 +58,8 @@ def pairing_table(
     table_pairs: int,
     table_sim_pairs: int,
 ) -> Table:
-    """Thesis Table 4.3 (FCE, GSR, GCR of each pairing, pooled over the objects)."""
+    """Thesis Table 4.3 (FCE, GSR, GCR of each pairing, pooled over the same objects: those
+    where every row has lifts, ``summaries.matched_objects``; the caption names the others)."""
     present = pairings_present(objects)
     table = method_table(
         {PAIRING_TITLES[p]: evaluations[p] for p in present},
@@ -66,7 +67,8 @@ def pairing_table(
         title="Table 4.3",
         caption="Dual-arm grasp pairs formed from the same single-arm grasps by random pairing, "
         "farthest-apart pairing and force-closure selection (DG16M: a random subset of the "
-        "passing pairs, and the passing pairs of largest robust margin).",
+        "passing pairs, and the passing pairs of largest robust margin); the rows pooled "
+        f"{summary.matched_caption()}.",
         row_header="Generation technique",
         label="tab:pairing",
     )
@@ -74,7 +76,7 @@ def pairing_table(
     notes = [
         f"Per object: up to {table_pairs} pairs of each pairing scored for FCE and GCR, "
         f"{table_sim_pairs} of them (seeded) lifted for GSR.",
-        "Distinct single-arm grasps in each pairing's pairs (both arms, all objects): "
+        "Distinct single-arm grasps in each pairing's pairs (both arms, the compared objects): "
         + ", ".join(f"{PAIRING_TITLES[p]} {summary.distinct_singles[p]}" for p in present)
         + f"; lifted pairs: {', '.join(f'{PAIRING_TITLES[p]} {lifted[p]}' for p in present)}.",
     ]
@@ -158,6 +160,8 @@ def headline(
                 p: {k: r.to_dict() for k, r in rates.items()}
                 for p, rates in summary.pairings.items()
             },
+            "table_4_3_objects": list(summary.matched),
+            "table_4_3_excluded": summary.excluded,
             "lifted": {k: evaluations["lifted"][k] for k in ("fce", "gsr", "gcr")},
             "auc": {k: a.to_dict() for k, a in summary.aucs.items()},
             "auc_given_stable": {k: a.to_dict() for k, a in summary.aucs_given_stable.items()},
@@ -178,6 +182,9 @@ def headline_lines(h: dict) -> list[str]:
             f"{h['measurement_seconds']:.0f} s; this run {h['seconds']:.0f} s). Rates: % "
             "(count/total) [95 % Wilson interval]."
         )
+    if h["table_4_3"] and "table_4_3_objects" in h:
+        caption = pool_caption(len(h["table_4_3_objects"]), h.get("table_4_3_excluded") or {})
+        lines.append(f"Table 4.3's pairings, pooled {caption}:")
     for p, rates in h["table_4_3"].items():
         lines.append(
             f"{PAIRING_TITLES[p]}: FCE {rate_text(rates['fce'])}, GSR {rate_text(rates['gsr'])}"
