@@ -1,9 +1,9 @@
-"""A finger's contact is the centroid of the patch its pad touches: hand-computed cases.
+"""A finger's contact is the centre of the patch its pad presses: hand-computed cases.
 
 A flat pad touches a patch, not a point. The contact of each finger is the point of its patch
-nearest to the patch's area-weighted centroid, with the patch's mean normal (see
-``drake_grasp.scene.contacts``); the patch is the surface facing the finger within
-``SceneConfig.contact_band`` of its first touch along the closing axis.
+nearest to the patch's centre of pressure, with the direction of the patch's resultant pressure
+force as its normal (see ``drake_grasp.scene.contacts``); the patch is the surface facing the
+finger within the depth its compliant pad sinks to under the grip force.
 """
 
 from __future__ import annotations
@@ -103,10 +103,14 @@ def test_wedge_flips_at_the_hand_value_with_the_weight_shared_equally(wedge, y):
     scene = dg.GraspScene(wedge, grippers=grippers)
     c = scene.contacts(_wedge_pair(panda, y))
     assert c.graspable.all()
-    band = scene.config.contact_band
-    # Each patch is the strip of the face within the band of the pad's lower edge: it spans
-    # band / tan(THETA) upwards from PAD_BOTTOM_Z, its centroid halfway, under the pad's centre.
-    z = PAD_BOTTOM_Z + 0.5 * band / np.tan(THETA)
+    # Each patch is the strip of the face that the pad, first touching it at its lower edge,
+    # presses: penetration delta - s sin(THETA) along the slant s, so the push along x over the
+    # pad's width b is (E / H) cos(THETA) b delta^2 / (2 sin(THETA)) = F, and the linear
+    # pressure's centre lies a third of the way up the strip, under the pad's centre
+    # (E = 1e7 Pa and H = 9 mm: the Franka pad of models/sdf/panda_hand.sdf).
+    b = panda.closing_region_size[1]
+    delta = np.sqrt(2.0 * panda.grip_force * np.tan(THETA) * 0.009 / (1.0e7 * b))
+    z = PAD_BOTTOM_Z + delta / np.sin(THETA) / 3.0 * np.cos(THETA)
     x = 0.5 * BOTTOM_WIDTH - z * np.tan(THETA)
     expected = np.array([[x, y, z], [-x, y, z], [x, -y, z], [-x, -y, z]])
     np.testing.assert_allclose(c.points[0], expected, atol=1e-6)

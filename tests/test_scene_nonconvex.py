@@ -107,7 +107,9 @@ def ring(tmp_path_factory):
 
 
 def test_grasp_through_the_hole_of_a_torus(ring, grippers):
-    scene = dg.GraspScene(ring, grippers=grippers)
+    # The 0.1 mm band, whose patch is the two edge pieces below (pressed with the grip force,
+    # the pad reaches the wall across its whole width).
+    scene = dg.GraspScene(ring, grippers=grippers, config=dg.SceneConfig(contact_band=1.0e-4))
     # Each gripper comes down over the ring's tube, its inner finger in the hole.
     X_WG = np.stack(
         [
@@ -191,7 +193,9 @@ def test_chair_gap_between_legs_and_a_leg_grasp(grippers):
 @pytest.mark.parametrize("name", ["bucket", "chair", "tyre", "basket", "drone", "shelf"])
 def test_sampled_poses_agree_with_independent_references(name, grippers):
     obj = dg.load_object(name, seed=1)
-    scene = dg.GraspScene(obj, grippers=grippers)
+    # The fixed-band patch, which the reference below re-derives (the pressed patch has its
+    # own tests in test_contacts_pressed_patch.py).
+    scene = dg.GraspScene(obj, grippers=grippers, config=dg.SceneConfig(contact_band=1.0e-4))
     for arm, spec in enumerate(grippers):
         poses = antipodal_candidate_poses(obj.mesh, spec, num_surface_points=12, seed=arm)
         # Shift half of them along their approach axis so that many collide.

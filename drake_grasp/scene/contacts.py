@@ -16,30 +16,47 @@ along its edge on a tilted face, a band around the line of first touch on a cyli
 point of such a patch is arbitrary and invents a moment arm (a wedge with faces 10 degrees off
 vertical, gripped symmetrically by two hands, put 51.8 % of the weight on one hand when each
 contact was an extreme vertex of Drake's surface). So each finger's contact is its patch's
-resultant:
+resultant, and the patch is the one the simulated pad presses (:class:`PadPress`):
 
-* the *patch* of a finger is the part of the surface inside the closing region that faces the
-  finger (outward normal with a positive component towards it) and lies within ``contact_band``
-  of its first-touch extreme along x_G, cut exactly at that depth (areas are the mesh's own);
-* the *contact point* is the point of the patch nearest to the patch's area-weighted centroid:
-  the centroid itself on a flat patch (a face, a strip), the surface point over it on a curved
-  one, and a point of the nearer piece where the patch is in several pieces (a flat pad touching
-  a concave wall at two places), so that a contact always lies on the object's surface;
-* the *inward normal* is minus the patch's area-weighted mean outward normal, normalised (the
-  face normal on a face; the mean over the faces the pad presses at an edge or a corner).
+* the pad is the lift simulation's compliant hydroelastic box pressed against the rigid object
+  with the finger's grip force F along the closing axis. Drake's pressure field of a compliant
+  box is p = E d / H at depth d below its nearest face (E the pad's hydroelastic modulus, H the
+  box's smallest half size; a hydroelastic margin shifts the zero level outwards by the margin
+  and leaves p = E d / H below the box's own face), so the pad's inner face sinks to the depth
+  delta below the finger's first-touch extreme along x_G at which the push along x_G balances
+  F: (E / H) sum over the surface facing the finger of the integral of d n_x dA = F, with
+  d = delta - (depth below the extreme) (:func:`pressed_depth`, exact on the mesh's triangles:
+  the depth is linear on each triangle);
+* the *patch* of a finger is the surface inside the closing region that faces the finger
+  (outward normal with a positive component towards it) and lies within delta of its
+  first-touch extreme, cut exactly at that depth (areas are the mesh's own);
+* the *contact point* is the point of the patch nearest to the patch's centre of pressure (the
+  pressure-weighted centroid, integrated exactly per triangle): the centre itself on a flat
+  patch, the surface point over it on a curved one, and a point of the nearer piece where the
+  patch is in several pieces (a flat pad touching a concave wall at two places), so that a
+  contact always lies on the object's surface;
+* the *inward normal* is minus the direction of the patch's resultant pressure force
+  (the pressure-weighted mean outward normal): the face normal on a face, the mean over the
+  faces the pad presses at an edge or a corner, weighted as the pad presses them.
 
-Why ``contact_band`` is 0.1 mm (``SceneConfig.contact_band``): it is the order of how far a pad
-sinks into a flat face under its grip force (the gripper models' compliant pads, modulus 1e7 Pa,
-pressure rising over half the pad's thickness, compress 0.06 mm over a pad-sized face at 70 N
-and at 100 N), so the patch is the surface that the pressed pad touches. A face within 0.1 mm of
-parallel over the pad's 21-22 mm width (0.27 deg) counts as flat and gives the footprint's
-centroid; a face tilted by theta gives a strip 0.1 mm / tan(theta) wide along the pad's edge
-(0.57 mm at 10 deg), centred along the edge. The band is far above rounding (a pose perturbed in
-its last bits moves a contact by about as much, where a single extreme vertex can jump across a
-face) and far below the pads' size.
+Why the pressed depth and not a fixed band: a fixed depth is right only for one geometry. A
+pad-sized face parallel to the pad sinks about 0.06 mm under 70 N, but the kept contacts are
+mostly on tilted faces and edges, where the same force sinks the pad about a millimetre and
+presses a strip of about a hundred square millimetres (a 10 degree face under a 21 mm Franka
+pad: delta = sqrt(2 F tan(theta) H / (E b)) = 1.0 mm, a strip 5.9 mm wide). The old 0.1 mm band
+put the contact on the first-touch edge, millimetres from where the simulated pad presses;
+benchmarks/RESULTS.md has the measurement against the simulation's own contact surfaces.
 
-The point contact has no torsional friction about its normal, which a real pad has; a
-soft-finger model would add a torque bound per contact in the force-closure test.
+What the model leaves out, and why: faces perpendicular to the closing axis inside the pad
+(they take no push along it; their sideways push is second order, delta^2 against delta A);
+the lower pressure within d of the pad's side faces, where Drake's field follows the nearest
+face (strips delta wide along the patch's ends, a few per cent of its area); and the object's
+motion while the fingers close (a free object is pushed along x_G, which leaves the first-touch
+extremes where they are). The point contact has no torsional friction about its normal, which a
+real pad has; a soft-finger model would add a torque bound per contact in the force-closure test.
+
+``SceneConfig.contact_band`` set to a number replaces the pressed depth by that fixed band with
+area weights (the model before issue 23), for comparisons.
 """
 
 from __future__ import annotations
@@ -56,6 +73,31 @@ MIN_FACING_COSINE = 1.0e-6
 # A patch whose area-weighted outward normals cancel to below this fraction of its area has no
 # mean normal (a sliver seen edge-on): the first-touch point and the closing direction stand in.
 MIN_NORMAL_FRACTION = 1.0e-9
+# The pressed depth is solved to this relative error in the pad's push (Newton's method from
+# above converges monotonically: the push is convex in the depth).
+PRESS_FORCE_RTOL = 1.0e-6
+PRESS_MAX_ITERATIONS = 60
+
+
+@dataclass(frozen=True)
+class PadPress:
+    """How one finger's compliant pad presses the object, as the lift simulation models it.
+
+    Attributes:
+        grip_force: F, the finger's push along the closing axis (its joint's effort limit), N.
+        modulus: E, the pad's hydroelastic modulus, Pa.
+        half_thickness: H, the smallest half size of the pad's box (Drake's compliant-box
+            pressure field rises as E d / H with the depth d below the nearest face), m.
+    """
+
+    grip_force: float
+    modulus: float
+    half_thickness: float
+
+    @property
+    def stiffness(self) -> float:
+        """E / H, the pressure per metre of penetration, Pa/m."""
+        return self.modulus / self.half_thickness
 
 
 @dataclass(frozen=True)
@@ -116,12 +158,18 @@ class ContactPatch:
         p_WPcm: (3,) the patch's area-weighted centroid in W (off the surface where the patch is
             curved or in pieces), metres.
         area: the patch's area, m^2 (0 where the surface in reach is a sliver).
+        p_WCp: (3,) the patch's centre of pressure in W (its pressure-weighted centroid; the
+            area-weighted one under a fixed band), metres.
+        depth: how far the patch reaches below the finger's first touch along x_G (the pressed
+            depth delta, or the fixed band), metres.
     """
 
     p_WC: np.ndarray
     n_WC: np.ndarray
     p_WPcm: np.ndarray
     area: float
+    p_WCp: np.ndarray | None = None
+    depth: float = 0.0
 
 
 class ObjectSurface:
@@ -178,7 +226,8 @@ def closing_contact_patches(
     *,
     region_center_G: np.ndarray,
     region_size: np.ndarray,
-    contact_band: float,
+    press: tuple[PadPress, PadPress] | None = None,
+    contact_band: float | None = None,
 ) -> tuple[tuple[ContactPatch, ContactPatch], float] | None:
     """Finds the contact patches of a gripper's two fingers closing on the object.
 
@@ -187,14 +236,21 @@ def closing_contact_patches(
         X_WG: (4, 4) pose of the gripper frame G in W.
         region_center_G, region_size: the closing region's centre in G and its edge lengths
             (the space between the open pads), metres.
-        contact_band: depth along x_G below each finger's first-touch extreme that its patch
-            reaches, metres.
+        press: how the pads of finger 1 (+x_G) and finger 2 (-x_G) press: each patch reaches
+            the pressed depth of its pad and is weighted by its pressure.
+        contact_band: instead of ``press``, a fixed depth (m) below each finger's first-touch
+            extreme along x_G that its patch reaches, with area weights.
 
     Returns:
         The patches of finger 1 (+x_G) and finger 2 (-x_G), and the closing width (the distance
         between the two first-touch extremes along x_G), metres; None where no surface of
         positive area lies between the pads.
+
+    Raises:
+        ValueError: neither or both of ``press`` and ``contact_band`` are given.
     """
+    if (press is None) == (contact_band is None):
+        raise ValueError("pass exactly one of press= (the pads' physics) and contact_band= (m)")
     center_G, size = np.asarray(region_center_G, float), np.asarray(region_size, float)
     between_G = surface.inside_box(X_WG, center_G - 0.5 * size, center_G + 0.5 * size)
     if not len(between_G):
@@ -203,22 +259,106 @@ def closing_contact_patches(
     area_vectors_G = _area_vectors(between_G)
     norms = np.linalg.norm(area_vectors_G, axis=1)
     patches = []
-    for sign in (1.0, -1.0):
+    for finger, sign in enumerate((1.0, -1.0)):
         height = sign * x_G  # along the direction from the closing region's centre to the finger
         # A face turned away from the finger lies behind the material the pad presses, and a
         # side parallel to the closing axis (up to rounding) takes no push: neither is touched.
         facing = sign * area_vectors_G[:, 0] > MIN_FACING_COSINE * norms
-        patch_G = _keep_positive_side(
-            between_G[facing], height[facing] - (height.max() - contact_band)
-        )
-        patch = _patch_resultant(patch_G, X_WG)
+        top = height.max()
+        if press is None:
+            depth = float(contact_band)
+            patch_G = _keep_positive_side(between_G[facing], height[facing] - (top - depth))
+            patch = _patch_resultant(patch_G, X_WG, None, depth)
+        else:
+            depth = pressed_depth(between_G[facing], sign, top, press[finger])
+            patch_G = _keep_positive_side(between_G[facing], height[facing] - (top - depth))
+            penetration = sign * patch_G[..., 0] - (top - depth)
+            patch = _patch_resultant(patch_G, X_WG, np.maximum(penetration, 0.0), depth)
         if patch is None:
             # No facing area within reach (a sliver seen edge-on): the first-touch point itself.
             first_G = between_G.reshape(-1, 3)[np.argmax(height.reshape(-1))]
             p_WC = X_WG[:3, :3] @ first_G + X_WG[:3, 3]
-            patch = ContactPatch(p_WC=p_WC, n_WC=-sign * X_WG[:3, 0], p_WPcm=p_WC, area=0.0)
+            patch = ContactPatch(
+                p_WC=p_WC, n_WC=-sign * X_WG[:3, 0], p_WPcm=p_WC, area=0.0, p_WCp=p_WC
+            )
         patches.append(patch)
     return (patches[0], patches[1]), float(x_G.max() - x_G.min())
+
+
+def pressed_depth(facing_G: np.ndarray, sign: float, top: float, press: PadPress) -> float:
+    """The depth delta to which a finger's pad sinks below its first touch under its grip force.
+
+    The pad's push along the closing axis at depth delta is
+    P(delta) = (E / H) sum over the facing triangles of the integral of d n_x dA, with
+    d = max(0, delta - (top - h)) the penetration at height h = sign x_G. On a triangle d is
+    the positive part of a linear function, so each triangle's integral is closed-form in its
+    vertex penetrations (:func:`_positive_part_integrals`), exact and without cutting it. P is
+    zero at 0, increasing and convex (its slope, the projected area pressed, only grows), so
+    Newton's method started above the root converges to it monotonically.
+
+    Args:
+        facing_G: (T, 3, 3) the triangles facing the finger, outward-wound, in G, metres.
+        sign: +1 for finger 1 (at +x_G), -1 for finger 2.
+        top: the first-touch height, max of sign x_G over the surface between the pads, m.
+        press: the pad's grip force, modulus and half thickness.
+
+    Returns:
+        delta (m), at most the pad's half thickness H (where Drake's field peaks).
+    """
+    if not len(facing_G):
+        return 0.0
+    target = press.grip_force / press.stiffness  # the integral of d n_x dA that balances F, m^3
+    # Vertex heights below the first touch (<= 0), sorted high to low per triangle, and each
+    # triangle's area projected on the pad's plane.
+    heights = -np.sort(top - sign * facing_G[..., 0], axis=1)
+    projected = sign * _area_vectors(facing_G)[:, 0]
+
+    def push(delta: float) -> tuple[float, float]:
+        integral, fraction = _positive_part_integrals(heights + delta)
+        return float(projected @ integral), float(projected @ fraction)
+
+    # Start above the root: twice the depth at which the whole facing area, were it at the
+    # first touch, would balance F; then four times deeper until the push exceeds F.
+    total = float(projected.sum())
+    delta = press.half_thickness if total <= 0.0 else min(press.half_thickness, 2 * target / total)
+    value, slope = push(delta)
+    while value < target and delta < press.half_thickness:
+        delta = min(press.half_thickness, 4.0 * delta)
+        value, slope = push(delta)
+    for _ in range(PRESS_MAX_ITERATIONS):
+        if value - target <= PRESS_FORCE_RTOL * target or slope <= 0.0:
+            break
+        delta -= (value - target) / slope
+        value, slope = push(delta)
+    return float(delta)
+
+
+def _positive_part_integrals(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Over each triangle, the mean of max(0, f) and the fraction where f > 0, for f linear.
+
+    Args:
+        f: (T, 3) f at each triangle's vertices, sorted f1 >= f2 >= f3.
+
+    Returns:
+        ((T,) integral of max(0, f) dA / A, (T,) area fraction where f > 0). Where only vertex 1
+        is positive the positive part is the corner triangle at it, of area fraction
+        f1^2 / ((f1 - f2)(f1 - f3)) and mean f1 / 3; where only vertex 3 is not, the negative
+        corner at vertex 3 (fraction f3^2 / ((f1 - f3)(f2 - f3)), mean f3 / 3) is taken off
+        the whole triangle's mean (f1 + f2 + f3) / 3. Its derivative in a common shift of f is
+        the fraction.
+    """
+    f1, f2, f3 = f[:, 0], f[:, 1], f[:, 2]
+    integral, fraction = np.zeros(len(f)), np.zeros(len(f))
+    whole = f3 >= 0.0
+    integral[whole], fraction[whole] = f[whole].mean(axis=1), 1.0
+    one = (f1 > 0.0) & (f2 <= 0.0)
+    corner = f1[one] ** 2 / ((f1[one] - f2[one]) * (f1[one] - f3[one]))
+    integral[one], fraction[one] = corner * f1[one] / 3.0, corner
+    two = (f2 > 0.0) & (f3 < 0.0)
+    cut = f3[two] ** 2 / ((f1[two] - f3[two]) * (f2[two] - f3[two]))
+    integral[two] = f[two].mean(axis=1) - cut * f3[two] / 3.0
+    fraction[two] = 1.0 - cut
+    return integral, fraction
 
 
 def _keep_positive_side(triangles: np.ndarray, distance: np.ndarray) -> np.ndarray:
@@ -263,23 +403,49 @@ def _area_vectors(triangles: np.ndarray) -> np.ndarray:
     return 0.5 * _cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
 
 
-def _patch_resultant(patch_G: np.ndarray, X_WG: np.ndarray) -> ContactPatch | None:
-    """The contact of a patch given as (T, 3, 3) outward-wound triangles in G, in W."""
+def _patch_resultant(
+    patch_G: np.ndarray, X_WG: np.ndarray, penetration: np.ndarray | None, depth: float
+) -> ContactPatch | None:
+    """The contact of a patch given as (T, 3, 3) outward-wound triangles in G, in W.
+
+    Args:
+        patch_G: the patch's triangles.
+        X_WG: (4, 4) pose of G in W.
+        penetration: (T, 3) the pad's penetration at each vertex (pressure weights, linear on
+            each triangle), or None for area weights (a fixed band).
+        depth: the patch's reach below the first touch, m (recorded).
+    """
     area_vectors_G = _area_vectors(patch_G)
     areas = np.linalg.norm(area_vectors_G, axis=1)
     area = float(areas.sum())
-    outward_G = area_vectors_G.sum(axis=0)
-    norm = float(np.linalg.norm(outward_G))
-    if area <= 0.0 or norm <= MIN_NORMAL_FRACTION * area:
+    if area <= 0.0:
         return None
     p_GPcm = (areas[:, None] * patch_G.mean(axis=1)).sum(axis=0) / area
-    p_GC = _closest_point(patch_G, area_vectors_G, areas, p_GPcm)
+    if penetration is None:
+        outward_G, p_GCp, weight = area_vectors_G.sum(axis=0), p_GPcm, area
+    else:
+        # Integrals of a linear d over a triangle: int d dA = A mean(d), and
+        # int d p dA = A / 12 (sum_i d_i p_i + sum_i d_i sum_i p_i) for the position p.
+        mean_d = penetration.mean(axis=1)
+        weight = float(areas @ mean_d)
+        if weight <= 0.0:
+            return None
+        outward_G = (mean_d[:, None] * area_vectors_G).sum(axis=0)
+        first = np.einsum("ti,tij->tj", penetration, patch_G)
+        second = penetration.sum(axis=1)[:, None] * patch_G.sum(axis=1)
+        p_GCp = (areas[:, None] * (first + second)).sum(axis=0) / (12.0 * weight)
+    norm = float(np.linalg.norm(outward_G))
+    if norm <= MIN_NORMAL_FRACTION * weight:
+        return None
+    p_GC = _closest_point(patch_G, area_vectors_G, areas, p_GCp)
     R_WG, p_WG = X_WG[:3, :3], X_WG[:3, 3]
     return ContactPatch(
         p_WC=R_WG @ p_GC + p_WG,
         n_WC=-R_WG @ outward_G / norm,
         p_WPcm=R_WG @ p_GPcm + p_WG,
         area=area,
+        p_WCp=R_WG @ p_GCp + p_WG,
+        depth=float(depth),
     )
 
 

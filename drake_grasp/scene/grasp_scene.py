@@ -45,7 +45,13 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_grasp.grippers import GripperSpec, load_gripper
 from drake_grasp.objects import GraspObject
 from drake_grasp.poses import validate_poses
-from drake_grasp.scene.contacts import Contacts, ObjectSurface, closing_contact_patches
+from drake_grasp.scene.contacts import (
+    ContactPatch,
+    Contacts,
+    ObjectSurface,
+    PadPress,
+    closing_contact_patches,
+)
 from drake_grasp.scene.scene_builder import (
     ARM_NAMES,
     GripperInstance,
@@ -74,10 +80,11 @@ class SceneConfig:
 
     Attributes:
         plant: Drake's plant configuration.
-        contact_band: depth (m) below a finger's first-touch extreme along the closing axis
-            that its contact patch reaches: the surface facing the finger within this distance
-            of the extreme is what the pressed pad touches (0.1 mm, about a pad's compression
-            under its grip force; see :mod:`drake_grasp.scene.contacts`).
+        contact_band: None (default): each finger's contact patch is the surface its pad
+            presses, the depth below the first touch at which the compliant pad (its
+            hydroelastic modulus and box in the SDF) pushes back with the grip force, weighted
+            by pressure (:mod:`drake_grasp.scene.contacts`). A number (m): a fixed depth
+            instead, with area weights (0.1 mm was the model before issue 23), for comparisons.
         approach_sweep: when positive, every gripper collision box (not the closing region) is
             replaced by the box it sweeps when the gripper moves this far (m) back along -z_G,
             so that ``palm_collision`` and ``finger_collision`` answer "does the gripper hit the
@@ -87,7 +94,7 @@ class SceneConfig:
     """
 
     plant: MultibodyPlantConfig = field(default_factory=default_plant_config)
-    contact_band: float = 1.0e-4
+    contact_band: float | None = None
     approach_sweep: float = 0.0
 
 
@@ -177,6 +184,7 @@ class GraspScene:
         self._object_bounds_W = np.asarray(obj.mesh.bounds, dtype=float)
         self._object_surface = ObjectSurface(obj.mesh)
         self._pad_names = [{b.name for b in spec.finger_pads} for spec in self.grippers]
+        self._pad_presses = [self._pad_press(arm) for arm in range(2)]
         # Box centres in G, for the "wholly inside the object" half of the intersection test.
         self._box_centers_G = [
             {b.name: b.X_GB[:3, 3] for b in spec.boxes_open} for spec in self.grippers
@@ -240,6 +248,32 @@ class GraspScene:
         pairs = np.repeat(self._parked_poses()[None], len(X_WG), axis=0)
         pairs[:, arm] = X_WG
         return self._contacts_of_valid_poses(pairs)
+
+    def contact_patches(self, X_WG: np.ndarray) -> list[ContactPatch | None]:
+        """The four fingers' contact patches of one pair, with what ``contacts`` reads of them.
+
+        Args:
+            X_WG: (2, 4, 4) poses of the left and right gripper frames G in W.
+
+        Returns:
+            [left finger 1, left finger 2, right finger 1, right finger 2]: each finger's patch
+            (contact point, normal, area, centroids, depth), None where no surface of positive
+            area lies between that gripper's pads. The points and normals are those of
+            ``contacts(X_WG)`` wherever Drake's query finds the surface in the closing region.
+        """
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))[0]
+        patches: list[ContactPatch | None] = []
+        for arm, spec in enumerate(self.grippers):
+            found = closing_contact_patches(
+                self._object_surface,
+                X_WG[arm],
+                region_center_G=spec.closing_region_center_G,
+                region_size=spec.closing_region_size,
+                press=None if self.config.contact_band is not None else self._pad_presses[arm],
+                contact_band=self.config.contact_band,
+            )
+            patches.extend([None, None] if found is None else found[0])
+        return patches
 
     def _query(self, X_WG_left: np.ndarray, X_WG_right: np.ndarray) -> tuple[list[_ArmQuery], bool]:
         poses = (X_WG_left, X_WG_right)
@@ -306,6 +340,7 @@ class GraspScene:
             X_WG,
             region_center_G=spec.closing_region_center_G,
             region_size=spec.closing_region_size,
+            press=None if self.config.contact_band is not None else self._pad_presses[arm],
             contact_band=self.config.contact_band,
         )
         if found is None:
@@ -326,6 +361,28 @@ class GraspScene:
             n_WC=np.stack([patch.n_WC for patch in patches]),
             width=width,
         )
+
+    def _pad_press(self, arm: int) -> tuple[PadPress, PadPress]:
+        """How the pads of arm ``arm``'s fingers 1 and 2 press: the grip force of the SDF's finger
+        joints, the hydroelastic modulus the SDF gives each pad, and the pad box's smallest half
+        size (the depth over which Drake's compliant-box pressure rises to E)."""
+        spec, inspector = self.grippers[arm], self.scene_graph.model_inspector()
+        presses = []
+        for pad in spec.finger_pads:
+            properties = inspector.GetProximityProperties(self._gripper_geometry_ids[arm][pad.name])
+            if not properties.HasProperty("hydroelastic", "hydroelastic_modulus"):
+                raise ValueError(
+                    f"gripper {spec.name!r}: pad {pad.name!r} has no hydroelastic modulus in "
+                    f"{spec.sdf_path}; the contact model needs compliant hydroelastic pads"
+                )
+            presses.append(
+                PadPress(
+                    grip_force=float(spec.grip_force),
+                    modulus=float(properties.GetProperty("hydroelastic", "hydroelastic_modulus")),
+                    half_thickness=0.5 * float(np.min(pad.size)),
+                )
+            )
+        return presses[0], presses[1]
 
     def _parked_poses(self) -> np.ndarray:
         parked = np.repeat(np.eye(4)[None], 2, axis=0)

@@ -70,6 +70,33 @@ class EpisodeOutcome:
     forces: np.ndarray | None = None  # (T, 4, 3) when recorded
 
 
+@dataclass(frozen=True)
+class ClosedPadContacts:
+    """The simulation's own contact surfaces of the four pads once the fingers have closed.
+
+    Read at the end of closing (``LiftConfig.close_duration``, the object weightless), before
+    gravity is switched on; positions are in the object's frame O (O = W at the object's rest
+    pose, where the contact queries see it), so that they compare with contacts computed on
+    the object at rest whatever the closing moved it. Pads [left 1, left 2, right 1, right 2].
+
+    Attributes:
+        touching: (4,) whether each pad has a hydroelastic contact surface with the object.
+        area: (4,) each surface's area, m^2 (0 where not touching).
+        p_OSc: (4, 3) each surface's area-weighted centroid in O, m (NaN where not touching).
+        p_OCp: (4, 3) each surface's centre of pressure (pressure-weighted centroid) in O, m.
+        f_O: (4, 3) each pad's contact force on the object in O, N.
+        X_OG: (2, 4, 4) the left and right gripper frames in O at the end of closing (the
+            closing pushes the free object: these are the poses the surfaces were pressed at).
+    """
+
+    touching: np.ndarray
+    area: np.ndarray
+    p_OSc: np.ndarray
+    p_OCp: np.ndarray
+    f_O: np.ndarray
+    X_OG: np.ndarray
+
+
 class LiftSimulator:
     """One lift diagram and its Simulator, reused for every episode of one object and gripper pair.
 
@@ -247,6 +274,68 @@ class LiftSimulator:
         outcome.end_time = end_time
         outcome.forces = forces
         return outcome
+
+    def closed_contacts(self, X_WG: np.ndarray) -> ClosedPadContacts | None:
+        """Closes the fingers of the (2, 4, 4) pair ``X_WG`` on the weightless object, as an
+        episode does, and reads the pads' hydroelastic contact surfaces at the end of closing.
+
+        Returns:
+            The four pads' surfaces, or None where the open grippers overlap the object or
+            each other (the episode would end as ``initial_penetration``).
+        """
+        self._set_load(self._object_mass)
+        self._reset(np.asarray(X_WG, dtype=float), None)
+        if self._initial_overlap():
+            return None
+        self._set_object_weightless(True)
+        self.simulator.Initialize()
+        self.simulator.AdvanceTo(self.config.close_duration)
+        plant = self.lift.plant
+        X_OW = np.linalg.inv(
+            plant.EvalBodyPoseInWorld(self._plant_context, self.lift.object_body).GetAsMatrix4()
+        )
+        R_OW, p_OW = X_OW[:3, :3], X_OW[:3, 3]
+        touching, area = np.zeros(4, bool), np.zeros(4)
+        p_OSc, p_OCp, f_O = np.full((4, 3), np.nan), np.full((4, 3), np.nan), np.zeros((4, 3))
+        results = plant.get_contact_results_output_port().Eval(self._plant_context)
+        object_id = self.lift.object_geometry_id
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            id_m, id_n = surface.id_M(), surface.id_N()
+            pad = id_m if id_n == object_id else id_n if id_m == object_id else None
+            owner = self._geometry_owner.get(pad)
+            if owner is None or owner[1] < 0:
+                continue
+            k = 2 * owner[0] + owner[1]
+            # Per face: its area, centroid and the (linear) pressure at the centroid, whose
+            # product with the area is the face's pressure integral.
+            if surface.is_triangle():
+                mesh, field = surface.tri_mesh_W(), surface.tri_e_MN()
+            else:
+                mesh, field = surface.poly_mesh_W(), surface.poly_e_MN()
+            faces = range(mesh.num_faces())
+            areas = np.array([mesh.area(f) for f in faces])
+            centroids_W = np.array([mesh.element_centroid(f) for f in faces]).reshape(-1, 3)
+            pressures = np.array(
+                [field.EvaluateCartesian(f, c) for f, c in zip(faces, centroids_W, strict=True)]
+            )
+            weights = areas * pressures
+            touching[k] = True
+            area[k] = float(areas.sum())
+            p_OSc[k] = R_OW @ np.asarray(surface.centroid()).reshape(3) + p_OW
+            p_OCp[k] = R_OW @ (weights @ centroids_W / weights.sum()) + p_OW
+            sign = -1.0 if id_n == object_id else 1.0  # F_Ac_W acts on the body of geometry M
+            f_O[k] = R_OW @ (sign * info.F_Ac_W().translational())
+        X_OG = np.stack(
+            [
+                X_OW @ plant.EvalBodyPoseInWorld(self._plant_context, arm.base).GetAsMatrix4()
+                for arm in self.lift.arms
+            ]
+        )
+        return ClosedPadContacts(
+            touching=touching, area=area, p_OSc=p_OSc, p_OCp=p_OCp, f_O=f_O, X_OG=X_OG
+        )
 
     def _decided(self, history: list, record_forces: bool) -> str | None:
         """The outcome if the checks so far decide it (``stop_on_slip``, ``stop_when_settled``).

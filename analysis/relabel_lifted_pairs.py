@@ -1,0 +1,174 @@
+"""The force-closure label of lifted pairs under other contact models and squeeze bounds.
+
+Reads a lift experiment's measurements (``OUT/<protocol>/objects/*.json``: which kept pairs of
+each data set file were lifted, and whether they held), recomputes each lifted pair's contacts
+under each contact model (the pressed patch, the default ``SceneConfig``; fixed bands
+``--bands``, m) and its `physical` label under each squeeze bound, and prints the label's
+agreement with the lift: pooled, on each half of the objects (``--half-a`` names one half, the
+other files the other), the hold rate of pairs labelled stable, and the disagreements by kind
+(issue 23, item 3):
+
+* ``vertical``: a gripper's closing axis within 30 degrees of vertical (the lower finger carries
+  the weight);
+* ``far_com``: the centre of mass more than ``--far-com`` m from the line between the two grasp
+  centres.
+
+Squeeze bounds (``--squeeze``): ``finger`` (the library's `physical` preset, f_n <= F per
+finger) and ``gripper_sum`` (f_n1 + f_n2 <= 2 F per gripper, what the mimic-coupled simulated
+gripper squeezes in total; solved here by a MathematicalProgram variant of the reference SOCP).
+
+Usage: PYTHONPATH=. python analysis/relabel_lifted_pairs.py LIFT_OUT [--protocol default]
+           [--bands 1e-4 1e-3] [--squeeze finger gripper_sum] [--half-a NAME ...] [--json F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+from drake_grasp.evaluation.sources import load_source
+from drake_grasp.files import write_text_atomic
+from drake_grasp.poses import grasp_centers
+from drake_grasp.scene import GraspScene, SceneConfig
+from drake_grasp.stability import force_closure
+from drake_grasp.stability.grasp_matrix import contact_frames, grasp_matrix_from_frames
+from drake_grasp.stability.presets import resolve_physics
+
+SQUEEZES = ("finger", "gripper_sum")
+VERTICAL_COSINE = np.cos(np.radians(30.0))
+
+
+def gripper_sum_labels(p_WC: np.ndarray, n_WC: np.ndarray, physics) -> np.ndarray:
+    """(N,) stable under f_n1 + f_n2 <= 2 F per gripper (friction cones as the reference)."""
+    G = grasp_matrix_from_frames(p_WC, contact_frames(n_WC), physics.p_WCm)
+    prog = MathematicalProgram()
+    f = prog.NewContinuousVariables(12, "f_C")
+    t = prog.NewContinuousVariables(1, "t")
+    friction = np.zeros((3, 3))
+    friction[0, 2], friction[1, 0], friction[2, 1] = physics.mu, 1.0, 1.0
+    for i in range(4):
+        prog.AddLorentzConeConstraint(friction, np.zeros(3), f[3 * i : 3 * i + 3])
+    for arm in range(2):
+        bound = physics.f_max[2 * arm] + physics.f_max[2 * arm + 1]
+        prog.AddLinearConstraint(f[6 * arm + 2] + f[6 * arm + 5] <= bound)
+    A = np.zeros((7, 13))
+    A[0, 0] = 1.0
+    b = np.concatenate([[0.0], physics.w_ext])
+    cone = prog.AddLorentzConeConstraint(A, b, np.concatenate([t, f])).evaluator()
+    prog.AddLinearCost(np.array([1.0]), 0.0, t)
+    solver, stable = ClarabelSolver(), np.zeros(len(G), bool)
+    for k in range(len(G)):
+        A[1:, 1:] = G[k]
+        cone.UpdateCoefficients(A, b)
+        result = solver.Solve(prog)
+        if result.is_success():
+            f_k = result.GetSolution(f)
+            stable[k] = np.linalg.norm(G[k] @ f_k + physics.w_ext) <= physics.threshold
+    return stable
+
+
+def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:
+    """(N,) flags of the pairs: a vertical pinch, the com far from the grasps' line."""
+    vertical = (np.abs(X_WG[:, :, 2, 0]) > VERTICAL_COSINE).any(axis=1)
+    p_WT = np.stack([grasp_centers(X_WG[:, arm], spec_offsets[arm]) for arm in range(2)], axis=1)
+    com = np.asarray(source.obj.com, float)
+    a, d = p_WT[:, 0], p_WT[:, 1] - p_WT[:, 0]
+    s = np.clip(((com - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
+    distance = np.linalg.norm(a + s[:, None] * d - com, axis=1)
+    return {"vertical": vertical, "far_com": distance > far_com}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("lift_out", type=Path, help="a lift experiment's --out folder")
+    parser.add_argument("--protocol", default="default")
+    parser.add_argument("--bands", type=float, nargs="*", default=[1.0e-4, 1.0e-3])
+    parser.add_argument("--squeeze", nargs="+", choices=SQUEEZES, default=["finger"])
+    parser.add_argument("--half-a", nargs="*", default=None, help="object names of half A")
+    parser.add_argument("--far-com", type=float, default=0.1, help="m")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+    records_dir = args.lift_out / args.protocol / "objects"
+    records = sorted(records_dir.glob("*.json"))
+    if not records:
+        print(f"{records_dir}: no measurements (run analysis/lift_experiment.py)", file=sys.stderr)
+        return 2
+    names = [json.loads(r.read_text())["name"] for r in records]
+    half_a = set(args.half_a) if args.half_a is not None else set(names[::2])
+    models: list[float | None] = [None, *args.bands]
+    rows = []  # one per lifted pair
+    for record_path in records:
+        record = json.loads(record_path.read_text())
+        source = load_source(record["file"])
+        index = np.asarray(record["sim_index"], int)
+        X_WG = source.data.X_WG[index]
+        held = np.asarray(record["sim_gsr"], bool)
+        labels = {}
+        for band in models:
+            scene = GraspScene(
+                source.obj, source.gripper_names, config=SceneConfig(contact_band=band)
+            )
+            c = scene.contacts(X_WG)
+            physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
+            for squeeze in args.squeeze:
+                name = f"{'pressed' if band is None else f'band {band * 1e3:g} mm'}, {squeeze}"
+                if squeeze == "finger":
+                    stable = force_closure(c.points, c.normals, source.obj, physics=physics).stable
+                else:
+                    stable = gripper_sum_labels(c.points, c.normals, physics)
+                labels[name] = stable
+        flags = kinds(source, X_WG, [g.tcp_offset for g in scene.grippers], args.far_com)
+        for i in range(len(index)):
+            rows.append(
+                {
+                    "object": record["name"],
+                    "half": "A" if record["name"] in half_a else "B",
+                    "mass": record["mass"],
+                    "held": bool(held[i]),
+                    "reason": record["sim_reason"][i],
+                    "file_label": bool(record["sim_label"][i]),
+                    **{k: bool(v[i]) for k, v in flags.items()},
+                    **{name: bool(v[i]) for name, v in labels.items()},
+                }
+            )
+        print(f"{record['name']}: {len(index)} lifted pairs", file=sys.stderr)
+    held = np.array([r["held"] for r in rows])
+    half = np.array([r["half"] for r in rows])
+    print(f"{len(rows)} lifted pairs of {len(records)} objects; half A: {sorted(half_a)}")
+    print(
+        f"{'model':28s} {'agreement':>16s} {'half A':>16s} {'half B':>16s} "
+        f"{'stable held':>16s} {'false stable':>12s} {'false unstable':>14s}"
+    )
+    model_names = [k for k in rows[0] if k.startswith(("pressed", "band"))]
+    for name in ["file_label", *model_names]:
+        label = np.array([r[name] for r in rows])
+        agree = label == held
+
+        def rate(mask, agree=agree):
+            return f"{100 * agree[mask].mean():.1f} ({agree[mask].sum()}/{mask.sum()})"
+
+        stable_held = f"{100 * held[label].mean():.1f} ({held[label].sum()}/{label.sum()})"
+        print(
+            f"{name:28s} {rate(np.ones(len(rows), bool)):>16s} {rate(half == 'A'):>16s} "
+            f"{rate(half == 'B'):>16s} {stable_held:>16s} {int((label & ~held).sum()):>12d} "
+            f"{int((~label & held).sum()):>14d}"
+        )
+        for kind in ("vertical", "far_com"):
+            flag = np.array([r[kind] for r in rows])
+            print(
+                f"    {kind:10s}: {flag.sum()} pairs; false stable "
+                f"{int((label & ~held & flag).sum())}, false unstable "
+                f"{int((~label & held & flag).sum())}"
+            )
+    if args.json is not None:
+        write_text_atomic(args.json, json.dumps(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
