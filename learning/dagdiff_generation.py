@@ -18,17 +18,10 @@ import numpy as np
 
 import drake_grasp
 from learning.dagdiff_sampler import sample_pairs
-from learning.generation import (
-    DEFAULT_CHUNK,
-    SamplingProgress,
-    checkpoint_meta,
-    chunk_sizes,
-    derived_seed,
-    load_generator,
-    write_generation,
-)
+from learning.generation import checkpoint_meta, load_generator, write_generation
 from learning.models import gripper_query_points
 from learning.samplers import energy_filter
+from learning.sampling_chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes, derived_seed
 
 
 @dataclass

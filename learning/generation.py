@@ -5,26 +5,22 @@ point cloud; its cloud of ``data.num_points`` surface points is drawn with the s
 runs in the object's frame W (the model centres on the cloud mean itself), so the poses written
 are X_WG of the object where it is, and ``drake-grasp evaluate FILE`` scores them as they are.
 
-What is checked before any sampling: the object (a ``--points`` cloud is read and checked like
-a mesh: finite, (P, 3), in metres, enough points), the gripper asked against the checkpoint's,
+What is checked before any sampling (``learning.generation_inputs``): the object (a
+``--points`` cloud is read and checked like a mesh), the gripper asked against the checkpoint's,
 the target regions (finite, on the object) and that the output file can be written. Sampling
-runs ``DEFAULT_CHUNK`` chains at a time, so memory does not grow with n; a ``progress`` bar
-shows the chains done and, for n over one chunk, the cost is said up front. Pairs: 2 n singles
-are sampled (n on each of two regions) and paired, each single used once; where they hold fewer
-than n collision-free pairs, the shortfall and its reason are stated (the result's
-``shortfall``, printed by the command, and ``meta/config``'s pairs_asked / pairs_made /
-pairs_short), never silent. The file stores the mesh's hash and scale
+runs ``DEFAULT_CHUNK`` chains at a time (``learning.sampling_chunks``), so memory does not grow
+with n; a ``progress`` bar shows the chains done and, for n over one chunk, the cost up front.
+Pairs: 2 n singles are sampled (n on each of two regions) and paired, each single used once;
+where they hold fewer than n collision-free pairs, the shortfall and its reason are stated (the
+result's ``shortfall``, printed by the command, and ``meta/config``'s pairs_asked / pairs_made
+/ pairs_short), never silent. The file stores the mesh's hash and scale
 (``drake_grasp.dataset.generated``) and the target regions, so that ``evaluate`` checks the
 object and recomputes TG from the file alone.
 """
 
 from __future__ import annotations
 
-import math
 import os
-import resource
-import sys
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,10 +33,16 @@ import trimesh
 import drake_grasp
 from drake_grasp.dataset.generated import GeneratedGrasps, mesh_sha256, write_generated_file
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
-from drake_grasp.files import writable_file
-from drake_grasp.objects.mesh_loading import MAX_EXTENT_M
 from learning.configs import check_learner
 from learning.data import file_digest
+from learning.generation_inputs import (
+    check_cloud_size,
+    check_grippers,
+    check_output,
+    check_region,
+    cloud_label,
+    read_cloud,
+)
 from learning.samplers import (
     TargetRegion,
     energy_filter,
@@ -51,6 +53,7 @@ from learning.samplers import (
     parse_target_region,
     region_pairs,
 )
+from learning.sampling_chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
 from learning.se3 import nearest_rotation
 from learning.trainer import load_checkpoint
 
@@ -75,109 +78,6 @@ class GenerationResult:
     part: np.ndarray | None
     path: Path | None
     shortfall: str | None = None
-
-
-DEFAULT_CHUNK = 256
-"""Chains (grasps, or DAGDiff pairs) sampled at once: the bound on generate's memory.
-
-Every chain holds its activations and gradients through each Langevin step, so memory grows
-with the chains run together; running them in chunks of this many keeps it at one chunk's
-whatever n is. 256 keeps a ``small`` model's chunk well under a gigabyte on the CPU while
-still batching the network's work; ``chunk=`` (``--chunk``) trades memory for batching.
-"""
-
-MIN_CLOUD_SHARE = 0.25
-"""A ``--points`` cloud needs at least this share of the model's ``data.num_points``.
-
-The local encoder's features are of k-nearest-neighbour patches at the training density; on a
-surface a patch's radius grows as sqrt(num_points / P), so a quarter of the points doubles it,
-beyond which the features are not those the model was trained on.
-"""
-
-REGION_TOLERANCE_M = TG_THRESHOLD_M
-"""A target region's points may lie at most this far from the object's cloud, m.
-
-TG counts a grasp on target when its centre is within this distance (6 cm) of the region; a
-region point farther than that from every object point is not where any grasp on the object
-can be, so it is a mistake (another frame, other units), not a request.
-"""
-
-
-def chunk_sizes(n: int, chunk: int) -> list[int]:
-    """The sizes of the chunks of n chains run ``chunk`` at a time (the last one shorter)."""
-    if chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk}")
-    return [min(chunk, n - start) for start in range(0, n, chunk)]
-
-
-def derived_seed(seed: int, *keys: int) -> int:
-    """A seed for a further chunk of a run with ``seed``, unlike any other run's.
-
-    (``seed + 1`` would repeat the run with seed + 1.)
-    """
-    return int(np.random.SeedSequence([int(seed) % 2**64, *keys]).generate_state(1)[0])
-
-
-class SamplingProgress:
-    """A tqdm bar on stderr over the chains sampled; for n over one chunk, the cost up front.
-
-    Before sampling it says how many chunks there will be (memory: one chunk's, whatever n);
-    after the first chunk it says how long the rest will take at that pace and the peak memory
-    so far. Disabled, it says nothing.
-
-    Args:
-        total: chains to sample. chunk: chains per chunk. unit: "grasp" or "pair".
-        enabled: show anything at all.
-    """
-
-    def __init__(self, total: int, *, chunk: int, unit: str = "grasp", enabled: bool = True):
-        from tqdm import tqdm
-
-        self._write = tqdm.write
-        self.enabled = enabled
-        self.bar = tqdm(
-            total=total, desc="generate", unit=unit, file=sys.stderr, disable=not enabled
-        )
-        self.chunk, self.unit, self.done = chunk, unit, 0
-        self.started = time.monotonic()
-        self.chunked = total > chunk
-        if self.chunked:
-            self.say(
-                f"{total} {unit}s to sample, {chunk} at a time ({math.ceil(total / chunk)} "
-                "chunks): memory stays at one chunk's, whatever n; the time is estimated after "
-                "the first chunk"
-            )
-
-    def say(self, line: str) -> None:
-        """Prints ``line`` on stderr above the bar (when enabled)."""
-        if self.enabled:
-            self._write(f"generate: {line}", file=sys.stderr)
-
-    def __call__(self, count: int) -> None:
-        """``count`` more chains are done."""
-        first = self.done == 0
-        self.done += count
-        self.bar.update(count)
-        left = self.bar.total - self.done
-        if first and self.chunked and left > 0:
-            elapsed = time.monotonic() - self.started
-            peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
-            self.say(
-                f"the first {count} {self.unit}s took {elapsed:.0f} s: about "
-                f"{_duration(elapsed / count * left)} for the other {left}; peak memory "
-                f"{peak_gb:.1f} GB so far (it does not grow with n)"
-            )
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-def _duration(seconds: float) -> str:
-    if seconds < 120:
-        return f"{seconds:.0f} s"
-    if seconds < 7200:
-        return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"
 
 
 def sample_grasps(
@@ -298,7 +198,7 @@ def generation_object(
     check_one_object(object=object, mesh=mesh, points=points)
     if points is not None:
         cloud = read_cloud(points)
-        check_cloud_size(cloud, num_points, label=_cloud_label(points))
+        check_cloud_size(cloud, num_points, label=cloud_label(points))
         return GenerationObject(cloud, "cloud", "", -1, "", 1.0)
     if object is not None:
         obj = drake_grasp.load_object(object, seed=object_seed)
@@ -311,104 +211,6 @@ def generation_object(
     cloud = object_cloud(obj, num_points, seed)
     digest = mesh_sha256(obj.mesh)
     return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out, digest)
-
-
-def _cloud_label(points) -> str:
-    return "the --points cloud" if isinstance(points, np.ndarray) else f"--points '{points}'"
-
-
-def read_cloud(points: np.ndarray | str | os.PathLike) -> np.ndarray:
-    """A ``--points`` cloud, (P, 3) in metres, checked as ``load_object`` checks a mesh.
-
-    Args:
-        points: an array, or a ``.npy`` file of one.
-
-    Raises:
-        ValueError: the file cannot be read as one array; not (P, 3); rows with NaN or inf;
-            larger than ``MAX_EXTENT_M`` (millimetres, as for a mesh). Each names the input.
-    """
-    label = _cloud_label(points)
-    if isinstance(points, np.ndarray):
-        cloud = points
-    else:
-        path = Path(points)
-        if not path.is_file():
-            raise FileNotFoundError(f"{label} does not exist (or is not a file)")
-        try:
-            cloud = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as error:
-            raise ValueError(
-                f"{label} cannot be read as a .npy array ({type(error).__name__}: {error}); "
-                "save the cloud with numpy.save"
-            ) from error
-        if not isinstance(cloud, np.ndarray):
-            raise ValueError(f"{label} holds several arrays (.npz); save the one (P, 3) cloud")
-    try:
-        cloud = np.asarray(cloud, float)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{label} is not numeric ({error})") from error
-    if cloud.ndim != 2 or cloud.shape[1] != 3:
-        raise ValueError(f"{label} has shape {cloud.shape}; expected (P, 3) points in metres")
-    bad = int(np.count_nonzero(~np.isfinite(cloud).all(axis=1)))
-    if bad:
-        raise ValueError(f"{label} has {bad} of {len(cloud)} rows with NaN or inf; drop them")
-    extent = float(np.ptp(cloud, axis=0).max()) if len(cloud) else 0.0
-    if extent > MAX_EXTENT_M:
-        raise ValueError(
-            f"{label} is {extent:.1f} across, more than {MAX_EXTENT_M:g} m: it is in "
-            "millimetres (or centimetres); give the points in metres (divide by 1000, or 100)"
-        )
-    return cloud
-
-
-def check_cloud_size(cloud: np.ndarray, num_points: int, *, label: str) -> None:
-    """Raises ValueError unless ``cloud`` has at least ``MIN_CLOUD_SHARE`` of ``num_points``."""
-    minimum = math.ceil(MIN_CLOUD_SHARE * num_points)
-    if len(cloud) < minimum:
-        raise ValueError(
-            f"{label} has {len(cloud)} points; the model expects {num_points} and accepts "
-            f"at least {minimum}"
-        )
-
-
-def check_grippers(asked: Sequence[str] | None, trained: str, ckpt) -> None:
-    """Refuses a ``--gripper`` that is not the one a single-arm checkpoint was trained for.
-
-    A CGDF, SE(3)-DiF or VCGS checkpoint learnt the grasps of one gripper: its samples are that
-    gripper's, and the file must not name another.
-
-    Raises:
-        ValueError: ``asked`` is not (trained, trained) (naming both and the fix).
-    """
-    if asked is None:
-        return
-    asked = list(asked)
-    if len(asked) != 2 or any(name != trained for name in asked):
-        raise ValueError(
-            f"--gripper {' '.join(asked)}: checkpoint '{ckpt}' was trained for {trained} only "
-            f"(its grasps are {trained}'s); drop --gripper, or train a checkpoint on "
-            f"{' and '.join(dict.fromkeys(asked))} data"
-        )
-
-
-def check_output(out, *, overwrite: bool = True) -> Path | None:
-    """The output file, checked writable before any sampling (None: no file).
-
-    Args:
-        out: the file, or None. overwrite: whether an existing file may be replaced.
-
-    Raises:
-        IsADirectoryError: ``out`` is a folder. NotADirectoryError, PermissionError: its folder
-            cannot be created or written. FileExistsError: it exists and not ``overwrite``.
-    """
-    if out is None:
-        return None
-    out = writable_file(out, flag="--out")
-    if out.exists() and not overwrite:
-        raise FileExistsError(
-            f"--out '{out}' exists; pass --overwrite to replace it, or choose another file"
-        )
-    return out
 
 
 def object_cloud(obj, count: int, seed: int) -> np.ndarray:
@@ -436,68 +238,6 @@ def region_parts(
         check_region(region, cloud)
     parts = [region.part(cloud, part_points) for region in regions]
     return parts, n if len(parts) == 2 else (2 * n if pairs else n)
-
-
-def check_region(region: TargetRegion, cloud: np.ndarray) -> None:
-    """Refuses a region that is not finite or not on the object.
-
-    A points region's points are the part itself (guidance encodes them, TG measures to them):
-    each must lie within ``REGION_TOLERANCE_M`` of the object's cloud. The centre of a
-    nearest-points region only picks the cloud points nearest to it (an empty bucket's middle
-    picks its floor): it must lie within the cloud's bounding box grown by that tolerance. A
-    ball or box must hold a cloud point (``TargetRegion.part``).
-
-    Raises:
-        ValueError: NaN or inf in the region; a point too far from the object (naming it,
-            its distance and the tolerance).
-    """
-    fields = (region.points, region.low, region.high, region.centre, region.radius)
-    values = [np.asarray(v, float).reshape(-1) for v in fields if v is not None]
-    label = describe_region(region)
-    if not all(np.isfinite(v).all() for v in values):
-        raise ValueError(f"target region {label} has NaN or inf coordinates")
-    cloud = np.asarray(cloud, float)
-    fix = "give the region in metres in the object's frame"
-    if region.points is not None:
-        from scipy.spatial import cKDTree
-
-        points = np.asarray(region.points, float).reshape(-1, 3)
-        distance, _ = cKDTree(cloud).query(points)
-        worst = int(np.argmax(distance))
-        if distance[worst] > REGION_TOLERANCE_M:
-            raise ValueError(
-                f"target region {label}: point ({_point(points[worst])}) is "
-                f"{distance[worst]:.2f} m from the object, more than {REGION_TOLERANCE_M:g} m "
-                f"(TG's threshold); {fix}"
-            )
-    elif region.centre is not None and region.radius is None:
-        low, high = cloud.min(axis=0), cloud.max(axis=0)
-        centre = np.asarray(region.centre, float)
-        outside = float(np.linalg.norm(np.maximum(0.0, np.maximum(low - centre, centre - high))))
-        if outside > REGION_TOLERANCE_M:
-            raise ValueError(
-                f"target region {label} is {outside:.2f} m outside the object's bounding box, "
-                f"more than {REGION_TOLERANCE_M:g} m (TG's threshold); {fix}"
-            )
-
-
-def _point(p_W: np.ndarray) -> str:
-    return ", ".join(f"{v:.3g}" for v in p_W)
-
-
-def describe_region(region: TargetRegion) -> str:
-    """A region as the command line writes it (points: their count)."""
-
-    def text(values) -> str:
-        return ",".join(f"{v:g}" for v in np.asarray(values, float).reshape(-1))
-
-    if region.points is not None:
-        return f"of {len(np.asarray(region.points).reshape(-1, 3))} points"
-    if region.low is not None:
-        return f"'box:{text(region.low)},{text(region.high)}'"
-    if region.radius is not None:
-        return f"'{text(region.centre)},{region.radius:g}'"
-    return f"'{text(region.centre)}'"
 
 
 Draw = Callable[[], tuple[list[np.ndarray], list[np.ndarray], int]]
@@ -738,7 +478,7 @@ def load_generator(
     model, config, state = load_checkpoint(ckpt, device=device, learner=learner)
     check_output(out, overwrite=overwrite)
     if cloud is not None:
-        check_cloud_size(cloud, config.data.num_points, label=_cloud_label(points))
+        check_cloud_size(cloud, config.data.num_points, label=cloud_label(points))
         points = cloud
     source = generation_object(
         object=object,

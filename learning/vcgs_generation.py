@@ -21,17 +21,15 @@ import torch
 
 import drake_grasp
 from learning.generation import (
-    DEFAULT_CHUNK,
     GenerationResult,
-    SamplingProgress,
-    check_grippers,
     checkpoint_meta,
-    chunk_sizes,
     load_generator,
     region_parts,
     single_arm_result,
 )
+from learning.generation_inputs import check_grippers
 from learning.samplers import TargetRegion
+from learning.sampling_chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
 from learning.se3 import nearest_rotation
 from learning.vcgs import VCGS, sample, sample_count
 from learning.vcgs_training import region_mask

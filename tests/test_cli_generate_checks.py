@@ -22,13 +22,13 @@ from drake_grasp.dataset.generated import mesh_sha256, read_target_regions
 from drake_grasp.evaluation import evaluate_file
 from drake_grasp.objects import export_object
 from learning.generation import (
-    MIN_CLOUD_SHARE,
     GenerationObject,
     generate,
     generation_object,
     single_arm_result,
     write_generation,
 )
+from learning.generation_inputs import MIN_CLOUD_SHARE
 
 torch.set_num_threads(1)
 GENERATE = ["generate", "cgdf", "--threads", "1", "--no-progress"]
