@@ -116,13 +116,15 @@ class ClassifierConfig:
     Attributes:
         labels: "ours" (the file's force-closure SOCP label) or "da2" (DA2's released rule).
         backbone: the CGDF checkpoint the CGDF-Classifier reads descriptors from (a path,
-            relative ones from the working directory or the repository root); unused by
-            Dual-PointNetGPD.
+            relative ones from the working directory or the repository root); "" for
+            Dual-PointNetGPD, which reads none. The CGDF-Classifier's "" is
+            ``DEFAULT_BACKBONE``, the shipped CGDF checkpoint (trained on the library's objects,
+            not on your data: ``learning.classifier_training`` says so when a run starts).
     """
 
     preset: str = "paper"
     labels: str = "ours"
-    backbone: str = DEFAULT_BACKBONE
+    backbone: str = ""
     data: DataConfig = field(default_factory=DataConfig)
     pointnet: PointNetGPDConfig = field(default_factory=PointNetGPDConfig)
     head: CGDFHeadConfig = field(default_factory=CGDFHeadConfig)

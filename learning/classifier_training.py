@@ -9,11 +9,19 @@ entropy of the logits; the loss history also keeps the batch accuracy (threshold
 
     drake-grasp train pointnetgpd --data DIR --out RUN --labels da2 --config small
     drake-grasp train cgdf-classifier --data DIR --out RUN --labels ours \\
-        --backbone learning/checkpoints/cgdf_small.pt
+        --backbone CGDF_RUN/checkpoint.pt
+
+The CGDF-Classifier's backbone defaults to the shipped CGDF checkpoint (``DEFAULT_BACKBONE``),
+trained on the library's objects: a run says at its start which backbone it reads and the data
+set that backbone was trained on, and warns when that is not the data set it trains on. Dual-
+PointNetGPD reads no backbone, and its record names none.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +29,7 @@ import torch
 
 import drake_grasp
 from learning.classifier_config import (
+    DEFAULT_BACKBONE,
     LABEL_KEYS,
     ClassifierConfig,
     config_from_dict,
@@ -42,6 +51,84 @@ def make_dataset(data, config: ClassifierConfig, *, split="train", seed=0, progr
     from learning.pair_data import PairDataset
 
     return PairDataset(data, config.data, split=split, seed=seed, progress=progress)
+
+
+def load_cgdf_classifier_config(name_or_path) -> ClassifierConfig:
+    """The CGDF-Classifier's ``load_config``: a config without a backbone reads the shipped one
+    (``DEFAULT_BACKBONE``), named in the config so that the record says which it read."""
+    config = load_config(name_or_path)
+    return dataclasses.replace(config, backbone=cgdf_backbone(config))
+
+
+def cgdf_backbone(config: ClassifierConfig) -> str:
+    """The CGDF checkpoint a CGDF-Classifier config reads: its ``backbone``, or for ""
+    ``DEFAULT_BACKBONE``."""
+    return config.backbone or DEFAULT_BACKBONE
+
+
+def load_pointnetgpd_config(name_or_path) -> ClassifierConfig:
+    """Dual-PointNetGPD's ``load_config``: its config names no backbone.
+
+    Raises:
+        ValueError: a config that names one (Dual-PointNetGPD would not read it).
+    """
+    return no_backbone(load_config(name_or_path))
+
+
+def pointnetgpd_config_from_dict(values: dict) -> ClassifierConfig:
+    """A Dual-PointNetGPD record's config; records written before backbones defaulted to ""
+    named the CGDF checkpoint they never read, which is dropped."""
+    return dataclasses.replace(config_from_dict(values), backbone="")
+
+
+def no_backbone(config: ClassifierConfig) -> ClassifierConfig:
+    """``config`` if it names no backbone.
+
+    Raises:
+        ValueError: it names one (naming it and the learner that reads one).
+    """
+    if config.backbone:
+        raise ValueError(
+            f"backbone = {config.backbone!r}: Dual-PointNetGPD reads no backbone (it is the "
+            "CGDF-Classifier's); remove it from the config"
+        )
+    return config
+
+
+def make_cgdf_classifier_dataset(
+    data, config: ClassifierConfig, *, split="train", seed=0, progress=False
+):
+    """``make_dataset`` of the CGDF-Classifier: says which backbone it reads and on what data
+    set that was trained (with ``progress``), and warns when that is not ``data``'s.
+
+    The warning goes to stderr with ``progress`` (the command line), else to ``warnings``.
+    """
+    state = _backbone_state(config)
+    backbone, trained_on = cgdf_backbone(config), str(state.get("dataset_hash", ""))
+    if progress:
+        default = " (the default: the shipped CGDF checkpoint)" if _is_default(config) else ""
+        print(
+            f"cgdf-classifier: backbone {backbone}{default}, {state.get('step', '?')} steps on "
+            f"data set {trained_on[:12] or 'unknown'}",
+            file=sys.stderr,
+        )
+    dataset = make_dataset(data, config, split=split, seed=seed, progress=progress)
+    if trained_on != dataset.hash:
+        message = (
+            f"the backbone {backbone} was trained on data set {trained_on[:12] or '?'}, "
+            f"not on this one ({dataset.hash[:12]}, {data}); its descriptors were not fitted to "
+            "these objects: train a CGDF run on them (drake-grasp train cgdf --data ...) and "
+            "pass its checkpoint with --backbone"
+        )
+        if progress:
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            warnings.warn(message, stacklevel=2)
+    return dataset
+
+
+def _is_default(config: ClassifierConfig) -> bool:
+    return Path(cgdf_backbone(config)) == Path(DEFAULT_BACKBONE)
 
 
 def dataset_record(dataset) -> dict:
@@ -100,10 +187,10 @@ def resolve_backbone(path: str) -> Path:
 def _backbone_state(config: ClassifierConfig) -> dict:
     from learning.trainer import read_checkpoint
 
-    state = read_checkpoint(resolve_backbone(config.backbone))
+    state = read_checkpoint(resolve_backbone(cgdf_backbone(config)))
     if state.get("learner", "cgdf") != "cgdf":
         raise ValueError(
-            f"backbone {config.backbone!r} is a {state['learner']} checkpoint; the "
+            f"backbone {cgdf_backbone(config)!r} is a {state['learner']} checkpoint; the "
             "CGDF-Classifier reads a CGDF one (drake-grasp train cgdf)"
         )
     return state
@@ -111,6 +198,7 @@ def _backbone_state(config: ClassifierConfig) -> dict:
 
 def build_pointnetgpd(config: ClassifierConfig, record: dict) -> DualPointNetGPD:
     """A fresh Dual-PointNetGPD for the record's grippers."""
+    no_backbone(config)
     grippers = [drake_grasp.load_gripper(name) for name in record["grippers"]]
     return DualPointNetGPD(config.pointnet, grippers)
 
@@ -146,9 +234,6 @@ def _spec(name: str, display_name: str, build_model, **hooks) -> LearnerSpec:
         name=name,
         display_name=display_name,
         loss_names=("BCE", "accuracy"),
-        load_config=load_config,
-        config_from_dict=config_from_dict,
-        make_dataset=make_dataset,
         dataset_record=dataset_record,
         build_model=build_model,
         draw_step=draw_step,
@@ -158,11 +243,21 @@ def _spec(name: str, display_name: str, build_model, **hooks) -> LearnerSpec:
     )
 
 
-POINTNETGPD_SPEC = _spec("pointnetgpd", "Dual-PointNetGPD", build_pointnetgpd)
+POINTNETGPD_SPEC = _spec(
+    "pointnetgpd",
+    "Dual-PointNetGPD",
+    build_pointnetgpd,
+    load_config=load_pointnetgpd_config,
+    config_from_dict=pointnetgpd_config_from_dict,
+    make_dataset=make_dataset,
+)
 CGDF_CLASSIFIER_SPEC = _spec(
     "cgdf-classifier",
     "CGDF-Classifier",
     build_cgdf_classifier,
+    load_config=load_cgdf_classifier_config,
+    config_from_dict=config_from_dict,
+    make_dataset=make_cgdf_classifier_dataset,
     trainable_parameters=head_parameters,
     prepare_model=prepare_cgdf_classifier,
 )

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import yaml
 
+from drake_grasp.config_types import field_types, join_key, typed_value
+
 
 @dataclass
 class DataConfig:
@@ -299,23 +301,40 @@ def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "conf
 
 
 def update_dataclass(instance, values: dict, where: str):
-    """``instance`` with the fields of ``values`` replaced (nested dataclasses recursively)."""
-    names = {f.name: f for f in dataclasses.fields(instance)}
+    """``instance`` with the fields of ``values`` replaced (nested dataclasses recursively).
+
+    Every value is type-checked against its field's annotation first
+    (``drake_grasp.config_types.typed_value``: an integral float for an integer, a number for a
+    float, ...), so a mistyped value is refused with its dotted key, never converted wrongly.
+
+    Args:
+        instance: the config (a dataclass) the values override.
+        values: field name -> value, nested mappings for nested dataclasses.
+        where: the source, for messages (a file name, "overrides"; a nested call adds
+            ": section.field").
+
+    Raises:
+        ValueError: an unknown field, or a value of another type (naming the source, the dotted
+            key, the expected type and the value).
+    """
+    if not isinstance(values, dict):
+        raise ValueError(f"{where}: expected a mapping, got {values!r}")
+    types = field_types(type(instance))
     changes = {}
     for key, value in values.items():
-        if key not in names:
+        at = join_key(where, key)
+        if key not in types:
             raise ValueError(
-                f"{where}: unknown field {key!r}; expected one of {', '.join(sorted(names))}"
+                f"{at}: unknown field {key!r} of {type(instance).__name__}; expected one of "
+                f"{', '.join(sorted(types))}"
             )
         current = getattr(instance, key)
         if dataclasses.is_dataclass(current):
             if not isinstance(value, dict):
-                raise ValueError(f"{where}.{key}: expected a mapping, got {value!r}")
-            changes[key] = update_dataclass(current, value, f"{where}.{key}")
-        elif isinstance(current, tuple):
-            changes[key] = tuple(value)
+                raise ValueError(f"{at}: expected a mapping, got {value!r}")
+            changes[key] = update_dataclass(current, value, at)
         else:
-            changes[key] = type(current)(value) if current is not None else value
+            changes[key] = typed_value(value, types[key], at)
     return dataclasses.replace(instance, **changes)
 
 
@@ -358,10 +377,14 @@ def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_conf
         raise ValueError(f"--config {text!r}: expected one of {', '.join(presets)} or a .yaml file")
     if not path.is_file():
         raise FileNotFoundError(f"config file {text!r} does not exist")
-    values = yaml.safe_load(path.read_text()) or {}
+    try:
+        values = yaml.safe_load(path.read_text()) or {}
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        detail = " ".join(str(error).split())
+        raise ValueError(f"config file {text!r} is not YAML: {detail}") from None
     if not isinstance(values, dict):
         raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return from_dict(values, where=path.name)
+    return from_dict(values, where=text)
 
 
 def config_from_dict(values: dict, *, where: str = "config", learner: str = "cgdf") -> CGDFConfig:

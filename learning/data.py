@@ -28,6 +28,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 import torch
 import trimesh
@@ -99,6 +100,77 @@ def data_files(data: str | os.PathLike | list) -> list[Path]:
             f"data set folder {str(folder)!r} holds no .h5 file; build one with drake-grasp build"
         )
     return files
+
+
+def file_grippers(path: Path) -> tuple[str, str]:
+    """(left, right) gripper models of a data set file.
+
+    Our files store them (``gripper/names``) and are read without rebuilding their object;
+    other layouts get the evaluator's rule (``load_source``).
+    """
+    with h5py.File(path, "r") as f:
+        if "gripper/names" in f:
+            names = [n.decode() if isinstance(n, bytes) else str(n) for n in f["gripper/names"][()]]
+            if len(names) == 2:
+                return names[0], names[1]
+    return tuple(load_source(path).gripper_names)
+
+
+def learned_gripper(files: list[Path], grippers: list[tuple[str, str]], gripper: str, data) -> str:
+    """The one gripper a single-arm learner learns from these files; every file must carry it.
+
+    Args:
+        files: the data set's files. grippers: their (left, right) grippers (``file_grippers``).
+        gripper: the config's ``data.gripper``; "" takes the first file's left gripper (its
+            right one if only that one is in every file).
+        data: the data set as given, for messages.
+
+    Raises:
+        ValueError: a file without that gripper (naming a file of each gripper and how to split
+            the folder): its grasps would be left out of the training without a word.
+    """
+    carried = [set(pair) for pair in grippers]
+    if gripper:
+        chosen = gripper
+    else:
+        common = [g for g in grippers[0] if all(g in c for c in carried)]
+        chosen = common[0] if common else grippers[0][0]
+    holding = [f for f, c in zip(files, carried, strict=True) if chosen in c]
+    lacking = [
+        (f, pair) for f, pair, c in zip(files, grippers, carried, strict=True) if chosen not in c
+    ]
+    if not lacking:
+        return chosen
+    other, other_pair = lacking[0]
+    other_names = " and ".join(sorted(set(other_pair)))
+    if not holding:
+        raise ValueError(
+            f"data set {str(data)!r}: no file has the gripper {chosen!r} (data.gripper; "
+            f"{other.name} has {other_names}); set data.gripper to a gripper of the files"
+        )
+    raise ValueError(
+        f"data set {str(data)!r} mixes grippers: {holding[0].name} has {chosen}, {other.name} "
+        f"has {other_names} ({len(lacking)} of {len(files)} files without {chosen}); a learner "
+        "learns one gripper: put each gripper's files in a folder of their own (build --gripper "
+        "NAME --out DIR per gripper) and train on one"
+    )
+
+
+def used_files_summary(files: list[Path], used: list, left_out: dict[str, list]) -> str:
+    """One line saying how many of a data set's files a training uses, and why not the others.
+
+    Args:
+        files: the data set's files. used: the objects used.
+        left_out: reason -> the names of the objects left out for it (empty ones not shown).
+    """
+    reasons = [f"{len(names)} {why}" for why, names in left_out.items() if names]
+    why = f" ({'; '.join(reasons)})" if reasons else ""
+    return f"data set: {len(used)} of {len(files)} files used{why}"
+
+
+def split_name(split: str) -> str:
+    """What the objects outside a split are ("held out" for the training split)."""
+    return "held out" if split == "train" else "training objects"
 
 
 def positive_grasps(source, gripper: str) -> np.ndarray:
@@ -198,10 +270,17 @@ class ObjectDataset(torch.utils.data.Dataset):
         split: "train" (without the held-out objects), "held_out" or "all".
         seed: of ``__getitem__``'s draws (index i, draw ``seed``).
         progress: a tqdm bar on stderr over the files (the first read of a file computes its
-            SDF cache: seconds per object).
+            SDF cache: seconds per object), then one line of how many files are used
+            (``summary``).
+
+    Attributes:
+        gripper: the learned gripper. objects: the split's objects with positives.
+        summary: how many of the files are used, and why not the others (held out, no
+            positives).
 
     Raises:
-        ValueError: the split holds no object with positive grasps of the gripper.
+        ValueError: a file without the learned gripper (``learned_gripper``, before any file is
+            read); the split holds no object with positive grasps of the gripper.
     """
 
     def __init__(
@@ -217,21 +296,22 @@ class ObjectDataset(torch.utils.data.Dataset):
             raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
         self.config, self.seed = config, seed
         self.files = data_files(data)
+        # Before any file's SDF cache is computed: a file without the learned gripper would be
+        # read and then dropped (no positives) while the bar counted it.
+        self.gripper = learned_gripper(
+            self.files, [file_grippers(p) for p in self.files], config.gripper, data
+        )
         files = self.files
         if progress:
             from tqdm import tqdm
 
-            files = tqdm(files, desc="learning data", unit="object", file=sys.stderr)
-        # "" takes the first file's left gripper; each source is loaded once (it rebuilds the
-        # object).
-        self.gripper = config.gripper
-        objects = []
-        for path in files:
-            source = load_source(path)
-            self.gripper = self.gripper or source.gripper_names[0]
-            objects.append(load_object_data(path, config, self.gripper, source=source))
+            files = tqdm(files, desc="reading data", unit="file", file=sys.stderr)
+        # Each source is loaded once (it rebuilds the object).
+        objects = [load_object_data(path, config, self.gripper) for path in files]
+        held_out = []
         if split != "all":
             keep_held_out = split == "held_out"
+            held_out = [o.name for o in objects if is_held_out(o, config) != keep_held_out]
             objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
         self.skipped = [o.name for o in objects if len(o.grasps) == 0]
         self.objects = [o for o in objects if len(o.grasps)]
@@ -240,6 +320,17 @@ class ObjectDataset(torch.utils.data.Dataset):
                 f"data set {str(data)!r}: no {split} object has force-closure pairs with the "
                 f"gripper {self.gripper!r} (objects: {', '.join(o.name for o in objects)})"
             )
+        self.summary = used_files_summary(
+            self.files,
+            self.objects,
+            {
+                split_name(split): held_out,
+                f"without force-closure pairs of {self.gripper}: "
+                + ", ".join(self.skipped): self.skipped,
+            },
+        )
+        if progress:
+            print(self.summary, file=sys.stderr)
         self.hash = dataset_hash([o.path for o in self.objects])
 
     def __len__(self) -> int:

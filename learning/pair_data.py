@@ -32,8 +32,11 @@ from learning.data import (
     augmentation_rotation,
     data_files,
     dataset_hash,
+    file_grippers,
     is_held_out,
     load_object_data,
+    split_name,
+    used_files_summary,
 )
 
 
@@ -138,6 +141,24 @@ def load_pair_object(path: Path, config: DataConfig) -> PairObjectData:
     )
 
 
+def one_gripper_pair(files: list[Path], data) -> tuple[str, str]:
+    """The (left, right) grippers every file of a data set has (``file_grippers``).
+
+    Raises:
+        ValueError: files of two pairs (naming a file of each and how to split the folder).
+    """
+    pairs = [file_grippers(path) for path in files]
+    for path, pair in zip(files, pairs, strict=True):
+        if pair != pairs[0]:
+            raise ValueError(
+                f"data set {str(data)!r} mixes gripper pairs: {files[0].name} has "
+                f"{' + '.join(pairs[0])}, {path.name} has {' + '.join(pair)}; a pair learner "
+                "learns one (left, right) pair: put each pair's files in a folder of their own "
+                "(build --gripper LEFT RIGHT --out DIR per pair) and train on one"
+            )
+    return pairs[0]
+
+
 class PairDataset(torch.utils.data.Dataset):
     """The objects of a data set with their labelled pairs (a torch ``Dataset``).
 
@@ -149,7 +170,8 @@ class PairDataset(torch.utils.data.Dataset):
         pairs_per_object: pairs of ``__getitem__``'s draws.
 
     Raises:
-        ValueError: the split holds no object with labelled pairs; files whose grippers differ.
+        ValueError: files whose grippers differ (before any file is read); the split holds no
+            object with labelled pairs.
     """
 
     def __init__(
@@ -165,25 +187,32 @@ class PairDataset(torch.utils.data.Dataset):
         if split not in ("train", "held_out", "all"):
             raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
         self.config, self.seed, self.pairs_per_object = config, seed, pairs_per_object
-        files = data_files(data)
+        self.files = data_files(data)
+        # Before any file's SDF cache is computed: a pair learner's model is built for one
+        # (left, right) pair, so files of another pair cannot be used.
+        self.grippers: tuple[str, str] = one_gripper_pair(self.files, data)
+        files = self.files
         if progress:
             from tqdm import tqdm
 
-            files = tqdm(files, desc="pair data", unit="object", file=sys.stderr)
+            files = tqdm(files, desc="reading pair data", unit="file", file=sys.stderr)
         objects = [load_pair_object(path, config) for path in files]
+        held_out = []
         if split != "all":
             keep_held_out = split == "held_out"
+            held_out = [o.name for o in objects if is_held_out(o, config) != keep_held_out]
             objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
+        empty = [o.name for o in objects if len(o.pairs) == 0]
         self.objects = [o for o in objects if len(o.pairs)]
         if not self.objects:
             raise ValueError(f"data set {str(data)!r}: no {split} object has labelled pairs")
-        grippers = {o.gripper_names for o in self.objects}
-        if len(grippers) > 1:
-            raise ValueError(
-                f"data set {str(data)!r} mixes gripper pairs {sorted(grippers)}; train on files "
-                "built with one --gripper pair"
-            )
-        self.grippers: tuple[str, str] = self.objects[0].gripper_names
+        self.summary = used_files_summary(
+            self.files,
+            self.objects,
+            {split_name(split): held_out, "without labelled pairs: " + ", ".join(empty): empty},
+        )
+        if progress:
+            print(self.summary, file=sys.stderr)
         self.hash = dataset_hash([o.path for o in self.objects])
 
     def __len__(self) -> int:

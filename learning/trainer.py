@@ -182,6 +182,7 @@ def train(
     overwrite: bool = False,
     seed: int = 0,
     device: str = "cpu",
+    threads: int | None = None,
     progress: bool = True,
 ) -> TrainResult:
     """Trains a learner on a data set folder.
@@ -203,6 +204,10 @@ def train(
         overwrite: replace a checkpoint already in ``out`` (without it, and without
             ``resume``, such a folder is refused).
         seed: of every draw. device: "cpu", "cuda" or "auto".
+        threads: torch CPU threads, set for the process (None: a resumed run's own, else
+            the count the process set, else ``learning.threads.default_threads()``, the free
+            cores split over the run's processes; torch's own default oversubscribes a busy
+            machine). Recorded as ``threads``.
         progress: tqdm bar on stderr with the loss and the time left.
 
     Returns:
@@ -281,6 +286,10 @@ def train(
             cfg = stored
         else:
             cfg = requested_config()
+        from learning.threads import run_threads
+
+        thread_count = run_threads(threads, recorded=state.get("threads") if state else None)
+        torch.set_num_threads(thread_count)
         # A head stage's record says how the backbone it was trained on was trained, in turn;
         # read before the data set, so that a bad backbone file is found before any work.
         backbone_record = backbone_lineage(getattr(cfg, "backbone", ""))
@@ -349,6 +358,7 @@ def train(
                 "torch_version": str(torch.__version__),
                 "seed": seed,
                 "world_size": world,
+                "threads": thread_count,
                 "train_seconds": seconds_before + time.monotonic() - loop_started,
                 "machine": machine_description(torch_device),
                 "final": final,

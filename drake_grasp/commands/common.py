@@ -65,33 +65,66 @@ def add_torch_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threads",
         type=positive_int,
-        help="torch CPU threads (default: torch's choice; 1 is often faster on a busy machine)",
+        help="torch CPU threads (default: the free cores, i.e. the cores less the 1-minute load "
+        "average, split over the processes, at least 1; a resumed training keeps its own; "
+        "torch's own default of one per core oversubscribes a busy machine)",
     )
 
 
 def import_learning(args: argparse.Namespace):
-    """The ``learning`` package, torch's CPU threads set from ``--threads`` when given.
+    """The ``learning`` package, torch's CPU threads set from ``--threads`` or, without it,
+    ``learning.threads.default_threads()`` (``train`` settles its own: a resumed run keeps its
+    recorded count).
 
     torch and the learners are imported only when a command runs: the core imports without them.
     """
     import torch
 
     import learning
+    from learning.threads import run_threads
 
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
+    torch.set_num_threads(run_threads(args.threads))
     return learning
 
 
 def load_yaml_config(config_class: type, path: str) -> Any:
     """The ``config_class`` (``BuildConfig``, ``ReportConfig``) of a YAML file's ``--config``.
 
+    Every value is type-checked against its field first (``drake_grasp.config_types``), so that
+    a mistyped one is named by its dotted key (Drake's loader says ``invalid literal for int()``
+    for ``seed: fast``); what the check does not know (Drake's own structs, a data set file, a
+    file that is not YAML) is left to ``from_yaml``.
+
     Raises:
         FileNotFoundError: ``path`` is not a file (naming it).
+        ValueError: an unknown key or a value of another type (naming the file, the dotted key,
+            the expected type and the value), or what ``from_yaml`` refuses.
     """
     if not Path(path).is_file():
         raise FileNotFoundError(f"no such file '{path}'")
+    _check_yaml_types(config_class, path)
     return config_class.from_yaml(path)
+
+
+def _check_yaml_types(config_class: type, path: str) -> None:
+    """Raises ValueError for a mistyped or unknown key of a YAML file of ``config_class``."""
+    import yaml
+
+    from drake_grasp.config_types import check_mapping, field_types
+
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError):
+        return  # not YAML text (e.g. a data set file): from_yaml says what it is
+    if not isinstance(document, dict) or not dataclasses.is_dataclass(config_class):
+        return
+    if "build" in document and "build" not in field_types(config_class):
+        # A data set file's meta/config: its build entry is the config (BuildConfig.from_yaml).
+        document = document["build"]
+        if not isinstance(document, dict):
+            return
+        path = f"{path}: build"
+    check_mapping(document, config_class, where=str(path))
 
 
 def for_command_line(message: str) -> str:

@@ -82,8 +82,11 @@ def register(subparsers) -> None:
     train.add_argument(
         "--backbone",
         metavar="CKPT",
-        help="cgdf-classifier: the CGDF checkpoint whose descriptor it classifies; dagdiff "
-        "head stages: the backbone run they train on (config field backbone)",
+        help="cgdf-classifier: the CGDF checkpoint whose descriptor it classifies (default: "
+        "the shipped learning/checkpoints/cgdf_small.pt, trained on the library's objects, not "
+        "on --data: the run names the backbone's data set at its start and warns when it is "
+        "not --data's); dagdiff head stages: the backbone run they train on (config field "
+        "backbone)",
     )
     train.add_argument(
         "--stage",
@@ -122,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             seed=args.seed,
             device=args.device,
+            threads=args.threads,
             progress=not args.no_progress,
         )
     except TrainingInterrupted as stopped:
