@@ -8,6 +8,9 @@ back through its spec.
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +25,7 @@ from drake_grasp.stability.da2 import DA2_QUALITY
 from learning.configs import DataConfig, TrainConfig, update_dataclass
 from learning.learners import LEARNER_SPECS, LearnerSpec, learner_spec
 from learning.pair_data import PairDataset, balanced_indices, da2_labels_of, moved_poses
-from learning.trainer import load_checkpoint, read_checkpoint, train
+from learning.trainer import TrainingInterrupted, load_checkpoint, read_checkpoint, train
 
 torch.set_num_threads(1)
 
@@ -220,3 +223,36 @@ def test_balanced_indices_and_moved_poses_by_hand():
     np.testing.assert_allclose(moved[1, :3, 3], 0.0, atol=1e-12)
     np.testing.assert_allclose(moved[0, :3, 3], [0.0, -1.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(moved[0, :3, :3], Rz)
+
+
+def _interrupting_losses(model, batch, config):
+    """The toy's losses, with Ctrl-C in the middle of the step ``INTERRUPT_AT`` (0-based)."""
+    if _interrupting_losses.calls == INTERRUPT_AT:
+        os.kill(os.getpid(), signal.SIGINT)
+    _interrupting_losses.calls += 1
+    return _toy_losses(model, batch, config)
+
+
+INTERRUPT_AT = 7
+INTERRUPTING_SPEC = dataclasses.replace(TOY_SPEC, step_losses=_interrupting_losses)
+
+
+def test_sigint_inside_a_step_saves_that_whole_step_and_the_run_resumes_exactly(
+    toy, monkeypatch, tmp_path
+):
+    full = train("unused", out=tmp_path / "full", learner=toy, steps=20, progress=False)
+    _interrupting_losses.calls = 0
+    monkeypatch.setitem(LEARNER_SPECS, "toy", f"{__name__}:INTERRUPTING_SPEC")
+    with pytest.raises(TrainingInterrupted) as stopped:
+        train("unused", out=tmp_path / "part", learner=toy, steps=20, progress=False)
+    # The step in progress ends: its optimiser step and its losses are both in the record.
+    assert stopped.value.step == INTERRUPT_AT + 1 and stopped.value.total == 20
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    record = read_checkpoint(tmp_path / "part" / "checkpoint.pt")
+    assert record["step"] == INTERRUPT_AT + 1 == len(record["losses"])
+    assert record["final"] is False
+    monkeypatch.setitem(LEARNER_SPECS, "toy", f"{__name__}:TOY_SPEC")
+    resumed = train(
+        "unused", out=tmp_path / "part", learner=toy, steps=20, resume=True, progress=False
+    )
+    np.testing.assert_array_equal(resumed.losses, full.losses)
