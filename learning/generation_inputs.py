@@ -24,12 +24,14 @@ MIN_CLOUD_SHARE = 0.25
 """A ``--points`` cloud needs at least this share of the model's ``data.num_points``.
 
 The local encoder's features are of k-nearest-neighbour patches at the training density; on a
-surface a patch's radius grows as sqrt(num_points / P), so a quarter of the points doubles it,
-beyond which the features are not those the model was trained on.
+surface a patch's radius grows as sqrt(num_points / P), so a quarter of the points doubles it.
+The line is drawn there by judgement, not by a measurement of sample quality: fewer points give
+the model patches more than twice as wide as any it was trained on.
 """
 
 REGION_TOLERANCE_M = TG_THRESHOLD_M
-"""A target region's points may lie at most this far from the object's cloud, m.
+"""How far a target region may lie off the object, m: its points from the object's cloud, a
+nearest-points region's centre from the cloud's bounding box (``check_region``).
 
 TG counts a grasp on target when its centre is within this distance (6 cm) of the region; a
 region point farther than that from every object point is not where any grasp on the object
@@ -38,6 +40,7 @@ can be, so it is a mistake (another frame, other units), not a request.
 
 
 def cloud_label(points) -> str:
+    """How the messages name a cloud: its file as ``--points`` gave it, or "the cloud"."""
     return "the --points cloud" if isinstance(points, np.ndarray) else f"--points '{points}'"
 
 
