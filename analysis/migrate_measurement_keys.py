@@ -57,9 +57,9 @@ from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.scene import GraspScene
 
-# Relative gap between neighbouring margins above which round-off cannot swap them: ten times
-# the largest change of a stored margin between the records' files and a rebuild (9e-9).
-RANK_GAP = 1.0e-7
+# Relative gap between neighbouring margins above which round-off cannot swap them: 26 times
+# the largest change of a stored margin between the records' files and a rebuild (3.8e-8).
+RANK_GAP = 1.0e-6
 
 
 def _without_ignored(lift: dict) -> dict:

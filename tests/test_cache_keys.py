@@ -191,7 +191,7 @@ def test_float_digests_ignore_round_off_and_see_a_real_change():
         q, bits=bits
     )
     rescaled = q.copy()
-    rescaled[11] *= 1.001  # a change of definition moves a margin by far more
+    rescaled[11] *= 1.01  # a change of definition moves a margin by far more
     assert cache_keys.significant_digest(rescaled, bits=bits) != cache_keys.significant_digest(
         q, bits=bits
     )

@@ -77,11 +77,12 @@ IGNORED_PLANT_FIELDS = ("use_sampled_output_ports",)
 # Grid of poses, points (m) and rotation entries (-) in a key: 1 nm. Rebuilt files differ from
 # each other by at most a few 1e-17 in these; a grasp pose is sampled on a mm scale.
 POSE_STEP = 1.0e-9
-# Significant bits of a stored quality metric in a key: 14 (a relative step of 6e-5 to 1.2e-4).
-# The robust margin is a conic solve's result, which moves by up to 1e-8 relative between two
-# builds (the solver's tolerance); the closed-form metrics by 1e-13. A change of definition
-# (another length scale, another force bound) moves them by far more than 1e-4.
-QUALITY_BITS = 14
+# Significant bits of a stored quality metric in a key: 10 (a relative step of 1e-3 to 2e-3).
+# Between the 20-object data set's files and their rebuild at a later commit, the lifted pairs'
+# robust margins (a conic solve's result) moved by up to 4e-8 relative, one Ferrari-Canny value
+# of 660 (a qhull hull of nearly coplanar wrenches) by 5e-5, the rest by under 1e-12. A change
+# of definition (another length scale, another force bound) moves them by far more than 1e-3.
+QUALITY_BITS = 10
 # Significant bits of a mass and a friction coefficient in a key: 30 (1e-9 relative).
 MASS_BITS = 30
 # Grid of inertia entries, kg m^2: products of inertia of a symmetric object are round-off

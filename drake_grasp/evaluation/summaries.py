@@ -91,7 +91,8 @@ class MatchedObjects:
 
 
 def pool_caption(matched: int, excluded: dict[str, str]) -> str:
-    """"over the N objects where every row has lifts; excluded: a (why), b (why)"."""
+    """The pools' description: 'over the N objects where every row has lifts; excluded: a
+    (why), b (why)'."""
     text = f"over the {matched} object{'' if matched == 1 else 's'} where every row has lifts"
     if excluded:
         text += "; excluded: " + ", ".join(f"{k} ({v})" for k, v in excluded.items())
