@@ -79,7 +79,7 @@ def bench_object(name: str, singles: int) -> None:
     p, n = pairs.p_WC[stable], pairs.n_WC[stable]
     G = grasp_matrix(p, physics.solver_normals(n), physics.p_WCm)
     old, t_old = timed(reference_margins, G, physics)
-    new, t_new = timed(robust_margin, p, n, None, physics=physics)
+    new, t_new = timed(robust_margin, p, n, None, physics=physics, length_scale=1.0)
     report(name, "robust_margin", len(p), t_old, t_new, np.abs(new - old).max())
     w = primitive_wrenches(
         pairs.p_WC, pairs.n_WC, physics.p_WCm, mu=physics.mu, num_cone_edges=edges

@@ -42,7 +42,7 @@ def test_margins_equal_the_one_program_of_the_definition(preset):
     for k, obj in enumerate(objects[:3]):
         physics = resolve_physics(obj, preset, f_max=70.0 if preset == "physical" else None)
         p, n, G = full_rank_pairs(obj, 40, 10 + k, physics)
-        new = robust_margin(p, n, obj, physics=physics)
+        new = robust_margin(p, n, obj, physics=physics, length_scale=1.0)
         ref = _reference_margins(G, AXIS_DISTURBANCES, physics, solver="clarabel")
         np.testing.assert_allclose(new, ref, rtol=0.0, atol=ATOL_N)
         checked += len(new)
@@ -69,7 +69,7 @@ def test_margins_match_an_independent_cvxpy_model():
     obj = library_like_objects()[2]
     physics = resolve_physics(obj, "physical", f_max=70.0)
     p, n, G = full_rank_pairs(obj, 12, 7, physics)
-    new = robust_margin(p, n, obj, physics=physics)
+    new = robust_margin(p, n, obj, physics=physics, length_scale=1.0)
     assert np.sum(new > 0) >= 4
     for G_k, value in zip(G, new, strict=True):
         rho = cp.Variable(nonneg=True)
@@ -96,7 +96,7 @@ def test_unstable_and_rank_deficient_pairs_have_zero_margin_and_failures_are_nan
     n = np.concatenate([n, np.array([[-1.0, 0, 0], [-1, 0, 0], [1, 0, 0], [1, 0, 0]])[None]])
     G = grasp_matrix(p, physics.solver_normals(n), physics.p_WCm)
     full = grasp_matrix_rank(G) == 6
-    margin = robust_margin(p, n, obj, physics=physics)
+    margin = robust_margin(p, n, obj, physics=physics, length_scale=1.0)
     assert margin[-1] == 0.0 and not full[-1]
     ref = _reference_margins(G[full], AXIS_DISTURBANCES, physics, solver="clarabel")
     np.testing.assert_allclose(margin[full], ref, atol=ATOL_N)

@@ -94,6 +94,12 @@ def _auc_lines(summary: ProtocolSummary) -> list[str]:
     if not summary.aucs:
         lines.append("| (no stored quality metric) | - | - |")
     lines += ["", "AUC intervals: Hanley & McNeil (1982), 95 %."]
+    if "robust_margin" in summary.aucs:
+        lines[-1] += (
+            " q_volume is Q(G); robust_margin is the files' stored margin (N), its moment "
+            "directions counted at each pair's finger span (files built before issue 23 count "
+            "them at 1 m; analysis/margin_length_scale.py compares the scales)."
+        )
     return lines
 
 

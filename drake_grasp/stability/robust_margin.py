@@ -10,13 +10,16 @@ twelve +-x, +-y, +-z forces and +-x, +-y, +-z moments), the robust margin of a p
            with  ||G f^k + w_ext + rho D d_k|| <= threshold,
 
 where D = diag(1, 1, 1, l, l, l) turns a unit direction into a wrench: rho N of force, or
-rho * l N*m of moment with the length scale l (1 m by default, so rho is read in N and N*m
-alike). Each direction has its own forces (the disturbance is not known in advance, the grippers
-react to it), and the residual tolerance is the preset's threshold, so a pair that passes the
-force-closure test has rho* >= 0. The margin is 0 for a pair that cannot hold against gravity
-alone (the program is then infeasible) and NaN where the solver fails. The physics (force bound,
-normal convention, moment point) is the force-closure test's own, from the same preset or
-ContactPhysics.
+rho * l N*m of moment with the length scale l, m, so rho is in N whatever the direction: a
+moment is counted as the force that exerts it at the distance l. By default l is each pair's
+finger span (:func:`finger_span`, half the distance between a gripper's two contacts); a fixed
+1 m, as before, counted 1 N and 1 N*m alike, and the margin then predicted a held lift less
+well (benchmarks/RESULTS.md). Each direction has its own forces (the disturbance is not known
+in advance, the grippers react to it), and the residual tolerance is the preset's threshold,
+so a pair that passes the force-closure test has rho* >= 0. The margin is 0 for a pair that
+cannot hold against gravity alone (the program is then infeasible) and NaN where the solver
+fails. The physics (force bound, normal convention, moment point) is the force-closure test's
+own, from the same preset or ContactPhysics.
 
 How it is solved. As written, rho* is one SOCP per pair (K copies of the contact force
 variables and 9 K Lorentz cones; :func:`_reference_margins`, a few milliseconds a pair through
@@ -44,10 +47,32 @@ from drake_grasp.stability.force_closure import physics_argument
 from drake_grasp.stability.grasp_matrix import grasp_matrix, grasp_matrix_rank, validate_contacts
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset
 
-__all__ = ["AXIS_DISTURBANCES", "robust_margin"]
+__all__ = ["AXIS_DISTURBANCES", "finger_span", "robust_margin"]
 
 AXIS_DISTURBANCES = np.concatenate([np.eye(6), -np.eye(6)])
 """(12, 6) the default disturbance directions: +-x, +-y, +-z forces then moments."""
+
+
+def finger_span(p_WC: np.ndarray) -> np.ndarray:
+    """The robust margin's default length scale, m: half the mean distance between each
+    gripper's two contacts, |p_WC1 - p_WC2| and |p_WC3 - p_WC4|, of each pair.
+
+    It is the lever arm of the grasp's own contacts about the line between the two grippers,
+    so a unit of margin in a moment direction is the moment a force of that size exerts at the
+    contacts. Chosen by measurement (analysis/margin_length_scale.py, benchmarks/RESULTS.md):
+    among lengths from the object (bounding or gyration radius about the centre of mass) and the
+    grasp (RMS distance of the contacts from the centre of mass, this span) it predicts a held
+    lift best on the half of the objects it was chosen on and on the other half.
+
+    Args:
+        p_WC: (N, 4, 3) contact points in W, m ([left 1, left 2, right 1, right 2]).
+
+    Returns:
+        (N,) lengths, m.
+    """
+    p_WC = np.asarray(p_WC, dtype=float)
+    jaws = np.linalg.norm(p_WC[:, [0, 2]] - p_WC[:, [1, 3]], axis=-1)
+    return 0.5 * jaws.mean(axis=1)
 
 
 class _MarginProgram:
@@ -93,6 +118,12 @@ class _MarginProgram:
         prog.AddLinearCost(np.array([-1.0]), 0.0, self._rho)
         self._prog = prog
 
+    def set_directions(self, disturbances: np.ndarray) -> None:
+        """Scaled directions (K, 6) of the next solves (a pair's own length scale)."""
+        if disturbances.shape != self._disturbances.shape:
+            raise ValueError(f"expected {self._disturbances.shape} directions")
+        self._disturbances = disturbances
+
     def solve(self, G: np.ndarray) -> float:
         b = np.concatenate([[self._threshold], self._w])
         for d_k, cone in zip(self._disturbances, self._cones, strict=True):
@@ -118,7 +149,7 @@ def robust_margin(
     f_max: float | Sequence[float] | None = None,
     physics: ContactPhysics | None = None,
     directions: np.ndarray | None = None,
-    length_scale: float = 1.0,
+    length_scale: float | np.ndarray | None = None,
     solver: str = "clarabel",
 ) -> np.ndarray:
     """Returns the robust margin of each pair (see the module docstring for the definition).
@@ -133,12 +164,14 @@ def robust_margin(
         physics: An already resolved ContactPhysics, instead of preset / grippers / f_max.
         directions: (K, 6) disturbance directions [force; moment], normalised here; default
             AXIS_DISTURBANCES.
-        length_scale: l in m: a unit moment direction is a moment of l N*m per unit of rho.
+        length_scale: l in m, a float or (N,) one per pair: a unit moment direction is a
+            moment of l N*m per newton of rho. Default: each pair's :func:`finger_span`.
         solver: "clarabel" or "scs".
 
     Returns:
-        (N,) margins rho* (N; moments in N*m per length_scale): 0 for pairs that do not hold
-        against gravity or are rank-deficient, NaN where the solver failed.
+        (N,) margins rho* in N (a moment direction's margin is its moment divided by l): 0 for
+        pairs that do not hold against gravity or are rank-deficient, NaN where the solver
+        failed.
     """
     p_WC = np.asarray(p_WC, dtype=float)
     single = p_WC.shape == (4, 3)
@@ -152,17 +185,24 @@ def robust_margin(
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     if (norm <= 0).any():
         raise ValueError("directions must not contain zero rows")
-    if not np.isfinite(length_scale) or length_scale <= 0:
+    scale = finger_span(p_WC) if length_scale is None else np.asarray(length_scale, float)
+    if scale.ndim > 1 or (scale.ndim == 1 and len(scale) != len(p_WC)):
+        raise ValueError(
+            f"length_scale must be a length in m or one per pair ({len(p_WC)}), got shape "
+            f"{scale.shape}"
+        )
+    if not np.all(np.isfinite(scale) & (scale > 0)):
         raise ValueError(f"length_scale must be a positive length in m, got {length_scale}")
-    d = d / norm
-    d[:, 3:] *= length_scale
+    # (N, K, 6): each pair's directions, the moments scaled by its length.
+    d = np.repeat((d / norm)[None], len(p_WC), axis=0)
+    d[:, :, 3:] *= np.broadcast_to(scale, (len(p_WC),))[:, None, None]
     G = grasp_matrix(p_WC, physics.solver_normals(n_WC), physics.p_WCm)
     margin = np.zeros(G.shape[0])
     full = np.flatnonzero(grasp_matrix_rank(G) == 6)
-    if full.size and d.shape[0] == 0:  # no direction: the reference's program says what
-        margin[full] = _reference_margins(G[full], d, physics, solver=solver)
+    if full.size and d.shape[1] == 0:  # no direction: the reference's program says what
+        margin[full] = _reference_margins(G[full], d[full], physics, solver=solver)
     elif full.size:
-        margin[full] = _margins_by_direction(G[full], d, physics, solver=solver)
+        margin[full] = _margins_by_direction(G[full], d[full], physics, solver=solver)
     return margin[0] if single else margin
 
 
@@ -181,13 +221,22 @@ def _margin_program(physics: ContactPhysics, d: np.ndarray, *, solver: str) -> _
 
 def _reference_margins(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
     """rho* of full-rank grasp matrices G (N, 6, 12) from the one program with every direction
-    (the definition, solved as it stands); the reference of :func:`_margins_by_direction`."""
-    program = _margin_program(physics, d, solver=solver)
-    return np.array([program.solve(G_k) for G_k in G])
+    (the definition, solved as it stands); the reference of :func:`_margins_by_direction`.
+    ``d``: the scaled directions, (K, 6) for every pair or (N, K, 6) one set per pair."""
+    d = np.broadcast_to(d, (G.shape[0],) + d.shape[-2:])
+    if G.shape[0] == 0:
+        return np.zeros(0)
+    program = _margin_program(physics, np.array(d[0]), solver=solver)
+    out = []
+    for G_k, d_k in zip(G, d, strict=True):
+        program.set_directions(np.array(d_k))
+        out.append(program.solve(G_k))
+    return np.array(out)
 
 
 def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics, *, solver: str):
-    """rho* = min_k rho_k of full-rank grasp matrices G (N, 6, 12), solving few directions.
+    """rho* = min_k rho_k of full-rank grasp matrices G (N, 6, 12), solving few directions;
+    ``d`` (N, K, 6) the scaled directions of each pair.
 
     The directions share only rho, and each one's feasible margins are an interval [0, rho_k]
     (a convex set that holds 0 when the pair holds against gravity), so rho* = min_k rho_k,
@@ -198,7 +247,7 @@ def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics,
     at least that value), and the least likely of the others is solved next. Pairs where a
     solve fails are solved as one program with every direction (:func:`_reference_margins`).
     """
-    n, K = G.shape[0], d.shape[0]
+    n, K = G.shape[0], d.shape[1]
     programs: dict[int, _MarginProgram] = {}
     solved = np.zeros((n, K), dtype=bool)
     certified = np.zeros((n, K), dtype=bool)
@@ -211,7 +260,8 @@ def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics,
         for i in pending:
             k = int(nxt[i])
             if k not in programs:
-                programs[k] = _margin_program(physics, d[k : k + 1], solver=solver)
+                programs[k] = _margin_program(physics, d[i, k : k + 1], solver=solver)
+            programs[k].set_directions(d[i, k : k + 1])
             rho_k = programs[k].solve(G[i])
             solved[i, k] = True
             if np.isnan(rho_k):
@@ -223,7 +273,7 @@ def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics,
         # both): only the others are checked again.
         rows, cols = np.nonzero(~solved[pending] & ~certified[pending])
         rows = pending[rows]
-        certified[rows, cols] = _feasible_at(G[rows], d[cols], value[rows], physics)
+        certified[rows, cols] = _feasible_at(G[rows], d[rows, cols], value[rows], physics)
         open_ = ~solved & ~certified
         pending = pending[open_[pending].any(axis=1)]
         for i in pending:  # the most likely binding of the directions still open
@@ -244,8 +294,8 @@ def _direction_order(G: np.ndarray, d: np.ndarray, physics: ContactPhysics) -> n
     coordinate search over y that gets 54 % costs more than the solves it saves): the margins
     do not depend on it.
     """
-    y = -d / np.sum(d * d, axis=1, keepdims=True)
-    y = np.broadcast_to(y, (G.shape[0],) + d.shape)[:, :, None, :]
+    d = np.broadcast_to(d, (G.shape[0],) + d.shape[-2:])
+    y = (-d / np.sum(d * d, axis=-1, keepdims=True))[:, :, None, :]
     return np.argsort(_dual_bound(G, y, physics)[:, :, 0], axis=1, kind="stable")
 
 
