@@ -18,6 +18,7 @@ import drake_grasp as dg
 from drake_grasp.evaluation import evaluate_path, report_to_json
 from drake_grasp.reporting.table_format import Cell, escape_latex
 from drake_grasp.reporting.tables import (
+    matched_evaluations,
     method_table,
     per_object_table,
     table_3_1,
@@ -215,6 +216,30 @@ def test_table_4_3_rows_and_columns_as_the_thesis(tmp_path):
     rows = cell_texts(table.to_markdown())
     assert rows[2] == ["Force-closure selected (DG16M)", "100.0 (100/100)", "76.7 (23/30)"]
     assert rows[0][1:] == ["16.3 (16/98)", "23.3 (7/30)"]
+
+
+def test_table_4_3_pools_every_row_over_the_objects_where_every_row_has_lifts(tmp_path):
+    # The shelf has no passing pair: no selected pairs, no lifts there. Its farthest lifts
+    # mostly fail; pooled with them farthest would read 13/40, over the same object 12/30.
+    both = {"o": {"fce": (26, 99), "gsr": (12, 30)}, "shelf": {"fce": (5, 50), "gsr": (1, 10)}}
+    files = {
+        "random": write_json(tmp_path, "r", evaluation({"o": {"fce": (16, 98), "gsr": (7, 30)}})),
+        "farthest": write_json(tmp_path, "f", evaluation(both)),
+        "fc_selected": write_json(
+            tmp_path, "s", evaluation({"o": {"fce": (100, 100), "gsr": (23, 30)}})
+        ),
+    }
+    table = table_4_3(**files)
+    rows = cell_texts(table.to_markdown())
+    assert rows[1] == ["Farthest pairs", "26.3 (26/99)", "40.0 (12/30)"]
+    assert rows[0][1:] == ["16.3 (16/98)", "23.3 (7/30)"]
+    assert "pooled over the 1 object where every row has lifts" in table.caption
+    assert "excluded: shelf (no lifted pairs in Random pairs, Force-closure selected" in (
+        table.caption
+    )
+    # When every row has every object, nothing is excluded and the pools are the files'.
+    pooled, matched, excluded = matched_evaluations({"a": files["random"], "b": files["random"]})
+    assert matched == ["o"] and excluded == {}
 
 
 def test_table_3_1_groups_metrics_and_settings(tmp_path):

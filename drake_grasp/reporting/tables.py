@@ -177,6 +177,61 @@ def method_table(
     return Table.build(title, caption, (row_header,), columns, built, notes=notes, label=label)
 
 
+def matched_evaluations(
+    rows: Mapping[str, EvaluationInput],
+) -> tuple[dict[str, dict], list[str] | None, dict[str, str]]:
+    """Each row's evaluation pooled over the same objects: those where every row has lifts.
+
+    An object where one row has no lifted pairs (no pair passes force closure there, so none is
+    selected) would otherwise count in the other rows' pools only. The objects are named by
+    their evaluation entries' "object"; an evaluation without per-object entries is kept as it
+    is (and nothing is matched). When no row lifted anything (GSR not measured), the objects
+    where every row has scored pairs are matched instead.
+
+    Returns:
+        (row -> evaluation, its overall rates pooled over the matched objects), the matched
+        object names (None when an evaluation has no per-object entries), and object -> why it
+        is left out.
+    """
+    loaded = {name: load_evaluation(source, row=name)[0] for name, source in rows.items()}
+    entries = {name: ev.get("objects") for name, ev in loaded.items()}
+    if not loaded or any(not isinstance(e, list) for e in entries.values()):
+        return loaded, None, {}
+
+    def total(entry: Mapping, metric: str) -> int:
+        rate = entry.get(metric) or {}
+        return int(rate.get("total") or 0) if rate.get("value") is not None else 0
+
+    by_row = {name: {str(e.get("object")): e for e in es} for name, es in entries.items()}
+    lifted = any(total(e, "gsr") for es in entries.values() for e in es)
+    metric, what = ("gsr", "lifted") if lifted else ("fce", "scored")
+    names = list(dict.fromkeys(n for objects in by_row.values() for n in objects))
+    matched, excluded = [], {}
+    for obj in names:
+        lacking = [r for r, objects in by_row.items() if total(objects.get(obj, {}), metric) == 0]
+        if lacking:
+            excluded[obj] = f"no {what} pairs in {', '.join(lacking)}"
+        else:
+            matched.append(obj)
+    if not excluded:
+        return loaded, matched, {}
+    pooled = {}
+    for name, evaluation in loaded.items():
+        kept = [by_row[name][obj] for obj in matched]
+        out = dict(evaluation, objects=kept)
+        for m in METRIC_NAMES:
+            done = [
+                e[m]
+                for e in kept
+                if isinstance(e.get(m), Mapping) and e[m].get("value") is not None
+            ]
+            if done:
+                count, n = sum(int(r["count"]) for r in done), sum(int(r["total"]) for r in done)
+                out[m] = {"value": count / n if n else None, "count": count, "total": n}
+        pooled[name] = out
+    return pooled, matched, excluded
+
+
 def table_4_3(
     *,
     random: EvaluationInput,
@@ -186,6 +241,9 @@ def table_4_3(
     metrics: Sequence[str] = ("fce", "gsr"),
 ) -> Table:
     """Thesis Table 4.3: dual-arm pairs formed at random, farthest apart, force-closure selected.
+
+    Every row is pooled over the same objects, those where every row has lifts
+    (``matched_evaluations``); the caption names the others.
 
     Args:
         random: evaluation of randomly paired single-arm grasps.
@@ -201,12 +259,22 @@ def table_4_3(
     }
     if margin_selected is not None:
         rows["Force-closure selected, by robust margin"] = margin_selected
+    pooled, matched, excluded = matched_evaluations(rows)
+    caption = (
+        "Dual-arm grasp pairs formed from the same single-arm grasps by random pairing, "
+        "farthest-apart pairing and force-closure selection (DG16M)"
+    )
+    if matched is not None:
+        n = len(matched)
+        plural = "" if n == 1 else "s"
+        caption += f"; the rows pooled over the {n} object{plural} where every row has lifts"
+        if excluded:
+            caption += "; excluded: " + ", ".join(f"{k} ({v})" for k, v in excluded.items())
     return method_table(
-        rows,
+        pooled if excluded else rows,  # unchanged pools keep their files as the rows' sources
         metrics,
         title="Table 4.3",
-        caption="Dual-arm grasp pairs formed from the same single-arm grasps by random pairing, "
-        "farthest-apart pairing and force-closure selection (DG16M).",
+        caption=caption + ".",
         row_header="Generation technique",
         label="tab:pairing",
     )
@@ -415,6 +483,7 @@ def write_table(table: Table, out_dir: str | os.PathLike, stem: str) -> tuple[Pa
 
 __all__ = [
     "load_evaluation",
+    "matched_evaluations",
     "method_table",
     "per_object_table",
     "rate_cell",
