@@ -17,8 +17,15 @@ Squeeze bounds (``--squeeze``): ``finger`` (the library's `physical` preset, f_n
 finger) and ``gripper_sum`` (f_n1 + f_n2 <= 2 F per gripper, what the mimic-coupled simulated
 gripper squeezes in total; solved here by a MathematicalProgram variant of the reference SOCP).
 
+With ``--closed-pose`` the contacts are also computed at the grippers' poses relative to the
+object at the end of the simulated closing (``LiftSimulator.closed_contacts``; the closing
+pushes the free object), model "pressed at closed pose": what the label would say if it knew
+where the closing leaves the object, which separates the static model's errors from the
+closing's.
+
 Usage: PYTHONPATH=. python analysis/relabel_lifted_pairs.py LIFT_OUT [--protocol default]
            [--bands 1e-4 1e-3] [--squeeze finger gripper_sum] [--half-a NAME ...] [--json F]
+           [--closed-pose]
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
+from drake_grasp.simulation import LiftSimulator
 from drake_grasp.stability import force_closure
 from drake_grasp.stability.grasp_matrix import contact_frames, grasp_matrix_from_frames
 from drake_grasp.stability.presets import resolve_physics
@@ -92,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--half-a", nargs="*", default=None, help="object names of half A")
     parser.add_argument("--far-com", type=float, default=0.1, help="m")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--closed-pose", action="store_true")
     args = parser.parse_args(argv)
     records_dir = args.lift_out / args.protocol / "objects"
     records = sorted(records_dir.glob("*.json"))
@@ -122,6 +131,20 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     stable = gripper_sum_labels(c.points, c.normals, physics)
                 labels[name] = stable
+        if args.closed_pose:
+            simulator = LiftSimulator(source.obj, scene.grippers)
+            pressed = GraspScene(source.obj, source.gripper_names)
+            closed = [simulator.closed_contacts(X) for X in X_WG]
+            X_OG = np.stack([X if c is None else c.X_OG for X, c in zip(X_WG, closed, strict=True)])
+            c = pressed.contacts(X_OG)
+            # Where the closing pushed the object out of a gripper's reach, no label can hold.
+            found = c.found.all(axis=1)
+            stable = np.zeros(len(X_OG), bool)
+            if found.any():
+                stable[found] = force_closure(
+                    c.points[found], c.normals[found], source.obj, physics=physics
+                ).stable
+            labels["pressed at closed pose, finger"] = stable
         flags = kinds(source, X_WG, [g.tcp_offset for g in scene.grippers], args.far_com)
         for i in range(len(index)):
             rows.append(

@@ -270,8 +270,11 @@ class LiftConfig:
             joints' velocity limit (from the SDF) and settle; long enough for a full closing
             (0.04 m at 0.2 m/s is 0.2 s) plus 0.1 s to settle.
         closing_force_margin: the fingers are velocity controlled with damping gain
-            ``closing_force_margin * grip_force / closing_speed``, so a blocked finger pushes with
-            the saturated effort, exactly the grip force.
+            ``closing_force_margin * grip_force / closing_speed``, so a blocked finger's
+            actuator pushes with the saturated effort, exactly the grip force F; the drake:mimic
+            coupling can pass load from one finger to the other, so the two pads' pushes sum to
+            2F (F each when nothing else loads them; the label bounds each at F, see
+            docs/design.md, "Physics presets").
         settle_duration: s with gravity on before the lift starts.
         lift_height: m, straight up in W, for both grippers.
         lift_speed: m/s, cruise speed of the lift (trapezoidal velocity profile).

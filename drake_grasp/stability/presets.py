@@ -16,7 +16,10 @@ preset           mu               force bound per contact        mass         g 
 * `physical` (the default) is the gripper it names: a parallel jaw squeezes with its grip force
   F along the normal and friction adds up to mu F, so the normal component is bounded
   (``force_bound="normal"``). Bounding the whole force instead would leave only
-  F mu / sqrt(1 + mu^2) of friction, 7 % less at mu 0.4.
+  F mu / sqrt(1 + mu^2) of friction, 7 % less at mu 0.4. The bound is per finger: the lift
+  simulation's mimic-coupled fingers push with 2F in total, F each unless a load shifts
+  squeeze from one finger to the other; the sum bound f_n1 + f_n2 <= 2F was measured against
+  the lift and not taken (docs/design.md, "Physics presets").
 * `dg16m` is the released DG16M optimiser's physics (mu 0.4, 60 N on the norm of each contact
   force, ``force_bound="norm"``, 6 kg, g = 10) with physical contacts: inward normals, moments
   about the centre of mass. Its 60 N are never replaced by the grippers' force.
