@@ -153,8 +153,10 @@ class ContactPatch:
     """The part of the object's surface that one closing finger's pad touches.
 
     Attributes:
-        p_WC: (3,) the contact point in W (the patch point nearest to its centroid), metres.
-        n_WC: (3,) the unit inward normal in W (minus the area-weighted mean outward normal).
+        p_WC: (3,) the contact point in W (the patch point nearest to its centre of pressure),
+            metres.
+        n_WC: (3,) the unit inward normal in W (along the patch's resultant pressure force; minus
+            the area-weighted mean outward normal under a fixed band).
         p_WPcm: (3,) the patch's area-weighted centroid in W (off the surface where the patch is
             curved or in pieces), metres.
         area: the patch's area, m^2 (0 where the surface in reach is a sliver).

@@ -20,7 +20,8 @@ grasp's contacts stored by the sampler are, bit for bit, the contacts that a lat
 ``contacts(X_WG)`` of any pair containing it returns (each arm's closing region sees only the
 object). Where Drake says the object's surface enters a closing region, the contacts are cut out
 of the object's own triangles (:func:`drake_grasp.scene.contacts.closing_contact_patches`: each
-finger's contact patch, its centroid and mean normal).
+finger's contact patch, the surface its compliant pad presses under the grip force, its centre
+of pressure and resultant normal).
 """
 
 # No `from __future__ import annotations`: Drake's yaml_load_typed reads SceneConfig's field
@@ -104,8 +105,8 @@ class ClosingContact:
 
     Attributes:
         p_WC: (2, 3) contact points of finger 1 (+x) and finger 2 (-x), metres: the point of
-            each finger's contact patch nearest to the patch's centroid.
-        n_WC: (2, 3) unit inward normals (minus each patch's mean outward normal).
+            each finger's contact patch nearest to the patch's centre of pressure.
+        n_WC: (2, 3) unit inward normals (along each patch's resultant pressure force).
         width: distance between the contacts along the closing axis, metres.
     """
 
