@@ -23,56 +23,21 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_grasp.evaluation.label_fidelity import (
+    QUANTITIES,
+    model_name,
+    patches_against_simulation,
+)
 from drake_grasp.evaluation.measurements import data_set_files
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
-from drake_grasp.scene import GraspScene, SceneConfig
-from drake_grasp.simulation import LiftSimulator
-
-
-def model_name(band: float | None) -> str:
-    """The model's name: pressed (the default), or the band in millimetres."""
-    return "pressed" if band is None else f"band {band * 1e3:g} mm"
 
 
 def compare_file(path: Path, *, pairs: int, seed: int, bands: list[float | None]) -> dict:
     """Per-pad rows [model][quantity] of one file's drawn kept pairs, and what was skipped."""
     source = load_source(path)
-    obj, data = source.obj, source.data
-    scenes = {
-        model_name(b): GraspScene(obj, source.gripper_names, config=SceneConfig(contact_band=b))
-        for b in bands
-    }
-    grippers = next(iter(scenes.values())).grippers
-    simulator = LiftSimulator(obj, grippers)
-    rng = np.random.default_rng(seed)
-    index = np.sort(rng.permutation(len(data))[:pairs])
-    rows = {
-        name: {"point_to_pressure": [], "centroid": [], "area_ratio": [], "at_rest": []}
-        for name in scenes
-    }
-    skipped = 0
-    for i in index:
-        closed = simulator.closed_contacts(data.X_WG[i])
-        if closed is None:
-            skipped += 1
-            continue
-        for name, scene in scenes.items():
-            # At the closed pose (the closing pushes the free object: the grippers' poses in
-            # the object's frame at the end of closing), and at rest (the poses the label sees).
-            at_rest = scene.contact_patches(data.X_WG[i])
-            for k, patch in enumerate(scene.contact_patches(closed.X_OG)):
-                if patch is None or not closed.touching[k] or patch.area <= 0.0:
-                    continue
-                rows[name]["point_to_pressure"].append(
-                    float(np.linalg.norm(patch.p_WC - closed.p_OCp[k]))
-                )
-                rows[name]["centroid"].append(float(np.linalg.norm(patch.p_WPcm - closed.p_OSc[k])))
-                rows[name]["area_ratio"].append(float(patch.area / closed.area[k]))
-                if at_rest[k] is not None:
-                    rows[name]["at_rest"].append(
-                        float(np.linalg.norm(at_rest[k].p_WC - closed.p_OCp[k]))
-                    )
+    index = np.sort(np.random.default_rng(seed).permutation(len(source.data))[:pairs])
+    rows, skipped = patches_against_simulation(source, index, bands)
     return {"name": source.name, "pairs": len(index), "skipped": skipped, "rows": rows}
 
 
@@ -102,10 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     bands: list[float | None] = [None, *args.bands]
     per_file = [compare_file(f, pairs=args.pairs, seed=args.seed, bands=bands) for f in files]
-    pooled = {
-        model_name(b): {"point_to_pressure": [], "centroid": [], "area_ratio": [], "at_rest": []}
-        for b in bands
-    }
+    pooled = {model_name(b): {q: [] for q in QUANTITIES} for b in bands}
     for result in per_file:
         for name, rows in result["rows"].items():
             for quantity, values in rows.items():

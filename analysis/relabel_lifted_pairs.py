@@ -36,48 +36,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
+from drake_grasp.evaluation.label_fidelity import closed_poses, gripper_sum_stable, model_name
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
-from drake_grasp.simulation import LiftSimulator
 from drake_grasp.stability import force_closure
-from drake_grasp.stability.grasp_matrix import contact_frames, grasp_matrix_from_frames
 from drake_grasp.stability.presets import resolve_physics
 
 SQUEEZES = ("finger", "gripper_sum")
 VERTICAL_COSINE = np.cos(np.radians(30.0))
-
-
-def gripper_sum_labels(p_WC: np.ndarray, n_WC: np.ndarray, physics) -> np.ndarray:
-    """(N,) stable under f_n1 + f_n2 <= 2 F per gripper (friction cones as the reference)."""
-    G = grasp_matrix_from_frames(p_WC, contact_frames(n_WC), physics.p_WCm)
-    prog = MathematicalProgram()
-    f = prog.NewContinuousVariables(12, "f_C")
-    t = prog.NewContinuousVariables(1, "t")
-    friction = np.zeros((3, 3))
-    friction[0, 2], friction[1, 0], friction[2, 1] = physics.mu, 1.0, 1.0
-    for i in range(4):
-        prog.AddLorentzConeConstraint(friction, np.zeros(3), f[3 * i : 3 * i + 3])
-    for arm in range(2):
-        bound = physics.f_max[2 * arm] + physics.f_max[2 * arm + 1]
-        prog.AddLinearConstraint(f[6 * arm + 2] + f[6 * arm + 5] <= bound)
-    A = np.zeros((7, 13))
-    A[0, 0] = 1.0
-    b = np.concatenate([[0.0], physics.w_ext])
-    cone = prog.AddLorentzConeConstraint(A, b, np.concatenate([t, f])).evaluator()
-    prog.AddLinearCost(np.array([1.0]), 0.0, t)
-    solver, stable = ClarabelSolver(), np.zeros(len(G), bool)
-    for k in range(len(G)):
-        A[1:, 1:] = G[k]
-        cone.UpdateCoefficients(A, b)
-        result = solver.Solve(prog)
-        if result.is_success():
-            f_k = result.GetSolution(f)
-            stable[k] = np.linalg.norm(G[k] @ f_k + physics.w_ext) <= physics.threshold
-    return stable
 
 
 def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:
@@ -125,21 +94,17 @@ def main(argv: list[str] | None = None) -> int:
             c = scene.contacts(X_WG)
             physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
             for squeeze in args.squeeze:
-                name = f"{'pressed' if band is None else f'band {band * 1e3:g} mm'}, {squeeze}"
+                name = f"{model_name(band)}, {squeeze}"
                 if squeeze == "finger":
                     stable = force_closure(c.points, c.normals, source.obj, physics=physics).stable
                 else:
-                    stable = gripper_sum_labels(c.points, c.normals, physics)
+                    stable = gripper_sum_stable(c.points, c.normals, physics)
                 labels[name] = stable
         if args.closed_pose:
-            simulator = LiftSimulator(source.obj, scene.grippers)
-            pressed = GraspScene(source.obj, source.gripper_names)
-            closed = [simulator.closed_contacts(X) for X in X_WG]
-            X_OG = np.stack([X if c is None else c.X_OG for X, c in zip(X_WG, closed, strict=True)])
-            c = pressed.contacts(X_OG)
+            c = GraspScene(source.obj, source.gripper_names).contacts(closed_poses(source, X_WG))
             # Where the closing pushed the object out of a gripper's reach, no label can hold.
             found = c.found.all(axis=1)
-            stable = np.zeros(len(X_OG), bool)
+            stable = np.zeros(len(X_WG), bool)
             if found.any():
                 stable[found] = force_closure(
                     c.points[found], c.normals[found], source.obj, physics=physics

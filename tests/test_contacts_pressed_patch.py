@@ -164,3 +164,17 @@ def test_patches_match_the_simulations_contact_surfaces_at_the_closed_pose(small
     assert 0.5 <= np.median(area_ratios) <= 2.0
     # The test tells the models apart: the 0.1 mm band's contacts sit on the first-touch edge.
     assert np.median(band_distances) > 2.0e-3
+
+
+def test_the_fidelity_measurement_tells_the_pressed_patch_from_the_band(small_build):
+    from drake_grasp.evaluation.label_fidelity import QUANTITIES, patches_against_simulation
+    from drake_grasp.evaluation.sources import load_source
+
+    source = load_source(small_build / "crate_s0.h5")
+    rows, skipped = patches_against_simulation(source, np.arange(2), [None, 1.0e-4])
+    assert skipped == 0 and set(rows) == {"pressed", "band 0.1 mm"}
+    for model in rows.values():
+        assert set(model) == set(QUANTITIES) and len(model["area_ratio"]) >= 6
+    pressed, band = rows["pressed"], rows["band 0.1 mm"]
+    assert np.median(pressed["point_to_pressure"]) < np.median(band["point_to_pressure"])
+    assert np.median(band["area_ratio"]) < 0.2 < np.median(pressed["area_ratio"])

@@ -209,3 +209,34 @@ def test_newton_blocks_are_e_transpose_w_inverse_squared_e(problems, force_bound
         e[:, j] = 1.0
         column = problem.E_T(W.apply_inverse_squared(problem.E(e)))  # (4, 3, n)
         np.testing.assert_allclose(D[:, j], np.moveaxis(column, 1, 0), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("weight_over_F", "per_finger", "per_gripper"),
+    [(1.5, True, True), (3.0, False, True), (4.2, False, False)],
+)
+def test_the_per_finger_and_the_per_gripper_sum_bounds_differ_by_the_factor_two(
+    weight_over_F, per_finger, per_gripper
+):
+    """Two grippers pinching a box vertically, 0.2 m apart about its centre of mass: the lower
+    fingers carry the weight. Per finger (f_n <= F, the `physical` label) they lift at most 2F;
+    with each gripper's two normals summed (f_n1 + f_n2 <= 2F, the simulated coupled squeeze;
+    ``label_fidelity.gripper_sum_stable``) at most 4F, the upper fingers pushing nothing."""
+    from types import SimpleNamespace
+
+    from drake_grasp.evaluation.label_fidelity import gripper_sum_stable
+    from drake_grasp.stability import force_closure
+    from drake_grasp.stability.presets import resolve_physics
+
+    g = 9.81
+    obj = SimpleNamespace(com=np.zeros(3), mass=weight_over_F * F / g, friction=MU)
+    # [left upper, left lower, right upper, right lower]: inward normals down and up.
+    p_WC = np.array([[[-0.1, 0, 0.02], [-0.1, 0, -0.02], [0.1, 0, 0.02], [0.1, 0, -0.02]]])
+    n_WC = np.array([[[0, 0, -1.0], [0, 0, 1.0], [0, 0, -1.0], [0, 0, 1.0]]])
+    physics = resolve_physics(obj, "physical", f_max=F)
+    assert force_closure(p_WC, n_WC, obj, physics=physics).stable[0] == per_finger
+    assert (
+        force_closure(p_WC, n_WC, obj, physics=physics, method="mathematicalprogram").stable[0]
+        == per_finger
+    )
+    assert gripper_sum_stable(p_WC, n_WC, physics)[0] == per_gripper
