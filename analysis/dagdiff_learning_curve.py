@@ -14,52 +14,45 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
 import sys
 from pathlib import Path
 
-from cgdf_held_out import (
-    evaluation_of,
-    held_out_files,
-    object_regions,
-    out_folder,
-    pooled,
-    shown,
-)
-from dual_arm_held_out import write_method_file
-
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation import json_text
-from drake_grasp.evaluation.measurements import file_digest, lift_pool
+from drake_grasp.evaluation.cache_keys import file_digest
+from drake_grasp.evaluation.held_out import held_out_files, pooled_rates
+from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import atomic_output, write_text_atomic
-from drake_grasp.objects import load_object
+from drake_grasp.reporting.command_lines import analysis_folder, command_line
 
+ROOT = Path(__file__).resolve().parent.parent
 METRICS = (("fce", "FCE"), ("gsr", "GSR"), ("gcr", "GCR"))
 
 
-def curve_point(ckpt: Path, args, pool, out: Path) -> dict:
-    """One checkpoint's pooled rates over the split, and its training budget."""
+def curve_point(ckpt: Path, args, pool, out: Path, shown: str) -> dict:
+    """One checkpoint's pooled rates over the split, and its training budget (``shown``: the
+    checkpoint's path as the page gives it)."""
     import learning
-    from learning.generation import object_cloud
-    from learning.trainer import backbone_lineage, read_checkpoint
+    from learning.cgdf.generate import shipped_checkpoint
+    from learning.held_out import evaluation_of, held_out_regions, write_dagdiff
+    from learning.training.checkpoints import read_checkpoint
+    from learning.training.loop import backbone_lineage
 
     record = read_checkpoint(ckpt)
     # Runs written before records held their backbone's: read it where the config names it.
     backbone = record.get("backbone_record") or backbone_lineage(record["config"]["backbone"]) or {}
     # Files and cache entries are per checkpoint: its hash names the method folder.
     method = f"dagdiff_{file_digest(ckpt)[:12]}"
-    runs = {method: (ckpt, {})}
-    _, cgdf_config, _ = learning.load_checkpoint(learning.generation.SHIPPED_CHECKPOINT)
+    _, cgdf_config, _ = learning.load_checkpoint(shipped_checkpoint("cgdf"))
     records = []
     for split, data_file in held_out_files(args.data):
         if split != args.split:
             continue
         data = read_grasp_file(data_file)
-        obj = load_object(data.category, seed=data.object_seed)
-        cloud = object_cloud(obj, cgdf_config.data.num_points, args.seed)
-        regions = object_regions(cloud, cgdf_config.sampler.part_points)
-        path = args.files / method / data_file.name
-        write_method_file(method, data, path, args, runs=runs)
+        regions = held_out_regions(data, cgdf_config, args.seed)
+        path = write_dagdiff(
+            data, args.files / method / data_file.name, ckpt, pairs=args.pairs, seed=args.seed
+        )
         records.append(
             evaluation_of(
                 method,
@@ -71,15 +64,14 @@ def curve_point(ckpt: Path, args, pool, out: Path) -> dict:
                 workers=args.workers,
             )
         )
-    rates = {m: pooled(records, m).to_dict() for m, _ in METRICS}
     return {
-        "checkpoint": shown(ckpt),
+        "checkpoint": shown,
         "sha256": file_digest(ckpt),
         "backbone_steps": int(backbone.get("step", record["step"])),
         "backbone_seconds": float(backbone.get("train_seconds", float("nan"))),
         "head_steps": int(record["step"]),
         "objects": len(records),
-        "rates": rates,
+        "rates": pooled_rates(records, [m for m, _ in METRICS]),
     }
 
 
@@ -119,12 +111,17 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)  # the lift workers take the other cores
     args.files = args.files or args.data / "cgdf_eval"
-    out = out_folder(args.out)
+    out = analysis_folder(args.out, ROOT)
+    command = command_line(
+        "python analysis/dagdiff_learning_curve.py", argv or sys.argv[1:], root=ROOT
+    )
     with lift_pool(args.workers) as pool:
-        points = [curve_point(ckpt, args, pool, out) for ckpt in args.ckpt]
+        points = [
+            curve_point(ckpt, args, pool, out, command.shown.get(str(ckpt), str(ckpt)))
+            for ckpt in args.ckpt
+        ]
     points.sort(key=lambda p: p["backbone_steps"])
-    command = "python analysis/dagdiff_learning_curve.py " + shlex.join(argv or sys.argv[1:])
-    result = {"command": command, "split": args.split, "pairs_per_object": args.pairs}
+    result = {"command": command.text, "split": args.split, "pairs_per_object": args.pairs}
     write_text_atomic(out / "learning_curve_dagdiff.json", json_text(result | {"points": points}))
     plot(points, out / "learning_curve_dagdiff.png", f"DAGDiff small, {args.split}")
     print(json.dumps(points, indent=1))

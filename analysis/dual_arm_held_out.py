@@ -1,11 +1,13 @@
 """Dual-arm pair generators on held-out objects: thesis Tables 5.1 and 5.2 (issue 15).
 
-The objects, grasp files, evaluation and caching are ``analysis/cgdf_held_out.py``'s (the
-held-out instances and categories that ``analysis/build_learning_dataset.py`` builds; every
-method's pairs written as a generated-grasps file and scored by
-``drake_grasp.evaluation.evaluate_file``, the code behind ``drake-grasp evaluate``), so the rows
-that script already evaluated (CGDF-farthest and the two antipodal baselines, same files, same
-keys) are read from its cache. Methods:
+The objects, grasp files, evaluation and caching are ``analysis/cgdf_held_out.py``'s, from the
+same package code (``drake_grasp.evaluation.held_out``, ``learning.held_out``: the held-out
+instances and categories that ``analysis/build_learning_dataset.py`` builds; every method's
+pairs written as a generated-grasps file and scored by ``drake_grasp.evaluation.evaluate_file``,
+the code behind ``drake-grasp evaluate``), so the rows that script already evaluated
+(CGDF-farthest, VCGS-farthest and the two antipodal baselines, same files, same keys) are read
+from its cache. Tables 5.1 and 5.2 are built by ``reporting.tables`` and embedded in
+``OUT/README.md`` (``drake_grasp.reporting.held_out_pages``). Methods:
 
 * ``dagdiff``: DAGDiff pairs (force-closure guidance, then the collision refinement), the
   quantile energy filter of its config; Table 5.2's variants ``dagdiff_no_fc`` (a backbone
@@ -25,55 +27,27 @@ Usage: python analysis/dual_arm_held_out.py --data DATA_ROOT --out NAME --dagdif
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 from pathlib import Path
 
-from cgdf_held_out import (
-    SPLITS,
-    budget_line,
-    cell,
-    evaluation_of,
-    generated_by,
-    held_out_files,
-    object_regions,
-    out_folder,
-    pooled,
-    shown,
-    write_baselines,
-    write_generated,
-    write_rows,
-)
-
 from drake_grasp.dataset import read_grasp_file
+from drake_grasp.evaluation.held_out import held_out_files, write_baselines, write_rows
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
-from drake_grasp.objects import load_object
+from drake_grasp.reporting.command_lines import analysis_folder, command_line
+from drake_grasp.reporting.held_out_pages import TABLE_5_1, TABLE_5_2, dual_arm_page
 
-ANALYSIS = Path(__file__).resolve().parent
-TABLE_5_1 = (
-    ("DAGDiff", "dagdiff"),
-    ("CGDF-farthest", "cgdf_farthest"),
-    ("VCGS-farthest", "vcgs_farthest"),
-    ("antipodal random", "antipodal_random"),
-    ("antipodal farthest", "antipodal_farthest"),
-    ("force-closure selected (oracle)", "fc_selected"),
-)
-TABLE_5_2 = (
-    ("DAGDiff (full)", "dagdiff"),
-    ("w/o FC head", "dagdiff_no_fc"),
-    ("w/o collision head", "dagdiff_no_collision"),
-    ("FC head trained afterwards", "dagdiff_fc_after"),
-)
+ROOT = Path(__file__).resolve().parent.parent
 METHODS = tuple(dict.fromkeys(m for _, m in TABLE_5_1 + TABLE_5_2))
 BASELINES = {"antipodal_random": "random", "antipodal_farthest": "farthest", "fc_selected": None}
 # Methods whose files and evaluations analysis/cgdf_held_out.py already made (same keys).
 SHARED_WITH_CGDF = ("cgdf_farthest", "vcgs_farthest", "antipodal_random", "antipodal_farthest")
+DATA_MEANING = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
 
 
 def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
-    """method -> (checkpoint, options of ``learning.dagdiff_generation.generate``)."""
+    """method -> (checkpoint, options of ``learning.generate_dagdiff``)."""
     runs = {}
     if args.dagdiff_ckpt:
         runs["dagdiff"] = (args.dagdiff_ckpt, {})
@@ -83,65 +57,6 @@ def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
     if args.dagdiff_fc_after_ckpt:
         runs["dagdiff_fc_after"] = (args.dagdiff_fc_after_ckpt, {})
     return runs
-
-
-def write_method_file(method: str, data, path: Path, args, *, runs: dict) -> bool:
-    """Writes a DAGDiff method's grasp file for a held-out object (unless it is there, from the
-    same checkpoint); False: the method's checkpoint was not given."""
-    if method not in runs:
-        return False
-    from learning.dagdiff_generation import generate
-
-    ckpt, options = runs[method]
-    if not generated_by(path, ckpt):
-        generate(
-            ckpt,
-            n=args.pairs,
-            object=data.category,
-            object_seed=data.object_seed,
-            seed=args.seed,
-            out=path,
-            **options,
-        )
-    return True
-
-
-def tables_markdown(records: dict, *, budgets: list[str], command: str, seconds: float, asked):
-    """Tables 5.1 and 5.2 per split, from the evaluation records."""
-    lines = [
-        "# Dual-arm pair generators on held-out objects (thesis Tables 5.1 and 5.2)",
-        "",
-        "Written by `analysis/dual_arm_held_out.py`; every object here is one training never",
-        "saw. Cells: percent (count/total); FCE and GSR out of the pairs formed, GCR the share",
-        "of pairs in collision (lower is better). The force-closure selected row is an oracle:",
-        "the pipeline's own passing pairs of the object (FCE recomputes the criterion that",
-        "selected them).",
-        "",
-        "Training budgets:",
-        "",
-        *[f"- {line}" for line in budgets],
-        "",
-        f"Command: `{command}` ({seconds / 60:.1f} min for the evaluations not read from cache).",
-        "",
-    ]
-    for split in SPLITS:
-        for title, table in (("Table 5.1", TABLE_5_1), ("Table 5.2", TABLE_5_2)):
-            rows = [(label, records.get((split, m), [])) for label, m in table]
-            rows = [(label, r) for label, r in rows if r]
-            if not rows:
-                continue
-            objects = max(len(r) for _, r in rows)
-            lines += [f"## {title}, {split.replace('_', ' ')} ({objects} objects)", ""]
-            lines += [
-                "| Method | FCE (%) ↑ | GSR (%) ↑ | GCR (%) ↓ | pairs formed / asked |",
-                "|---|---|---|---|---|",
-            ]
-            for label, found in rows:
-                cells = [cell(pooled(found, metric)) for metric in ("fce", "gsr", "gcr")]
-                formed = f"{sum(r['pairs'] for r in found)}/{asked * len(found)}"
-                lines.append(f"| {label} | {' | '.join(cells)} | {formed} |")
-            lines.append("")
-    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -156,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--cgdf-results",
         type=Path,
-        default=ANALYSIS / "cgdf_held_out",
+        default=ROOT / "analysis" / "cgdf_held_out",
         help="analysis/cgdf_held_out.py's --out, whose cached rows are reused",
     )
     parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
@@ -168,13 +83,25 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import learning
-    from learning.generation import object_cloud
+    from learning.cgdf.generate import shipped_checkpoint
+    from learning.held_out import (
+        budget_line,
+        evaluation_of,
+        held_out_regions,
+        write_dagdiff,
+        write_generated,
+    )
 
     torch.set_num_threads(1)  # the lift workers take the other cores
-    args.cgdf_ckpt = args.cgdf_ckpt or learning.generation.SHIPPED_CHECKPOINT
-    out = out_folder(args.out)
+    args.cgdf_ckpt = args.cgdf_ckpt or shipped_checkpoint("cgdf")
+    out = analysis_folder(args.out, ROOT)
     files_root = args.files or args.data / "cgdf_eval"
-    command = "python analysis/dual_arm_held_out.py " + shlex.join(argv or sys.argv[1:])
+    command = command_line(
+        "python analysis/dual_arm_held_out.py",
+        argv or sys.argv[1:],
+        root=ROOT,
+        described=DATA_MEANING,
+    )
     _, cgdf_config, _ = learning.load_checkpoint(args.cgdf_ckpt)
     runs = dagdiff_runs(args)
     single_arm = {"cgdf": args.cgdf_ckpt} | ({"vcgs": args.vcgs_ckpt} if args.vcgs_ckpt else {})
@@ -183,10 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data)):
             data = read_grasp_file(data_file)
-            obj = load_object(data.category, seed=data.object_seed)
             # cgdf_held_out's regions key its cached evaluations (TG is not reported here).
-            cloud = object_cloud(obj, cgdf_config.data.num_points, args.seed)
-            regions = object_regions(cloud, cgdf_config.sampler.part_points)
+            regions = held_out_regions(data, cgdf_config, args.seed)
             pairings = tuple(p or m for m, p in BASELINES.items() if m in args.methods)
             files = write_baselines(
                 data, files_root, pairs=args.pairs, seed=args.seed, pairings=pairings
@@ -203,9 +128,12 @@ def main(argv: list[str] | None = None) -> int:
                 seed=args.seed,
             )
             for method in args.methods:
-                path = files_root / method / data_file.name
-                if method not in files and write_method_file(method, data, path, args, runs=runs):
-                    files[method] = path
+                if method not in files and method in runs:
+                    ckpt, options = runs[method]
+                    path = files_root / method / data_file.name
+                    files[method] = write_dagdiff(
+                        data, path, ckpt, pairs=args.pairs, seed=args.seed, options=options
+                    )
             for method in args.methods:
                 if method not in files:
                     continue
@@ -223,40 +151,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
     checkpoints = [p for p in (args.dagdiff_ckpt, args.dagdiff_no_fc_ckpt) if p]
     checkpoints += [p for p in (args.dagdiff_fc_after_ckpt, args.vcgs_ckpt, args.cgdf_ckpt) if p]
-    budgets = [budget_line(path) for path in checkpoints]
-    text = tables_markdown(
+    minutes = (time.monotonic() - start) / 60
+    text = dual_arm_page(
         records,
-        budgets=budgets,
-        command=command,
-        seconds=time.monotonic() - start,
+        write_rows(records, out / "rows"),
+        out,
+        budgets=[budget_line(path) for path in checkpoints],
+        command=f"Command: `{command.text}` ({minutes:.1f} min for the evaluations not read "
+        f"from cache). {command.variables_line()}".rstrip(),
         asked=args.pairs,
+        root=ROOT,
     )
-    text += table_5_files(write_rows(records, out / "rows"), out)
     write_text_atomic(out / "README.md", text)
     print(text)
     return 0
-
-
-def table_5_files(rows: dict[tuple[str, str], Path], out: Path) -> str:
-    """Tables 5.1 and 5.2 per split through ``analysis/tables.py`` (``OUT/table_5_*_SPLIT``
-    .md and .tex); returns the Markdown section naming the files and their commands."""
-    from drake_grasp.reporting.tables import table_5_1, table_5_2, write_table
-
-    text = ["## Tables 5.1 and 5.2 through analysis/tables.py", ""]
-    for split in SPLITS:
-        for number, make, table in (("5.1", table_5_1, TABLE_5_1), ("5.2", table_5_2, TABLE_5_2)):
-            found = {label: rows[split, m] for label, m in table if (split, m) in rows}
-            if not found:
-                continue
-            stem = f"table_{number.replace('.', '_')}_{split}"
-            write_table(make(found), out, stem)
-            command = shlex.join(
-                ["python", "analysis/tables.py", "--table", number, "--out", shown(out)]
-                + ["--stem", stem]
-                + [f"--row={label}={shown(path)}" for label, path in found.items()]
-            )
-            text += [f"`{stem}.md` / `.tex`: `{command}`", ""]
-    return "\n".join(text) + "\n"
 
 
 if __name__ == "__main__":

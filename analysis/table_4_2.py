@@ -24,37 +24,33 @@ Usage: python analysis/table_4_2.py --data DATA_ROOT --ckpt CKPT [CKPT ...] --ou
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
-import shlex
 import sys
 import time
 from pathlib import Path
 
 import h5py
 import numpy as np
-from cgdf_held_out import cached_record, out_folder
 
-from drake_grasp.evaluation import evaluate_file
-from drake_grasp.evaluation.measurements import file_digest, lift_pool
-from drake_grasp.evaluation.metrics import Rate
+from drake_grasp.evaluation.cache_keys import file_digest
+from drake_grasp.evaluation.held_out import (
+    EVALUATION_VERSION,
+    SPLITS,
+    evaluation_record,
+    pairs_digest,
+    pooled,
+    pooled_rates,
+)
+from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
+from drake_grasp.reporting.command_lines import analysis_folder, command_line
+from drake_grasp.reporting.table_format import rate_text
 from drake_grasp.reporting.tables import table_4_2
 
-ANALYSIS = Path(__file__).resolve().parent
-SPLITS = ("held_out_instances", "held_out_categories")
+ROOT = Path(__file__).resolve().parent.parent
 METRICS = ("fce", "gsr")
 LABEL_COLUMNS = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
-CACHE_VERSION = 1
-
-
-def content_digest(grasp_file: Path) -> str:
-    """sha256 of a generated file's object and pairs (not its bytes: HDF5 may store times)."""
-    with h5py.File(grasp_file) as f:
-        digest = hashlib.sha256(f["object/file"][()])
-        digest.update(np.ascontiguousarray(f["grasps/grasps"][()]).tobytes())
-        digest.update(str(json.loads(f["meta/config"][()])["object"]).encode())
-    return digest.hexdigest()
+DATA_MEANING = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
 
 
 def ranked_files(
@@ -62,7 +58,7 @@ def ranked_files(
 ) -> list[Path]:
     """The top-K files of a checkpoint on a folder: reused where an earlier run wrote them
     with the same checkpoint, K and seed; ranked (``learning.ranking.rank_folder``) otherwise."""
-    from learning.ranking import rank_folder
+    from learning.generation.ranking import rank_folder
 
     digest = file_digest(ckpt)
     paths = [out / obj.path.name for obj in dataset.objects]
@@ -94,71 +90,34 @@ def ranked_files(
     )
 
 
-def evaluation_of(grasp_file: Path, cache: Path, *, seed: int, pool, workers: int) -> dict:
-    """FCE and GSR of one top-K file (cached): counts and totals."""
-    key = {"version": CACHE_VERSION, "pairs": content_digest(grasp_file), "seed": seed}
+def evaluation_of(
+    row: str, grasp_file: Path, cache: Path, *, seed: int, pool, workers: int
+) -> dict:
+    """FCE and GSR of one top-K file (cached, keyed by its pairs, not its bytes)."""
+    key = {"version": EVALUATION_VERSION, "pairs": pairs_digest(grasp_file), "seed": seed}
     key["metrics"] = list(METRICS)
-
-    def compute() -> dict:
-        row = evaluate_file(grasp_file, metrics=METRICS, seed=seed, workers=workers, executor=pool)
-        return {
-            "key": key,
-            "object": row.name,
-            "rates": {
-                m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in METRICS
-            },
-            "failures": row.failures,
-        }
-
-    return cached_record(cache / f"{grasp_file.stem}.json", key, compute)
-
-
-def pooled_evaluation(records: list[dict]) -> dict:
-    """An evaluation dict (``drake-grasp evaluate --json``'s overall rates) pooled over objects."""
-    out = {"objects": len(records)}
-    for metric in METRICS:
-        rates = [
-            Rate(r["rates"][metric]["count"], r["rates"][metric]["total"])
-            if r["rates"][metric]["computed"]
-            else Rate.missing("")
-            for r in records
-        ]
-        rate = Rate.pooled(rates)
-        out[metric] = {"value": rate.value, "count": rate.count, "total": rate.total}
-    return out
+    return evaluation_record(
+        row,
+        grasp_file,
+        cache / f"{grasp_file.stem}.json",
+        key,
+        metrics=METRICS,
+        seed=seed,
+        workers=workers,
+        executor=pool,
+    )
 
 
 def describe(ckpt: Path) -> tuple[str, str, str]:
     """(learner, display name, label source) of a classifier checkpoint."""
     import learning
-    from learning.learners import learner_spec
+    from learning.registry import learner_spec
 
     _, config, record = learning.load_checkpoint(ckpt)
     learner = record.get("learner", "cgdf")
     if learner not in ("pointnetgpd", "cgdf-classifier"):
         raise ValueError(f"--ckpt {ckpt}: a {learner} checkpoint, not a stability classifier")
     return learner, learner_spec(learner).display_name, config.labels
-
-
-def budget_line(ckpt: Path) -> str:
-    """The training budget of a checkpoint, read from its record."""
-    import learning
-
-    _, config, record = learning.load_checkpoint(ckpt)
-    minutes = float(record.get("train_seconds", float("nan"))) / 60
-    losses = np.asarray(record["losses"], float)
-    tail = losses[-max(1, len(losses) // 10) :].mean(0) if len(losses) else [np.nan, np.nan]
-    backbone = ""
-    if record.get("learner") == "cgdf-classifier":
-        backbone = f", frozen backbone `{config.backbone}`"
-    return (
-        f"`{ckpt}` ({record['learner']}, labels {config.labels}, `{config.preset}`): "
-        f"{int(record['step'])} steps of {config.train.objects_per_batch} objects x "
-        f"{config.train.pairs_per_object} pairs, {minutes:.1f} min on "
-        f"{record.get('machine', '?')}, data set hash {record['dataset_hash'][:12]} "
-        f"({len(record['dataset_files'])} files){backbone}; last 10% of steps: BCE "
-        f"{tail[0]:.3f}, batch accuracy {tail[1]:.3f}"
-    )
 
 
 def disagreement(objects, subsets: list[np.ndarray]) -> dict:
@@ -189,12 +148,6 @@ def disagreement_lines(counts: dict) -> list[str]:
     ]
 
 
-def cell(rate: dict) -> str:
-    if rate["value"] is None:
-        return "-"
-    return f"{100 * rate['value']:.1f} ({rate['count']}/{rate['total']})"
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", required=True, type=Path, help="folder holding the splits")
@@ -213,14 +166,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import torch
 
-    from learning.pair_data import PairDataset
-    from learning.ranking import candidate_subset, write_ranked
-    from learning.trainer import load_checkpoint
+    from learning.data.pairs import PairDataset
+    from learning.generation.ranking import candidate_subset, write_ranked
+    from learning.held_out import classifier_budget_line
+    from learning.training.loop import load_checkpoint
 
     # The lift workers take the other cores; more torch threads only oversubscribe them.
     torch.set_num_threads(1)
-    out = out_folder(args.out)
-    command = "python analysis/table_4_2.py " + shlex.join(argv or sys.argv[1:])
+    out = analysis_folder(args.out, ROOT)
+    command = command_line(
+        "python analysis/table_4_2.py", argv or sys.argv[1:], root=ROOT, described=DATA_MEANING
+    )
     rows = [(ckpt, *describe(ckpt)) for ckpt in args.ckpt]
     start = time.monotonic()
     sections = []
@@ -262,10 +218,11 @@ def main(argv: list[str] | None = None) -> int:
                         index=index,
                     )
                 )
-            evaluations = {}
+            evaluations, records_of = {}, {}
             for row, paths in files.items():
                 records = [
                     evaluation_of(
+                        row,
                         path,
                         out / "evaluations" / split / row,
                         seed=args.seed,
@@ -274,21 +231,25 @@ def main(argv: list[str] | None = None) -> int:
                     )
                     for path in paths
                 ]
-                evaluations[row] = pooled_evaluation(records)
+                records_of[row] = records
+                evaluations[row] = pooled_rates(records, METRICS) | {"objects": len(records)}
                 print(f"{split}/{row}: {evaluations[row]}", file=sys.stderr, flush=True)
             by_model: dict[str, dict[str, dict]] = {}
             for ckpt, learner, display, labels in rows:
                 row = f"{learner}_{labels}_{ckpt.parent.name}"
                 by_model.setdefault(display, {})[LABEL_COLUMNS[labels]] = evaluations[row]
             table = table_4_2(by_model, metrics=METRICS)
-            random = evaluations["random"]
+            random = {m: pooled(records_of["random"], m) for m in METRICS}
             sections += [
                 f"## {split.replace('_', ' ')} ({len(objects)} objects, top {args.k} each)",
                 "",
                 table.to_markdown(),
                 "",
-                f"Random {args.k} of the same candidates per object: FCE {cell(random['fce'])}, "
-                f"GSR {cell(random['gsr'])}.",
+                f"Random {args.k} of the same candidates per object: "
+                + ", ".join(
+                    f"{m.upper()} {rate_text(r.value, r.count, r.total)}" for m, r in random.items()
+                )
+                + ".",
                 "",
                 "Label disagreement on the candidate pairs of these objects:",
                 "",
@@ -314,10 +275,13 @@ def main(argv: list[str] | None = None) -> int:
             "",
             "Training budgets:",
             "",
-            *[f"- {budget_line(ckpt)}" for ckpt, *_ in rows],
+            *[
+                f"- {classifier_budget_line(ckpt, command.shown.get(str(ckpt), str(ckpt)))}"
+                for ckpt, *_ in rows
+            ],
             "",
-            f"Command: `{command}` ({seconds / 60:.1f} min, evaluations read from cache not",
-            "counted again).",
+            f"Command: `{command.text}` ({seconds / 60:.1f} min, evaluations read from cache not",
+            "counted again)." + (f" {command.variables_line()}" if command.variables else ""),
             "",
             *sections,
         ]

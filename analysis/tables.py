@@ -19,16 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drake_grasp.reporting.tables import (
-    method_table,
-    per_object_table,
-    table_3_1,
-    table_4_2,
-    table_4_3,
-    table_5_1,
-    table_5_2,
-    write_table,
-)
+from drake_grasp.reporting import tables
 
 TABLES = ("3.1", "4.2", "4.3", "5.1", "5.2", "methods", "objects")
 SETTINGS = ("unconstrained", "constrained")
@@ -59,13 +50,13 @@ def build_table(table: str, rows: list[tuple[str, str]], metrics: tuple[str, ...
             if setting not in SETTINGS:
                 raise ValueError(f"--row {label!r}: setting must be one of {', '.join(SETTINGS)}")
             by_setting[setting][method] = path
-        return table_3_1(by_setting["unconstrained"], by_setting["constrained"])
+        return tables.table_3_1(by_setting["unconstrained"], by_setting["constrained"])
     if table == "4.2":
         by_model: dict[str, dict[str, str]] = {}
         for label, path in rows:
             model, dataset = split_label(label, "DATASET")
             by_model.setdefault(model, {})[dataset] = path
-        return table_4_2(by_model)
+        return tables.table_4_2(by_model)
     named = dict(rows)
     if len(named) != len(rows):
         raise ValueError("each --row label may be given once")
@@ -76,15 +67,17 @@ def build_table(table: str, rows: list[tuple[str, str]], metrics: tuple[str, ...
                 f"Table 4.3 takes rows {', '.join(wanted)} (and optionally margin_selected); "
                 f"got {', '.join(named)}"
             )
-        return table_4_3(**named)
+        return tables.table_4_3(**named)
     if table == "objects":
         if len(rows) != 1:
             raise ValueError("--table objects takes one --row (an evaluation of a folder)")
         label, path = rows[0]
-        return per_object_table(path, metrics or None, title=label, caption=f"Evaluation {path}.")
+        return tables.per_object_table(
+            path, metrics or None, title=label, caption=f"Evaluation {path}."
+        )
     if table == "methods":
-        return method_table(named, metrics or ("fce", "gsr", "gcr"), title="Methods")
-    return (table_5_1 if table == "5.1" else table_5_2)(named)
+        return tables.method_table(named, metrics or ("fce", "gsr", "gcr"), title="Methods")
+    return (tables.table_5_1 if table == "5.1" else tables.table_5_2)(named)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     stem = args.stem or f"table_{args.table.replace('.', '_')}"
     print(table.to_markdown())
-    md_path, tex_path = write_table(table, args.out, stem)
+    md_path, tex_path = tables.write_table(table, args.out, stem)
     print(f"wrote {md_path} and {tex_path}", file=sys.stderr)
     return 0
 

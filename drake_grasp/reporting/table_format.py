@@ -94,6 +94,14 @@ class Cell:
         )
 
 
+def rate_text(value: float | None, count: int, total: int) -> str:
+    """A rate in running text, without its interval: "61.2 (245/400)"; "-" when not computed
+    (``value`` None)."""
+    if value is None:
+        return "-"
+    return f"{100 * value:.1f} ({count}/{total})"
+
+
 @dataclass(frozen=True)
 class Column:
     """A column of rates.

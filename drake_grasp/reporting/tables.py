@@ -30,8 +30,18 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import numpy as np
+
+from drake_grasp.evaluation.metrics import Rate
 from drake_grasp.files import write_text_atomic
-from drake_grasp.reporting.table_format import METRIC_NAMES, Cell, Column, Row, Table
+from drake_grasp.reporting.table_format import (
+    METRIC_NAMES,
+    Cell,
+    Column,
+    Row,
+    Table,
+    rate_text,
+)
 
 RATE_KEYS = ("value", "count", "total")
 # An evaluation: the loaded JSON dict, or the path of the JSON file.
@@ -308,6 +318,9 @@ def table_5_2(rows: Mapping[str, EvaluationInput]) -> Table:
 def table_3_1(
     rows_unconstrained: Mapping[str, EvaluationInput],
     rows_constrained: Mapping[str, EvaluationInput],
+    *,
+    metrics: Sequence[str] = ("fce", "gsr", "tg"),
+    title: str = "Table 3.1",
 ) -> Table:
     """Thesis Table 3.1: FC, GSR and TG of each method, unconstrained and constrained.
 
@@ -319,7 +332,12 @@ def table_3_1(
     Args:
         rows_unconstrained: method -> evaluation of its unconstrained samples.
         rows_constrained: method -> evaluation of its samples constrained to target regions.
+        metrics: the row groups, in order (the thesis: FC, GSR, TG; GCR beside it on the
+            held-out pages).
+        title: e.g. "Table 3.1".
     """
+    metrics = _check_metrics(metrics)
+    headings = {m: "FC" if m == "fce" else METRIC_NAMES[m] for m in metrics}
     settings = {"unconstrained": rows_unconstrained, "constrained": rows_constrained}
     methods = list(dict.fromkeys([*rows_unconstrained, *rows_constrained]))
     if not methods:
@@ -331,7 +349,8 @@ def table_3_1(
             loaded[setting, method] = load_evaluation(source, row=f"{method}:{setting}")
             notes += _error_note(f"{method} ({setting})", loaded[setting, method][0])
     built, dropped = [], []
-    for metric, heading in (("fce", "FC (%)"), ("gsr", "GSR (%)"), ("tg", "TG (%)")):
+    for metric in metrics:
+        heading = f"{headings[metric]} (%)"
         for method in methods:
             cells, sources = [], []
             for setting in settings:
@@ -349,15 +368,72 @@ def table_3_1(
             row = Row(method, (heading, method), tuple(cells), ", ".join(sources), metric, metric)
             built.append(row)
     columns = (Column("Unconstrained"), Column("Constrained"))
+    names = list(headings.values())
+    listed = ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else names[0]
     return Table.build(
-        "Table 3.1",
-        "FC, GSR and TG of each method in the unconstrained and the constrained (target "
+        title,
+        f"{listed} of each method in the unconstrained and the constrained (target "
         "region) setting.",
         ("Metric", "Method"),
         columns,
         built,
         notes=notes + dropped,
         label="tab:cgdf",
+    )
+
+
+def table_3_2_markdown(
+    chamfer_ours: Sequence[Mapping],
+    chamfer_modified: Sequence[Mapping],
+    guided: Rate,
+    unguided: Rate,
+) -> str:
+    """Thesis Table 3.2 as Markdown: CGDF against SE(3)-DiF's global encoder (w/o Conv) on the
+    Chamfer distance, and part guidance against filtering (w/o PD) on sample efficiency.
+
+    Args:
+        chamfer_ours, chamfer_modified: per object {"object", "chamfer_m": m, or None where the
+            SDF head has no zero level set} of CGDF and of SE(3)-DiF; the row is the mean over
+            the objects where both have a surface, in mm.
+        guided, unguided: the share of sampled single grasps on the first target region, with
+            part guidance and without it (the filter's kept share).
+    """
+    ratio = (
+        f"{guided.value / unguided.value:.1f}x"
+        if guided.value is not None and unguided.value
+        else "-"
+    )
+    lines = [
+        "Table 3.2: Chamfer distance (mm, the mean of the two directed mean distances) of the",
+        "SDF head's zero level set to the true mesh; sample efficiency, the share of sampled",
+        "single grasps on the first region.",
+        "",
+        "| Modification | Metric | Ours (CGDF) | Modified | Ratio |",
+        "|---|---|---|---|---|",
+    ]
+    if chamfer_ours or chamfer_modified:
+        lines.append(_chamfer_row(chamfer_ours, chamfer_modified))
+    se = [rate_text(r.value, r.count, r.total) for r in (guided, unguided)]
+    lines.append(f"| w/o PD | SE (%) ↑ | {se[0]} | {se[1]} (filter) | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
+def _chamfer_row(ours: Sequence[Mapping], modified: Sequence[Mapping]) -> str:
+    """Table 3.2's Chamfer row: means (mm) over the objects where both SDFs have a surface."""
+
+    def surfaces(records):
+        return {r["object"]: r["chamfer_m"] for r in records if r.get("chamfer_m") is not None}
+
+    a, b = surfaces(ours), surfaces(modified)
+    common = sorted(set(a) & set(b))
+    counts = f"surface on {len(a)}/{len(ours)} and {len(b)}/{len(modified)} objects"
+    if not common:
+        return f"| w/o Conv | CD (mm) ↓ | - | - | - ({counts}, none in common) |"
+    mean_a = 1000 * float(np.mean([a[o] for o in common]))
+    mean_b = 1000 * float(np.mean([b[o] for o in common]))
+    return (
+        f"| w/o Conv | CD (mm) ↓ | {mean_a:.1f} | {mean_b:.1f} | {mean_b / mean_a:.1f}x "
+        f"(mean over the {len(common)} objects with a surface in both; {counts}) |"
     )
 
 
@@ -488,6 +564,7 @@ __all__ = [
     "per_object_table",
     "rate_cell",
     "table_3_1",
+    "table_3_2_markdown",
     "table_4_2",
     "table_4_3",
     "table_5_1",

@@ -1,0 +1,262 @@
+"""Grasp files of held-out objects, evaluated once per object (cached) and pooled per split.
+
+The held-out experiments (the learners' Tables 3.1, 3.2, 4.2, 5.1 and 5.2) score every method's
+grasps on objects that training never saw: the held-out instances and categories that
+``analysis/build_learning_dataset.py`` builds, one data set file per object under
+``DATA/<split>/``. Each method's grasps of an object are one generated-grasps file, scored by
+``evaluate_file`` (the code behind ``drake-grasp evaluate``), so every method is scored by one
+evaluator. This module holds what those experiments share and what needs no learner:
+
+* ``held_out_files``: the objects of the splits;
+* ``write_baselines``: the data set pipeline's pairs of an object (antipodal singles paired at
+  random or farthest apart, force-closure passing pairs) as generated files;
+* ``evaluation_record``: one file's rates as counts and its failures, a JSON record cached with
+  ``cache_keys.cached_record`` under a key made of what the evaluation reads;
+* ``pooled``, ``pooled_rates``, ``write_rows``: a method's rates pooled over the objects of a
+  split, written in the layout of ``drake-grasp evaluate --json``'s overall rates, which the
+  tables of ``drake_grasp.reporting.tables`` read.
+
+The learners' side (sampling a file from a checkpoint, target regions from the cloud a model
+sees, training budgets) is ``learning.held_out``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
+from drake_grasp.evaluation.cache_keys import cached_record, file_digest
+from drake_grasp.evaluation.evaluate import evaluate_file
+from drake_grasp.evaluation.metrics import METRICS, Rate
+from drake_grasp.evaluation.pairings import table_pairs
+from drake_grasp.evaluation.report import json_text
+from drake_grasp.files import write_text_atomic
+from drake_grasp.grippers import load_gripper
+
+__all__ = [
+    "EVALUATION_VERSION",
+    "SPLITS",
+    "evaluation_key",
+    "evaluation_record",
+    "held_out_files",
+    "pairs_digest",
+    "pairs_formed",
+    "pooled",
+    "pooled_rates",
+    "regions_digest",
+    "write_baselines",
+    "write_rows",
+]
+
+SPLITS = ("held_out_instances", "held_out_categories")
+# Version of the records' keys; bumped when what a record holds or how it is scored changes.
+EVALUATION_VERSION = 1
+# Pairing of ``table_pairs`` -> the method name of its baseline files.
+BASELINE_METHODS = {
+    "random": "antipodal_random",
+    "farthest": "antipodal_farthest",
+    "fc_selected": "fc_selected",
+}
+
+
+def held_out_files(data_root: str | os.PathLike) -> list[tuple[str, Path]]:
+    """(split, data set file) of every held-out object under ``data_root``, split by split,
+    files in name order.
+
+    Raises:
+        FileNotFoundError: a split's folder is missing (naming the script that builds it).
+    """
+    found = []
+    for split in SPLITS:
+        folder = Path(data_root) / split
+        if not folder.is_dir():
+            raise FileNotFoundError(
+                f"no folder {folder}: build it with analysis/build_learning_dataset.py"
+            )
+        found += [(split, path) for path in sorted(folder.glob("*.h5"))]
+    return found
+
+
+def write_baselines(
+    data,
+    folder: str | os.PathLike,
+    *,
+    pairs: int,
+    seed: int,
+    pairings: Sequence[str] = ("random", "farthest"),
+) -> dict[str, Path]:
+    """The data set pipeline's pairs of one object as generated files (kept where they exist).
+
+    Args:
+        data: the object's data set file, a ``GraspDataset``.
+        folder: files root; a method's file is ``folder/METHOD/<data file name>``.
+        pairs: most pairs per pairing.
+        seed: seed of ``drake_grasp.evaluation.pairings.table_pairs``.
+        pairings: of ``table_pairs``: "random" and "farthest" pair the antipodal singles
+            (methods ``antipodal_random``, ``antipodal_farthest``), "fc_selected" takes the
+            file's force-closure passing pairs (method ``fc_selected``).
+
+    Returns:
+        method -> the file of its pairs.
+    """
+    data_file = Path(data.path)
+    names = tuple(data.config["build"]["grippers"])
+    grippers = tuple(load_gripper(n) for n in names)
+    chosen = table_pairs(data, grippers, count=pairs, seed=seed, pairings=tuple(pairings))
+    out = {}
+    for pairing, X_WG in chosen.items():
+        method = BASELINE_METHODS[pairing]
+        path = Path(folder) / method / data_file.name
+        if not path.exists():
+            write_generated_file(
+                path,
+                GeneratedGrasps(
+                    object_file=data.category,
+                    object_seed=data.object_seed,
+                    category=data.category,
+                    gripper_names=names,
+                    pairs=X_WG,
+                    config={
+                        "generator": method,
+                        "source": str(data_file),
+                        "source_sha256": file_digest(data_file),
+                        "seed": seed,
+                    },
+                ),
+            )
+        out[method] = path
+    return out
+
+
+def regions_digest(regions: Sequence[np.ndarray]) -> str:
+    """sha256 (hex) of target regions' points (m, in W), concatenated in order."""
+    return hashlib.sha256(np.concatenate(regions).tobytes()).hexdigest()
+
+
+def evaluation_key(grasp_file: str | os.PathLike, regions: Sequence[np.ndarray], *, seed: int):
+    """The key of a held-out evaluation: the grasp file's bytes (a generated file is sampled,
+    never rebuilt), the seed of the lifts and the target regions TG is measured against."""
+    return {
+        "version": EVALUATION_VERSION,
+        "file": file_digest(grasp_file),
+        "seed": seed,
+        "regions": regions_digest(regions),
+    }
+
+
+def pairs_digest(grasp_file: str | os.PathLike) -> str:
+    """sha256 (hex) of a generated file's object and pairs, not its bytes: a ranked file is
+    written again on every run, and HDF5 may store times."""
+    with h5py.File(grasp_file) as f:
+        digest = hashlib.sha256(f["object/file"][()])
+        digest.update(np.ascontiguousarray(f["grasps/grasps"][()]).tobytes())
+        digest.update(str(json.loads(f["meta/config"][()])["object"]).encode())
+    return digest.hexdigest()
+
+
+def evaluation_record(
+    method: str,
+    grasp_file: str | os.PathLike,
+    cache: str | os.PathLike,
+    key: Mapping,
+    *,
+    metrics: Sequence[str] = METRICS,
+    target_regions: list[np.ndarray] | None = None,
+    seed: int,
+    workers: int | None,
+    executor=None,
+) -> dict:
+    """One method's evaluation of one object's file, read from ``cache`` when made with ``key``.
+
+    Args:
+        method: the method's name, stored in the record.
+        grasp_file: the generated file of the method's grasps on the object.
+        cache: the record's JSON file.
+        key: what the evaluation reads (``evaluation_key``, or a caller's own).
+        metrics: of ``evaluate_file``.
+        target_regions: the regions TG is measured against (m, in W).
+        seed: seed of the lifts.
+        workers: lift processes. executor: a kept-open lift pool (``lift_pool``).
+
+    Returns:
+        {"key", "object", "method", "rates": {metric: ``Rate.to_dict`` with "computed"},
+        "failures": {metric: {reason: count}}, "pairs": pairs in the file}.
+    """
+    metrics = tuple(metrics)
+
+    def compute() -> dict:
+        row = evaluate_file(
+            grasp_file,
+            metrics=metrics,
+            target_regions=target_regions,
+            seed=seed,
+            workers=workers,
+            executor=executor,
+        )
+        return {
+            "key": dict(key),
+            "object": row.name,
+            "method": method,
+            "rates": {
+                m: row.rates[m].to_dict() | {"computed": row.rates[m].computed} for m in metrics
+            },
+            "failures": row.failures,
+            "pairs": row.pairs_in_file,
+        }
+
+    return cached_record(cache, key, compute)
+
+
+def pooled(records: Sequence[Mapping], metric: str) -> Rate:
+    """A metric's rate over several objects' records (those where it was computed); missing
+    when it was computed on none."""
+    rates = [
+        Rate(r["rates"][metric]["count"], r["rates"][metric]["total"])
+        if r["rates"][metric]["computed"]
+        else Rate.missing("")
+        for r in records
+    ]
+    return Rate.pooled(rates)
+
+
+def pooled_rates(records: Sequence[Mapping], metrics: Sequence[str]) -> dict[str, dict]:
+    """metric -> its pooled rate as ``Rate.to_dict`` (value, count, total, interval): the
+    overall rates of ``drake-grasp evaluate --json``, which ``reporting.tables`` reads."""
+    return {m: pooled(records, m).to_dict() for m in metrics}
+
+
+def pairs_formed(records: Sequence[Mapping], asked: int) -> str:
+    """ "446/480": the pairs a method formed over the objects of its records, of those asked
+    (``asked`` per object; a learner's pairing may form fewer)."""
+    return f"{sum(r['pairs'] for r in records)}/{asked * len(records)}"
+
+
+def write_rows(
+    records: Mapping[tuple[str, str], Sequence[Mapping]], folder: str | os.PathLike
+) -> dict[tuple[str, str], Path]:
+    """Each (split, method)'s pooled rates as ``folder/SPLIT/METHOD.json``.
+
+    The layout is ``drake-grasp evaluate --json``'s overall rates (``fce``, ``gcr``, ``gsr``,
+    ``tg``), with the objects pooled and the method, so ``analysis/tables.py --row
+    LABEL=FILE`` and ``reporting.tables`` read them. Records without rates (Chamfer
+    distances) are not rows.
+    """
+    paths = {}
+    for (split, method), found in sorted(records.items()):
+        if not found or "rates" not in found[0]:
+            continue
+        record = pooled_rates(found, METRICS) | {
+            "objects": [r["object"] for r in found],
+            "method": method,
+        }
+        path = Path(folder) / split / f"{method}.json"
+        write_text_atomic(path, json_text(record) + "\n")
+        paths[split, method] = path
+    return paths

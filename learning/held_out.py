@@ -1,0 +1,258 @@
+"""The learners' side of the held-out experiments: sampling files, regions, budgets, Chamfer.
+
+``drake_grasp.evaluation.held_out`` evaluates and pools grasp files of the held-out objects
+with no learner in sight; this module makes the learners' files and the numbers only a
+checkpoint can give:
+
+* ``held_out_regions``: an object's two target regions, its two extremes on the cloud the model
+  sees (the first two farthest-point samples, each grown to ``sampler.part_points`` nearest
+  cloud points); fixed by the object and the seed, never chosen by looking at results;
+* ``write_generated`` (the single-arm learners' methods), ``write_dagdiff``: a method's file of
+  an object, sampled again only when the file was sampled from other checkpoint bytes;
+* ``evaluation_of``: a method's evaluation of an object, cached, TG against the regions the
+  method targets;
+* ``chamfer_record``: Table 3.2's Chamfer distance of the SDF head's surface, cached;
+* ``budget_line``, ``classifier_budget_line``: a checkpoint's training budget for a caption.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from drake_grasp.evaluation.cache_keys import cached_record, file_digest
+from drake_grasp.evaluation.held_out import (
+    EVALUATION_VERSION,
+    evaluation_key,
+    evaluation_record,
+)
+
+__all__ = [
+    "PAIR_METHODS",
+    "SINGLE_METHODS",
+    "budget_line",
+    "chamfer_record",
+    "classifier_budget_line",
+    "evaluation_of",
+    "generated_by",
+    "held_out_regions",
+    "write_dagdiff",
+    "write_generated",
+]
+
+# The single-arm learners' methods: learner and what is sampled (pairs by the farthest-region
+# rule, pairs on one target region per arm, single grasps with and without part guidance).
+PAIR_METHODS = {
+    "vcgs_farthest": ("vcgs", "pairs"),
+    "vcgs_regions": ("vcgs", "region pairs"),
+    "se3dif_farthest": ("se3dif", "pairs"),
+    "se3dif_regions": ("se3dif", "region pairs"),
+    "cgdf_farthest": ("cgdf", "pairs"),
+    "cgdf_regions": ("cgdf", "region pairs"),
+}
+SINGLE_METHODS = {"cgdf_guided": ("cgdf", "region singles"), "cgdf_unguided": ("cgdf", "singles")}
+
+
+def held_out_regions(data, config, seed: int) -> list[np.ndarray]:
+    """The two target regions of a held-out object, (part_points, 3) each, m in W.
+
+    Args:
+        data: the object's data set file (``GraspDataset``: category and seed).
+        config: the CGDF checkpoint's config (its cloud size and ``sampler.part_points``).
+        seed: the seed ``generate`` draws the cloud with, so the regions are on its cloud.
+    """
+    from drake_grasp.objects import load_object
+    from learning.cgdf.generate import object_cloud
+    from learning.diffusion.langevin import TargetRegion, farthest_point_sampling
+
+    obj = load_object(data.category, seed=data.object_seed)
+    cloud = object_cloud(obj, config.data.num_points, seed)
+    first, second = farthest_point_sampling(cloud, 2)
+    part = config.sampler.part_points
+    return [TargetRegion(centre=cloud[i]).part(cloud, part) for i in (first, second)]
+
+
+def generated_by(path: Path, ckpt: Path) -> bool:
+    """Whether a generated-grasps file exists and was sampled from this checkpoint's bytes
+    (a file left by an earlier checkpoint is sampled again, not evaluated)."""
+    if not path.exists():
+        return False
+    with h5py.File(path, "r") as f:
+        config = json.loads(f["meta/config"][()])
+    return config.get("checkpoint_sha256") == file_digest(ckpt)
+
+
+def write_generated(
+    data,
+    folder: Path,
+    regions: list[np.ndarray],
+    *,
+    checkpoints: Mapping[str, Path],
+    methods: set[str],
+    pairs: int,
+    singles: int,
+    seed: int,
+) -> dict[str, Path]:
+    """The single-arm learners' files of one held-out object, ``folder/METHOD/<file name>``.
+
+    Args:
+        data: the object's data set file (``GraspDataset``).
+        folder: files root.
+        regions: its two target regions (``held_out_regions``).
+        checkpoints: learner -> checkpoint; a method whose learner is absent is skipped.
+        methods: the methods wanted (of ``PAIR_METHODS`` and ``SINGLE_METHODS``).
+        pairs: pairs per pair method. singles: grasps per single method.
+        seed: the sampling seed.
+
+    Returns:
+        method -> its file.
+    """
+    import learning
+    from learning.diffusion.langevin import TargetRegion
+
+    targets = [TargetRegion(points=points) for points in regions]
+    options = {
+        "pairs": {"n": pairs, "pairs": True},
+        "region pairs": {"n": pairs, "pairs": True, "target_region": targets},
+        "region singles": {"n": singles, "target_region": targets[0]},
+        "singles": {"n": singles},
+    }
+    out = {}
+    for method, (learner, what) in (PAIR_METHODS | SINGLE_METHODS).items():
+        if method not in methods or learner not in checkpoints:
+            continue
+        path = folder / method / Path(data.path).name
+        if not generated_by(path, checkpoints[learner]):
+            sample = learning.generate_vcgs if learner == "vcgs" else learning.generate
+            sample(
+                checkpoints[learner],
+                **({} if learner == "vcgs" else {"learner": learner}),
+                object=data.category,
+                object_seed=data.object_seed,
+                seed=seed,
+                out=path,
+                **options[what],
+            )
+        out[method] = path
+    return out
+
+
+def write_dagdiff(
+    data, path: Path, ckpt: Path, *, pairs: int, seed: int, options: Mapping | None = None
+) -> Path:
+    """DAGDiff's pairs of a held-out object at ``path`` (kept when sampled from ``ckpt``).
+
+    ``options``: of ``learning.generate_dagdiff`` (``fc_guidance``,
+    ``collision_guidance``).
+    """
+    import learning
+
+    if not generated_by(path, ckpt):
+        learning.generate_dagdiff(
+            ckpt,
+            n=pairs,
+            object=data.category,
+            object_seed=data.object_seed,
+            seed=seed,
+            out=path,
+            **dict(options or {}),
+        )
+    return path
+
+
+def evaluation_of(
+    method: str,
+    grasp_file: Path,
+    regions: list[np.ndarray],
+    cache: Path,
+    *,
+    seed: int,
+    pool,
+    workers: int,
+) -> dict:
+    """One method's evaluation of one object (``cache/METHOD/<file stem>.json``): TG against
+    the first region for the single-grasp methods (they target it alone), both for pairs."""
+    tg_regions = [regions[0]] if method in SINGLE_METHODS else regions
+    return evaluation_record(
+        method,
+        grasp_file,
+        cache / method / f"{grasp_file.stem}.json",
+        evaluation_key(grasp_file, tg_regions, seed=seed),
+        target_regions=tg_regions,
+        seed=seed,
+        workers=workers,
+        executor=pool,
+    )
+
+
+def chamfer_record(method: str, ckpt: Path, data, cache: Path, *, seed: int) -> dict:
+    """Table 3.2's first row for one object (cached in ``cache/METHOD/<stem>.json``): the
+    Chamfer distance of the checkpoint's SDF surface to the mesh, m (None: no surface)."""
+    from learning.cgdf.reconstruction import reconstruction_chamfer
+
+    stem = Path(data.path).stem
+    key = {"version": EVALUATION_VERSION, "checkpoint": file_digest(ckpt), "seed": seed}
+
+    def compute() -> dict:
+        record = {"key": key, "object": stem, "method": method}
+        try:
+            result = reconstruction_chamfer(
+                ckpt, object=data.category, object_seed=data.object_seed, seed=seed
+            )
+            record["chamfer_m"] = float(result.chamfer)
+        except ValueError as error:  # no zero level set: the model predicts no surface at all
+            record["chamfer_m"] = None
+            record["error"] = str(error)
+        return record
+
+    return cached_record(cache / method / f"{stem}.json", key, compute)
+
+
+def _minutes(record: Mapping) -> float:
+    return float(record.get("train_seconds", float("nan"))) / 60
+
+
+def budget_line(ckpt: Path) -> str:
+    """The training budget of a generative learner's checkpoint, for a page's caption."""
+    import learning
+    from learning.registry import learner_spec
+    from learning.training.loop import checkpoint_learner
+
+    _, config, state = learning.load_checkpoint(ckpt)
+    spec = learner_spec(checkpoint_learner(state))
+    # CGDF's batches hold grasps per object; the pair learners' and classifiers' hold pairs.
+    batch = f" x {config.data.grasps_per_object} grasps" if spec.name in ("cgdf", "se3dif") else ""
+    return (
+        f"{spec.display_name} `{config.preset}` checkpoint "
+        f"`{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
+        f"{int(state['step'])} steps of {config.train.objects_per_batch} objects{batch}, "
+        f"{_minutes(state):.1f} min on "
+        f"{state.get('machine', '?')}, "
+        f"data set hash {state['dataset_hash'][:12]} ({len(state['dataset_files'])} files)"
+    )
+
+
+def classifier_budget_line(ckpt: Path, shown: str | os.PathLike) -> str:
+    """The training budget of a stability classifier's checkpoint (``shown``: its path as the
+    page gives it), with its loss and batch accuracy over the last 10 % of steps."""
+    import learning
+
+    _, config, record = learning.load_checkpoint(ckpt)
+    losses = np.asarray(record["losses"], float)
+    tail = losses[-max(1, len(losses) // 10) :].mean(0) if len(losses) else [np.nan, np.nan]
+    backbone = ""
+    if record.get("learner") == "cgdf-classifier":
+        backbone = f", frozen backbone `{config.backbone}`"
+    return (
+        f"`{shown}` ({record['learner']}, labels {config.labels}, `{config.preset}`): "
+        f"{int(record['step'])} steps of {config.train.objects_per_batch} objects x "
+        f"{config.train.pairs_per_object} pairs, {_minutes(record):.1f} min on "
+        f"{record.get('machine', '?')}, data set hash {record['dataset_hash'][:12]} "
+        f"({len(record['dataset_files'])} files){backbone}; last 10% of steps: BCE "
+        f"{tail[0]:.3f}, batch accuracy {tail[1]:.3f}"
+    )
