@@ -30,6 +30,7 @@ import torch
 
 from drake_grasp.evaluation import evaluate_file, json_text
 from drake_grasp.files import atomic_output, write_text_atomic
+from drake_grasp.reporting.command_lines import analysis_folder, command_line
 
 ANALYSIS = Path(__file__).resolve().parent
 SNAPSHOT = re.compile(r"step_(\d+)\.pt$")
@@ -133,8 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     from learning.trainer import checkpoint_learner
 
     torch.set_num_threads(1)
-    out = Path(args.out)
-    out = out if len(out.parts) > 1 or out.is_absolute() else ANALYSIS / out
+    out = analysis_folder(args.out, ANALYSIS.parent)
     found = snapshots(args.snapshots)
     _, config, _ = learning.load_checkpoint(found[-1][1])
     train_set = ObjectDataset(args.data / "train", config.data, split="train")
@@ -166,7 +166,10 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(json_text(row, indent=None), file=sys.stderr, flush=True)
     record = {
-        "snapshots": str(args.snapshots),
+        # The run's folder as a committed page names it (a variable when outside the repository).
+        "snapshots": command_line(
+            "", ["--snapshots", str(args.snapshots)], root=ANALYSIS.parent
+        ).shown.get(str(args.snapshots), str(args.snapshots)),
         "held_out_objects": len(held_out),
         "training_objects": len(train_set),
         "instances_for_fce": len(instances),

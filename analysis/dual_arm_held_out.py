@@ -43,7 +43,12 @@ METHODS = tuple(dict.fromkeys(m for _, m in TABLE_5_1 + TABLE_5_2))
 BASELINES = {"antipodal_random": "random", "antipodal_farthest": "farthest", "fc_selected": None}
 # Methods whose files and evaluations analysis/cgdf_held_out.py already made (same keys).
 SHARED_WITH_CGDF = ("cgdf_farthest", "vcgs_farthest", "antipodal_random", "antipodal_farthest")
-DATA_MEANING = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
+# What the paths outside the repository are (learning/checkpoints/README.md trains the runs).
+DESCRIBED = {
+    "DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes",
+    "DAGDIFF_NO_FC_CKPT": "`RUN/nofc/checkpoint.pt` of learning/checkpoints/README.md",
+    "DAGDIFF_FC_AFTER_CKPT": "`RUN/late/checkpoint.pt` of learning/checkpoints/README.md",
+}
 
 
 def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
@@ -100,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         "python analysis/dual_arm_held_out.py",
         argv or sys.argv[1:],
         root=ROOT,
-        described=DATA_MEANING,
+        described=DESCRIBED,
     )
     _, cgdf_config, _ = learning.load_checkpoint(args.cgdf_ckpt)
     runs = dagdiff_runs(args)

@@ -50,7 +50,12 @@ from drake_grasp.reporting.tables import table_4_2
 ROOT = Path(__file__).resolve().parent.parent
 METRICS = ("fce", "gsr")
 LABEL_COLUMNS = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
-DATA_MEANING = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
+DESCRIBED = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
+DESCRIBED |= {
+    f"CKPT_{k}": "a classifier run (`drake-grasp train pointnetgpd|cgdf-classifier --labels "
+    "ours|da2`; learner and labels are read from it)"
+    for k in range(1, 9)
+}
 
 
 def ranked_files(
@@ -175,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     out = analysis_folder(args.out, ROOT)
     command = command_line(
-        "python analysis/table_4_2.py", argv or sys.argv[1:], root=ROOT, described=DATA_MEANING
+        "python analysis/table_4_2.py", argv or sys.argv[1:], root=ROOT, described=DESCRIBED
     )
     rows = [(ckpt, *describe(ckpt)) for ckpt in args.ckpt]
     start = time.monotonic()

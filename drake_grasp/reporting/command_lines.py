@@ -49,7 +49,10 @@ class CommandLine:
         """ "Paths outside the repository: `$DATA`, the ... ." ("" without variables)."""
         if not self.variables:
             return ""
-        named = "; ".join(f"`${name}`, {what}" for name, what in self.variables.items())
+        by_meaning: dict[str, list[str]] = {}
+        for name, what in self.variables.items():
+            by_meaning.setdefault(what, []).append(f"`${name}`")
+        named = "; ".join(f"{', '.join(names)}: {what}" for what, names in by_meaning.items())
         return f"Paths outside the repository: {named}."
 
 

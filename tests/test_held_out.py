@@ -1,0 +1,221 @@
+"""The held-out experiments' package code: cached records, pooling, rows, pages, command lines.
+
+The committed pages under analysis/ were made by the scripts before their code moved into the
+package; rebuilding their rows and tables from the committed evaluation records with the moved
+code must give the committed files byte for byte.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from drake_grasp.evaluation import held_out
+from drake_grasp.evaluation.held_out import (
+    SPLITS,
+    evaluation_record,
+    pairs_formed,
+    pooled,
+    pooled_rates,
+    write_rows,
+)
+from drake_grasp.evaluation.metrics import Rate
+from drake_grasp.reporting.command_lines import analysis_folder, command_line, shown_path
+from drake_grasp.reporting.held_out_pages import cgdf_page, dual_arm_page
+from drake_grasp.reporting.table_format import rate_text
+from drake_grasp.reporting.tables import table_3_1, table_4_2
+
+ROOT = Path(__file__).resolve().parent.parent
+CGDF = ROOT / "analysis" / "cgdf_held_out"
+DUAL_ARM = ROOT / "analysis" / "dual_arm_held_out"
+TABLE_4_2 = ROOT / "analysis" / "table_4_2"
+
+
+def record(obj: str, counts: dict[str, tuple[int, int] | None], pairs: int = 20) -> dict:
+    """A record as ``evaluation_record`` writes it; None: the metric was not computed."""
+    rates = {}
+    for metric, rate in counts.items():
+        r = Rate.missing("not asked") if rate is None else Rate(*rate)
+        rates[metric] = r.to_dict() | {"computed": r.computed}
+    return {"key": {}, "object": obj, "method": "m", "rates": rates, "failures": {}, "pairs": pairs}
+
+
+def committed_records(rows: Path, evaluations: list[Path], extra=()) -> dict:
+    """(split, method) -> the committed records of the split's objects, in the scripts' order
+    (the held-out data set files sorted by name: the stems CGDF-farthest's row lists)."""
+    stems = {
+        s: json.loads((CGDF / "rows" / s / "cgdf_farthest.json").read_text())["objects"]
+        for s in SPLITS
+    }
+    records = {}
+    for split in SPLITS:
+        for method in [p.stem for p in sorted((rows / split).glob("*.json"))] + list(extra):
+            folder = next(e / method for e in evaluations if (e / method).is_dir())
+            records[split, method] = [
+                json.loads((folder / f"{stem}.json").read_text()) for stem in stems[split]
+            ]
+    return records
+
+
+def assert_same_files(made: Path, committed: Path, pattern: str) -> int:
+    """Every file ``pattern`` finds under ``made`` equals the committed one; returns the count."""
+    found = sorted(made.glob(pattern))
+    for path in found:
+        assert path.read_bytes() == (committed / path.relative_to(made)).read_bytes(), path
+    return len(found)
+
+
+def test_cgdf_rows_and_table_3_1_from_the_committed_records_are_byte_identical(tmp_path):
+    records = committed_records(
+        CGDF / "rows", [CGDF / "evaluations"], ("cgdf_chamfer", "se3dif_chamfer")
+    )
+    rows = write_rows(records, tmp_path / "rows")
+    page = cgdf_page(records, rows, tmp_path, budget="B", command="C", asked=20, root=ROOT)
+    assert assert_same_files(tmp_path, CGDF, "rows/*/*.json") == 20
+    assert assert_same_files(tmp_path, CGDF, "table_3_1_*") == 4
+    # The page embeds each table as built, not a second copy of its own.
+    for split in SPLITS:
+        assert (tmp_path / f"table_3_1_{split}.md").read_text() in page
+    # Table 3.2 and the formed pairs, as the script wrote them before the move.
+    assert "| w/o PD | SE (%) ↑ | 75.1 (1154/1536) | 21.0 (322/1536) (filter) | 3.6x |" in page
+    assert "CGDF 446/480 and 480/480" in page and "antipodal random 200/200;" in page
+    assert "| w/o Conv | CD (mm) ↓ | 14.9 | 43.8 | 2.9x (mean over the 4 objects" in page
+
+
+def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identical(tmp_path):
+    records = committed_records(DUAL_ARM / "rows", [DUAL_ARM / "evaluations", CGDF / "evaluations"])
+    rows = write_rows(records, tmp_path / "rows")
+    page = dual_arm_page(records, rows, tmp_path, budgets=["B"], command="C", asked=20, root=ROOT)
+    assert assert_same_files(tmp_path, DUAL_ARM, "rows/*/*.json") == 18
+    assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 8
+    for path in tmp_path.glob("table_5_*.md"):
+        assert path.read_text() in page
+    assert "DAGDiff 480/480; CGDF-farthest 446/480" in page
+
+
+def test_committed_pages_embed_the_committed_tables():
+    for folder, pattern in ((CGDF, "table_3_1_*.md"), (DUAL_ARM, "table_5_*.md")):
+        page = (folder / "README.md").read_text()
+        tables = sorted(folder.glob(pattern))
+        assert tables and all(path.read_text() in page for path in tables)
+        assert "/work/" not in page
+
+
+def test_table_4_2_from_the_committed_records_is_the_committed_pages_table():
+    page = (TABLE_4_2 / "README.md").read_text()
+    names = {"pointnetgpd": "Dual-PointNetGPD", "cgdf-classifier": "CGDF-Classifier"}
+    columns = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
+    for split in SPLITS:
+        by_model: dict[str, dict] = {}
+        for folder in sorted((TABLE_4_2 / "evaluations" / split).iterdir()):
+            records = [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))]
+            evaluation = pooled_rates(records, ("fce", "gsr")) | {"objects": len(records)}
+            if folder.name == "random":
+                fce, gsr = (pooled(records, m) for m in ("fce", "gsr"))
+                line = (
+                    f"FCE {rate_text(fce.value, fce.count, fce.total)}, "
+                    f"GSR {rate_text(gsr.value, gsr.count, gsr.total)}."
+                )
+                assert line in page
+                continue
+            learner, labels, _ = folder.name.split("_", 2)
+            by_model.setdefault(names[learner], {})[columns[labels]] = evaluation
+        ordered = {name: by_model[name] for name in names.values()}
+        ordered = {n: {c: ordered[n][c] for c in columns.values()} for n in ordered}
+        assert table_4_2(ordered).to_markdown() in page
+
+
+def test_pooled_counts_the_objects_where_a_metric_was_computed():
+    records = [
+        record("a", {"fce": (3, 10), "tg": None}, pairs=10),
+        record("b", {"fce": (1, 5), "tg": (2, 4)}, pairs=5),
+    ]
+    assert (pooled(records, "fce").count, pooled(records, "fce").total) == (4, 15)
+    assert (pooled(records, "tg").count, pooled(records, "tg").total) == (2, 4)
+    assert pooled(records[:1], "tg").value is None
+    assert pooled_rates(records, ["fce"])["fce"]["value"] == pytest.approx(4 / 15)
+    assert pairs_formed(records, 20) == "15/40"
+    assert rate_text(4 / 15, 4, 15) == "26.7 (4/15)" and rate_text(None, 0, 0) == "-"
+
+
+def test_write_rows_skips_records_without_rates(tmp_path):
+    records = {
+        ("held_out_instances", "cgdf_farthest"): [
+            record("a", {m: (1, 2) for m in ["fce", "gcr", "gsr", "tg"]})
+        ],
+        ("held_out_instances", "cgdf_chamfer"): [{"object": "a", "chamfer_m": 0.01}],
+    }
+    rows = write_rows(records, tmp_path)
+    assert list(rows) == [("held_out_instances", "cgdf_farthest")]
+    row = json.loads(rows["held_out_instances", "cgdf_farthest"].read_text())
+    assert row["fce"]["count"] == 1 and row["objects"] == ["a"] and row["method"] == "cgdf_farthest"
+
+
+class FakeRow:
+    """What ``evaluate_file`` returns, as far as a record reads it."""
+
+    def __init__(self, passed: int):
+        self.name = "bucket"
+        self.rates = {"fce": Rate(passed, 4), "gsr": Rate.missing("no lift")}
+        self.failures = {"fce": {"object_collision": 4 - passed}}
+        self.pairs_in_file = 4
+
+
+def test_evaluation_record_is_computed_once_per_key(tmp_path, monkeypatch):
+    calls = []
+
+    def evaluate_file(path, **options):
+        calls.append(options)
+        return FakeRow(passed=len(calls))
+
+    monkeypatch.setattr(held_out, "evaluate_file", evaluate_file)
+    cache = tmp_path / "m" / "bucket.json"
+    options = {"metrics": ("fce", "gsr"), "seed": 0, "workers": 1}
+    first = evaluation_record("m", tmp_path / "g.h5", cache, {"version": 1, "a": "x"}, **options)
+    again = evaluation_record("m", tmp_path / "g.h5", cache, {"version": 1, "a": "x"}, **options)
+    assert first == again and len(calls) == 1
+    assert first["rates"]["fce"]["count"] == 1 and first["rates"]["gsr"]["computed"] is False
+    assert first["pairs"] == 4 and first["method"] == "m"
+    other = evaluation_record("m", tmp_path / "g.h5", cache, {"version": 1, "a": "y"}, **options)
+    assert len(calls) == 2 and other["rates"]["fce"]["count"] == 2
+    assert json.loads(cache.read_text())["key"] == {"version": 1, "a": "y"}
+
+
+def test_table_3_1_of_other_metrics_names_them_in_its_caption(tmp_path):
+    rate = {"value": 0.5, "count": 1, "total": 2}
+    evaluation = {m: rate for m in ("fce", "gcr", "gsr", "tg")}
+    table = table_3_1({"A": evaluation}, {"A": evaluation}, metrics=("gcr",), title="T")
+    text = table.to_markdown()
+    assert text.startswith("**T.** GCR of each method") and "GCR (%) ↓" in text
+    assert "FC (%)" not in text
+    assert (
+        table_3_1({"A": evaluation}, {})
+        .to_markdown()
+        .startswith("**Table 3.1.** FC, GSR and TG of each method")
+    )
+
+
+def test_command_line_names_paths_outside_the_repository(tmp_path):
+    inside = ROOT / "learning" / "checkpoints" / "cgdf_small.pt"
+    argv = ["--data", str(tmp_path), "--ckpt", str(tmp_path / "a.pt"), str(tmp_path / "b.pt")]
+    argv += ["--vcgs-ckpt", str(inside), "--out", "name with space", f"--files={tmp_path}"]
+    command = command_line("python x.py", argv, root=ROOT, described={"DATA": "the data"})
+    assert command.text == (
+        "python x.py --data $DATA --ckpt $CKPT_1 $CKPT_2 --vcgs-ckpt "
+        "learning/checkpoints/cgdf_small.pt --out 'name with space' --files=$FILES"
+    )
+    assert command.variables["DATA"] == "the data" and list(command.variables)[1:3] == [
+        "CKPT_1",
+        "CKPT_2",
+    ]
+    assert command.shown[str(tmp_path / "b.pt")] == "$CKPT_2"
+    assert command.variables_line() == (
+        "Paths outside the repository: `$DATA`: the data; `$CKPT_1`, `$CKPT_2`, `$FILES`: a path "
+        "outside the repository."
+    )
+    assert command_line("python x.py", ["--k", "3"], root=ROOT).variables_line() == ""
+    assert shown_path(inside, ROOT) == "learning/checkpoints/cgdf_small.pt"
+    assert analysis_folder("name", ROOT) == ROOT / "analysis" / "name"
+    assert analysis_folder(tmp_path, ROOT) == tmp_path
