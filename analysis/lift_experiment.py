@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ from drake_grasp.evaluation.measurements import (
 )
 from drake_grasp.evaluation.summaries import pairing_evaluations, summarize
 from drake_grasp.files import write_text_atomic
+from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from drake_grasp.reporting.experiment_page import ProtocolSection, experiment_markdown
 from drake_grasp.reporting.report_content import write_evaluations
 
@@ -47,12 +47,6 @@ def parse_protocol(text: str) -> tuple[str, str]:
     if not sep or not name.strip() or not path.strip() or "/" in name:
         raise argparse.ArgumentTypeError(f"--protocol {text!r}: expected NAME=LIFT_CONFIG.yaml")
     return name.strip(), path.strip()
-
-
-def out_folder(text: str) -> Path:
-    """``analysis/NAME`` for a bare name, the path itself otherwise."""
-    path = Path(text)
-    return path if len(path.parts) > 1 or path.is_absolute() else ANALYSIS / path
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,9 +79,17 @@ def main(argv: list[str] | None = None) -> int:
     names = [DEFAULT_PROTOCOL] + [name for name, _ in args.protocol]
     if len(set(names)) != len(names):
         parser.error(f"protocol names must differ (and not be '{DEFAULT_PROTOCOL}'): {names}")
+    command = command_line(
+        "PYTHONPATH=. python analysis/lift_experiment.py",
+        sys.argv[1:] if argv is None else argv,
+        root=ANALYSIS.parent,
+        described={"DATA": "the data set folder (`drake-grasp build ... --out DATA`)"},
+    )
     try:
         protocols = [(DEFAULT_PROTOCOL, resolve_lift_config(None), "LiftConfig()")]
-        protocols += [(n, resolve_lift_config(p), p) for n, p in args.protocol]
+        protocols += [
+            (n, resolve_lift_config(p), command.shown.get(p, p)) for n, p in args.protocol
+        ]
         base = MeasurementConfig(
             sim_pairs=args.sim_pairs,
             table_pairs=args.table_pairs,
@@ -98,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    out = out_folder(args.out)
+    out = analysis_folder(args.out, ANALYSIS.parent)
     say = (lambda _: None) if args.quiet else (lambda line: print(line, file=sys.stderr))
     start = time.perf_counter()
     sections, errors = [], []
@@ -122,20 +124,20 @@ def main(argv: list[str] | None = None) -> int:
         summary = summarize(measured.objects, protocol=name)
         write_text_atomic(folder / "summary.json", json_text(summary.to_dict()))
         sections.append(ProtocolSection(summary, evaluations, source, measured.seconds))
-    command = "PYTHONPATH=. python analysis/lift_experiment.py " + shlex.join(
-        sys.argv[1:] if argv is None else argv
-    )
+    data = command.shown.get(str(args.data_dir), str(args.data_dir))
     settings = (
-        f"Data: `{args.data_dir}`. Per file: {args.sim_pairs} kept pairs lifted, up to "
+        f"Data: `{data}`. Per file: {args.sim_pairs} kept pairs lifted, up to "
         f"{args.table_pairs} pairs of each pairing scored and {args.table_sim_pairs} of them "
         f"lifted; seed {args.seed}. Rates: % (count/total) [95 % Wilson interval]."
     )
+    if command.variables:
+        settings += " " + command.variables_line()
     if errors:
         settings += " Files not measured: " + "; ".join(f"{f}: {e}" for f, e in errors) + "."
     page = experiment_markdown(
         sections,
         title="Lift experiment: Table 4.3 and the force-closure label against the lift",
-        commands=[command],
+        commands=[command.text],
         settings=settings,
         wall_seconds=time.perf_counter() - start,
     )

@@ -39,6 +39,7 @@ from drake_grasp.evaluation.sources import load_source
 from drake_grasp.evaluation.summaries import AucEstimate
 from drake_grasp.files import write_text_atomic
 from drake_grasp.grippers import load_gripper
+from drake_grasp.reporting.command_lines import command_line
 from drake_grasp.reporting.report_content import auc_text
 from drake_grasp.stability.presets import resolve_physics
 from drake_grasp.stability.robust_margin import robust_margin
@@ -147,6 +148,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: '{folder}' is not a folder", file=sys.stderr)
             return 2
     start = time.perf_counter()
+    command = command_line(
+        "PYTHONPATH=. python analysis/margin_length_scale.py",
+        sys.argv[1:] if argv is None else argv,
+        root=Path(__file__).resolve().parent.parent,
+        described={"DATA": "the data set folder the cached measurements were made of"},
+    )
     lines = ["# The robust margin's length scale against the lift", ""]
     check = []
     for cache in args.caches:
@@ -166,9 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         f"The 1 m margins solved here against those the files store: largest difference "
         f"{max(check, default=float('nan')):.2e} N.",
         "",
-        "Command: `PYTHONPATH=. python analysis/margin_length_scale.py "
-        + " ".join(sys.argv[1:] if argv is None else argv)
-        + f"` ({time.perf_counter() - start:.0f} s).",
+        f"Command: `{command.text}` ({time.perf_counter() - start:.0f} s). "
+        + command.variables_line(),
         "",
     ]
     text = "\n".join(lines)

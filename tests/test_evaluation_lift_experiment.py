@@ -141,8 +141,10 @@ def test_lift_experiment_writes_both_protocols_end_to_end(built, tmp_path, capsy
     page = (out / "README.md").read_text()
     assert capsys.readouterr().out.strip() == page.strip()
     assert "## Protocol `default` (LiftConfig())" in page
-    assert f"## Protocol `harder` ({harder})" in page
-    assert "lift_experiment.py " + " ".join(argv[:2]) in page and "Wall time of the run" in page
+    assert "## Protocol `harder` ($PROTOCOL)" in page
+    # Paths outside the repository are named, not the machine's folders.
+    assert "lift_experiment.py $DATA --out $OUT --protocol harder=$PROTOCOL" in page
+    assert str(tmp_path) not in page and "Wall time of the run" in page
     for name in ("default", "harder"):
         summary = json.loads((out / name / "summary.json").read_text())
         assert set(summary["pairings"]) == set(PAIRINGS)

@@ -201,10 +201,12 @@ def test_command_line_names_paths_outside_the_repository(tmp_path):
     inside = ROOT / "learning" / "checkpoints" / "cgdf_small.pt"
     argv = ["--data", str(tmp_path), "--ckpt", str(tmp_path / "a.pt"), str(tmp_path / "b.pt")]
     argv += ["--vcgs-ckpt", str(inside), "--out", "name with space", f"--files={tmp_path}"]
+    argv += ["--protocol", f"shake={tmp_path / 'p.yaml'}"]
     command = command_line("python x.py", argv, root=ROOT, described={"DATA": "the data"})
     assert command.text == (
         "python x.py --data $DATA --ckpt $CKPT_1 $CKPT_2 --vcgs-ckpt "
-        "learning/checkpoints/cgdf_small.pt --out 'name with space' --files=$FILES"
+        "learning/checkpoints/cgdf_small.pt --out 'name with space' --files=$FILES "
+        "--protocol shake=$PROTOCOL"
     )
     assert command.variables["DATA"] == "the data" and list(command.variables)[1:3] == [
         "CKPT_1",
@@ -212,7 +214,8 @@ def test_command_line_names_paths_outside_the_repository(tmp_path):
     ]
     assert command.shown[str(tmp_path / "b.pt")] == "$CKPT_2"
     assert command.variables_line() == (
-        "Paths outside the repository: `$DATA`: the data; `$CKPT_1`, `$CKPT_2`, `$FILES`: a path "
+        "Paths outside the repository: `$DATA`: the data; `$CKPT_1`, `$CKPT_2`, `$FILES`, "
+        "`$PROTOCOL`: a path "
         "outside the repository."
     )
     assert command_line("python x.py", ["--k", "3"], root=ROOT).variables_line() == ""

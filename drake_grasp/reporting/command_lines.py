@@ -88,6 +88,8 @@ def command_line(
         if token.startswith("-"):
             current = _variable(name)
             flags.append((token, current if sep else None, value if sep else None))
+        elif sep and Path(value).is_absolute() and not Path(token).is_absolute():
+            flags.append((token, current, value))  # NAME=PATH (``--protocol shake=FILE``)
         else:
             flags.append((token, current, token))
     outside: dict[str, list[str]] = {}
@@ -106,7 +108,7 @@ def command_line(
         if not value or not Path(value).is_absolute():
             words.append(shlex.quote(token))
             continue
-        prefix = token[: len(token) - len(value)]  # "--data=" or ""
+        prefix = token[: len(token) - len(value)]  # "--data=", "shake=" or ""
         if (flag, value) in named:  # a variable: left unquoted, so that the shell expands it
             shown.setdefault(value, named[flag, value])
             words.append((shlex.quote(prefix) if prefix else "") + named[flag, value])
