@@ -21,7 +21,7 @@ Every number here comes from objects that training never saw: the held-out insta
   part guidance, and without it (the naive "sample on the whole object, keep those on the
   region", whose kept share is exactly this rate);
 * ``cgdf_chamfer``, ``se3dif_chamfer``: Table 3.2's first row, the Chamfer distance of the SDF
-  head's zero level set to the true mesh (``learning.reconstruction``).
+  head's zero level set to the true mesh (``learning.cgdf.reconstruction``).
 
 The two target regions of an object are its two extremes on the cloud the model sees: the
 first two farthest-point samples (the cloud point farthest from the mean, then the point
@@ -90,7 +90,6 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import learning
-    from learning.cgdf.generate import shipped_checkpoint
     from learning.held_out import (
         budget_line,
         chamfer_record,
@@ -98,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         held_out_regions,
         write_generated,
     )
+    from learning.registry import shipped_checkpoint
 
     # The lift workers take the other cores; more torch threads only oversubscribe them.
     torch.set_num_threads(1)

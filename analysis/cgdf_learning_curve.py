@@ -48,7 +48,7 @@ def snapshots(folder: Path) -> list[tuple[int, Path]]:
 
 def mean_losses(model, dataset, config, *, draws: int, seed: int) -> tuple[float, float]:
     """(denoising, SDF) loss averaged over ``draws`` fixed batches of a dataset (eval mode)."""
-    from learning.cgdf_learner import draw_step, step_losses
+    from learning.cgdf.spec import draw_step, step_losses
 
     model.eval()
     values = []
@@ -62,24 +62,24 @@ def mean_losses(model, dataset, config, *, draws: int, seed: int) -> tuple[float
 
 def held_out_fce(ckpt: Path, learner: str, files: list[Path], *, pairs: int, seed: int) -> dict:
     """Pooled FCE and GCR counts of farthest-region pairs on held-out data set files."""
-    import learning
     from drake_grasp.dataset import read_grasp_file
+    from learning.held_out import write_generated
 
     counts = {"fce": [0, 0], "gcr": [0, 0]}
+    method = f"{learner}_farthest"
     with tempfile.TemporaryDirectory() as folder:
         for file in files:
             data = read_grasp_file(file)
-            out = Path(folder) / file.name
-            learning.generate(
-                ckpt,
-                learner=learner,
-                object=data.category,
-                object_seed=data.object_seed,
-                n=pairs,
-                pairs=True,
+            out = write_generated(
+                data,
+                Path(folder),
+                None,
+                checkpoints={learner: ckpt},
+                methods={method},
+                pairs=pairs,
+                singles=0,
                 seed=seed,
-                out=out,
-            )
+            )[method]
             row = evaluate_file(out, metrics=("fce", "gcr"), seed=seed)
             for metric in counts:
                 counts[metric][0] += row.rates[metric].count
@@ -130,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", help="output stem (default: learning_curve)")
     args = parser.parse_args(argv)
     import learning
-    from learning.data import ObjectDataset
-    from learning.trainer import checkpoint_learner
+    from learning.data.objects import ObjectDataset
+    from learning.training.loop import checkpoint_learner
 
     torch.set_num_threads(1)
     out = analysis_folder(args.out, ANALYSIS.parent)

@@ -22,8 +22,9 @@ from drake_grasp.evaluation import json_text
 from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.evaluation.held_out import held_out_files, pooled_rates
 from drake_grasp.evaluation.measurements import lift_pool
-from drake_grasp.files import atomic_output, write_text_atomic
+from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
+from drake_grasp.reporting.plot_helpers import new_figure, save_figure
 
 ROOT = Path(__file__).resolve().parent.parent
 METRICS = (("fce", "FCE"), ("gsr", "GSR"), ("gcr", "GCR"))
@@ -33,8 +34,8 @@ def curve_point(ckpt: Path, args, pool, out: Path, shown: str) -> dict:
     """One checkpoint's pooled rates over the split, and its training budget (``shown``: the
     checkpoint's path as the page gives it)."""
     import learning
-    from learning.cgdf.generate import shipped_checkpoint
     from learning.held_out import evaluation_of, held_out_regions, write_dagdiff
+    from learning.registry import shipped_checkpoint
     from learning.training.checkpoints import read_checkpoint
     from learning.training.loop import backbone_lineage
 
@@ -76,12 +77,8 @@ def curve_point(ckpt: Path, args, pool, out: Path, shown: str) -> dict:
 
 
 def plot(points: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axis = plt.subplots(figsize=(6, 3.5))
+    figure = new_figure(6, 3.5)
+    axis = figure.subplots()
     steps = [p["backbone_steps"] for p in points]
     for metric, name in METRICS:
         values = [100 * (p["rates"][metric]["value"] or 0.0) for p in points]
@@ -90,10 +87,7 @@ def plot(points: list[dict], path: Path, title: str) -> None:
     axis.set_ylabel("% of pairs (held out)")
     axis.set_title(title)
     axis.legend()
-    figure.tight_layout()
-    with atomic_output(path) as temporary:
-        figure.savefig(temporary, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -88,7 +88,6 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import learning
-    from learning.cgdf.generate import shipped_checkpoint
     from learning.held_out import (
         budget_line,
         evaluation_of,
@@ -96,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         write_dagdiff,
         write_generated,
     )
+    from learning.registry import shipped_checkpoint
 
     torch.set_num_threads(1)  # the lift workers take the other cores
     args.cgdf_ckpt = args.cgdf_ckpt or shipped_checkpoint("cgdf")

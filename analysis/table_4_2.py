@@ -5,12 +5,12 @@ with ``--labels ours`` and ``--labels da2``: the learner and label source are re
 checkpoint), and for each held-out split (``held_out_instances``, ``held_out_categories`` under
 ``--data``), the candidate pairs of every object (the data set file's stored pairs, passing and
 failing) are scored, the top K per object are written as generated-grasps files
-(``learning.ranking``) and scored by ``drake_grasp.evaluation.evaluate_file``, the code behind
-``drake-grasp evaluate``: FCE (force closure, recomputed from the poses) and GSR (the lift).
+(``learning.generation.ranking``) and scored by ``drake_grasp.evaluation.evaluate_file``, the code
+behind ``drake-grasp evaluate``: FCE (force closure, recomputed from the poses) and GSR (the lift).
 
 A ``random`` row ranks the same candidates by a seeded uniform score: the base rate of the
 candidate set. The label disagreement rows count, on the same candidate pairs, how often our
-label and DA2's differ (``learning.pair_data``: DA2's rule on the stored contacts, or the
+label and DA2's differ (``learning.data.pairs``: DA2's rule on the stored contacts, or the
 stored ``da2_force_closure`` labels).
 
 Evaluations are cached per row and object (``OUT/evaluations/``), keyed by the top-K file's
@@ -62,7 +62,8 @@ def ranked_files(
     ckpt: Path, folder: Path, out: Path, *, k: int, seed: int, candidates: int | None, dataset
 ) -> list[Path]:
     """The top-K files of a checkpoint on a folder: reused where an earlier run wrote them
-    with the same checkpoint, K and seed; ranked (``learning.ranking.rank_folder``) otherwise."""
+    with the same checkpoint, K and seed; ranked (``learning.generation.ranking.rank_folder``)
+    otherwise."""
     from learning.generation.ranking import rank_folder
 
     digest = file_digest(ckpt)

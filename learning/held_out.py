@@ -67,8 +67,8 @@ def held_out_regions(data, config, seed: int) -> list[np.ndarray]:
         seed: the seed ``generate`` draws the cloud with, so the regions are on its cloud.
     """
     from drake_grasp.objects import load_object
-    from learning.cgdf.generate import object_cloud
-    from learning.diffusion.langevin import TargetRegion, farthest_point_sampling
+    from learning.generation.objects import farthest_point_sampling, object_cloud
+    from learning.generation.regions import TargetRegion
 
     obj = load_object(data.category, seed=data.object_seed)
     cloud = object_cloud(obj, config.data.num_points, seed)
@@ -90,7 +90,7 @@ def generated_by(path: Path, ckpt: Path) -> bool:
 def write_generated(
     data,
     folder: Path,
-    regions: list[np.ndarray],
+    regions: list[np.ndarray] | None,
     *,
     checkpoints: Mapping[str, Path],
     methods: set[str],
@@ -103,7 +103,8 @@ def write_generated(
     Args:
         data: the object's data set file (``GraspDataset``).
         folder: files root.
-        regions: its two target regions (``held_out_regions``).
+        regions: its two target regions (``held_out_regions``); None: the methods that need
+            none only.
         checkpoints: learner -> checkpoint; a method whose learner is absent is skipped.
         methods: the methods wanted (of ``PAIR_METHODS`` and ``SINGLE_METHODS``).
         pairs: pairs per pair method. singles: grasps per single method.
@@ -112,26 +113,24 @@ def write_generated(
     Returns:
         method -> its file.
     """
-    import learning
-    from learning.diffusion.langevin import TargetRegion
+    from learning.generation.regions import TargetRegion
+    from learning.registry import learner_spec
 
-    targets = [TargetRegion(points=points) for points in regions]
-    options = {
-        "pairs": {"n": pairs, "pairs": True},
-        "region pairs": {"n": pairs, "pairs": True, "target_region": targets},
-        "region singles": {"n": singles, "target_region": targets[0]},
-        "singles": {"n": singles},
-    }
+    options = {"pairs": {"n": pairs, "pairs": True}, "singles": {"n": singles}}
+    if regions is not None:
+        targets = [TargetRegion(points=points) for points in regions]
+        options["region pairs"] = {"n": pairs, "pairs": True, "target_region": targets}
+        options["region singles"] = {"n": singles, "target_region": targets[0]}
     out = {}
     for method, (learner, what) in (PAIR_METHODS | SINGLE_METHODS).items():
         if method not in methods or learner not in checkpoints:
             continue
+        if what not in options:
+            raise ValueError(f"method {method} samples on target regions; none were given")
         path = folder / method / Path(data.path).name
         if not generated_by(path, checkpoints[learner]):
-            sample = learning.generate_vcgs if learner == "vcgs" else learning.generate
-            sample(
+            learner_spec(learner).generate(
                 checkpoints[learner],
-                **({} if learner == "vcgs" else {"learner": learner}),
                 object=data.category,
                 object_seed=data.object_seed,
                 seed=seed,
@@ -147,13 +146,13 @@ def write_dagdiff(
 ) -> Path:
     """DAGDiff's pairs of a held-out object at ``path`` (kept when sampled from ``ckpt``).
 
-    ``options``: of ``learning.generate_dagdiff`` (``fc_guidance``,
-    ``collision_guidance``).
+    ``options``: of DAGDiff's generation (``learner_spec("dagdiff").generate``:
+    ``fc_guidance``, ``collision_guidance``).
     """
-    import learning
+    from learning.registry import learner_spec
 
     if not generated_by(path, ckpt):
-        learning.generate_dagdiff(
+        learner_spec("dagdiff").generate(
             ckpt,
             n=pairs,
             object=data.category,
@@ -213,8 +212,14 @@ def chamfer_record(method: str, ckpt: Path, data, cache: Path, *, seed: int) -> 
     return cached_record(cache / method / f"{stem}.json", key, compute)
 
 
-def _minutes(record: Mapping) -> float:
-    return float(record.get("train_seconds", float("nan"))) / 60
+def _trained(spec, config, record: Mapping) -> str:
+    """ "8000 steps of 2 objects x 32 grasps, 30.6 min on MACHINE, data set hash H (N files)"."""
+    minutes = float(record.get("train_seconds", float("nan"))) / 60
+    return (
+        f"{int(record['step'])} steps of {spec.describe_batch(config)}, {minutes:.1f} min on "
+        f"{record.get('machine', '?')}, data set hash {record['dataset_hash'][:12]} "
+        f"({len(record['dataset_files'])} files)"
+    )
 
 
 def budget_line(ckpt: Path) -> str:
@@ -223,17 +228,11 @@ def budget_line(ckpt: Path) -> str:
     from learning.registry import learner_spec
     from learning.training.loop import checkpoint_learner
 
-    _, config, state = learning.load_checkpoint(ckpt)
-    spec = learner_spec(checkpoint_learner(state))
-    # CGDF's batches hold grasps per object; the pair learners' and classifiers' hold pairs.
-    batch = f" x {config.data.grasps_per_object} grasps" if spec.name in ("cgdf", "se3dif") else ""
+    _, config, record = learning.load_checkpoint(ckpt)
+    spec = learner_spec(checkpoint_learner(record))
     return (
-        f"{spec.display_name} `{config.preset}` checkpoint "
-        f"`{ckpt.name}` (sha256 {file_digest(ckpt)[:12]}): "
-        f"{int(state['step'])} steps of {config.train.objects_per_batch} objects{batch}, "
-        f"{_minutes(state):.1f} min on "
-        f"{state.get('machine', '?')}, "
-        f"data set hash {state['dataset_hash'][:12]} ({len(state['dataset_files'])} files)"
+        f"{spec.display_name} `{config.preset}` checkpoint `{ckpt.name}` "
+        f"(sha256 {file_digest(ckpt)[:12]}): {_trained(spec, config, record)}"
     )
 
 
@@ -241,6 +240,7 @@ def classifier_budget_line(ckpt: Path, shown: str | os.PathLike) -> str:
     """The training budget of a stability classifier's checkpoint (``shown``: its path as the
     page gives it), with its loss and batch accuracy over the last 10 % of steps."""
     import learning
+    from learning.registry import learner_spec
 
     _, config, record = learning.load_checkpoint(ckpt)
     losses = np.asarray(record["losses"], float)
@@ -250,9 +250,6 @@ def classifier_budget_line(ckpt: Path, shown: str | os.PathLike) -> str:
         backbone = f", frozen backbone `{config.backbone}`"
     return (
         f"`{shown}` ({record['learner']}, labels {config.labels}, `{config.preset}`): "
-        f"{int(record['step'])} steps of {config.train.objects_per_batch} objects x "
-        f"{config.train.pairs_per_object} pairs, {_minutes(record):.1f} min on "
-        f"{record.get('machine', '?')}, data set hash {record['dataset_hash'][:12]} "
-        f"({len(record['dataset_files'])} files){backbone}; last 10% of steps: BCE "
-        f"{tail[0]:.3f}, batch accuracy {tail[1]:.3f}"
+        f"{_trained(learner_spec(record['learner']), config, record)}{backbone}; last 10% of "
+        f"steps: BCE {tail[0]:.3f}, batch accuracy {tail[1]:.3f}"
     )
