@@ -203,3 +203,30 @@ def test_float_digests_ignore_round_off_and_see_a_real_change():
     assert cache_keys.significant_digest(np.array([below]), bits=bits) == (
         cache_keys.significant_digest(np.array([1.0]), bits=bits)
     )
+
+
+def test_read_cached_parses_a_hit_and_misses_on_a_record_parse_cannot_read(tmp_path):
+    path, key = tmp_path / "r.json", {"version": 1, "poses": "a"}
+    cache_keys.write_cached(path, {"key": key, "value": 3})
+    found = cache_keys.read_cached(path, key, parse=lambda record: record["value"] * 2)
+    assert found.hit and found.value == 6 and found.record["value"] == 3
+    assert cache_keys.read_cached(path, key).value == found.record
+    found = cache_keys.read_cached(path, key, parse=lambda record: record["missing"])
+    assert not found.hit and found.value is None
+    assert found.reason.startswith("cached record unreadable")
+    assert cache_keys.read_cached(path, {"version": 1, "poses": "b"}, parse=int).reason == (
+        "poses changed"
+    )
+
+
+def test_a_keyed_measurement_record_that_cannot_be_read_is_measured_again(data_file, tmp_path):
+    cache = tmp_path / "objects"
+    first, _ = measure_file(data_file, TINY, cache_dir=cache)
+    path = cache / f"{data_file.stem}.json"
+    record = json.loads(path.read_text())
+    del record["pairings"]  # the key matches, the body does not parse
+    path.write_text(json.dumps(record))
+    reasons: list[str] = []
+    again, cached = measure_file(data_file, TINY, cache_dir=cache, on_miss=reasons.append)
+    assert not cached and len(reasons) == 1 and reasons[0].startswith("cached record unreadable")
+    assert again.key == first.key and "pairings" in json.loads(path.read_text())

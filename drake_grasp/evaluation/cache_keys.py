@@ -22,8 +22,11 @@ noise is in benchmarks/RESULTS.md, "Cache keys"). Mappings are digested in sorte
 other values through canonical JSON (``value_digest``).
 
 The cache itself (``read_cached``, ``write_cached``, ``cached_record``) stores one JSON record
-per file with its key under ``"key"``; an unreadable record is a miss (measured again, never
-trusted), and a record is written atomically, so a crash never leaves half a record.
+per file with its key under ``"key"``; an unreadable record, or one its reader (``parse``)
+cannot read, is a miss (measured again, never trusted), and a record is written atomically, so
+a crash never leaves half a record. It is the one cache of the package's three keyed caches:
+data set files' measurements (``evaluation.measurements``), generated files' scores
+(``reporting.generated_files``) and the held-out evaluations (``evaluation.held_out``).
 """
 
 from __future__ import annotations
@@ -262,18 +265,43 @@ class CacheLookup:
     Attributes:
         record: the cached JSON record when its key matches; None on a miss.
         reason: "" on a hit; why it missed otherwise (``miss_reason``, or the record unreadable).
+        value: on a hit, the record as ``read_cached``'s ``parse`` read it (the record itself
+            without ``parse``); None on a miss.
     """
 
     record: dict | None
     reason: str
+    value: Any = None
 
     @property
     def hit(self) -> bool:
         return self.record is not None
 
 
-def read_cached(path: str | os.PathLike | None, key: Mapping) -> CacheLookup:
-    """The record at ``path`` when its ``"key"`` equals ``key``, or why not."""
+def read_cached(
+    path: str | os.PathLike | None,
+    key: Mapping,
+    *,
+    parse: Callable[[dict], Any] | None = None,
+) -> CacheLookup:
+    """The record at ``path`` when its ``"key"`` equals ``key``, or why not.
+
+    ``parse`` (e.g. a dataclass's ``from_json``) reads a matching record into ``value``; a
+    record it cannot read (ValueError, TypeError, KeyError) is a miss, measured again and
+    never trusted.
+    """
+    found = _read_record(path, key)
+    if not found.hit:
+        return found
+    if parse is None:
+        return CacheLookup(found.record, "", found.record)
+    try:
+        return CacheLookup(found.record, "", parse(found.record))
+    except (ValueError, TypeError, KeyError) as error:
+        return CacheLookup(None, f"cached record unreadable ({error})")
+
+
+def _read_record(path: str | os.PathLike | None, key: Mapping) -> CacheLookup:
     if path is None:
         return CacheLookup(None, "no cache")
     path = Path(path)

@@ -304,17 +304,10 @@ def load_cached(
 ) -> ObjectMeasurements | None:
     """The measurements cached in ``cache`` when made with ``key``; None otherwise (with
     ``reason``, why is appended to it: ``cache_keys.miss_reason``)."""
-    found = read_cached(cache, key)
-    measured = None
-    if found.hit:
-        try:
-            measured = ObjectMeasurements.from_json(found.record)
-        except (ValueError, TypeError, KeyError) as error:
-            # an unreadable cache is measured again, never trusted
-            found = dataclasses.replace(found, reason=f"cached record unreadable ({error})")
-    if measured is None and reason is not None:
+    found = read_cached(cache, key, parse=ObjectMeasurements.from_json)
+    if not found.hit and reason is not None:
         reason.append(found.reason)
-    return measured
+    return found.value
 
 
 def measure_file(

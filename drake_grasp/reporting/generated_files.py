@@ -182,12 +182,9 @@ def measure_generated(
     path = Path(path)
     key = measurement_key(path, config)
     cache = Path(cache_dir) / f"{path.stem}{CACHE_SUFFIX}" if cache_dir is not None else None
-    found = read_cached(cache, key)
+    found = read_cached(cache, key, parse=GeneratedMeasurements.from_json)
     if found.hit:
-        try:
-            return GeneratedMeasurements.from_json(found.record), True
-        except (ValueError, TypeError, KeyError):
-            pass  # an unreadable cache is measured again, never trusted
+        return found.value, True
     start = time.perf_counter()
     common = {"subset": "random", "seed": config.seed}
     dual_arm = read_grasp_file(path).dual_arm
