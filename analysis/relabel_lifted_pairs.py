@@ -17,6 +17,19 @@ Squeeze bounds (``--squeeze``): ``finger`` (the library's `physical` preset, f_n
 finger) and ``gripper_sum`` (f_n1 + f_n2 <= 2 F per gripper, what the mimic-coupled simulated
 gripper squeezes in total; solved here by a MathematicalProgram variant of the reference SOCP).
 
+``--models`` adds labels on the pressed-patch contacts under other contact models
+(``label_fidelity.ContactModel``), each written SQUEEZE[+torsion][+tilt|+object_tilt]: SQUEEZE
+one of ``finger``, ``normal_sum``, ``axial_sum``, ``axial_equal``; ``torsion`` the soft finger's
+torque about the normal; ``tilt`` the patch's moments about its tangent axes at the rotation the
+lift tolerates, each contact on its own (``object_tilt``: all four from one rotation of the
+object). The tolerated rotation is min(rotation_tolerance, translation_tolerance / d) of the
+default ``LiftConfig``, d the centre of mass's distance from the line between the grasp centres
+(turning the object by theta about that line moves its centre of mass by theta d), divided by
+``--step-peak``: the lift removes the weight-cancelling force at once, and a lightly damped
+elastic support under a step load peaks at twice its static deflection (the pads'
+Hunt-Crossley dissipation, 5 s/m, damps the tilt by a few per cent of critical), so the static
+tilt may reach only half the tolerance.
+
 With ``--closed-pose`` the contacts are also computed at the grippers' poses relative to the
 object at the end of the simulated closing (``LiftSimulator.closed_contacts``; the closing
 pushes the free object), model "pressed at closed pose": what the label would say if it knew
@@ -25,7 +38,7 @@ closing's.
 
 Usage: PYTHONPATH=. python analysis/relabel_lifted_pairs.py LIFT_OUT [--protocol default]
            [--bands 1e-4 1e-3] [--squeeze finger gripper_sum] [--half-a NAME ...] [--json F]
-           [--closed-pose]
+           [--closed-pose] [--models axial_equal+torsion finger+tilt ...]
 """
 
 from __future__ import annotations
@@ -37,11 +50,22 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_grasp.evaluation.label_fidelity import closed_poses, gripper_sum_stable, model_name
+from drake_grasp.evaluation.label_fidelity import (
+    SQUEEZES as MODEL_SQUEEZES,
+)
+from drake_grasp.evaluation.label_fidelity import (
+    ContactModel,
+    closed_poses,
+    gripper_sum_stable,
+    model_name,
+    model_stable,
+    pair_patches,
+)
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
+from drake_grasp.simulation import LiftConfig
 from drake_grasp.stability import force_closure
 from drake_grasp.stability.presets import resolve_physics
 
@@ -49,14 +73,32 @@ SQUEEZES = ("finger", "gripper_sum")
 VERTICAL_COSINE = np.cos(np.radians(30.0))
 
 
-def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:
-    """(N,) flags of the pairs: a vertical pinch, the com far from the grasps' line."""
-    vertical = (np.abs(X_WG[:, :, 2, 0]) > VERTICAL_COSINE).any(axis=1)
+def parse_model(text: str) -> ContactModel:
+    """A ``--models`` entry, SQUEEZE[+torsion][+tilt]."""
+    squeeze, *extras = text.split("+")
+    tilts = {"tilt": "contact", "object_tilt": "object"}
+    if squeeze not in MODEL_SQUEEZES or not set(extras) <= {"torsion", *tilts}:
+        raise argparse.ArgumentTypeError(
+            f"--models {text!r}: expected one of {MODEL_SQUEEZES}, then +torsion, +tilt or "
+            "+object_tilt"
+        )
+    tilt = next((tilts[e] for e in extras if e in tilts), None)
+    return ContactModel(squeeze=squeeze, torsion="torsion" in extras, tilt=tilt)
+
+
+def com_distance(source, X_WG: np.ndarray, spec_offsets) -> np.ndarray:
+    """(N,) the centre of mass's distance from the segment between the two grasp centres, m."""
     p_WT = np.stack([grasp_centers(X_WG[:, arm], spec_offsets[arm]) for arm in range(2)], axis=1)
     com = np.asarray(source.obj.com, float)
     a, d = p_WT[:, 0], p_WT[:, 1] - p_WT[:, 0]
     s = np.clip(((com - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
-    distance = np.linalg.norm(a + s[:, None] * d - com, axis=1)
+    return np.linalg.norm(a + s[:, None] * d - com, axis=1)
+
+
+def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:
+    """(N,) flags of the pairs: a vertical pinch, the com far from the grasps' line."""
+    vertical = (np.abs(X_WG[:, :, 2, 0]) > VERTICAL_COSINE).any(axis=1)
+    distance = com_distance(source, X_WG, spec_offsets)
     return {"vertical": vertical, "far_com": distance > far_com}
 
 
@@ -70,6 +112,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--far-com", type=float, default=0.1, help="m")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--closed-pose", action="store_true")
+    parser.add_argument("--models", type=parse_model, nargs="*", default=[])
+    parser.add_argument(
+        "--step-peak", type=float, default=2.0, help="peak over static tilt under the step load"
+    )
     args = parser.parse_args(argv)
     records_dir = args.lift_out / args.protocol / "objects"
     records = sorted(records_dir.glob("*.json"))
@@ -100,6 +146,25 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     stable = gripper_sum_stable(c.points, c.normals, physics)
                 labels[name] = stable
+        if args.models:
+            scene = GraspScene(source.obj, source.gripper_names)
+            c = scene.contacts(X_WG)
+            physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
+            tolerance = LiftConfig()
+            offsets = [g.tcp_offset for g in scene.grippers]
+            theta = (
+                np.minimum(
+                    tolerance.rotation_tolerance,
+                    tolerance.translation_tolerance
+                    / np.maximum(com_distance(source, X_WG, offsets), 1e-9),
+                )
+                / args.step_peak
+            )
+            patches = pair_patches(scene, X_WG, theta)
+            for model in args.models:
+                labels[f"pressed, {model.name}"] = model_stable(
+                    c.points, c.normals, physics, model, patches
+                )
         if args.closed_pose:
             c = GraspScene(source.obj, source.gripper_names).contacts(closed_poses(source, X_WG))
             # Where the closing pushed the object out of a gripper's reach, no label can hold.

@@ -164,6 +164,11 @@ class ContactPatch:
             area-weighted one under a fixed band), metres.
         depth: how far the patch reaches below the finger's first touch along x_G (the pressed
             depth delta, or the fixed band), metres.
+        triangles_W: (T, 3, 3) the patch's triangles in W, metres (None for a sliver), for
+            what the resultant leaves out: the moments a pressed patch can transmit
+            (:mod:`drake_grasp.scene.patch_moments`).
+        penetration: (T, 3) the pad's penetration at each vertex of `triangles_W`, metres
+            (the pressure over E / H, linear on each triangle); None under a fixed band.
     """
 
     p_WC: np.ndarray
@@ -172,6 +177,8 @@ class ContactPatch:
     area: float
     p_WCp: np.ndarray | None = None
     depth: float = 0.0
+    triangles_W: np.ndarray | None = None
+    penetration: np.ndarray | None = None
 
 
 class ObjectSurface:
@@ -448,6 +455,8 @@ def _patch_resultant(
         area=area,
         p_WCp=R_WG @ p_GCp + p_WG,
         depth=float(depth),
+        triangles_W=patch_G @ R_WG.T + p_WG,
+        penetration=penetration,
     )
 
 

@@ -250,6 +250,11 @@ class GraspScene:
         pairs[:, arm] = X_WG
         return self._contacts_of_valid_poses(pairs)
 
+    @property
+    def pad_presses(self) -> list[tuple[PadPress, PadPress]]:
+        """How each arm's finger 1 and finger 2 pads press (grip force, modulus, thickness)."""
+        return list(self._pad_presses)
+
     def contact_patches(self, X_WG: np.ndarray) -> list[ContactPatch | None]:
         """The four fingers' contact patches of one pair, with what ``contacts`` reads of them.
 
