@@ -11,7 +11,7 @@ Three folders under ``--out``:
 Each folder is one ``drake-grasp build --resume`` (DG16M's 500 singles per gripper, preset
 ``physical``, the Franka hand on both arms), so an interrupted run continues where it stopped.
 The wall time of each folder goes to ``build_times.json``. Measured on the 2-core machine
-(2026-12-16, ``--out /work/exp/cgdf``, default options): train 467.9 s for 120 objects (3.9 s per
+(2026-12-16, ``--out DATA``, default options): train 467.9 s for 120 objects (3.9 s per
 object, 11.2 M pairs labelled, 46.1 % passing), held-out instances 234.3 s for 24, held-out
 categories 132.9 s for 10 (both while CGDF's SDF cache was being filled on the same cores):
 13.9 minutes in all.

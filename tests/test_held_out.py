@@ -222,3 +222,68 @@ def test_command_line_names_paths_outside_the_repository(tmp_path):
     assert shown_path(inside, ROOT) == "learning/checkpoints/cgdf_small.pt"
     assert analysis_folder("name", ROOT) == ROOT / "analysis" / "name"
     assert analysis_folder(tmp_path, ROOT) == tmp_path
+
+
+def _script(name: str):
+    """An analysis script as a module (they are run as files, not imported by each other)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "analysis" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def held_out_data(tmp_path_factory) -> Path:
+    """One held-out instance and one held-out category, small builds."""
+    from drake_grasp.cli import main as cli
+
+    data = tmp_path_factory.mktemp("held_out_data")
+    for split, name, seed in (
+        ("held_out_instances", "bar", "100"),
+        ("held_out_categories", "chair", "0"),
+    ):
+        argv = ["build", "--objects", name, "--object-seeds", seed, "--singles", "20"]
+        argv += [
+            "--max-passing",
+            "10",
+            "--out",
+            str(data / split),
+            "--workers",
+            "1",
+            "--no-progress",
+        ]
+        assert cli(argv) == 0
+    return data
+
+
+def test_held_out_scripts_end_to_end_and_a_rerun_reads_every_record_back(held_out_data, tmp_path):
+    pytest.importorskip("torch")
+    cgdf, dual = tmp_path / "cgdf", tmp_path / "dual"
+    argv = ["--data", str(held_out_data), "--out", str(cgdf), "--pairs", "2", "--workers", "1"]
+    argv += ["--methods", "antipodal_random", "antipodal_farthest"]
+    assert _script("cgdf_held_out").main(argv) == 0
+    page = (cgdf / "README.md").read_text()
+    assert all(p.read_text() in page for p in cgdf.glob("table_3_1_*.md"))
+    assert "--data $DATA --out $OUT" in page and str(tmp_path) not in page.split("## ")[0]
+    records = sorted(cgdf.glob("evaluations/*/*.json"))
+    assert [p.relative_to(cgdf).as_posix() for p in records] == [
+        f"evaluations/{m}/{o}.json"
+        for m in ("antipodal_farthest", "antipodal_random")
+        for o in ("bar_s100", "chair_s0")
+    ]
+    made = {p: p.read_bytes() for p in [*cgdf.glob("rows/*/*.json"), *cgdf.glob("table_*")]}
+    stamps = {p: p.stat().st_mtime_ns for p in records}
+    assert _script("cgdf_held_out").main(argv) == 0
+    assert {p: p.read_bytes() for p in made} == made
+    assert {p: p.stat().st_mtime_ns for p in records} == stamps  # read back, not evaluated
+    # Tables 5.1: the baselines read from cgdf_held_out's cache, the oracle evaluated here.
+    argv = ["--data", str(held_out_data), "--out", str(dual), "--cgdf-results", str(cgdf)]
+    argv += ["--pairs", "2", "--workers", "1", "--methods", "antipodal_random", "fc_selected"]
+    assert _script("dual_arm_held_out").main(argv) == 0
+    assert sorted(p.parent.name for p in dual.glob("evaluations/*/*.json")) == ["fc_selected"] * 2
+    page = (dual / "README.md").read_text()
+    table = (dual / "table_5_1_held_out_instances.md").read_text()
+    assert table in page and "| antipodal random |" in table and "(oracle) |" in table
+    assert {p: p.stat().st_mtime_ns for p in records} == stamps
