@@ -2,8 +2,10 @@
 
 The one place that measures: the metrics of any grasp file (``evaluate_path``), the report's and
 the lift experiment's measurements of data set files (``measure_folder``: Table 4.3's pairings
-of ``pairings``, lifts of kept pairs), their pooled numbers (``summaries``) and the statistics
-behind every printed number (``statistics``: Wilson intervals, ROC AUC with its interval).
+of ``pairings``, lifts of kept pairs), their pooled numbers (``summaries``), the held-out
+experiments' cached evaluations of grasp files, pooled per split (``held_out``), and the
+statistics behind every printed number (``statistics``: Wilson intervals, ROC AUC with its
+interval).
 """
 
 from drake_grasp.evaluation.evaluate import (

@@ -8,7 +8,8 @@ the evaluator as ``drake-grasp evaluate`` scores them (``generated_files``). The
 used alone: ``stability_plots`` (plots from ``PairRecords``; their numbers in
 ``stability_numbers``, the ROC curve in ``roc``), ``tables`` (the thesis' tables from evaluation
 JSON; the table model and its Markdown/LaTeX in ``table_format``), ``pictures`` (an object's
-pairs by label, the gallery).
+pairs by label, the gallery), ``held_out_pages`` (the learners' held-out pages, embedding the
+tables ``tables`` builds) and ``command_lines`` (a command as a committed page gives it).
 """
 
 from drake_grasp.reporting.records import QUALITY_NAMES, CategoryCounts, PairRecords
