@@ -37,6 +37,7 @@ from drake_grasp.evaluation.held_out import (
     EVALUATION_VERSION,
     SPLITS,
     evaluation_record,
+    label_disagreement,
     pairs_digest,
     pooled,
     pooled_rates,
@@ -45,7 +46,7 @@ from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from drake_grasp.reporting.table_format import rate_text
-from drake_grasp.reporting.tables import table_4_2
+from drake_grasp.reporting.tables import label_disagreement_markdown, table_4_2
 
 ROOT = Path(__file__).resolve().parent.parent
 METRICS = ("fce", "gsr")
@@ -124,34 +125,6 @@ def describe(ckpt: Path) -> tuple[str, str, str]:
     if learner not in ("pointnetgpd", "cgdf-classifier"):
         raise ValueError(f"--ckpt {ckpt}: a {learner} checkpoint, not a stability classifier")
     return learner, learner_spec(learner).display_name, config.labels
-
-
-def disagreement(objects, subsets: list[np.ndarray]) -> dict:
-    """Counts of our label vs DA2's on the candidate pairs (``subsets``) of some objects."""
-    ours = np.concatenate([o.labels[i] for o, i in zip(objects, subsets, strict=True)])
-    da2 = np.concatenate([o.da2_labels[i] for o, i in zip(objects, subsets, strict=True)])
-    ours, da2 = ours.astype(bool), da2.astype(bool)
-    return {
-        "n": int(len(ours)),
-        "ours_pass_da2_fail": int(np.sum(ours & ~da2)),
-        "ours_fail_da2_pass": int(np.sum(~ours & da2)),
-        "both_pass": int(np.sum(ours & da2)),
-        "both_fail": int(np.sum(~ours & ~da2)),
-    }
-
-
-def disagreement_lines(counts: dict) -> list[str]:
-    n = counts["n"]
-    agree = counts["both_pass"] + counts["both_fail"]
-    return [
-        "| | DA2 passes | DA2 fails |",
-        "|---|---|---|",
-        f"| ours passes | {counts['both_pass']} | {counts['ours_pass_da2_fail']} |",
-        f"| ours fails | {counts['ours_fail_da2_pass']} | {counts['both_fail']} |",
-        "",
-        f"The labels disagree on {n - agree} of {n} candidate pairs "
-        f"({100 * (n - agree) / max(n, 1):.1f}%).",
-    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -259,7 +232,16 @@ def main(argv: list[str] | None = None) -> int:
                 "",
                 "Label disagreement on the candidate pairs of these objects:",
                 "",
-                *disagreement_lines(disagreement(objects, subsets)),
+                label_disagreement_markdown(
+                    label_disagreement(
+                        np.concatenate(
+                            [o.labels[i] for o, i in zip(objects, subsets, strict=True)]
+                        ),
+                        np.concatenate(
+                            [o.da2_labels[i] for o, i in zip(objects, subsets, strict=True)]
+                        ),
+                    )
+                ),
                 "",
             ]
     seconds = time.monotonic() - start

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drake_grasp.evaluation import held_out
@@ -287,3 +288,20 @@ def test_held_out_scripts_end_to_end_and_a_rerun_reads_every_record_back(held_ou
     table = (dual / "table_5_1_held_out_instances.md").read_text()
     assert table in page and "| antipodal random |" in table and "(oracle) |" in table
     assert {p: p.stat().st_mtime_ns for p in records} == stamps
+
+
+def test_label_disagreement_table_is_the_committed_pages():
+    from drake_grasp.evaluation.held_out import label_disagreement
+    from drake_grasp.reporting.tables import label_disagreement_markdown
+
+    page = (TABLE_4_2 / "README.md").read_text()
+    # The held-out instances' counts on the committed page, as label arrays.
+    both_pass, ours_only, da2_only, both_fail = 11785, 218, 11505, 492
+    ours = np.repeat([True, True, False, False], [both_pass, ours_only, da2_only, both_fail])
+    da2 = np.repeat([True, False, True, False], [both_pass, ours_only, da2_only, both_fail])
+    counts = label_disagreement(ours, da2)
+    assert counts["n"] == 24000 and counts["ours_fail_da2_pass"] == da2_only
+    text = label_disagreement_markdown(counts)
+    assert text in page and text.endswith(
+        "The labels disagree on 11723 of 24000 candidate pairs (48.8%)."
+    )

@@ -46,6 +46,7 @@ __all__ = [
     "evaluation_key",
     "evaluation_record",
     "held_out_files",
+    "label_disagreement",
     "pairs_digest",
     "pairs_formed",
     "pooled",
@@ -236,6 +237,25 @@ def pairs_formed(records: Sequence[Mapping], asked: int) -> str:
     """ "446/480": the pairs a method formed over the objects of its records, of those asked
     (``asked`` per object; a learner's pairing may form fewer)."""
     return f"{sum(r['pairs'] for r in records)}/{asked * len(records)}"
+
+
+def label_disagreement(ours: np.ndarray, da2: np.ndarray) -> dict[str, int]:
+    """How often two labels of the same candidate pairs differ (Table 4.2's data sets).
+
+    Args:
+        ours, da2: (N,) bool, our force-closure label and DA2's of each pair.
+
+    Returns:
+        {"n", "both_pass", "both_fail", "ours_pass_da2_fail", "ours_fail_da2_pass"}.
+    """
+    ours, da2 = np.asarray(ours, bool), np.asarray(da2, bool)
+    return {
+        "n": int(len(ours)),
+        "ours_pass_da2_fail": int(np.sum(ours & ~da2)),
+        "ours_fail_da2_pass": int(np.sum(~ours & da2)),
+        "both_pass": int(np.sum(ours & da2)),
+        "both_fail": int(np.sum(~ours & ~da2)),
+    }
 
 
 def write_rows(

@@ -437,6 +437,23 @@ def _chamfer_row(ours: Sequence[Mapping], modified: Sequence[Mapping]) -> str:
     )
 
 
+def label_disagreement_markdown(counts: Mapping[str, int]) -> str:
+    """Our label against DA2's on the same candidate pairs, as a Markdown confusion table and
+    the share they disagree on (``drake_grasp.evaluation.held_out.label_disagreement``)."""
+    n = counts["n"]
+    agree = counts["both_pass"] + counts["both_fail"]
+    lines = [
+        "| | DA2 passes | DA2 fails |",
+        "|---|---|---|",
+        f"| ours passes | {counts['both_pass']} | {counts['ours_pass_da2_fail']} |",
+        f"| ours fails | {counts['ours_fail_da2_pass']} | {counts['both_fail']} |",
+        "",
+        f"The labels disagree on {n - agree} of {n} candidate pairs "
+        f"({100 * (n - agree) / max(n, 1):.1f}%).",
+    ]
+    return "\n".join(lines)
+
+
 def table_4_2(
     rows: Mapping[str, Mapping[str, EvaluationInput]],
     *,
@@ -558,6 +575,7 @@ def write_table(table: Table, out_dir: str | os.PathLike, stem: str) -> tuple[Pa
 
 
 __all__ = [
+    "label_disagreement_markdown",
     "load_evaluation",
     "matched_evaluations",
     "method_table",
