@@ -6,8 +6,8 @@ one library object's cloud (``--object``, ``data.num_points`` surface points) in
 - DAGDiff: ``--pairs`` pairs by the preset's whole guided schedule (T annealing steps x inner
   steps, T_fit fit steps, S refinement steps with FC and collision guidance);
 - CGDF-farthest: 2 x ``--pairs`` single grasps by CGDF's Langevin schedule, then the
-  farthest-region pairing (``learning.samplers.farthest_region_pairs``, its gripper-collision
-  checks included); pairs/s counts the pairs it returns.
+  farthest-region pairing (``learning.generation.pairs.farthest_region_pairs``, its
+  gripper-collision checks included); pairs/s counts the pairs it returns.
 
 Untrained models of the preset's sizes: the arithmetic, not the weights, sets the time. The
 thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a shared machine
@@ -27,14 +27,15 @@ import numpy as np
 import torch
 
 import drake_grasp as dg
-from learning.cgdf_learner import build_model as build_cgdf
-from learning.configs import preset_config as cgdf_preset
-from learning.dagdiff import build_dagdiff
-from learning.dagdiff_config import preset_config as dagdiff_preset
-from learning.dagdiff_sampler import sample_pairs
-from learning.generation import object_cloud, sample_grasps
-from learning.samplers import farthest_region_pairs
-from learning.trainer import resolve_device
+from learning.cgdf.config import preset_config as cgdf_preset
+from learning.cgdf.sampler import sample_grasps
+from learning.cgdf.spec import build_model as build_cgdf
+from learning.dagdiff.config import preset_config as dagdiff_preset
+from learning.dagdiff.model import build_dagdiff
+from learning.dagdiff.sampler import sample_pairs
+from learning.generation.objects import object_cloud
+from learning.generation.pairs import farthest_region_pairs
+from learning.training.loop import resolve_device
 
 
 def _sync(device) -> None:

@@ -26,12 +26,12 @@ import time
 import torch
 
 import drake_grasp as dg
-from learning.cgdf_learner import step_losses
-from learning.configs import preset_config
-from learning.generation import sample_grasps
-from learning.models import CGDF, gripper_query_points
-from learning.se3 import random_rotations
-from learning.trainer import resolve_device
+from learning.cgdf.config import preset_config
+from learning.cgdf.model import CGDF, gripper_query_points
+from learning.cgdf.sampler import sample_grasps
+from learning.cgdf.spec import step_losses
+from learning.diffusion.se3 import random_rotations
+from learning.training.loop import resolve_device
 
 
 def synthetic_batch(config, device, generator) -> dict:

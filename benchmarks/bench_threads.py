@@ -5,8 +5,8 @@ grasp, the denoising loss's double backward, the SDF loss, Adam; ``bench_learnin
 batch of the preset's size) is timed with three thread counts in one process:
 
 - torch's default (one per physical core: the reference, what a run got before
-  ``learning.threads``);
-- the run default, ``learning.threads.default_threads()`` (the cores less the 1-minute load
+  ``learning.training.threads``);
+- the run default, ``learning.training.threads.default_threads()`` (the cores less the 1-minute load
   average, split over the processes, at least 1), taken at the start of the benchmark;
 - one thread.
 
@@ -33,10 +33,10 @@ import torch
 from bench_learning import synthetic_batch
 
 import drake_grasp as dg
-from learning.cgdf_learner import step_losses
-from learning.configs import preset_config
-from learning.models import CGDF, gripper_query_points
-from learning.threads import TORCH_DEFAULT_THREADS, default_threads
+from learning.cgdf.config import preset_config
+from learning.cgdf.model import CGDF, gripper_query_points
+from learning.cgdf.spec import step_losses
+from learning.training.threads import TORCH_DEFAULT_THREADS, default_threads
 
 
 def training_step(name: str):

@@ -16,19 +16,17 @@ import torch
 import trimesh
 
 import drake_grasp as dg
-import learning.generation as generation
+import learning.cgdf.generate as cgdf_generate
+import learning.generation.single_arm as single_arm
 from drake_grasp.cli import main
 from drake_grasp.dataset.generated import mesh_sha256, read_target_regions
 from drake_grasp.evaluation import evaluate_file
 from drake_grasp.objects import export_object
-from learning.generation import (
-    GenerationObject,
-    generate,
-    generation_object,
-    single_arm_result,
-    write_generation,
-)
-from learning.generation_inputs import MIN_CLOUD_SHARE
+from learning.cgdf.generate import generate
+from learning.generation.inputs import MIN_CLOUD_SHARE
+from learning.generation.objects import GenerationObject, generation_object
+from learning.generation.output import write_generation
+from learning.generation.single_arm import single_arm_result
 
 torch.set_num_threads(1)
 GENERATE = ["generate", "cgdf", "--threads", "1", "--no-progress"]
@@ -53,7 +51,7 @@ def no_sampling(monkeypatch):
     def sampler(*args, **kwargs):
         raise AssertionError("sampling started before the input was checked")
 
-    monkeypatch.setattr(generation, "sample_grasps", sampler)
+    monkeypatch.setattr(cgdf_generate, "sample_grasps", sampler)
 
 
 @pytest.fixture(scope="module")
@@ -231,13 +229,13 @@ def test_fewer_pairs_than_asked_are_said_in_the_result_and_the_file(tmp_path):
 
 
 def test_the_command_says_when_it_made_fewer_pairs(tmp_path, capsys, monkeypatch):
-    pair_singles = generation.pair_singles
+    pair_singles = single_arm.pair_singles
 
     def one_pair(*args, **kwargs):
         X, energy = pair_singles(*args, **kwargs)
         return X[:1], energy[:1]
 
-    monkeypatch.setattr(generation, "pair_singles", one_pair)
+    monkeypatch.setattr(single_arm, "pair_singles", one_pair)
     out = tmp_path / "g.h5"
     assert main([*GENERATE, "--object", "bar", "--n", "3", "--pairs", "--out", str(out)]) == 0
     err = capsys.readouterr().err
@@ -270,7 +268,7 @@ def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
 
 
 def test_dagdiff_samples_in_chunks_too(tmp_path):
-    from learning.dagdiff_generation import generate as generate_pairs
+    from learning.dagdiff.generate import generate as generate_pairs
 
     out = tmp_path / "d.h5"
     result = generate_pairs(None, object="bar", n=3, chunk=2, out=out)

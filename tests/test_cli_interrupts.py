@@ -266,7 +266,8 @@ def test_sigint_saves_the_training_and_names_the_command_that_resumes_it(
     import numpy as np
     import torch
 
-    from learning.trainer import read_checkpoint, train
+    from learning.training.checkpoints import read_checkpoint
+    from learning.training.loop import train
 
     out = tmp_path / "run"
     process, chunks, reader = _start_training(bar_learning_data, out, no_periodic_checkpoint)

@@ -21,9 +21,10 @@ import pytest
 import torch
 
 from drake_grasp.cli import main
-from learning.checkpoint_files import CheckpointError, plain_data
-from learning.generation import SHIPPED_CHECKPOINTS, generate
-from learning.trainer import read_checkpoint, release_checkpoint, train
+from learning.cgdf.generate import generate
+from learning.registry import LEARNERS
+from learning.training.checkpoints import CheckpointError, plain_data, read_checkpoint
+from learning.training.loop import release_checkpoint, train
 
 torch.set_num_threads(1)
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -159,12 +160,15 @@ def test_a_bad_checkpoint_is_one_line_naming_it_and_exit_2(
     err = _one_line(capsys)
     assert f"checkpoint '{path}'" in err, err
     if kind in ("pickled_command", "old_format"):
-        assert "python -m learning.convert_checkpoint" in err
+        assert "python -m learning.training.convert_checkpoint" in err
     assert not (tmp_path / "code_ran").exists(), "loading the checkpoint ran its code"
     assert not (tmp_path / "g.h5").exists()
 
 
 def test_checkpoints_are_plain_data_loaded_with_weights_only(run, tmp_path):
+    SHIPPED_CHECKPOINTS = {
+        name: spec.shipped_checkpoint for name, spec in LEARNERS.items() if spec.shipped_checkpoint
+    }
     for path in (run, release_checkpoint(run, tmp_path / "r.pt"), *SHIPPED_CHECKPOINTS.values()):
         record = torch.load(path, map_location="cpu", weights_only=True)
         assert isinstance(record["torch_version"], str) and record["model"]
@@ -188,7 +192,7 @@ def test_an_old_format_checkpoint_converts_once_with_the_same_weights(run, tmp_p
         read_checkpoint(old)
     new = tmp_path / "new.pt"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    command = [sys.executable, "-m", "learning.convert_checkpoint", str(old), str(new)]
+    command = [sys.executable, "-m", "learning.training.convert_checkpoint", str(old), str(new)]
     done = subprocess.run(command, cwd=REPOSITORY, env=env, capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr.decode()
     assert "Warning" not in done.stderr.decode()

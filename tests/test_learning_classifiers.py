@@ -16,20 +16,21 @@ import numpy as np
 import pytest
 import torch
 
-import learning.classifier_training as classifier_training
+import learning.classifiers.spec as classifier_training
 from drake_grasp.cli import main
 from drake_grasp.evaluation import evaluate_file
 from drake_grasp.stability.da2 import DA2_QUALITY
-from learning.classifier_config import config_from_dict, load_config, preset_config
-from learning.classifier_training import (
+from learning.classifiers.config import config_from_dict, load_config, preset_config
+from learning.classifiers.spec import (
     CGDF_CLASSIFIER_SPEC,
     POINTNETGPD_SPEC,
     draw_step,
     make_dataset,
     step_losses,
 )
-from learning.ranking import rank_file, top_k
-from learning.trainer import load_checkpoint, read_checkpoint, train
+from learning.generation.ranking import rank_file, top_k
+from learning.training.checkpoints import read_checkpoint
+from learning.training.loop import load_checkpoint, train
 
 torch.set_num_threads(1)
 BACKBONE = "learning/checkpoints/cgdf_small.pt"
@@ -277,7 +278,7 @@ def test_config_errors_name_the_fix():
 
 
 def test_a_subset_of_candidates_is_ranked_by_its_own_scores(data, tmp_path):
-    from learning.ranking import candidate_subset, write_ranked
+    from learning.generation.ranking import candidate_subset, write_ranked
 
     config = tiny()
     obj = make_dataset(data, config, split="all").objects[0]

@@ -20,17 +20,14 @@ import drake_grasp as dg
 import learning
 from drake_grasp.cli import main
 from drake_grasp.scene import GraspScene
-from learning.dagdiff import build_dagdiff
-from learning.dagdiff_config import load_config, preset_config
-from learning.dagdiff_sampler import guidance_schedule, guided_gradient, guided_step
-from learning.dagdiff_training import (
-    load_collision_samples,
-    make_dataset,
-    perturbed_grasps,
-)
-from learning.models import gripper_query_points
-from learning.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
-from learning.trainer import load_checkpoint, read_checkpoint
+from learning.cgdf.model import gripper_query_points
+from learning.dagdiff.config import load_config, preset_config
+from learning.dagdiff.model import build_dagdiff
+from learning.dagdiff.sampler import guidance_schedule, guided_gradient, guided_step
+from learning.dagdiff.spec import load_collision_samples, make_dataset, perturbed_grasps
+from learning.diffusion.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
+from learning.training.checkpoints import read_checkpoint
+from learning.training.loop import load_checkpoint
 
 torch.set_num_threads(1)
 
@@ -216,7 +213,7 @@ def test_collision_samples_are_drakes_labels_cached_once(data, monkeypatch):
         np.testing.assert_array_equal(hit, ~samples.free[mine])
     # The second read is the cache's: no scene query.
     monkeypatch.setattr(
-        "learning.dagdiff_training.compute_collision_samples",
+        "learning.dagdiff.spec.compute_collision_samples",
         lambda *a, **k: pytest.fail("collision samples recomputed"),
     )
     again = load_collision_samples(obj, config.collision)
@@ -319,7 +316,7 @@ def test_train_stages_and_generate_through_the_command_line(data, tmp_path, caps
     # Asking for guidance by a head the checkpoint never trained is refused.
     argv = ["generate", "dagdiff", "--ckpt", str(backbone), "--object", "bar", "--n", "2"]
     assert main(argv + ["--out", str(tmp_path / "x.h5")]) == 0  # no collision head: none used
-    from learning.dagdiff_generation import generate
+    from learning.dagdiff.generate import generate
 
     with pytest.raises(ValueError, match="no trained collision head"):
         generate(backbone, object="bar", n=2, collision_guidance=True)

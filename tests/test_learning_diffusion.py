@@ -1,4 +1,5 @@
-"""learning.losses and learning.samplers on energies whose answers are known in closed form.
+"""learning.diffusion.losses and learning.diffusion.langevin on energies whose answers are known in
+closed form.
 
 The exact energy of data at x0 perturbed with std(t) is E = |x - x0|^2 / (2 std(t)^2): its
 denoising loss must vanish, Langevin dynamics on it must end at x0, and the sign-flipped energy
@@ -15,20 +16,15 @@ from scipy.spatial.transform import Rotation
 import drake_grasp as dg
 from drake_grasp.pairing import grippers_collide
 from drake_grasp.poses import grasp_centers
-from learning.configs import DiffusionConfig, SamplerConfig
-from learning.losses import denoising_loss, sdf_loss
-from learning.samplers import (
-    TargetRegion,
-    energy_filter,
-    energy_gradient,
-    farthest_point_sampling,
-    farthest_region_pairs,
-    langevin,
-    max_energy,
-    parse_target_region,
-    region_pairs,
-)
-from learning.se3 import noise_std, poses_to_coordinates
+from learning.cgdf.config import SamplerConfig
+from learning.cgdf.sampler import max_energy
+from learning.diffusion.langevin import energy_filter, energy_gradient, langevin
+from learning.diffusion.losses import denoising_loss, sdf_loss
+from learning.diffusion.schedule import DiffusionConfig, noise_std
+from learning.diffusion.se3 import poses_to_coordinates
+from learning.generation.objects import farthest_point_sampling
+from learning.generation.pairs import farthest_region_pairs, region_pairs
+from learning.generation.regions import TargetRegion, parse_target_region
 
 torch.set_num_threads(1)
 SIGMA = 0.5
@@ -48,7 +44,7 @@ def quadratic_energy(x0: torch.Tensor, sign: float = 1.0, k: float = 1.0):
 
 
 def _pose(x: torch.Tensor) -> torch.Tensor:
-    from learning.se3 import coordinates_to_poses
+    from learning.diffusion.se3 import coordinates_to_poses
 
     return coordinates_to_poses(x)
 

@@ -1,4 +1,5 @@
-"""learning.encoders and learning.models: VN equivariance, the bilinear sampler, invariances."""
+"""learning.networks.encoders and learning.cgdf.model: VN equivariance, the bilinear sampler,
+invariances."""
 
 from __future__ import annotations
 
@@ -10,14 +11,14 @@ import torch
 from scipy.spatial.transform import Rotation
 
 import drake_grasp as dg
-from learning.configs import preset_config
-from learning.encoders import (
+from learning.cgdf.config import preset_config
+from learning.cgdf.model import CGDF, QUERY_BOX_MARGIN, gripper_query_points
+from learning.networks.encoders import (
     VNPointNet,
     bilinear_sample,
     knn_cross_features,
     vn_max_pool_cells,
 )
-from learning.models import CGDF, QUERY_BOX_MARGIN, gripper_query_points
 
 torch.set_num_threads(1)
 

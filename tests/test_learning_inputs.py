@@ -14,21 +14,21 @@ from pathlib import Path
 import pytest
 import torch
 
-import learning.threads as threads
+import learning.training.threads as threads
 from drake_grasp.cli import main
 from drake_grasp.commands.common import import_learning, load_yaml_config
 from drake_grasp.config_types import typed_value
 from drake_grasp.pipeline import BuildConfig
 from drake_grasp.reporting.report_config import ReportConfig
-from learning.classifier_config import DEFAULT_BACKBONE
-from learning.classifier_config import load_config as classifier_config
-from learning.configs import load_config, preset_config
-from learning.dagdiff_config import load_config as dagdiff_config
-from learning.data import CACHE_FOLDER, ObjectDataset, learned_gripper
-from learning.learners import learner_spec
-from learning.pair_data import PairDataset
-from learning.trainer import train
-from learning.vcgs_config import load_config as vcgs_config
+from learning.cgdf.config import load_config, preset_config
+from learning.classifiers.config import DEFAULT_BACKBONE
+from learning.classifiers.config import load_config as classifier_config
+from learning.dagdiff.config import load_config as dagdiff_config
+from learning.data.objects import CACHE_FOLDER, ObjectDataset, learned_gripper
+from learning.data.pairs import PairDataset
+from learning.registry import learner_spec
+from learning.training.loop import train
+from learning.vcgs.config import load_config as vcgs_config
 
 TINY = ["--config", "tiny", "--steps", "2", "--threads", "1", "--no-progress"]
 

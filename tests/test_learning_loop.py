@@ -22,10 +22,13 @@ import torch
 from drake_grasp.cli import main
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.stability.da2 import DA2_QUALITY
-from learning.configs import DataConfig, TrainConfig, update_dataclass
-from learning.learners import LEARNER_SPECS, LearnerSpec, learner_spec
-from learning.pair_data import PairDataset, balanced_indices, da2_labels_of, moved_poses
-from learning.trainer import TrainingInterrupted, load_checkpoint, read_checkpoint, train
+from learning.data.config import DataConfig
+from learning.data.pairs import PairDataset, balanced_indices, da2_labels_of
+from learning.data.transforms import moved_poses
+from learning.registry import SPEC_PATHS, LearnerSpec, learner_spec
+from learning.training.checkpoints import read_checkpoint
+from learning.training.configs import TrainConfig, update_dataclass
+from learning.training.loop import TrainingInterrupted, load_checkpoint, train
 
 torch.set_num_threads(1)
 
@@ -79,6 +82,7 @@ def _toy_losses(model, batch, config):
 TOY_SPEC = LearnerSpec(
     name="toy",
     display_name="Toy",
+    kind="single-arm",
     loss_names=("total", "weight"),
     load_config=_toy_config,
     config_from_dict=lambda values: update_dataclass(ToyConfig(), values, "toy"),
@@ -87,13 +91,14 @@ TOY_SPEC = LearnerSpec(
     build_model=lambda config, record: ToyModel(config.frozen_init),
     draw_step=_toy_draw,
     step_losses=_toy_losses,
+    describe_batch=lambda config: "one toy batch",
     trainable_parameters=lambda model, config: model.trained.parameters(),
 )
 
 
 @pytest.fixture
 def toy(monkeypatch):
-    monkeypatch.setitem(LEARNER_SPECS, "toy", f"{__name__}:TOY_SPEC")
+    monkeypatch.setitem(SPEC_PATHS, "toy", f"{__name__}:TOY_SPEC")
     return "toy"
 
 
@@ -242,7 +247,7 @@ def test_sigint_inside_a_step_saves_that_whole_step_and_the_run_resumes_exactly(
 ):
     full = train("unused", out=tmp_path / "full", learner=toy, steps=20, progress=False)
     _interrupting_losses.calls = 0
-    monkeypatch.setitem(LEARNER_SPECS, "toy", f"{__name__}:INTERRUPTING_SPEC")
+    monkeypatch.setitem(SPEC_PATHS, "toy", f"{__name__}:INTERRUPTING_SPEC")
     with pytest.raises(TrainingInterrupted) as stopped:
         train("unused", out=tmp_path / "part", learner=toy, steps=20, progress=False)
     # The step in progress ends: its optimiser step and its losses are both in the record.
@@ -251,7 +256,7 @@ def test_sigint_inside_a_step_saves_that_whole_step_and_the_run_resumes_exactly(
     record = read_checkpoint(tmp_path / "part" / "checkpoint.pt")
     assert record["step"] == INTERRUPT_AT + 1 == len(record["losses"])
     assert record["final"] is False
-    monkeypatch.setitem(LEARNER_SPECS, "toy", f"{__name__}:TOY_SPEC")
+    monkeypatch.setitem(SPEC_PATHS, "toy", f"{__name__}:TOY_SPEC")
     resumed = train(
         "unused", out=tmp_path / "part", learner=toy, steps=20, resume=True, progress=False
     )

@@ -14,7 +14,7 @@ import trimesh
 from scipy import integrate
 
 from drake_grasp.cli import main
-from learning.reconstruction import (
+from learning.cgdf.reconstruction import (
     chamfer_distance,
     directed_mean_distance,
     grid_points,
@@ -22,7 +22,7 @@ from learning.reconstruction import (
     reconstruction_chamfer,
     surface_chamfer,
 )
-from learning.trainer import train
+from learning.training.loop import train
 
 torch.set_num_threads(1)
 SAMPLES = 100_000

@@ -1,4 +1,5 @@
-"""learning.se3: SO(3) exp/log against scipy (near 0 and pi too), pairs, Haar rotations."""
+"""learning.diffusion.se3: SO(3) exp/log against scipy (near 0 and pi too), pairs, Haar
+rotations."""
 
 from __future__ import annotations
 
@@ -10,11 +11,11 @@ import torch
 from scipy import stats
 from scipy.spatial.transform import Rotation
 
-from learning.se3 import (
+from learning.diffusion.schedule import noise_std
+from learning.diffusion.se3 import (
     coordinates_to_pairs,
     coordinates_to_poses,
     nearest_rotation,
-    noise_std,
     pairs_to_coordinates,
     poses_to_coordinates,
     random_rotations,

@@ -8,6 +8,7 @@ dimension seeds 0 and 1, a few seconds to build) serves every test here.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import h5py
@@ -18,12 +19,14 @@ import torch
 import drake_grasp as dg
 import learning
 from drake_grasp.cli import main
-from learning.cgdf_learner import build_model
-from learning.configs import LEARNER_ENCODERS, PRESETS, load_config, preset_config
-from learning.encoders import GlobalEncoder, TriPlaneEncoder
-from learning.generation import SHIPPED_CHECKPOINT, SHIPPED_CHECKPOINTS, generate
-from learning.models import gripper_query_points
-from learning.trainer import load_checkpoint, read_checkpoint, train
+from learning.cgdf.config import LEARNER_ENCODERS, PRESETS, load_config, preset_config
+from learning.cgdf.generate import generate
+from learning.cgdf.model import gripper_query_points
+from learning.cgdf.spec import build_model
+from learning.networks.encoders import GlobalEncoder, TriPlaneEncoder
+from learning.registry import CHECKPOINTS, learner_spec
+from learning.training.checkpoints import read_checkpoint
+from learning.training.loop import load_checkpoint, train
 
 torch.set_num_threads(1)
 STEPS = 60
@@ -176,9 +179,12 @@ def test_commands_train_generate_evaluate_se3dif(data, trained, tmp_path, capsys
 
 
 def test_each_learner_has_its_shipped_checkpoint_path(tmp_path, monkeypatch):
-    assert SHIPPED_CHECKPOINTS["cgdf"] == SHIPPED_CHECKPOINT
-    assert SHIPPED_CHECKPOINTS["se3dif"].parent == SHIPPED_CHECKPOINT.parent
+    import learning.cgdf.spec
+
+    assert learner_spec("cgdf").shipped_checkpoint == CHECKPOINTS / "cgdf_small.pt"
+    assert learner_spec("se3dif").shipped_checkpoint == CHECKPOINTS / "se3dif_small.pt"
     # An install without the file (a stripped wheel) names the fix.
-    monkeypatch.setitem(SHIPPED_CHECKPOINTS, "se3dif", tmp_path / "missing.pt")
+    missing = dataclasses.replace(learner_spec("se3dif"), shipped_checkpoint=tmp_path / "x.pt")
+    monkeypatch.setattr(learning.cgdf.spec, "SE3DIF_SPEC", missing)
     with pytest.raises(FileNotFoundError, match="no shipped se3dif checkpoint.*--ckpt"):
         generate(None, learner="se3dif", object="bar", n=2)

@@ -28,12 +28,13 @@ from drake_grasp.evaluation import evaluate_file
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.objects import export_object
 from drake_grasp.poses import grasp_centers
-from learning.cgdf_learner import build_model, draw_step, step_losses
-from learning.configs import config_from_dict, load_config, preset_config
-from learning.data import CACHE_FOLDER, ObjectDataset
-from learning.generation import generate
-from learning.samplers import TargetRegion
-from learning.trainer import load_checkpoint, read_checkpoint, train
+from learning.cgdf.config import config_from_dict, load_config, preset_config
+from learning.cgdf.generate import generate
+from learning.cgdf.spec import build_model, draw_step, step_losses
+from learning.data.objects import CACHE_FOLDER, ObjectDataset
+from learning.generation.regions import TargetRegion
+from learning.training.checkpoints import read_checkpoint
+from learning.training.loop import load_checkpoint, train
 
 torch.set_num_threads(1)
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -360,7 +361,7 @@ def test_generate_from_a_bare_cloud_is_scored_with_a_mesh(trained, tmp_path, cap
 
 
 def test_released_checkpoint_generates_the_same_grasps_and_cannot_resume(trained, tmp_path):
-    from learning.trainer import release_checkpoint
+    from learning.training.loop import release_checkpoint
 
     state = read_checkpoint(trained.checkpoint)
     assert state["train_seconds"] > 0 and "CPU" in state["machine"]
@@ -380,8 +381,9 @@ def test_released_checkpoint_generates_the_same_grasps_and_cannot_resume(trained
 
 
 def test_the_shipped_small_checkpoint_generates_on_a_library_object(tmp_path, capsys):
-    from learning.generation import SHIPPED_CHECKPOINT
+    from learning.registry import shipped_checkpoint
 
+    SHIPPED_CHECKPOINT = shipped_checkpoint("cgdf")
     record = read_checkpoint(SHIPPED_CHECKPOINT)
     assert record["config"]["preset"] == "small" and "optimizer" not in record
     assert SHIPPED_CHECKPOINT.stat().st_size < 8 * 2**20
@@ -398,9 +400,9 @@ def test_the_shipped_small_checkpoint_generates_on_a_library_object(tmp_path, ca
 
 
 def test_the_shipped_se3dif_checkpoint_generates_without_a_ckpt(tmp_path):
-    from learning.generation import SHIPPED_CHECKPOINTS
+    from learning.registry import shipped_checkpoint
 
-    record = read_checkpoint(SHIPPED_CHECKPOINTS["se3dif"])
+    record = read_checkpoint(shipped_checkpoint("se3dif"))
     assert record["learner"] == "se3dif" and record["config"]["model"]["encoder"] == "global"
     out = tmp_path / "s.h5"
     argv = ["generate", "se3dif", "--object", "bar", "--n", "3", "--threads", "1"]
@@ -411,9 +413,9 @@ def test_the_shipped_se3dif_checkpoint_generates_without_a_ckpt(tmp_path):
 
 @pytest.mark.parametrize("learner", ["vcgs", "dagdiff"])
 def test_the_shipped_pair_learner_checkpoints_generate_without_a_ckpt(learner, tmp_path):
-    from learning.generation import SHIPPED_CHECKPOINTS
+    from learning.registry import shipped_checkpoint
 
-    record = read_checkpoint(SHIPPED_CHECKPOINTS[learner])
+    record = read_checkpoint(shipped_checkpoint(learner))
     assert record["learner"] == learner and record["config"]["preset"] == "small"
     assert "optimizer" not in record  # released: weights only
     if learner == "dagdiff":
@@ -429,7 +431,7 @@ def test_the_shipped_pair_learner_checkpoints_generate_without_a_ckpt(learner, t
     with h5py.File(out) as f:
         config = json.loads(f["meta/config"][()])
     assert config["generator"] == learner
-    assert config["checkpoint"] == str(SHIPPED_CHECKPOINTS[learner])
+    assert config["checkpoint"] == str(shipped_checkpoint(learner))
     X = np.asarray(data.X_WG)
     assert X.shape[1:] == (2, 4, 4) and 0 < len(X) <= 3 and np.isfinite(X).all()
     R = X[..., :3, :3]

@@ -19,20 +19,21 @@ import drake_grasp as dg
 import learning
 from drake_grasp.cli import main
 from drake_grasp.poses import grasp_centers
-from learning.generation import object_cloud
-from learning.learners import learner_spec
-from learning.samplers import TargetRegion
-from learning.trainer import load_checkpoint
-from learning.vcgs import (
+from learning.generation.objects import object_cloud
+from learning.generation.regions import TargetRegion
+from learning.registry import learner_spec
+from learning.training.loop import load_checkpoint
+from learning.vcgs.config import PRESETS, VCGSConfig, load_config, preset_config
+from learning.vcgs.generate import generate
+from learning.vcgs.model import (
     VCGS,
     control_point_l1,
     gripper_control_points,
     kl_divergence,
     rotation_from_6d,
 )
-from learning.vcgs_config import PRESETS, VCGSConfig, load_config, preset_config
-from learning.vcgs_generation import generate, sample_vcgs
-from learning.vcgs_training import VCGSDataset, draw_step
+from learning.vcgs.sampler import sample_vcgs
+from learning.vcgs.spec import VCGSDataset, draw_step
 
 torch.set_num_threads(1)
 STEPS = 600

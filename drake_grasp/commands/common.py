@@ -73,15 +73,15 @@ def add_torch_options(parser: argparse.ArgumentParser) -> None:
 
 def import_learning(args: argparse.Namespace):
     """The ``learning`` package, torch's CPU threads set from ``--threads`` or, without it,
-    ``learning.threads.default_threads()`` (``train`` settles its own: a resumed run keeps its
-    recorded count).
+    ``learning.training.threads.default_threads()`` (``train`` settles its own: a resumed run keeps
+    its recorded count).
 
     torch and the learners are imported only when a command runs: the core imports without them.
     """
     import torch
 
     import learning
-    from learning.threads import run_threads
+    from learning.training.threads import run_threads
 
     torch.set_num_threads(run_threads(args.threads))
     return learning

@@ -12,7 +12,7 @@ and paired across the two. The output is a generated-grasps file that ``drake-gr
 FILE`` scores. ``generate dagdiff --ckpt CKPT ... [--gripper LEFT RIGHT]`` samples the pairs
 directly (chapter 5; ``--no-fc-guidance`` and ``--no-collision-guidance`` are its ablations).
 ``generate vcgs --ckpt CKPT ... [--target-region R [--target-region R2]] [--pairs]`` conditions
-the VCGS VAE on the region's mask (``learning.vcgs_generation``). A single-arm checkpoint
+the VCGS VAE on the region's mask (``learning.vcgs.generate``). A single-arm checkpoint
 (cgdf, se3dif, vcgs) learnt one gripper: ``--gripper`` must name it (or be left out).
 
 Checked before any sampling, each a one-line error with exit status 2: the output (an existing
@@ -26,6 +26,7 @@ torch is imported only when the command runs.
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 
 from drake_grasp.commands.common import (
@@ -37,14 +38,15 @@ from drake_grasp.commands.common import (
 
 
 def register(subparsers) -> None:
+    # The registry's names only: no spec, model or torch is imported before the command runs.
+    from learning.registry import learner_names
+
     generate = subparsers.add_parser(
         "generate",
         help="sample grasps (and pairs) with a trained learner, written as a grasp file",
         description=__doc__.splitlines()[0],
     )
-    generate.add_argument(
-        "model", choices=("cgdf", "se3dif", "dagdiff", "vcgs"), help="the learner"
-    )
+    generate.add_argument("model", choices=learner_names(), help="the learner")
     generate.add_argument(
         "--ckpt",
         help="checkpoint (drake-grasp train, of the same learner); default: the learner's small "
@@ -91,8 +93,8 @@ def register(subparsers) -> None:
     generate.add_argument(
         "--chunk",
         type=positive_int,
-        help="chains sampled at once (default: learning.generation.DEFAULT_CHUNK); memory grows "
-        "with it, not with --n",
+        help="chains sampled at once (default: learning.generation.chunks.DEFAULT_CHUNK); memory "
+        "grows with it, not with --n",
     )
     generate.add_argument("--no-progress", action="store_true", help="no progress output")
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
@@ -103,77 +105,69 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.scale is not None and args.mesh is None:
         raise ValueError("--scale applies to --mesh only")
-    _check_learner_flags(args)
     from drake_grasp.files import writable_file
 
     writable_file(args.out, flag="--out")  # before torch; --overwrite once the checkpoint is read
-    learning = import_learning(args)
-    from learning.generation import DEFAULT_CHUNK
+    import_learning(args)
+    from learning.generation.chunks import DEFAULT_CHUNK
+    from learning.registry import learner_spec, learners_of_kind
 
-    common = {
-        "n": args.n,
-        "out": args.out,
-        "object": args.object,
-        "object_seed": args.seed,
-        "mesh": args.mesh,
-        "scale": args.scale,
-        "points": args.points,
-        "seed": args.sample_seed,
-        "device": args.device,
-        "chunk": DEFAULT_CHUNK if args.chunk is None else args.chunk,
-        "progress": not args.no_progress,
-        "overwrite": args.overwrite,
-    }
-    if args.model == "dagdiff":
-        from learning.dagdiff_generation import generate
-
-        result = generate(
-            args.ckpt,
-            **common,
-            grippers=args.gripper,
-            fc_guidance=False if args.no_fc_guidance else None,
-            collision_guidance=False if args.no_collision_guidance else None,
+    spec = learner_spec(args.model)
+    if spec.generate is None:
+        raise ValueError(
+            f"{args.model} does not generate grasps (a {spec.kind}); generate with one of "
+            f"{', '.join(learners_of_kind('single-arm', 'dual-arm'))}"
         )
-        _say_shortfall(result.shortfall)
+    options = _learner_options(args, spec)
+    result = spec.generate(
+        args.ckpt,
+        n=args.n,
+        out=args.out,
+        object=args.object,
+        object_seed=args.seed,
+        mesh=args.mesh,
+        scale=args.scale,
+        points=args.points,
+        seed=args.sample_seed,
+        device=args.device,
+        chunk=DEFAULT_CHUNK if args.chunk is None else args.chunk,
+        progress=not args.no_progress,
+        overwrite=args.overwrite,
+        grippers=args.gripper,
+        **options,
+    )
+    if result.shortfall is not None:
+        print(f"drake-grasp: generate: {result.shortfall}", file=sys.stderr)
+    if spec.kind == "dual-arm":
         print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
         return 0
-    regions = {"target_region": args.target_region, "pairs": args.pairs}
-    if args.model == "vcgs":
-        result = learning.generate_vcgs(args.ckpt, **common, **regions, grippers=args.gripper)
-    else:
-        result = learning.generate(
-            args.ckpt,
-            learner=args.model,
-            **common,
-            **regions,
-            region_mode=args.region_mode,
-            grippers=args.gripper,
-        )
-    _say_shortfall(result.shortfall)
     pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
     print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
     return 0
 
 
-def _say_shortfall(shortfall: str | None) -> None:
-    if shortfall is not None:
-        print(f"drake-grasp: generate: {shortfall}", file=sys.stderr)
+def _learner_options(args: argparse.Namespace, spec) -> dict:
+    """The learner's own options of the command line, refusing those it has no use for.
 
-
-def _check_learner_flags(args: argparse.Namespace) -> None:
-    """Refuses the flags the chosen learner has no use for, before torch is imported.
-
-    DAGDiff samples pairs directly (no regions, no pairing heuristic); VCGS conditions on the
-    region itself (no --region-mode); only DAGDiff has guidance heads to switch off. (The
-    gripper is checked against the checkpoint, once it is read.)
+    A dual-arm learner (DAGDiff) samples pairs directly (no regions, no pairing heuristic) and
+    alone has guidance heads to switch off; VCGS conditions on the region itself (no
+    --region-mode). (The gripper is checked against the checkpoint, once it is read.)
     """
-    if args.model == "dagdiff" and (
-        args.target_region or args.pairs or args.region_mode != "guided"
-    ):
-        raise ValueError(
-            "dagdiff generates pairs directly: drop --target-region, --region-mode, --pairs"
-        )
-    if args.model != "dagdiff" and (args.no_fc_guidance or args.no_collision_guidance):
-        raise ValueError("--no-fc-guidance and --no-collision-guidance are dagdiff's")
-    if args.model == "vcgs" and args.region_mode != "guided":
-        raise ValueError("vcgs conditions on the region itself: drop --region-mode")
+    if spec.kind == "dual-arm":
+        if args.target_region or args.pairs or args.region_mode != "guided":
+            raise ValueError(
+                f"{spec.name} generates pairs directly: drop --target-region, --region-mode, "
+                "--pairs"
+            )
+        return {
+            "fc_guidance": False if args.no_fc_guidance else None,
+            "collision_guidance": False if args.no_collision_guidance else None,
+        }
+    if args.no_fc_guidance or args.no_collision_guidance:
+        raise ValueError("--no-fc-guidance and --no-collision-guidance are a dual-arm learner's")
+    options = {"target_region": args.target_region, "pairs": args.pairs}
+    if "region_mode" in inspect.signature(spec.generate).parameters:
+        options["region_mode"] = args.region_mode
+    elif args.region_mode != "guided":
+        raise ValueError(f"{spec.name} conditions on the region itself: drop --region-mode")
+    return options

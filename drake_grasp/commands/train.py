@@ -5,9 +5,9 @@ of the tri-plane features: the "w/o conv features" ablation) on the single-arm g
 data set's force-closure pairs; VCGS (a constrained conditional VAE, chapter 3's baseline);
 DAGDiff (dual-arm pairs, chapter 5); the stability classifiers Dual-PointNetGPD and
 CGDF-Classifier (chapter 4, ``--labels ours|da2``). All take the same options, through one
-training loop (``learning.trainer``). ``--config`` picks the learner's
+training loop (``learning.training.loop``). ``--config`` picks the learner's
 preset (``tiny`` for tests, ``small`` for a CPU, ``paper`` the released sizes, for a GPU) or a
-YAML file (``learning.configs``). A checkpoint
+YAML file (``learning.training.configs``). A checkpoint
 (``RUN_DIR/checkpoint.pt``: weights, optimiser, losses, config, data set hash, seed) is written
 atomically every few minutes and at the end, with ``loss_curve.png``; ``--resume`` continues a
 run that was stopped, even by SIGKILL, with the same losses as an uninterrupted one (CPU).
@@ -35,23 +35,20 @@ from drake_grasp.commands.common import (
     positive_int,
 )
 
-# The learners of learning.learners.LEARNER_SPECS (named here: the core never imports learning
-# before a command runs), and the flags that set a field of some learners' configs.
-LEARNERS = ("cgdf", "se3dif", "dagdiff", "vcgs", "pointnetgpd", "cgdf-classifier")
-CONFIG_FLAGS = {
-    "labels": ("pointnetgpd", "cgdf-classifier", "dagdiff"),
-    "backbone": ("cgdf-classifier", "dagdiff"),
-    "stage": ("dagdiff",),
-}
+# The flags that set a field of some learners' configs (each spec's ``config_flags`` names its).
+CONFIG_FLAGS = ("labels", "backbone", "stage")
 
 
 def register(subparsers) -> None:
+    # The registry's names only: no spec, model or torch is imported before the command runs.
+    from learning.registry import learner_names
+
     train = subparsers.add_parser(
         "train",
         help="train a learner (CGDF, SE(3)-DiF, VCGS, DAGDiff, classifiers) on a data set folder",
         description=__doc__.splitlines()[0],
     )
-    train.add_argument("model", choices=LEARNERS, help="the learner")
+    train.add_argument("model", choices=learner_names(), help="the learner")
     train.add_argument("--data", required=True, help="data set folder (drake-grasp build)")
     train.add_argument("--out", required=True, help="run folder (checkpoint, loss curve)")
     train.add_argument(
@@ -101,16 +98,19 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    learning = import_learning(args)
+    from learning.registry import LEARNERS, learner_spec
+    from learning.training.loop import TrainingInterrupted
+
     overrides = {}
-    for flag, learners in CONFIG_FLAGS.items():
+    for flag in CONFIG_FLAGS:
         value = getattr(args, flag)
         if value is None:
             continue
-        if args.model not in learners:
-            raise ValueError(f"--{flag} applies to {' and '.join(learners)}, not {args.model}")
+        if flag not in learner_spec(args.model).config_flags:
+            takers = [name for name, spec in LEARNERS.items() if flag in spec.config_flags]
+            raise ValueError(f"--{flag} applies to {' and '.join(takers)}, not {args.model}")
         overrides[flag] = value
-    learning = import_learning(args)
-    from learning.trainer import TrainingInterrupted
 
     try:
         result = learning.train(

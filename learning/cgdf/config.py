@@ -1,4 +1,4 @@
-"""Configurations of the learners: one dataclass per stage, presets, YAML loading.
+"""CGDF's and SE(3)-DiF's configuration: model sizes, sampler, losses; the three presets.
 
 ``tiny`` is for the tests (seconds), ``small`` trains on a 2-core CPU in minutes, ``paper``
 has the sizes of the released CGDF code (docs/design.md; a GPU). A YAML file overrides any
@@ -23,40 +23,14 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
-from drake_grasp.config_types import field_types, join_key, typed_value
-
-
-@dataclass
-class DataConfig:
-    """What the learning data set serves.
-
-    Attributes:
-        num_points: object cloud size (the thesis: 1000).
-        grasps_per_object: positives drawn per object and batch (with replacement).
-        sdf_points_per_object: SDF training points drawn per object and batch.
-        sdf_cache_points: SDF points computed once per object and cached beside the data set.
-        sdf_near_fraction: share of cached points near the surface (the rest uniform in a box).
-        sdf_near_std: m, std of the Gaussian offsets of the near-surface points.
-        sdf_box_margin: m, margin of the uniform box around the object's bounds.
-        gripper: the gripper whose grasps are learned; "" takes the first file's left gripper.
-        augment: "z" (rotation about z through the cloud mean), "so3" or "none".
-        held_out_seeds: object seeds never used for training (held-out instances).
-        held_out_categories: library categories never used for training.
-    """
-
-    num_points: int = 1000
-    grasps_per_object: int = 200
-    sdf_points_per_object: int = 1000
-    sdf_cache_points: int = 20000
-    sdf_near_fraction: float = 0.7
-    sdf_near_std: float = 0.02
-    sdf_box_margin: float = 0.1
-    gripper: str = ""
-    augment: str = "z"
-    held_out_seeds: list[int] = field(default_factory=lambda: [100, 101])
-    held_out_categories: list[str] = field(default_factory=lambda: ["chair", "ladder"])
+from learning.data.config import DataConfig
+from learning.diffusion.schedule import DiffusionConfig
+from learning.training.configs import (
+    TrainConfig,
+    config_from_mapping,
+    load_preset_or_yaml,
+    named_preset,
+)
 
 
 @dataclass
@@ -103,24 +77,6 @@ class ModelConfig:
 
 
 @dataclass
-class DiffusionConfig:
-    """Noise schedule shared by training and sampling (one owner, so they cannot disagree).
-
-    Attributes:
-        sigma: s of std(t) = sqrt((s^(2t) - 1) / (2 ln s)).
-        t_min: smallest training time.
-        translation_scale: k, 1/m: the diffusion runs in [k p, w], so std(t) is in units of
-            1/k m. The released code multiplies every length by 8; here only the diffusion's
-            coordinates are scaled (the encoder and the SDF stay metric). With k = 8 the
-            final phase's std(1e-3) is 4 mm, not 3 cm: the precision of a grasp on a 5 mm wall.
-    """
-
-    sigma: float = 0.5
-    t_min: float = 1e-5
-    translation_scale: float = 8.0
-
-
-@dataclass
 class SamplerConfig:
     """Annealed Langevin dynamics (thesis eq. 3.9) and the sample filters.
 
@@ -143,31 +99,6 @@ class SamplerConfig:
     energy_quantile: float = 1.0
     part_points: int = 100
     regions: int = 8
-
-
-@dataclass
-class TrainConfig:
-    """The optimisation.
-
-    Attributes:
-        lr: Adam learning rate. objects_per_batch: objects per step (each with
-            ``data.grasps_per_object`` grasps).
-        denoise_weight, sdf_weight: loss = denoise_weight L1(dE/dx, z/std) + sdf_weight SDF L1.
-        sdf_clip: (min, max) m, both prediction and target are clipped (released: (-10, 0.6) in
-            x8 units).
-        checkpoint_minutes: wall-clock minutes between checkpoints.
-        checkpoint_steps: also checkpoint every this many steps (0: off).
-        grad_clip: max gradient norm (0: off).
-    """
-
-    lr: float = 5e-4
-    objects_per_batch: int = 4
-    denoise_weight: float = 0.1
-    sdf_weight: float = 1.0
-    sdf_clip: tuple[float, float] = (-1.25, 0.075)
-    checkpoint_minutes: float = 5.0
-    checkpoint_steps: int = 0
-    grad_clip: float = 0.0
 
 
 @dataclass
@@ -272,17 +203,6 @@ def preset_config(name: str, *, learner: str = "cgdf") -> CGDFConfig:
     return config
 
 
-def named_preset(presets: dict, name: str, *, kind: str = "config"):
-    """A fresh config from ``presets`` (name -> builder), every learner's preset lookup.
-
-    Raises:
-        ValueError: a name that is not a preset (naming ``kind`` and the choices).
-    """
-    if name not in presets:
-        raise ValueError(f"unknown {kind} preset {name!r}; choose from {', '.join(presets)}")
-    return presets[name]()
-
-
 def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "config") -> CGDFConfig:
     """``config`` if its encoder is the learner's.
 
@@ -298,93 +218,6 @@ def check_learner_config(config: CGDFConfig, learner: str, *, where: str = "conf
             f"{wanted!r}{hint}"
         )
     return config
-
-
-def update_dataclass(instance, values: dict, where: str):
-    """``instance`` with the fields of ``values`` replaced (nested dataclasses recursively).
-
-    Every value is type-checked against its field's annotation first
-    (``drake_grasp.config_types.typed_value``: an integral float for an integer, a number for a
-    float, ...), so a mistyped value is refused with its dotted key, never converted wrongly.
-
-    Args:
-        instance: the config (a dataclass) the values override.
-        values: field name -> value, nested mappings for nested dataclasses.
-        where: the source, for messages (a file name, "overrides"; a nested call adds
-            ": section.field").
-
-    Raises:
-        ValueError: an unknown field, or a value of another type (naming the source, the dotted
-            key, the expected type and the value).
-    """
-    if not isinstance(values, dict):
-        raise ValueError(f"{where}: expected a mapping, got {values!r}")
-    types = field_types(type(instance))
-    changes = {}
-    for key, value in values.items():
-        at = join_key(where, key)
-        if key not in types:
-            raise ValueError(
-                f"{at}: unknown field {key!r} of {type(instance).__name__}; expected one of "
-                f"{', '.join(sorted(types))}"
-            )
-        current = getattr(instance, key)
-        if dataclasses.is_dataclass(current):
-            if not isinstance(value, dict):
-                raise ValueError(f"{at}: expected a mapping, got {value!r}")
-            changes[key] = update_dataclass(current, value, at)
-        else:
-            changes[key] = typed_value(value, types[key], at)
-    return dataclasses.replace(instance, **changes)
-
-
-def config_from_mapping(values: dict, preset_config, *, where: str):
-    """A config from a mapping: ``preset`` picks the base (``tiny`` if absent) through
-    ``preset_config(name)``, the other keys override its fields (``update_dataclass``)."""
-    values = dict(values)
-    base = preset_config(str(values.pop("preset", "tiny")))
-    return update_dataclass(base, values, where)
-
-
-def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_config, from_dict):
-    """The rules of every learner's ``load_config``, in one place.
-
-    Args:
-        name_or_path: None (the ``small`` preset), a config of ``config_type`` (returned as
-            is), a preset name, or a YAML file (``preset:`` and overrides, ``from_dict``).
-        config_type: the learner's config dataclass. presets: its preset names.
-        preset_config: name -> a fresh preset. from_dict: (mapping, where=) -> a config.
-
-    Raises:
-        ValueError: a config of another type, an unknown preset or field, a file that is not
-            YAML or not a mapping (naming it and the choices).
-        FileNotFoundError: a path that does not exist.
-    """
-    if name_or_path is None:
-        return preset_config("small")
-    if isinstance(name_or_path, config_type):
-        return name_or_path
-    if dataclasses.is_dataclass(name_or_path):
-        raise ValueError(
-            f"a {type(name_or_path).__name__} is not a {config_type.__name__}; pass one, a "
-            f"preset ({', '.join(presets)}) or a YAML file"
-        )
-    text = str(name_or_path)
-    if text in presets:
-        return preset_config(text)
-    path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--config {text!r}: expected one of {', '.join(presets)} or a .yaml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {text!r} does not exist")
-    try:
-        values = yaml.safe_load(path.read_text()) or {}
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        detail = " ".join(str(error).split())
-        raise ValueError(f"config file {text!r} is not YAML: {detail}") from None
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return from_dict(values, where=text)
 
 
 def config_from_dict(values: dict, *, where: str = "config", learner: str = "cgdf") -> CGDFConfig:

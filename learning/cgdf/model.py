@@ -20,16 +20,13 @@ import torch
 from torch import nn
 from torch.nn.utils.parametrizations import weight_norm
 
-from learning.configs import ModelConfig
-from learning.encoders import make_encoder
+from learning.cgdf.config import ModelConfig
+from learning.networks.encoders import make_encoder
 
 # Margin around the open gripper's collision boxes, m: docs/design.md's query box
 # (x +-0.0875, y +-0.0625, z -0.025..0.15 for the Robotiq 2F-85) is its bounds grown by ~2.5 cm.
 QUERY_BOX_MARGIN = 0.025
 QUERY_POINTS_SEED = 0
-# Bumped whenever a change to the modules or the diffusion coordinates makes older checkpoints
-# unloadable or wrong (2: translations scaled by DiffusionConfig.translation_scale).
-MODEL_VERSION = 2
 
 
 def gripper_query_points(gripper, count: int, *, seed: int = QUERY_POINTS_SEED) -> np.ndarray:

@@ -27,8 +27,8 @@ import trimesh
 from scipy.spatial import cKDTree
 
 import drake_grasp
-from learning.generation import object_cloud
-from learning.trainer import checkpoint_learner, load_checkpoint
+from learning.generation.objects import object_cloud
+from learning.training.loop import checkpoint_learner, load_checkpoint
 
 DEFAULT_RESOLUTION = 128
 DEFAULT_MARGIN_M = 0.05

@@ -1,20 +1,23 @@
 """CGDF's and SE(3)-DiF's hooks of the training loop: model, batch draw, losses (thesis 3.4).
 
-SE(3)-DiF is CGDF's model with the global encoder (``learning.configs``): the two learners share
+SE(3)-DiF is CGDF's model with the global encoder (``learning.cgdf.config``): the two learners share
 every hook here and differ only in the encoder their configs name.
 """
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import torch
 
 import drake_grasp
-from learning.configs import CGDFConfig, config_from_dict, load_config
-from learning.data import ObjectDataset
-from learning.learners import LearnerSpec
-from learning.losses import denoising_loss, sdf_loss
-from learning.models import CGDF, gripper_query_points
+from learning.cgdf.config import CGDFConfig, config_from_dict, load_config
+from learning.cgdf.generate import generate
+from learning.cgdf.model import CGDF, gripper_query_points
+from learning.data.objects import ObjectDataset
+from learning.diffusion.losses import denoising_loss, sdf_loss
+from learning.registry import CHECKPOINTS, LearnerSpec
 
 
 def build_model(config: CGDFConfig, gripper_name: str) -> CGDF:
@@ -61,10 +64,16 @@ def step_losses(model, batch: dict, config: CGDFConfig):
     return total, denoise, sdf
 
 
+def describe_batch(config) -> str:
+    """What one step of a single-arm learner trains on (CGDF, SE(3)-DiF, VCGS)."""
+    return f"{config.train.objects_per_batch} objects x {config.data.grasps_per_object} grasps"
+
+
 def _spec(learner: str, display_name: str) -> LearnerSpec:
     return LearnerSpec(
         name=learner,
         display_name=display_name,
+        kind="single-arm",
         loss_names=("total", "denoising", "SDF"),
         load_config=lambda config: load_config(config, learner=learner),
         config_from_dict=lambda values: config_from_dict(values, learner=learner),
@@ -73,6 +82,9 @@ def _spec(learner: str, display_name: str) -> LearnerSpec:
         build_model=lambda config, record: build_model(config, record["gripper"]),
         draw_step=draw_step,
         step_losses=step_losses,
+        describe_batch=describe_batch,
+        generate=partial(generate, learner=learner),
+        shipped_checkpoint=CHECKPOINTS / f"{learner}_small.pt",
     )
 
 

@@ -4,7 +4,7 @@ One dataclass serves both learners (``ClassifierConfig``): the data, the label s
 training, and one model section per classifier (``pointnet`` for Dual-PointNetGPD, ``head`` for
 the CGDF-Classifier; each learner reads its own). Presets ``tiny`` (tests, seconds), ``small``
 (a 2-core CPU in minutes) and ``paper`` (docs/design.md's sizes: a GPU). A YAML file overrides
-any field of a preset, as for every learner (``learning.configs.update_dataclass``)::
+any field of a preset, as for every learner (``learning.training.configs.update_dataclass``)::
 
     preset: small
     labels: da2
@@ -21,8 +21,8 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 
-from learning.configs import (
-    DataConfig,
+from learning.data.config import DataConfig
+from learning.training.configs import (
     TrainConfig,
     config_from_mapping,
     load_preset_or_yaml,
@@ -119,7 +119,7 @@ class ClassifierConfig:
             relative ones from the working directory or the repository root); "" for
             Dual-PointNetGPD, which reads none. The CGDF-Classifier's "" is
             ``DEFAULT_BACKBONE``, the shipped CGDF checkpoint (trained on the library's objects,
-            not on your data: ``learning.classifier_training`` says so when a run starts).
+            not on your data: ``learning.classifiers.spec`` says so when a run starts).
     """
 
     preset: str = "paper"

@@ -3,7 +3,7 @@
 Both map an object cloud and K candidate pairs to K logits (``forward(cloud, pairs)``: cloud
 (B, P, 3) and pairs X_OG (B, K, 2, 4, 4), metres, in the cloud's frame O); the probability that
 a pair is stable is ``sigmoid(logit)`` (``probability``). They are trained with BCE on either
-label source (``learning.classifier_training``).
+label source (``learning.classifiers.spec``).
 
 * ``DualPointNetGPD`` (Liang et al., PointNetGPD, ICRA 2019, made dual-arm as in the thesis):
   per gripper, the ``region_points`` cloud points nearest to its closing region (distance 0
@@ -26,7 +26,8 @@ import torch
 import trimesh
 from torch import nn
 
-from learning.classifier_config import CGDFHeadConfig, PointNetGPDConfig, SetAbstractionConfig
+from learning.classifiers.config import CGDFHeadConfig, PointNetGPDConfig, SetAbstractionConfig
+from learning.networks.heads import mlp_head
 
 # Values of ``DualPointNetGPD.pair_context`` per gripper.
 PAIR_CONTEXT = 6
@@ -48,7 +49,7 @@ def gripper_surface_points(gripper, count: int, *, seed: int = 0) -> np.ndarray:
     return np.asarray(points, float)
 
 
-def farthest_point_sampling(points: torch.Tensor, count: int) -> torch.Tensor:
+def farthest_points_from_first(points: torch.Tensor, count: int) -> torch.Tensor:
     """(B, count) indices of farthest-point samples of (B, N, 3) points, starting at index 0
     (deterministic, so a resumed run computes what an uninterrupted one would)."""
     B, N, _ = points.shape
@@ -127,7 +128,7 @@ class SetAbstraction(nn.Module):
         if self.config is None:
             grouped = torch.cat([xyz, features], -1)[:, None]  # (B, 1, N, 3 + C)
             return xyz.mean(1, keepdim=True), self.mlp(grouped).max(2).values
-        centres = gather(xyz, farthest_point_sampling(xyz, self.config.centres))
+        centres = gather(xyz, farthest_points_from_first(xyz, self.config.centres))
         group = ball_query(xyz, centres, self.radius, self.config.neighbours)
         local = gather(xyz, group) - centres[:, :, None]
         grouped = torch.cat([local, gather(features, group)], -1)
@@ -244,22 +245,12 @@ class DualPointNetGPD(nn.Module):
         return torch.sigmoid(self(cloud, pairs))
 
 
-def cgdf_head(c_in: int, widths: list[int]) -> nn.Sequential:
-    """Bias-free Linear, LayerNorm, ELU per hidden width, then Linear to one logit."""
-    layers: list[nn.Module] = []
-    for width in widths:
-        layers += [nn.Linear(c_in, width, bias=False), nn.LayerNorm(width), nn.ELU()]
-        c_in = width
-    layers.append(nn.Linear(c_in, 1))
-    return nn.Sequential(*layers)
-
-
 class CGDFClassifier(nn.Module):
     """A classification head on the CGDF descriptor of a pair; the backbone stays frozen.
 
     Args:
         config: the head's sizes and the descriptor time.
-        backbone: a ``learning.models.CGDF`` (its weights are loaded by the trainer's
+        backbone: a ``learning.cgdf.model.CGDF`` (its weights are loaded by the trainer's
             ``prepare_model`` or with the classifier's own state).
     """
 
@@ -269,7 +260,7 @@ class CGDFClassifier(nn.Module):
         self.backbone = backbone
         self.backbone.requires_grad_(False)
         width = 2 * backbone.config.query_points * backbone.config.feature_out
-        self.head = cgdf_head(width, list(config.widths))
+        self.head = mlp_head(width, list(config.widths))
         # Per-value shift and scale of the descriptor, set from the first training batch
         # (data-dependent initialisation, kept in the state): the descriptor's values vary
         # across pairs by a fraction of their common offset, which a bias-free first layer

@@ -1,6 +1,6 @@
 """The stability classifiers' hooks of the training loop: data draw, model, BCE (thesis 4.4).
 
-Both classifiers train on the labelled pairs of a data set (``learning.pair_data.PairDataset``:
+Both classifiers train on the labelled pairs of a data set (``learning.data.pairs.PairDataset``:
 every stored pair, passing and failing) with the label source the config names: ``labels:
 ours`` (the file's force-closure SOCP label) or ``labels: da2`` (DA2's released rule on the same
 pairs). Each step draws ``train.pairs_per_object`` pairs of ``train.objects_per_batch`` objects,
@@ -28,17 +28,16 @@ import numpy as np
 import torch
 
 import drake_grasp
-from learning.classifier_config import (
+from learning.classifiers.config import (
     DEFAULT_BACKBONE,
     LABEL_KEYS,
     ClassifierConfig,
     config_from_dict,
     load_config,
 )
-from learning.classifiers import CGDFClassifier, DualPointNetGPD
-from learning.learners import LearnerSpec
-
-REPOSITORY = Path(__file__).resolve().parents[1]
+from learning.classifiers.model import CGDFClassifier, DualPointNetGPD
+from learning.registry import LearnerSpec
+from learning.training.checkpoints import find_checkpoint
 
 
 def label_key(config: ClassifierConfig) -> str:
@@ -48,7 +47,7 @@ def label_key(config: ClassifierConfig) -> str:
 
 def make_dataset(data, config: ClassifierConfig, *, split="train", seed=0, progress=False):
     """The labelled pairs of a data set folder (``PairDataset``)."""
-    from learning.pair_data import PairDataset
+    from learning.data.pairs import PairDataset
 
     return PairDataset(data, config.data, split=split, seed=seed, progress=progress)
 
@@ -169,15 +168,14 @@ def step_losses(model, batch: dict, config: ClassifierConfig):
 
 
 def resolve_backbone(path: str) -> Path:
-    """The backbone checkpoint file: as given, or relative to the repository root.
+    """The backbone checkpoint file (``learning.training.checkpoints.find_checkpoint``).
 
     Raises:
-        FileNotFoundError: neither exists (naming the path and the option that sets it).
+        FileNotFoundError: none (naming the path and the option that sets it).
     """
-    given = Path(path)
-    for candidate in (given, REPOSITORY / given):
-        if candidate.is_file():
-            return candidate
+    found = find_checkpoint(path)
+    if found is not None:
+        return found
     raise FileNotFoundError(
         f"backbone checkpoint {path!r} does not exist; name a CGDF checkpoint with --backbone "
         "(or the config field backbone), e.g. learning/checkpoints/cgdf_small.pt"
@@ -185,7 +183,7 @@ def resolve_backbone(path: str) -> Path:
 
 
 def _backbone_state(config: ClassifierConfig) -> dict:
-    from learning.trainer import read_checkpoint
+    from learning.training.checkpoints import read_checkpoint
 
     state = read_checkpoint(resolve_backbone(cgdf_backbone(config)))
     if state.get("learner", "cgdf") != "cgdf":
@@ -206,8 +204,8 @@ def build_pointnetgpd(config: ClassifierConfig, record: dict) -> DualPointNetGPD
 def build_cgdf_classifier(config: ClassifierConfig, record: dict) -> CGDFClassifier:
     """A fresh CGDF-Classifier: the backbone's architecture from its checkpoint (weights:
     ``prepare_cgdf_classifier`` on a fresh run, the classifier's own state when loading)."""
-    from learning.cgdf_learner import build_model
-    from learning.configs import config_from_dict as cgdf_config
+    from learning.cgdf.config import config_from_dict as cgdf_config
+    from learning.cgdf.spec import build_model
 
     state = _backbone_state(config)
     backbone = build_model(cgdf_config(state["config"]), state["gripper"])
@@ -229,16 +227,23 @@ def adamw(parameters, config: ClassifierConfig) -> torch.optim.Optimizer:
     return torch.optim.AdamW(parameters, lr=config.train.lr, weight_decay=config.train.weight_decay)
 
 
+def describe_batch(config: ClassifierConfig) -> str:
+    """What one step trains on: objects x labelled pairs."""
+    return f"{config.train.objects_per_batch} objects x {config.train.pairs_per_object} pairs"
+
+
 def _spec(name: str, display_name: str, build_model, **hooks) -> LearnerSpec:
     return LearnerSpec(
         name=name,
         display_name=display_name,
+        kind="classifier",
         loss_names=("BCE", "accuracy"),
         dataset_record=dataset_record,
         build_model=build_model,
         draw_step=draw_step,
         step_losses=step_losses,
         make_optimiser=adamw,
+        describe_batch=describe_batch,
         **hooks,
     )
 
@@ -250,6 +255,7 @@ POINTNETGPD_SPEC = _spec(
     load_config=load_pointnetgpd_config,
     config_from_dict=pointnetgpd_config_from_dict,
     make_dataset=make_dataset,
+    config_flags=("labels",),
 )
 CGDF_CLASSIFIER_SPEC = _spec(
     "cgdf-classifier",
@@ -260,4 +266,5 @@ CGDF_CLASSIFIER_SPEC = _spec(
     make_dataset=make_cgdf_classifier_dataset,
     trainable_parameters=head_parameters,
     prepare_model=prepare_cgdf_classifier,
+    config_flags=("labels", "backbone"),
 )

@@ -2,7 +2,8 @@
 
 Presets ``tiny`` (tests), ``small`` (a 2-core CPU, minutes) and ``paper`` (the released sizes
 and schedule, docs/design.md's "Reference parameters"); a YAML file overrides any field of a
-preset through ``learning.configs.update_dataclass``, e.g. the "without the FC head" ablation::
+preset through ``learning.training.configs.update_dataclass``, e.g. the "without the FC head"
+ablation::
 
     preset: small
     fc_head: false
@@ -35,10 +36,10 @@ import math
 import os
 from dataclasses import dataclass, field
 
-from learning.configs import (
-    DataConfig,
-    DiffusionConfig,
-    ModelConfig,
+from learning.cgdf.config import ModelConfig
+from learning.data.config import DataConfig
+from learning.diffusion.schedule import DiffusionConfig
+from learning.training.configs import (
     TrainConfig,
     config_from_mapping,
     load_preset_or_yaml,
@@ -51,7 +52,7 @@ FC_STAGES = ("joint", "after")
 
 @dataclass
 class DAGDiffModelConfig(ModelConfig):
-    """CGDF's sizes (``learning.configs.ModelConfig``) plus DAGDiff's heads.
+    """CGDF's sizes (``learning.cgdf.config.ModelConfig``) plus DAGDiff's heads.
 
     Attributes:
         head_widths: hidden widths of the pair energy, force-closure and collision heads (each
@@ -64,7 +65,7 @@ class DAGDiffModelConfig(ModelConfig):
 
 @dataclass
 class DAGDiffSamplerConfig:
-    """The guided annealed Langevin sampler (``learning.dagdiff_sampler``).
+    """The guided annealed Langevin sampler (``learning.dagdiff.sampler``).
 
     Attributes:
         steps: T, annealing steps (released 200). inner_steps: Langevin steps per annealing
@@ -135,7 +136,7 @@ class DAGDiffConfig:
     """Everything that defines a DAGDiff run. ``preset`` names the base it was made from.
 
     Attributes:
-        data: what the pair data set serves (``learning.data.DataConfig``).
+        data: what the pair data set serves (``learning.data.config.DataConfig``).
         labels: "ours" (the file's force-closure labels) or "da2" (DA2's rule) for the FC head.
         stage: "backbone", "fc" or "collision" (module docstring). backbone: the checkpoint a
             head stage starts from (and freezes).

@@ -1,8 +1,8 @@
 """Generating dual-arm pairs with a DAGDiff checkpoint, written as a generated-grasps file.
 
 The object is a library object (name, dimension seed), a mesh file (with a scale) or a bare
-point cloud, as for CGDF (``learning.generation``); sampling runs in the object's frame W, so
-``drake-grasp evaluate FILE`` scores the pairs where they are. The file holds ``grasps/grasps``
+point cloud, as for CGDF (``learning.generation.objects``); sampling runs in the object's frame W,
+so ``drake-grasp evaluate FILE`` scores the pairs where they are. The file holds ``grasps/grasps``
 (N, 2, 4, 4) and ``grasps/energy`` (N,), no singles.
 """
 
@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 
 import drake_grasp
-from learning.dagdiff_sampler import sample_pairs
-from learning.generation import checkpoint_meta, load_generator, write_generation
-from learning.models import gripper_query_points
-from learning.samplers import energy_filter
-from learning.sampling_chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes, derived_seed
+from learning.cgdf.model import gripper_query_points
+from learning.dagdiff.sampler import sample_pairs
+from learning.diffusion.langevin import energy_filter
+from learning.generation.chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes, derived_seed
+from learning.generation.objects import load_generator
+from learning.generation.output import checkpoint_meta, write_generation
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """DAGDiff: one energy over dual-arm grasp pairs, with force-closure and collision heads (ch. 5).
 
-The model is CGDF's (``learning.models``: the encoder, the time-conditioned feature net, the SDF
+The model is CGDF's (``learning.cgdf.model``: the encoder, the time-conditioned feature net, the SDF
 channel) with three heads on its query-point descriptors:
 
 * pair energy E(X_left, X_right, t): both grasps' descriptors (2 x 30 x 7 = 420 released)
@@ -18,20 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch import nn
 
-from learning.dagdiff_config import DAGDiffModelConfig
-from learning.models import CGDF, gripper_query_points
-
-
-def head(width_in: int, widths: tuple[int, ...]) -> nn.Sequential:
-    """Bias-free Linear + LayerNorm + ELU per hidden width, then Linear to one output."""
-    layers: list[nn.Module] = []
-    for width in widths:
-        layers += [nn.Linear(width_in, width, bias=False), nn.LayerNorm(width), nn.ELU()]
-        width_in = width
-    layers.append(nn.Linear(width_in, 1))
-    return nn.Sequential(*layers)
+from learning.cgdf.model import CGDF, gripper_query_points
+from learning.dagdiff.config import DAGDiffModelConfig
+from learning.networks.heads import mlp_head
 
 
 class DAGDiff(CGDF):
@@ -61,9 +51,9 @@ class DAGDiff(CGDF):
         self.register_buffer("heads_trained", torch.zeros(2, dtype=torch.bool))
         grasp_width = config.query_points * config.feature_out
         # Replaces CGDF's single-grasp energy head: the energy is the pair's.
-        self.energy_head = head(2 * grasp_width, config.head_widths)
-        self.fc_head = head(2 * grasp_width, config.head_widths)
-        self.collision_head = head(grasp_width, config.head_widths)
+        self.energy_head = mlp_head(2 * grasp_width, config.head_widths)
+        self.fc_head = mlp_head(2 * grasp_width, config.head_widths)
+        self.collision_head = mlp_head(grasp_width, config.head_widths)
 
     def set_query_points(self, query_points_G) -> None:
         """Uses other grippers' ((Q, 3), (Q, 3)) query points (generation with --gripper)."""

@@ -1,7 +1,7 @@
 """DAGDiff's guided sampler: annealed Langevin over pairs, then collision refinement (ch. 5).
 
 A pair is diffused in the 12-d coordinates x = [k p_left, w_left, k p_right, w_right]
-(``learning.se3``; one noise level for both grasps). Every step moves x by
+(``learning.diffusion.se3``; one noise level for both grasps). Every step moves x by
 
     delta = -step g + noise eps,   g = w_E dE/dx - w_FC dlogit(p_fc)/dx - w_C dlogit(p_free)/dx
 
@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from learning.configs import DiffusionConfig
-from learning.dagdiff_config import DAGDiffSamplerConfig
-from learning.samplers import FINAL_PHASE, energy_gradient, langevin_update, step_size
-from learning.se3 import nearest_rotation, random_rotations
+from learning.dagdiff.config import DAGDiffSamplerConfig
+from learning.diffusion.langevin import energy_gradient, langevin_update
+from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, step_size
+from learning.diffusion.se3 import nearest_rotation, random_rotations
 
 
 @dataclass(frozen=True)

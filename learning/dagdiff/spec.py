@@ -1,6 +1,6 @@
 """DAGDiff's hooks of the training loop: pair data, collision negatives, losses, stages (ch. 5).
 
-Backbone stage (the released losses): per object K pairs from ``learning.pair_data``, passing
+Backbone stage (the released losses): per object K pairs from ``learning.data.pairs``, passing
 and failing alike (``train.fc_balance`` of them passing), noised in the 12-d pair coordinates
 with one time t per pair; total = denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 +
 fc_weight BCE(FC head on the noisy pair's descriptor at t, the clean pair's label). The FC head
@@ -16,7 +16,7 @@ feature net in eval mode, no gradient through them):
   then the origin moved U(0, 0.02) m along the perturbed y_G, kept where Drake's scene says the
   gripper hits the object). The labels come from ``drake_grasp.scene.GraspScene.single_contacts``
   (each arm with its own gripper), once per object, cached beside the data set like
-  ``learning.data``'s SDF cache (atomic .npz keyed by the file's bytes and the settings).
+  ``learning.data.objects``'s SDF cache (atomic .npz keyed by the file's bytes and the settings).
 
 Every draw of step k, slot j comes from ``np.random.default_rng([seed, k, j])``. One noise
 schedule serves training and sampling (``DiffusionConfig.sigma`` = 0.5): the released DAGDiff
@@ -29,28 +29,31 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
 from torch.nn.functional import binary_cross_entropy_with_logits as bce
 
 import drake_grasp
+from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.files import atomic_output
-from learning.dagdiff import DAGDiff, build_dagdiff
-from learning.dagdiff_config import (
+from learning.dagdiff.config import (
     CollisionNegativesConfig,
     DAGDiffConfig,
     check_config,
     config_from_dict,
     load_config,
 )
-from learning.data import CACHE_FOLDER, augmentation_rotation, file_digest
-from learning.learners import LearnerSpec
-from learning.losses import denoising_loss, sdf_loss
-from learning.pair_data import PairDataset, PairObjectData, balanced_indices, moved_poses
-from learning.samplers import FINAL_PHASE
-from learning.se3 import coordinates_to_poses, noise_std, poses_to_coordinates
+from learning.dagdiff.generate import generate
+from learning.dagdiff.model import DAGDiff, build_dagdiff
+from learning.data.objects import CACHE_FOLDER
+from learning.data.pairs import PairDataset, PairObjectData, balanced_indices
+from learning.data.transforms import augmentation_rotation, moved_poses
+from learning.diffusion.losses import denoising_loss, sdf_loss
+from learning.diffusion.schedule import FINAL_PHASE, noise_std
+from learning.diffusion.se3 import coordinates_to_poses, poses_to_coordinates
+from learning.registry import CHECKPOINTS, LearnerSpec
+from learning.training.checkpoints import find_checkpoint
 
 COLLISION_CACHE_VERSION = 1
 LOSS_NAMES = ("total", "denoising", "SDF", "FC BCE", "collision BCE")
@@ -302,11 +305,12 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
             model sizes or other grippers (naming the fix).
     """
     if config.stage != "backbone":
-        from learning.trainer import checkpoint_learner, read_checkpoint
+        from learning.training.checkpoints import read_checkpoint
+        from learning.training.loop import checkpoint_learner
 
-        path = Path(config.backbone)
-        if not path.is_file():
-            raise FileNotFoundError(f"--backbone {str(path)!r} does not exist")
+        path = find_checkpoint(config.backbone)
+        if path is None:
+            raise FileNotFoundError(f"--backbone {config.backbone!r} does not exist")
         state = read_checkpoint(path)
         if checkpoint_learner(state) != "dagdiff":
             raise ValueError(
@@ -332,9 +336,18 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
             model.heads_trained[0 if config.stage == "fc" else 1] = True
 
 
+def describe_batch(config: DAGDiffConfig) -> str:
+    """What one step of the config's stage trains on."""
+    if config.stage == "collision":
+        grasps = config.collision.grasps_per_object
+        return f"{config.train.objects_per_batch} objects x {grasps} grasps"
+    return f"{config.train.objects_per_batch} objects x {config.train.pairs_per_object} pairs"
+
+
 DAGDIFF_SPEC = LearnerSpec(
     name="dagdiff",
     display_name="DAGDiff",
+    kind="dual-arm",
     loss_names=LOSS_NAMES,
     load_config=load_config,
     config_from_dict=config_from_dict,
@@ -345,4 +358,8 @@ DAGDIFF_SPEC = LearnerSpec(
     step_losses=step_losses,
     trainable_parameters=trainable_parameters,
     prepare_model=prepare_model,
+    describe_batch=describe_batch,
+    config_flags=("labels", "backbone", "stage"),
+    generate=generate,
+    shipped_checkpoint=CHECKPOINTS / "dagdiff_small.pt",
 )

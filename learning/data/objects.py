@@ -33,9 +33,11 @@ import numpy as np
 import torch
 import trimesh
 
+from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import atomic_output
-from learning.configs import DataConfig
+from learning.data.config import DataConfig
+from learning.data.transforms import augmentation_rotation
 
 CACHE_FOLDER = ".learning_cache"
 CACHE_VERSION = 1
@@ -61,15 +63,6 @@ class ObjectData:
     surface: np.ndarray
     sdf_points: np.ndarray
     sdf: np.ndarray
-
-
-def file_digest(path: Path) -> str:
-    """sha256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def dataset_hash(paths: list[Path]) -> str:
@@ -362,18 +355,3 @@ class ObjectDataset(torch.utils.data.Dataset):
             "sdf_points": torch.as_tensor(sdf_points, dtype=torch.float32),
             "sdf": torch.as_tensor(sdf, dtype=torch.float32),
         }
-
-
-def augmentation_rotation(kind: str, rng: np.random.Generator) -> np.ndarray:
-    """(3, 3): identity ("none"), about z by U(0, 2 pi) ("z"), or uniform on SO(3) ("so3")."""
-    if kind == "none":
-        return np.eye(3)
-    if kind == "z":
-        a = rng.uniform(0, 2 * np.pi)
-        c, s = np.cos(a), np.sin(a)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    if kind == "so3":
-        from scipy.spatial.transform import Rotation
-
-        return Rotation.random(random_state=int(rng.integers(2**32))).as_matrix()
-    raise ValueError(f"data.augment must be 'z', 'so3' or 'none', got {kind!r}")

@@ -2,17 +2,17 @@
 
 DAGDiff (chapter 5) and the stability classifiers (chapter 4) learn from pairs, passing and
 failing alike, where CGDF learns from the single grasps of the passing ones
-(``learning.data``). Per object file:
+(``learning.data.objects``). Per object file:
 
 * the labelled pairs ``grasps/grasps`` (N, 2, 4, 4) with our force-closure label (the file's
   ``fc_passing_indices``) and DA2's (``grasps/qualities/da2_force_closure`` where the build
   stored it, ``build --labels da2``; otherwise DA2's rule on the stored contacts, the same
   function: ``drake_grasp.stability.da2.da2_force_closure``), so both label sources sit on the
   same candidate pairs;
-* the file's single grasps, and the surface pool and SDF points of ``learning.data`` (the same
-  cache beside the data set).
+* the file's single grasps, and the surface pool and SDF points of ``learning.data.objects`` (the
+  same cache beside the data set).
 
-Splits are ``learning.data``'s (by object seed and category).
+Splits are ``learning.data.objects``'s (by object seed and category).
 """
 
 from __future__ import annotations
@@ -27,9 +27,8 @@ import torch
 
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.stability.da2 import DA2_QUALITY, da2_force_closure
-from learning.configs import DataConfig
-from learning.data import (
-    augmentation_rotation,
+from learning.data.config import DataConfig
+from learning.data.objects import (
     data_files,
     dataset_hash,
     file_grippers,
@@ -38,6 +37,7 @@ from learning.data import (
     split_name,
     used_files_summary,
 )
+from learning.data.transforms import augmentation_rotation, moved_poses
 
 
 @dataclass
@@ -45,7 +45,7 @@ class PairObjectData:
     """One object's labelled pairs (metres, in the file's frame W).
 
     Attributes:
-        name, category, object_seed, path: as ``learning.data.ObjectData``.
+        name, category, object_seed, path: as ``learning.data.objects.ObjectData``.
         gripper_names: (left, right) gripper models of the pairs.
         pairs: (N, 2, 4, 4) X_WG of every labelled pair. labels: (N,) bool, ours (passes the
             force-closure SOCP). da2_labels: (N,) bool, DA2's rule.
@@ -110,7 +110,7 @@ def da2_labels_of(data, obj) -> np.ndarray:
 
 
 def load_pair_object(path: Path, config: DataConfig) -> PairObjectData:
-    """One file's ``PairObjectData`` (its surface and SDF from ``learning.data``'s cache).
+    """One file's ``PairObjectData`` (its surface and SDF from ``learning.data.objects``'s cache).
 
     Raises:
         ValueError: a file without dual-arm pairs (naming it).
@@ -293,11 +293,3 @@ def balanced_indices(
             else [],
         ]
     ).astype(np.int64)
-
-
-def moved_poses(X_WG: np.ndarray, centre: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Poses (..., 4, 4) in W moved by the draw: X_OG = [R | -R c] X_WG (c the cloud mean)."""
-    X = np.array(X_WG, float, copy=True)
-    X[..., :3, 3] -= centre
-    X[..., :3, :] = R @ X[..., :3, :]
-    return X

@@ -13,7 +13,8 @@ from collections.abc import Callable
 
 import torch
 
-from learning.se3 import coordinates_to_poses, noise_std, poses_to_coordinates
+from learning.diffusion.schedule import noise_std
+from learning.diffusion.se3 import coordinates_to_poses, poses_to_coordinates
 
 EnergyFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 

@@ -147,22 +147,6 @@ def random_rotations(
     return R.to(dtype)
 
 
-def rotations_about_z(angles: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) rotations by ``angles`` (rad) about +z."""
-    c, s = torch.cos(angles), torch.sin(angles)
-    zero, one = torch.zeros_like(c), torch.ones_like(c)
-    return torch.stack([c, -s, zero, s, c, zero, zero, zero, one], -1).unflatten(-1, (3, 3))
-
-
-def noise_std(t: torch.Tensor, sigma: float = 0.5) -> torch.Tensor:
-    """Marginal std of the variance-exploding SDE at time t in (0, 1].
-
-    std(t) = sqrt((s^(2t) - 1) / (2 ln s)) with s = ``sigma`` (0.5 in the released CGDF).
-    """
-    log_sigma = math.log(sigma)
-    return torch.sqrt((torch.exp(2 * t * log_sigma) - 1) / (2 * log_sigma))
-
-
 def nearest_rotation(M: torch.Tensor) -> torch.Tensor:
     """(..., 3, 3) the rotations nearest to M in Frobenius norm (SVD; removes float drift)."""
     U, _, Vh = torch.linalg.svd(M)

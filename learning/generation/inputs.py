@@ -18,7 +18,7 @@ import numpy as np
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from drake_grasp.files import writable_file
 from drake_grasp.objects.mesh_loading import MAX_EXTENT_M
-from learning.samplers import TargetRegion
+from learning.generation.regions import TargetRegion
 
 MIN_CLOUD_SHARE = 0.25
 """A ``--points`` cloud needs at least this share of the model's ``data.num_points``.

@@ -1,11 +1,11 @@
 """Ranking candidate pairs with a stability classifier: the top K per object (thesis 4.4).
 
 A data set file's stored pairs (passing and failing: the candidates) are scored by a classifier
-checkpoint (``learning.classifier_training``), and the K highest scores, ties broken by the
+checkpoint (``learning.classifiers.spec``), and the K highest scores, ties broken by the
 smaller pair index, are written as a generated-grasps file (``drake_grasp.dataset.generated``)
 that ``drake-grasp evaluate`` scores like any method's output::
 
-    from learning.ranking import rank_folder
+    from learning.generation.ranking import rank_folder
     files = rank_folder("runs/gpd_da2/checkpoint.pt", "held_out_instances/", out="top/", k=10)
     # drake-grasp evaluate top/ --json
 
@@ -43,7 +43,7 @@ def top_k(scores: np.ndarray, k: int) -> np.ndarray:
     return np.lexsort((np.arange(len(scores)), -scores))[:k]
 
 
-def object_cloud(surface: np.ndarray, num_points: int, *, seed: int) -> np.ndarray:
+def pool_cloud(surface: np.ndarray, num_points: int, *, seed: int) -> np.ndarray:
     """(num_points, 3) points of a surface pool drawn without replacement with ``seed``."""
     rng = np.random.default_rng(seed)
     return surface[rng.choice(len(surface), num_points, replace=False)]
@@ -56,7 +56,8 @@ def score_pairs(
     """(N,) probabilities that each pair is stable.
 
     Args:
-        model: a classifier (``forward(cloud, pairs)`` -> logits, see ``learning.classifiers``).
+        model: a classifier (``forward(cloud, pairs)`` -> logits, see
+            ``learning.classifiers.model``).
         cloud_W: (P, 3) the object cloud, m, in W. pairs_W: (N, 2, 4, 4) X_WG.
         chunk: pairs per forward pass (memory).
     """
@@ -98,7 +99,7 @@ def rank_file(
 
     Args:
         model, config: a classifier and its config (``learning.load_checkpoint``).
-        obj: the object's ``learning.pair_data.PairObjectData`` (pairs, surface, gripper names).
+        obj: the object's ``learning.data.pairs.PairObjectData`` (pairs, surface, gripper names).
         out: the file to write (``.h5``).
         k: pairs kept (all of them when the file has fewer).
         seed: of the cloud draw and the candidate subset.
@@ -110,7 +111,7 @@ def rank_file(
         their scores (``pairs_energy`` is minus the score: low is good, as for the learners).
     """
     index = candidate_subset(len(obj.pairs), candidates, seed=seed, name=obj.name)
-    cloud = object_cloud(obj.surface, config.data.num_points, seed=seed)
+    cloud = pool_cloud(obj.surface, config.data.num_points, seed=seed)
     scores = score_pairs(model, cloud, obj.pairs[index], device=device)
     meta = {**(meta or {}), "seed": int(seed)}
     return write_ranked(obj, scores, out, k=k, meta=meta, index=index)
@@ -194,8 +195,8 @@ def rank_folder(
     Raises:
         ValueError: a checkpoint that is not of a classifier (naming its learner).
     """
-    from learning.pair_data import PairDataset
-    from learning.trainer import load_checkpoint
+    from learning.data.pairs import PairDataset
+    from learning.training.loop import load_checkpoint
 
     model, config, record = load_checkpoint(checkpoint, device=device)
     learner = record.get("learner", "cgdf")

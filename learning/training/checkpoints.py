@@ -10,7 +10,7 @@ with one line, and the code inside it never runs.
 A checkpoint of the older format that you trust converts once, keeping every tensor bit for
 bit::
 
-    python -m learning.convert_checkpoint OLD.pt NEW.pt
+    python -m learning.training.convert_checkpoint OLD.pt NEW.pt
 """
 
 from __future__ import annotations
@@ -25,11 +25,15 @@ import numpy as np
 import torch
 
 from drake_grasp.files import atomic_output
-from learning.models import MODEL_VERSION
 
-# What every record of ours holds (``learning.trainer.train``'s ``save``).
+# Bumped whenever a change to the modules or the diffusion coordinates makes older checkpoints
+# unloadable or wrong (2: translations scaled by DiffusionConfig.translation_scale).
+MODEL_VERSION = 2
+# What every record of ours holds (``learning.training.loop.train``'s ``save``).
 REQUIRED_FIELDS = ("model", "config", "model_version")
-CONVERT_COMMAND = "python -m learning.convert_checkpoint"
+CONVERT_COMMAND = "python -m learning.training.convert_checkpoint"
+# Relative checkpoint paths may name files from here (``find_checkpoint``).
+REPOSITORY = Path(__file__).resolve().parents[2]
 # torch.save writes a zip archive (since torch 1.6); its older format starts as a pickle does.
 ZIP_MAGIC = b"PK\x03\x04"
 PICKLE_PROTOCOL_OPCODE = b"\x80"
@@ -214,3 +218,16 @@ def first_line(error: BaseException) -> str:
     text = str(error).strip().splitlines()
     first = text[0].split(". ")[0].rstrip(".") if text else ""
     return first or type(error).__name__
+
+
+def find_checkpoint(path: str | os.PathLike) -> Path | None:
+    """The file a config or a flag names as a checkpoint (a backbone), found by the one rule.
+
+    The path as given (absolute, or relative to the working folder), else relative to the
+    repository root (the form of the shipped ones, ``learning/checkpoints/cgdf_small.pt``);
+    None where neither is a file.
+    """
+    for candidate in (Path(path), REPOSITORY / path):
+        if candidate.is_file():
+            return candidate
+    return None

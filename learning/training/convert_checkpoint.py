@@ -1,9 +1,9 @@
-"""``python -m learning.convert_checkpoint OLD.pt NEW.pt``: a trusted old checkpoint as plain data.
+"""``python -m learning.training.convert_checkpoint OLD.pt NEW.pt``: an old checkpoint as data.
 
 Checkpoints written before records were plain data hold numpy arrays and a ``TorchVersion``,
-which ``torch.load(..., weights_only=True)`` refuses; ``learning.checkpoint_files`` then
+which ``torch.load(..., weights_only=True)`` refuses; ``learning.training.checkpoints`` then
 refuses them unread. This converts one you trust (it is unpickled in full) once, every tensor
-kept bit for bit and checked (``learning.checkpoint_files.convert_checkpoint``). NEW may be
+kept bit for bit and checked (``learning.training.checkpoints.convert_checkpoint``). NEW may be
 OLD itself (written atomically). Exit status 0, or 2 with one line on stderr.
 """
 
@@ -17,12 +17,12 @@ from collections.abc import Sequence
 def main(argv: Sequence[str] | None = None) -> int:
     """Converts OLD to NEW; returns the exit status."""
     parser = argparse.ArgumentParser(
-        prog="python -m learning.convert_checkpoint", description=__doc__.splitlines()[0]
+        prog="python -m learning.training.convert_checkpoint", description=__doc__.splitlines()[0]
     )
     parser.add_argument("old", help="the trusted checkpoint (unpickled in full)")
     parser.add_argument("new", help="the plain-data copy (may be OLD itself)")
     args = parser.parse_args(argv)
-    from learning.checkpoint_files import convert_checkpoint, first_line
+    from learning.training.checkpoints import convert_checkpoint, first_line
 
     try:
         out = convert_checkpoint(args.old, args.new)

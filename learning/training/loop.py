@@ -1,7 +1,7 @@
 """The one training loop of every learner: checkpoints, resume, loss curves, distributed steps.
 
 What a learner is (its config, data set, model, batch draw and losses) comes from its
-``learning.learners.LearnerSpec``; the loop, the checkpoint record and loading are the same for
+``learning.registry.LearnerSpec``; the loop, the checkpoint record and loading are the same for
 all of them (CGDF, SE(3)-DiF, DAGDiff, VCGS, the stability classifiers), and the record names
 its learner (``"learner"``).
 
@@ -23,7 +23,7 @@ A run folder is written by one run at a time (rank 0 holds ``drake_grasp.files.f
 and a run never replaces another's checkpoint unless told to (``overwrite``). Ctrl-C (SIGINT,
 one process) ends the step in progress, saves the checkpoint of the steps done, and raises
 ``TrainingInterrupted``; a second Ctrl-C stops at once. Checkpoints are plain data, read with
-``weights_only=True`` (``learning.checkpoint_files``).
+``weights_only=True`` (``learning.training.checkpoints``).
 """
 
 from __future__ import annotations
@@ -45,10 +45,14 @@ import torch
 
 import drake_grasp
 from drake_grasp.files import atomic_output, folder_lock, writable_folder
-from learning.checkpoint_files import read_checkpoint, save_checkpoint
-from learning.configs import update_dataclass
-from learning.learners import learner_spec
-from learning.models import MODEL_VERSION
+from learning.registry import learner_spec
+from learning.training.checkpoints import (
+    MODEL_VERSION,
+    find_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+)
+from learning.training.configs import update_dataclass
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_NAME = "loss_curve.png"
@@ -191,7 +195,7 @@ def train(
         data: data set folder (``drake-grasp build``'s output) or a list of its files.
         out: run folder (``checkpoint.pt``, ``loss_curve.png``, ``config.json``), locked while
             the run writes it.
-        learner: a name of ``learning.learners.LEARNER_SPECS`` ("cgdf", "se3dif", ...).
+        learner: a name of ``learning.registry.LEARNERS`` ("cgdf", "se3dif", ...).
         config: preset name, YAML file or config of the learner (None: ``small``, or the
             checkpoint's when resuming).
         overrides: config fields set on top of ``config`` (nested mappings, as in a YAML file,
@@ -205,8 +209,8 @@ def train(
             ``resume``, such a folder is refused).
         seed: of every draw. device: "cpu", "cuda" or "auto".
         threads: torch CPU threads, set for the process (None: a resumed run's own, else
-            the count the process set, else ``learning.threads.default_threads()``, the free
-            cores split over the run's processes; torch's own default oversubscribes a busy
+            the count the process set, else ``learning.training.threads.default_threads()``, the
+            free cores split over the run's processes; torch's own default oversubscribes a busy
             machine). Recorded as ``threads``.
         progress: tqdm bar on stderr with the loss and the time left.
 
@@ -286,7 +290,7 @@ def train(
             cfg = stored
         else:
             cfg = requested_config()
-        from learning.threads import run_threads
+        from learning.training.threads import run_threads
 
         thread_count = run_threads(threads, recorded=state.get("threads") if state else None)
         torch.set_num_threads(thread_count)
@@ -474,12 +478,10 @@ def backbone_lineage(backbone: str) -> dict | None:
     """
     if not backbone:
         return None
-    path = Path(backbone)
-    if not path.is_file():
-        path = Path(__file__).resolve().parents[1] / backbone
-    if not path.is_file():
+    path = find_checkpoint(backbone)
+    if path is None:
         return None
-    from learning.data import file_digest
+    from drake_grasp.evaluation.cache_keys import file_digest
 
     state = read_checkpoint(path)
     losses = np.asarray(state.get("losses", []), float).reshape(len(state.get("losses", [])), -1)

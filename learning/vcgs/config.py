@@ -3,7 +3,8 @@
 ``tiny`` is for the tests (seconds), ``small`` trains on a CPU in minutes, ``paper`` has the
 sizes of the VCGS paper (Lundell et al., IROS 2023: latent size 4, 6-DOF GraspNet's widths, KL
 weight 0.01; a GPU). A YAML file overrides any field of a preset exactly as for CGDF
-(``learning.configs.update_dataclass``): ``preset: small`` at its top picks the base (``tiny``
+(``learning.training.configs.update_dataclass``): ``preset: small`` at its top picks the base
+(``tiny``
 by default) and the other keys are the fields, e.g.::
 
     preset: small
@@ -17,7 +18,8 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 
-from learning.configs import DataConfig, config_from_mapping, load_preset_or_yaml, named_preset
+from learning.data.config import DataConfig
+from learning.training.configs import config_from_mapping, load_preset_or_yaml, named_preset
 
 
 @dataclass
@@ -59,7 +61,7 @@ class VCGSSamplerConfig:
 
 @dataclass
 class VCGSTrainConfig:
-    """The optimisation (``lr`` ... ``grad_clip`` as ``learning.configs.TrainConfig``).
+    """The optimisation (``lr`` ... ``grad_clip`` as ``learning.training.configs.TrainConfig``).
 
     Attributes:
         lr: Adam learning rate. objects_per_batch: objects per step (each with

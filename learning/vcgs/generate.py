@@ -1,11 +1,11 @@
 """Generating grasps with a trained VCGS checkpoint, written as a generated-grasps file.
 
-The object and its cloud are CGDF's (``learning.generation.generation_object``: a library
+The object and its cloud are CGDF's (``learning.generation.objects.generation_object``: a library
 object, a mesh or a bare cloud, ``data.num_points`` surface points drawn with the seed). The
 cloud is centred on its mean for the model (as in training) and the grasps are moved back, so
 the poses written are X_WG of the object where it is. A target region (CGDF's forms,
-``learning.samplers.parse_target_region``) becomes the cloud's mask (each region point marks
-its nearest cloud point); without one the mask is all ones. Per mask, z ~ N(0, I) decodes
+``learning.generation.regions.parse_target_region``) becomes the cloud's mask (each region point
+marks its nearest cloud point); without one the mask is all ones. Per mask, z ~ N(0, I) decodes
 ceil(n / keep_fraction) grasps and the evaluator keeps the best n; the stored energy is the
 negated evaluator logit (low: good, as CGDF's energies). Pairs as CGDF's: by the farthest-region
 rule (``farthest_region_pairs``) over 2 n grasps, or one region per arm (``region_pairs``).
@@ -14,75 +14,18 @@ rule (``farthest_region_pairs``) over 2 n grasps, or one region per arm (``regio
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
-import torch
 
 import drake_grasp
-from learning.generation import (
-    GenerationResult,
-    checkpoint_meta,
-    load_generator,
-    region_parts,
-    single_arm_result,
-)
-from learning.generation_inputs import check_grippers
-from learning.samplers import TargetRegion
-from learning.sampling_chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
-from learning.se3 import nearest_rotation
-from learning.vcgs import VCGS, sample, sample_count
-from learning.vcgs_training import region_mask
-
-
-def sample_vcgs(
-    model: VCGS,
-    cloud: np.ndarray,
-    n: int,
-    *,
-    keep_fraction: float,
-    seed: int,
-    part: np.ndarray | None = None,
-    chunk: int = DEFAULT_CHUNK,
-    progress: Callable[[int], None] | None = None,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """n grasps on a cloud, on a part where given, the evaluator's best of those decoded.
-
-    Args:
-        model: a VCGS in eval mode. cloud: (P, 3) in W, m. keep_fraction: the evaluator keeps
-            this share of ceil(n / keep_fraction) decoded grasps. seed: of z (one stream
-            through the chunks).
-        part: (K, 3) target region in W (None: the all-ones mask).
-        chunk: grasps decoded at once. progress: called with each chunk's size when done.
-
-    Returns:
-        (X_WG (n, 4, 4) float64 with exact rotations, energy (n,) the negated logits, the
-        number decoded), best first.
-    """
-    device = next(model.parameters()).device
-    cloud = np.asarray(cloud, float)
-    mask = np.ones(len(cloud)) if part is None else region_mask(cloud, np.asarray(part, float))
-    centre = cloud.mean(0)
-    cloud_t = torch.as_tensor(cloud - centre, dtype=torch.float32, device=device)
-    mask_t = torch.as_tensor(mask, dtype=torch.float32, device=device)
-    count = sample_count(n, keep_fraction)
-    generator = torch.Generator().manual_seed(int(seed))
-    X_chunks, logit_chunks = (
-        [torch.zeros(0, 4, 4, dtype=torch.float64)],
-        [torch.zeros(0, dtype=torch.float64)],
-    )
-    for size in chunk_sizes(count, chunk):
-        X, logits = sample(model, cloud_t, mask_t, size, generator=generator, chunk=chunk)
-        X_chunks.append(X.cpu().double())
-        logit_chunks.append(logits.cpu().double())
-        if progress is not None:
-            progress(size)
-    X, logits = torch.cat(X_chunks), torch.cat(logit_chunks)
-    order = torch.argsort(-logits, stable=True)[:n]
-    X, logits = X[order], logits[order]
-    X[:, :3, :3] = nearest_rotation(X[:, :3, :3])
-    X[:, :3, 3] += torch.as_tensor(centre)
-    return X.numpy(), -logits.numpy(), count
+from learning.generation.chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
+from learning.generation.inputs import check_grippers
+from learning.generation.objects import load_generator
+from learning.generation.output import GenerationResult, checkpoint_meta
+from learning.generation.regions import TargetRegion
+from learning.generation.single_arm import region_parts, single_arm_result
+from learning.vcgs.sampler import sample_count, sample_vcgs
 
 
 def generate(

@@ -32,21 +32,19 @@ Dropped: VCGS's PointNet++ set abstraction (a plain PointNet here, the same at e
 6-DOF GraspNet's evaluator-gradient refinement of the samples. Lengths enter the networks times
 ``model.input_scale`` (10 per m). The paper's KL weight 0.01 collapses the posterior on small
 data and short runs (z unused: one mean grasp per region), hence 0.001 / 0.003 in the tiny /
-small presets (``learning.vcgs_config``).
+small presets (``learning.vcgs.config``).
 
 Frames: the cloud, the grasps and the mask are in the cloud's frame with its mean at the origin
-(``learning.vcgs_training`` centres them, ``learning.vcgs_generation`` undoes it). Units: m.
+(``learning.vcgs.spec`` centres them, ``learning.vcgs.generate`` undoes it). Units: m.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import torch
 from torch import nn
 
-from learning.vcgs_config import VCGSModelConfig
+from learning.vcgs.config import VCGSModelConfig
 
 GRASP_FEATURES = 9  # translation (3) and the 6-D rotation (the first two columns of R)
 
@@ -220,42 +218,3 @@ def vcgs_losses(model: VCGS, batch: dict, *, kl_weight: float, evaluator_weight:
     evaluator = nn.functional.binary_cross_entropy_with_logits(logits, labels.to(logits))
     total = reconstruction + kl_weight * kl + evaluator_weight * evaluator
     return total, reconstruction, kl, evaluator
-
-
-def sample(
-    model: VCGS,
-    cloud: torch.Tensor,
-    mask: torch.Tensor,
-    n: int,
-    *,
-    generator: torch.Generator,
-    chunk: int = 256,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """n grasps decoded from z ~ N(0, I) on one cloud, with their evaluator logits.
-
-    Args:
-        cloud: (P, 3) in the cloud's frame (mean at the origin), m. mask: (P,) 0/1.
-        generator: CPU generator of z (same seed, same samples).
-        chunk: grasps decoded at once (bounds the (chunk, P, width) activations).
-
-    Returns:
-        (X (n, 4, 4), logits (n,)), on the model's device.
-    """
-    z = torch.randn(n, model.config.latent_dim, generator=generator).to(cloud)
-    X_parts, logit_parts = [], []
-    with torch.no_grad():
-        for start in range(0, n, chunk):
-            z_chunk = z[start : start + chunk][None]
-            X = model.decode(cloud[None], mask[None], z_chunk)
-            X_parts.append(X[0])
-            logit_parts.append(model.score(cloud[None], mask[None], X)[0])
-    if not X_parts:
-        return torch.zeros(0, 4, 4), torch.zeros(0)
-    return torch.cat(X_parts), torch.cat(logit_parts)
-
-
-def sample_count(n: int, keep_fraction: float) -> int:
-    """Grasps to decode so that ``keep_fraction`` of them is n (at least n)."""
-    if not 0 < keep_fraction <= 1:
-        raise ValueError(f"sampler.keep_fraction must be in (0, 1], got {keep_fraction}")
-    return max(n, math.ceil(n / keep_fraction - 1e-9))

@@ -1,15 +1,15 @@
 """VCGS's hooks of the training loop: the region draw, the model, the losses (``VCGS_SPEC``).
 
-VCGS learns the same single-arm positives as CGDF (``learning.data.ObjectDataset``: the learned
-gripper's poses in each file's force-closure pairs). A draw of an object:
+VCGS learns the same single-arm positives as CGDF (``learning.data.objects.ObjectDataset``: the
+learned gripper's poses in each file's force-closure pairs). A draw of an object:
 
 * ``data.num_points`` points of the object's surface pool;
 * with probability ``train.unconstrained_fraction`` the all-ones mask and targets from all
   positives; otherwise a region: the ``sampler.part_points`` cloud points nearest a seed
-  (``learning.samplers.TargetRegion``, CGDF's part), the seed a random cloud point, or, where no
-  positive is on that region, the centre of a random positive; the mask marks the region and
-  the targets are the positives on it (centre within the TG threshold, 6 cm, of a region point:
-  ``learning.samplers.on_region``, the rule the evaluator scores with);
+  (``learning.generation.regions.TargetRegion``, CGDF's part), the seed a random cloud point, or,
+  where no positive is on that region, the centre of a random positive; the mask marks the region
+  and the targets are the positives on it (centre within the TG threshold, 6 cm, of a region point:
+  ``learning.generation.regions.on_region``, the rule the evaluator scores with);
 * ``data.grasps_per_object`` targets drawn with replacement, as many evaluator negatives
   (targets perturbed by ``train.negative_*_std``; in constrained draws half of them positives
   off the region where there are any), and the VAE's reparametrisation noise;
@@ -25,11 +25,14 @@ from scipy.spatial.transform import Rotation
 import drake_grasp
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from drake_grasp.poses import grasp_centers
-from learning.data import ObjectDataset, augmentation_rotation
-from learning.learners import LearnerSpec
-from learning.samplers import TargetRegion, on_region
-from learning.vcgs import VCGS, gripper_control_points, vcgs_losses
-from learning.vcgs_config import VCGSConfig, config_from_dict, load_config
+from learning.cgdf.spec import describe_batch
+from learning.data.objects import ObjectDataset
+from learning.data.transforms import augmentation_rotation
+from learning.generation.regions import TargetRegion, on_region, region_mask
+from learning.registry import CHECKPOINTS, LearnerSpec
+from learning.vcgs.config import VCGSConfig, config_from_dict, load_config
+from learning.vcgs.generate import generate
+from learning.vcgs.model import VCGS, gripper_control_points, vcgs_losses
 
 
 class VCGSDataset(ObjectDataset):
@@ -42,14 +45,6 @@ class VCGSDataset(ObjectDataset):
         super().__init__(data, config.data, **kwargs)
         self.tcp_offset = float(drake_grasp.load_gripper(self.gripper).tcp_offset)
         self.centres = [grasp_centers(o.grasps, self.tcp_offset) for o in self.objects]
-
-
-def region_mask(cloud: np.ndarray, part: np.ndarray) -> np.ndarray:
-    """(P,) float 0/1: the cloud points of a part (each part point marks its nearest point)."""
-    nearest = np.argmin(np.linalg.norm(part[:, None] - cloud[None], axis=-1), axis=1)
-    mask = np.zeros(len(cloud))
-    mask[nearest] = 1.0
-    return mask
 
 
 def perturbed(X: np.ndarray, rng: np.random.Generator, config: VCGSConfig) -> np.ndarray:
@@ -141,6 +136,7 @@ def build_model(config: VCGSConfig, record: dict) -> VCGS:
 VCGS_SPEC = LearnerSpec(
     name="vcgs",
     display_name="VCGS",
+    kind="single-arm",
     loss_names=("total", "reconstruction", "KL", "evaluator"),
     load_config=load_config,
     config_from_dict=config_from_dict,
@@ -149,4 +145,7 @@ VCGS_SPEC = LearnerSpec(
     build_model=build_model,
     draw_step=draw_step,
     step_losses=step_losses,
+    describe_batch=describe_batch,
+    generate=generate,
+    shipped_checkpoint=CHECKPOINTS / "vcgs_small.pt",
 )

@@ -1,0 +1,54 @@
+"""The noise schedule of the SE(3) diffusion, shared by training and sampling.
+
+The variance-exploding SDE's marginal std(t) (``noise_std``) sets the training noise of the
+denoising loss and, through ``step_size``, the Langevin step of the released annealing schedule
+(thesis eq. 3.9): for annealing step i of T, phase = (T - i) / T + ``FINAL_PHASE`` and
+c = base_step std(phase)^2 / std(``FINAL_PHASE``)^2. One owner, so training and sampling cannot
+disagree (the role of diffusers' scheduler beside its pipeline).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+# The last annealing phase, where the fit steps run and the final energies are read.
+FINAL_PHASE = 1e-3
+
+
+@dataclass
+class DiffusionConfig:
+    """Noise schedule shared by training and sampling (one owner, so they cannot disagree).
+
+    Attributes:
+        sigma: s of std(t) = sqrt((s^(2t) - 1) / (2 ln s)).
+        t_min: smallest training time.
+        translation_scale: k, 1/m: the diffusion runs in [k p, w], so std(t) is in units of
+            1/k m. The released code multiplies every length by 8; here only the diffusion's
+            coordinates are scaled (the encoder and the SDF stay metric). With k = 8 the
+            final phase's std(1e-3) is 4 mm, not 3 cm: the precision of a grasp on a 5 mm wall.
+    """
+
+    sigma: float = 0.5
+    t_min: float = 1e-5
+    translation_scale: float = 8.0
+
+
+def noise_std(t: torch.Tensor, sigma: float = 0.5) -> torch.Tensor:
+    """Marginal std of the variance-exploding SDE at time t in (0, 1].
+
+    std(t) = sqrt((s^(2t) - 1) / (2 ln s)) with s = ``sigma`` (0.5 in the released CGDF).
+    """
+    log_sigma = math.log(sigma)
+    return torch.sqrt((torch.exp(2 * t * log_sigma) - 1) / (2 * log_sigma))
+
+
+def step_size(phase: float, sampler, diffusion: DiffusionConfig) -> float:
+    """Langevin step c at a phase: base_step std(phase)^2 / std(1e-3)^2.
+
+    ``sampler``: any sampler config with ``base_step``.
+    """
+    std = noise_std(torch.tensor([phase, FINAL_PHASE], dtype=torch.float64), diffusion.sigma)
+    return float(sampler.base_step * (std[0] / std[1]) ** 2)

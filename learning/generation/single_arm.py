@@ -1,0 +1,134 @@
+"""What the single-arm generators (CGDF, SE(3)-DiF, VCGS) share: regions, the draw, pairing.
+
+Pairs: 2 n singles are sampled (n on each of two regions) and paired, each single used once;
+where they hold fewer than n collision-free pairs, the shortfall and its reason are stated (the
+result's ``shortfall``, printed by the command, and ``meta/config``'s pairs_asked / pairs_made
+/ pairs_short), never silent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from learning.generation.inputs import check_region
+from learning.generation.objects import GenerationObject
+from learning.generation.output import GenerationResult, write_generation
+from learning.generation.pairs import farthest_region_pairs, region_pairs
+from learning.generation.regions import target_regions
+
+
+def region_parts(
+    target_region, cloud: np.ndarray, *, part_points: int, pairs: bool, n: int
+) -> tuple[list[np.ndarray], int]:
+    """The target parts of a single-arm generator's ``target_region`` and the samples per part.
+
+    Returns:
+        (parts: 0, 1 or 2 (K, 3) point sets in W, samples to draw for each part (or for the whole
+        object): n, or 2 n where one set of samples must give n pairs).
+
+    Raises:
+        ValueError: two regions without ``pairs``; more than two (``target_regions``).
+    """
+    regions = target_regions(target_region)
+    if len(regions) == 2 and not pairs:
+        raise ValueError("two target regions (one per arm) need --pairs")
+    for region in regions:
+        check_region(region, cloud)
+    parts = [region.part(cloud, part_points) for region in regions]
+    return parts, n if len(parts) == 2 else (2 * n if pairs else n)
+
+
+Draw = Callable[[], tuple[list[np.ndarray], list[np.ndarray], int]]
+"""A single-arm generator's sampling: () -> (X_WG (M_i, 4, 4) and energies (M_i,) of each
+part's kept samples, chains run)."""
+
+
+def single_arm_result(
+    draw: Draw,
+    parts: list[np.ndarray],
+    *,
+    source: GenerationObject,
+    gripper,
+    n: int,
+    pairs: bool,
+    regions: int,
+    out,
+    meta: dict,
+) -> GenerationResult:
+    """A single-arm generator's result: its samples, the pairs where asked, the file written.
+
+    Args:
+        draw: samples the request (``Draw``). parts: the 0, 1 or 2 target parts (stored in
+            the file). n: pairs asked (with ``pairs``).
+        meta: the generator's ``meta/config``; it gains kept, sampled, regions, the pairing,
+            and with ``pairs`` pairs_asked, pairs_made and pairs_short (why fewer, or null).
+    """
+    X_parts, energy_parts, sampled = draw()
+    pair_X = pair_energy = shortfall = None
+    if pairs:
+        pair_X, pair_energy = pair_singles(
+            X_parts, energy_parts, source.cloud, gripper, n, regions=regions
+        )
+        if len(pair_X) < n:
+            kept = sum(len(X) for X in X_parts)
+            where = "across the two regions" if len(parts) == 2 else f"among {regions} regions"
+            shortfall = (
+                f"only {len(pair_X)} of {n} pairs: the {kept} grasps kept of {sampled} sampled "
+                f"hold no more pairs {where} whose grippers do not collide (each grasp is used "
+                "once); ask for more, or try another --sample-seed"
+            )
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
+    part = np.concatenate(parts) if parts else None
+    result = GenerationResult(
+        X, energy, pair_X, pair_energy, source.cloud, part, None, shortfall=shortfall
+    )
+    if out is not None:
+        meta = meta | {
+            "kept": len(X),
+            "sampled": int(sampled),
+            "regions": len(parts),
+            "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
+        }
+        if pairs:
+            meta |= {"pairs_asked": int(n), "pairs_made": len(pair_X), "pairs_short": shortfall}
+        result.path = write_generation(
+            out,
+            source,
+            (gripper.name, gripper.name),
+            meta,
+            singles=X,
+            singles_energy=energy,
+            pairs=pair_X,
+            pairs_energy=pair_energy,
+            target_regions=parts,
+        )
+    return result
+
+
+def pair_singles(
+    X_parts: list[np.ndarray],
+    energy_parts: list[np.ndarray],
+    cloud: np.ndarray,
+    gripper,
+    count: int,
+    *,
+    regions: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dual-arm pairs of a single-arm learner's samples (same gripper on both arms).
+
+    Args:
+        X_parts: (M_i, 4, 4) X_WG of each target region's samples (two regions: one per arm,
+            paired across them by summed energy), or one array (pairs by the farthest-region
+            heuristic over ``regions`` regions). energy_parts: their (M_i,) energies.
+        cloud: (P, 3) the object cloud, m in W. gripper: the ``GripperSpec``. count: pairs.
+
+    Returns:
+        (pairs (N, 2, 4, 4), pair energies (N,)), N <= count.
+    """
+    X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
+    if len(X_parts) == 2:
+        in_left = np.arange(len(X)) < len(X_parts[0])
+        return region_pairs(X, energy, in_left, (gripper, gripper), count)
+    return farthest_region_pairs(X, energy, cloud, (gripper, gripper), count, regions=regions)

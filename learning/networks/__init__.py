@@ -1,0 +1,1 @@
+"""Network blocks the learners share: the point-cloud encoders and the descriptor head."""

@@ -1,0 +1,1 @@
+"""The one training loop of every learner, its checkpoints, config loading and torch threads."""
