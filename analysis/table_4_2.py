@@ -52,10 +52,11 @@ ROOT = Path(__file__).resolve().parent.parent
 METRICS = ("fce", "gsr")
 LABEL_COLUMNS = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
 DESCRIBED = {"DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes"}
+# --ckpt names one or several runs: CKPT, or CKPT_1, CKPT_2, ...
 DESCRIBED |= {
-    f"CKPT_{k}": "a classifier run (`drake-grasp train pointnetgpd|cgdf-classifier --labels "
+    name: "a classifier run (`drake-grasp train pointnetgpd|cgdf-classifier --labels "
     "ours|da2`; learner and labels are read from it)"
-    for k in range(1, 9)
+    for name in ["CKPT", *(f"CKPT_{k}" for k in range(1, 9))]
 }
 
 
