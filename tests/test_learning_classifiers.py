@@ -64,6 +64,11 @@ def tiny(**changes):
 
 
 def accuracy_on_all_pairs(model, obj, labels, num_points: int) -> float:
+    return float(np.mean(predictions_on_all_pairs(model, obj, num_points) == labels))
+
+
+def predictions_on_all_pairs(model, obj, num_points: int) -> np.ndarray:
+    """The model's label (logit > 0) of every pair of the object, on a seeded cloud."""
     rng = np.random.default_rng(7)
     cloud = obj.surface[rng.choice(len(obj.surface), num_points, replace=False)]
     centre = cloud.mean(0)
@@ -74,13 +79,20 @@ def accuracy_on_all_pairs(model, obj, labels, num_points: int) -> float:
             torch.as_tensor(cloud - centre, dtype=torch.float32)[None],
             torch.as_tensor(pairs, dtype=torch.float32)[None],
         )[0].numpy()
-    return float(np.mean((logits > 0) == labels))
+    return logits > 0
+
+
+# DA2's label asks only that the pair's unit normals and their moments nearly cancel, which the
+# resultant normals of pressed patches do on almost every antipodal pinch: on bar_s0 it passes
+# all 192 pairs, on bar_s1 197 of 220. So the tests that need both classes of both sources read
+# bar_s1.
+BOTH_CLASSES = "bar_s1.h5"
 
 
 def test_the_tiny_data_set_disagrees_between_label_sources(data):
-    _, ours, da2 = file_labels(data / "bar_s0.h5")
-    # Both sources have both classes on bar_s0, and they disagree on many pairs: a model
-    # trained on one cannot be mistaken for one trained on the other.
+    _, ours, da2 = file_labels(data / BOTH_CLASSES)
+    # Both sources have both classes, and they disagree on many pairs: a model trained on one
+    # cannot be mistaken for one trained on the other.
     assert ours.any() and (~ours).any() and da2.any() and (~da2).any()
     assert (ours != da2).sum() > 50
 
@@ -92,7 +104,7 @@ def test_pointnetgpd_reaches_high_training_accuracy(data, tmp_path):
         learner="pointnetgpd",
         config="tiny",
         overrides=OVERRIDES,
-        steps=500,
+        steps=1000,
         progress=False,
     )
     model, config, record = load_checkpoint(result.checkpoint, learner="pointnetgpd")
@@ -100,7 +112,11 @@ def test_pointnetgpd_reaches_high_training_accuracy(data, tmp_path):
     dataset = make_dataset(data, config, split="all")
     for obj in dataset.objects:
         _, ours, _ = file_labels(obj.path)
-        assert accuracy_on_all_pairs(model, obj, ours, config.data.num_points) >= 0.9, obj.name
+        # About 1 pair in 10 passes, so accuracy alone would credit a model that says "fails"
+        # everywhere: each class must be recognised. (Measured on this data set: 500 steps
+        # give 0.84-0.95 of the failing pairs, 1000 steps 0.98-0.99, 2000 steps all.)
+        predicted = predictions_on_all_pairs(model, obj, config.data.num_points)
+        assert predicted[ours].mean() >= 0.9 and (~predicted[~ours]).mean() >= 0.9, obj.name
 
 
 def test_cgdf_classifier_learns_a_separable_labelling_on_a_frozen_backbone(data):
@@ -119,7 +135,9 @@ def test_cgdf_classifier_learns_a_separable_labelling_on_a_frozen_backbone(data)
     optimiser = torch.optim.Adam(spec.trainable_parameters(model, config), lr=config.train.lr)
     model.train()
     assert not model.backbone.training  # its dropout stays off
-    for step in range(150):
+    # Accuracy on bar_s0 / bar_s1 after 150 steps 0.89 / 0.87, 300: 0.95 / 0.87, 375: 0.97 /
+    # 0.93, 450: 0.97 / 0.93 (the pairs of this data set, measured).
+    for step in range(400):
         batch = draw_step(dataset, config, 0, step, np.arange(2))
         loss = step_losses(model, batch, config)[0]
         optimiser.zero_grad()
@@ -163,7 +181,7 @@ def test_cgdf_classifier_run_keeps_the_backbone_and_trains_the_head(data, tmp_pa
 def test_the_batch_target_is_the_chosen_label_source(data, labels):
     config = tiny(labels=labels)
     dataset = make_dataset(data, config, split="all")
-    pairs, ours, da2 = file_labels(data / "bar_s0.h5")
+    pairs, ours, da2 = file_labels(data / BOTH_CLASSES)
     reference = {"ours": ours, "da2": da2}[labels]
     other = {"ours": da2, "da2": ours}[labels]
     targets, others = [], []
@@ -174,7 +192,7 @@ def test_the_batch_target_is_the_chosen_label_source(data, labels):
                 batch["pairs"][b].numpy(), batch["target"][b].numpy(), strict=True
             ):
                 found = matching_pair(pairs, X_OG)
-                if found is None:  # a pair of bar_s1
+                if found is None:  # a pair of bar_s0
                     continue
                 targets.append(target == reference[found])
                 others.append(target == other[found])
