@@ -95,6 +95,28 @@ def com_distance(source, X_WG: np.ndarray, spec_offsets) -> np.ndarray:
     return np.linalg.norm(a + s[:, None] * d - com, axis=1)
 
 
+def model_labels(
+    source, X_WG: np.ndarray, models: list[ContactModel], step_peak: float, prefix: str
+) -> dict[str, np.ndarray]:
+    """{name: (N,) label} of the pairs X_WG under each contact model on pressed-patch contacts,
+    the tilt limited to the rotation the lift tolerates over `step_peak`."""
+    if not len(X_WG):
+        return {f"{prefix}, {model.name}": np.zeros(0, bool) for model in models}
+    scene = GraspScene(source.obj, source.gripper_names)
+    c = scene.contacts(X_WG)
+    physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
+    tolerance = LiftConfig()
+    distance = com_distance(source, X_WG, [g.tcp_offset for g in scene.grippers])
+    theta = np.minimum(
+        tolerance.rotation_tolerance, tolerance.translation_tolerance / np.maximum(distance, 1e-9)
+    )
+    patches = pair_patches(scene, X_WG, theta / step_peak)
+    return {
+        f"{prefix}, {model.name}": model_stable(c.points, c.normals, physics, model, patches)
+        for model in models
+    }
+
+
 def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:
     """(N,) flags of the pairs: a vertical pinch, the com far from the grasps' line."""
     vertical = (np.abs(X_WG[:, :, 2, 0]) > VERTICAL_COSINE).any(axis=1)
@@ -147,26 +169,10 @@ def main(argv: list[str] | None = None) -> int:
                     stable = gripper_sum_stable(c.points, c.normals, physics)
                 labels[name] = stable
         if args.models:
-            scene = GraspScene(source.obj, source.gripper_names)
-            c = scene.contacts(X_WG)
-            physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
-            tolerance = LiftConfig()
-            offsets = [g.tcp_offset for g in scene.grippers]
-            theta = (
-                np.minimum(
-                    tolerance.rotation_tolerance,
-                    tolerance.translation_tolerance
-                    / np.maximum(com_distance(source, X_WG, offsets), 1e-9),
-                )
-                / args.step_peak
-            )
-            patches = pair_patches(scene, X_WG, theta)
-            for model in args.models:
-                labels[f"pressed, {model.name}"] = model_stable(
-                    c.points, c.normals, physics, model, patches
-                )
+            labels.update(model_labels(source, X_WG, args.models, args.step_peak, "pressed"))
         if args.closed_pose:
-            c = GraspScene(source.obj, source.gripper_names).contacts(closed_poses(source, X_WG))
+            X_OG = closed_poses(source, X_WG)
+            c = GraspScene(source.obj, source.gripper_names).contacts(X_OG)
             # Where the closing pushed the object out of a gripper's reach, no label can hold.
             found = c.found.all(axis=1)
             stable = np.zeros(len(X_WG), bool)
@@ -175,6 +181,13 @@ def main(argv: list[str] | None = None) -> int:
                     c.points[found], c.normals[found], source.obj, physics=physics
                 ).stable
             labels["pressed at closed pose, finger"] = stable
+            if args.models:
+                closed = model_labels(
+                    source, X_OG[found], args.models, args.step_peak, "pressed at closed pose"
+                )
+                for name, value in closed.items():
+                    labels[name] = np.zeros(len(X_WG), bool)
+                    labels[name][found] = value
         flags = kinds(source, X_WG, [g.tcp_offset for g in scene.grippers], args.far_com)
         for i in range(len(index)):
             rows.append(
