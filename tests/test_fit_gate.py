@@ -1,0 +1,104 @@
+"""The fit gate (issue 25, item 1): its verdict, its zero-score loss, and a tiny CGDF that learns.
+
+The tiny CGDF (``preset: tiny``) trained 400 steps on one object learns part of the score at
+large t: measured on the library bar (seed 0, the learners' tiny data set), the loss ratio to a
+zero score in 0.1 <= t < 1 went 1.000 (untrained) -> 0.993 (100 steps) -> 0.941 (200) -> 0.933
+(300) -> 0.889 (400) -> 0.872 (600), while t < 0.01 stayed at 0.996-1.000 and the tiny sampler
+(6 annealing steps) closed 0 of 64 samples at every step count: at this size the loss, not the
+samples, is the gate's signal of learning.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from learning.diffusion.losses import denoising_loss
+from learning.fit_gate import (
+    T_BANDS,
+    CheckpointFit,
+    FitGate,
+    LossBand,
+    SampleScore,
+    fit_gate,
+    gate_objects,
+    zero_score_loss,
+)
+from learning.training.loop import train
+
+
+def _fit(closing: int, singles: int = 10, pairs: int = 0, colliding: int = 0, seconds=0.0):
+    score = SampleScore("box", singles, closing, pairs, colliding)
+    return CheckpointFit("ckpt", 0, seconds, [score], None)
+
+
+def test_the_verdict_holds_over_the_last_three_checkpoints_only():
+    good, bad = _fit(9), _fit(7)
+    assert FitGate("cgdf", "single-arm", [bad, good, good, good], ["box"], 10, 0).passed
+    # One lucky checkpoint, or a late drop, is not a fit.
+    assert not FitGate("cgdf", "single-arm", [bad, bad, good], ["box"], 10, 0).passed
+    assert not FitGate("cgdf", "single-arm", [good, good, good, bad], ["box"], 10, 0).passed
+    # 8 of 10 is the threshold itself (>= 80 %).
+    assert FitGate("cgdf", "single-arm", [_fit(8)], ["box"], 10, 0).passed
+
+
+def test_a_dual_arm_learner_is_judged_by_its_pair_collision_rate():
+    clear_pairs = _fit(2, singles=20, pairs=10, colliding=1)  # few singles close, GCR 10 %
+    colliding_pairs = _fit(20, singles=20, pairs=10, colliding=2)
+    assert FitGate("dagdiff", "dual-arm", [clear_pairs], ["box"], 10, 0).passed
+    assert not FitGate("dagdiff", "dual-arm", [colliding_pairs], ["box"], 10, 0).passed
+
+
+def test_the_zero_score_loss_is_the_denoising_loss_of_a_constant_energy():
+    generator = torch.Generator().manual_seed(0)
+    t = torch.rand(3, 5, generator=generator) * 0.5 + 1e-3
+    z = torch.randn(3, 5, 6, generator=generator)
+    X = torch.eye(4).repeat(3, 5, 1, 1)
+    X[..., :3, 3] = torch.randn(3, 5, 3, generator=generator)
+
+    def constant(X_WG, t):
+        return 0.0 * X_WG[..., 0, 3]  # depends on the pose, so autograd has a path: gradient 0
+
+    expected = denoising_loss(constant, X, sigma=0.5, t=t, z=z, translation_scale=8.0)
+    assert float(zero_score_loss(t, z, 0.5)) == pytest.approx(float(expected.detach()), rel=1e-5)
+    band = LossBand(1e-3, 1e-2, model=0.5, zero=2.0, examples=15)
+    assert band.ratio == 0.25 and band.label == "0.001 <= t < 0.01"
+
+
+def test_a_tiny_cgdf_trained_on_one_object_learns_the_score_the_untrained_one_lacks(
+    bar_learning_data, tmp_path
+):
+    files = [bar_learning_data / "bar_s0.h5"]
+    config = tmp_path / "tiny.yaml"
+    config.write_text("preset: tiny\n")
+    checkpoints = []
+    for steps in (0, 400):
+        run = train(
+            files,
+            out=tmp_path / "run",
+            config=str(config),
+            steps=steps,
+            seed=0,
+            resume=steps > 0,
+            threads=1,
+            progress=False,
+        )
+        checkpoints.append(shutil.copy(run.checkpoint, tmp_path / f"step_{steps}.pt"))
+    objects = gate_objects(files)
+    assert [(o.name, o.category, o.object_seed) for o in objects] == [("bar_s0", "bar", 0)]
+    # Given newest first: the gate orders checkpoints by training time.
+    gate = fit_gate("cgdf", checkpoints[::-1], objects, n=16, loss_batches=8)
+    untrained, trained = gate.checkpoints
+    assert (untrained.step, trained.step) == (0, 400)
+    assert untrained.singles == trained.singles == 16
+    assert not gate.passed  # the tiny sampler does not close (module docstring)
+    assert [(b.t_low, b.t_high) for b in trained.bands[1:]] == list(T_BANDS)
+    # Same batches and same t for every checkpoint: the zero-score rows are identical.
+    assert [b.zero for b in untrained.bands] == [b.zero for b in trained.bands]
+    large_t = -1  # 0.1 <= t < 1
+    assert untrained.bands[large_t].ratio == pytest.approx(1.0, abs=0.01)
+    assert trained.bands[large_t].ratio < 0.95
+    assert np.isfinite(gate.to_dict()["checkpoints"][1]["bands"][large_t]["ratio"])
