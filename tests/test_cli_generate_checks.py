@@ -214,12 +214,21 @@ def test_fewer_pairs_than_asked_are_said_in_the_result_and_the_file(tmp_path):
     source = GenerationObject(np.asarray(cloud), "bar_s0", "bar", 0, "bar", 1.0)
     X = np.repeat(np.eye(4)[None], 4, axis=0)  # four copies of one grasp: every pair collides
 
-    def draw():
-        return [X], [np.zeros(4)], 4
+    def sample_part(part, seed):
+        return X, np.zeros(4), 4
 
     out = tmp_path / "g.h5"
     result = single_arm_result(
-        draw, [], source=source, gripper=gripper, n=2, pairs=True, regions=2, out=out, meta={}
+        sample_part,
+        [],
+        seed=0,
+        source=source,
+        gripper=gripper,
+        n=2,
+        pairs=True,
+        regions=2,
+        out=out,
+        meta={},
     )
     assert len(result.pairs) == 0
     assert result.shortfall.startswith("only 0 of 2 pairs: the 4 grasps kept of 4 sampled")

@@ -23,8 +23,9 @@ from drake_grasp.scene import GraspScene
 from learning.cgdf.model import gripper_query_points
 from learning.dagdiff.config import load_config, preset_config
 from learning.dagdiff.model import build_dagdiff
-from learning.dagdiff.sampler import guidance_schedule, guided_gradient, guided_step
+from learning.dagdiff.sampler import guidance_schedule, guided_gradient
 from learning.dagdiff.spec import load_collision_samples, make_dataset, perturbed_grasps
+from learning.diffusion.langevin import run_langevin
 from learning.diffusion.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
 from learning.training.checkpoints import read_checkpoint
 from learning.training.loop import load_checkpoint
@@ -111,6 +112,17 @@ def test_the_guidance_potential_is_the_heads_weighted_sum(model_and_context):
         - 2.0 * model.pair_collision_logit(context, X, t)
     )
     torch.testing.assert_close(model.potential(context, X, t, **weights), expected)
+
+
+def guided_step(model, context, X, step, *, translation_scale):
+    """The pairs after the one noise-free update ``step`` of the sampler's loop."""
+    return run_langevin(
+        X,
+        [step],
+        lambda X, s: guided_gradient(model, context, X, s, translation_scale),
+        translation_scale=translation_scale,
+        generator=torch.Generator(),
+    )
 
 
 def test_one_fc_guided_step_raises_the_fc_probability(model_and_context):

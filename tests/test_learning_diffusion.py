@@ -55,7 +55,7 @@ def test_denoising_target_vanishes_on_the_exact_energy_and_catches_a_flipped_sig
     X = _pose(X0.expand(64, 6))
     t = 1e-4 + 0.1 * torch.rand(64, generator=g, dtype=torch.float64)
     z = torch.randn(64, 6, generator=g, dtype=torch.float64)
-    kwargs = {"sigma": SIGMA, "t_min": 1e-5, "t": t, "z": z, "translation_scale": k}
+    kwargs = {"sigma": SIGMA, "t": t, "z": z, "translation_scale": k}
     exact = denoising_loss(quadratic_energy(X0, k=k), X, **kwargs)
     flipped = denoising_loss(quadratic_energy(X0, -1.0, k=k), X, **kwargs)
     # A loss in scaled coordinates whose energy is metric (k ignored) does not vanish.

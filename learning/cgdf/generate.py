@@ -119,26 +119,21 @@ def generate(
     guided = bool(parts) and region_mode == "guided"
     bar = SamplingProgress(count * max(1, len(parts)), chunk=chunk, enabled=progress)
 
-    def draw():
-        X_parts, energy_parts = [], []
-        # Each region's chains get their own seed so that region B's are not region A's copy.
-        for index, part in enumerate(parts or [None]):
-            X, energy = sample_grasps(
-                model,
-                cloud,
-                count,
-                config=config,
-                seed=seed + index,
-                part=part if guided else None,
-                chunk=chunk,
-                progress=bar,
-            )
-            keep = energy_filter(energy, config.sampler.energy_quantile)
-            if part is not None and not guided:
-                keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
-            X_parts.append(X[keep])
-            energy_parts.append(energy[keep])
-        return X_parts, energy_parts, count * len(X_parts)
+    def sample_part(part, part_seed: int):
+        X, energy = sample_grasps(
+            model,
+            cloud,
+            count,
+            config=config,
+            seed=part_seed,
+            part=part if guided else None,
+            chunk=chunk,
+            progress=bar,
+        )
+        keep = energy_filter(energy, config.sampler.energy_quantile)
+        if part is not None and not guided:
+            keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
+        return X[keep], energy[keep], count
 
     meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
         "sampler": dict(vars(config.sampler)),
@@ -149,8 +144,9 @@ def generate(
     }
     try:
         return single_arm_result(
-            draw,
+            sample_part,
             parts,
+            seed=seed,
             source=source,
             gripper=gripper,
             n=n,

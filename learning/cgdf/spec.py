@@ -9,14 +9,14 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
-import torch
 
 import drake_grasp
 from learning.cgdf.config import CGDFConfig, config_from_dict, load_config
 from learning.cgdf.generate import generate
 from learning.cgdf.model import CGDF, gripper_query_points
 from learning.data.objects import ObjectDataset
-from learning.diffusion.losses import denoising_loss, sdf_loss
+from learning.data.transforms import slot_batch
+from learning.diffusion.losses import denoising_loss, diffusion_noise, sdf_loss
 from learning.registry import CHECKPOINTS, LearnerSpec
 
 
@@ -31,16 +31,13 @@ def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, 
 
     Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
     """
-    t_min = config.diffusion.t_min
-    items = []
-    for j in slots:
-        rng = np.random.default_rng([seed, step, int(j)])
-        item = dataset.draw(int(rng.integers(len(dataset))), rng)
-        shape = item["grasps"].shape[0]
-        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(shape), dtype=torch.float32)
-        item["z"] = torch.as_tensor(rng.standard_normal((shape, 6)), dtype=torch.float32)
-        items.append(item)
-    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+
+    def draw(index: int, rng: np.random.Generator) -> dict:
+        item = dataset.draw(index, rng)
+        G = item["grasps"].shape[0]
+        return item | diffusion_noise(rng, (G,), (6,), config.diffusion.t_min)
+
+    return slot_batch(len(dataset), seed, step, slots, draw)
 
 
 def step_losses(model, batch: dict, config: CGDFConfig):
@@ -54,7 +51,6 @@ def step_losses(model, batch: dict, config: CGDFConfig):
         energy,
         batch["grasps"],
         sigma=config.diffusion.sigma,
-        t_min=config.diffusion.t_min,
         t=batch["t"],
         z=batch["z"],
         translation_scale=config.diffusion.translation_scale,

@@ -36,6 +36,7 @@ from learning.classifiers.config import (
     load_config,
 )
 from learning.classifiers.model import CGDFClassifier, DualPointNetGPD
+from learning.data.transforms import slot_batch
 from learning.registry import LearnerSpec
 from learning.training.checkpoints import find_checkpoint
 
@@ -142,11 +143,10 @@ def draw_step(dataset, config: ClassifierConfig, seed: int, step: int, slots) ->
     Slot j of step k draws from its own generator (seed, k, j), whichever process computes it.
     """
     key = label_key(config)
-    items = []
-    for j in slots:
-        rng = np.random.default_rng([seed, step, int(j)])
+
+    def draw(index: int, rng: np.random.Generator) -> dict:
         item = dataset.draw(
-            int(rng.integers(len(dataset))),
+            index,
             rng,
             pairs=config.train.pairs_per_object,
             balance=config.train.balance,
@@ -154,8 +154,9 @@ def draw_step(dataset, config: ClassifierConfig, seed: int, step: int, slots) ->
         )
         batch_item = {k: item[k] for k in ("cloud", "pairs", "labels", "da2_labels")}
         batch_item["target"] = torch.as_tensor(item[key]).float()
-        items.append(batch_item)
-    return {k: torch.stack([item[k] for item in items]) for k in items[0]}
+        return batch_item
+
+    return slot_batch(len(dataset), seed, step, slots, draw)
 
 
 def step_losses(model, batch: dict, config: ClassifierConfig):

@@ -37,6 +37,7 @@ import os
 from dataclasses import dataclass, field
 
 from learning.cgdf.config import ModelConfig
+from learning.cgdf.config import preset_config as cgdf_preset
 from learning.data.config import DataConfig
 from learning.diffusion.schedule import DiffusionConfig
 from learning.training.configs import (
@@ -169,28 +170,22 @@ class DAGDiffConfig:
         return self.fc_head and self.fc_stage == "joint"
 
 
+def _cgdf_sizes(preset: str, **heads) -> DAGDiffModelConfig:
+    """CGDF's encoder and feature-net sizes of a preset (``learning.cgdf.config``) with
+    DAGDiff's heads; CGDF's single-grasp energy head (``energy_width``) is not DAGDiff's."""
+    sizes = dataclasses.asdict(cgdf_preset(preset).model)
+    return DAGDiffModelConfig(**sizes | {"energy_width": ModelConfig.energy_width}, **heads)
+
+
 def _paper() -> DAGDiffConfig:
-    return DAGDiffConfig(preset="paper", model=DAGDiffModelConfig(plane_half_extent=0.55))
+    return DAGDiffConfig(preset="paper", model=_cgdf_sizes("paper"))
 
 
 def _small() -> DAGDiffConfig:
     return DAGDiffConfig(
         preset="small",
         data=DataConfig(num_points=1000, sdf_points_per_object=500),
-        model=DAGDiffModelConfig(
-            c_dim=16,
-            hidden=32,
-            blocks=3,
-            knn=10,
-            plane_resolution=32,
-            unet_depth=3,
-            unet_filters=16,
-            feature_layers=4,
-            feature_width=128,
-            feature_skip=2,
-            dropout=0.1,
-            head_widths=(128, 64, 32),
-        ),
+        model=_cgdf_sizes("small", head_widths=(128, 64, 32)),
         # The released 200 + 25 + 100 steps scaled by 0.3 (64 pairs in seconds on a CPU).
         sampler=DAGDiffSamplerConfig(steps=60, fit_steps=8, refine_steps=30),
         collision=CollisionNegativesConfig(perturbations=150, grasps_per_object=32),
@@ -202,22 +197,7 @@ def _tiny() -> DAGDiffConfig:
     return DAGDiffConfig(
         preset="tiny",
         data=DataConfig(num_points=128, sdf_points_per_object=64, sdf_cache_points=2000),
-        model=DAGDiffModelConfig(
-            c_dim=4,
-            hidden=8,
-            blocks=2,
-            knn=8,
-            plane_resolution=8,
-            unet_depth=2,
-            unet_filters=8,
-            query_points=30,
-            feature_layers=2,
-            feature_width=32,
-            feature_skip=1,
-            time_dim=8,
-            dropout=0.0,
-            head_widths=(32, 16),
-        ),
+        model=_cgdf_sizes("tiny", head_widths=(32, 16)),
         sampler=DAGDiffSamplerConfig(steps=4, fit_steps=2, refine_steps=3),
         collision=CollisionNegativesConfig(perturbations=12, grasps_per_object=8),
         train=DAGDiffTrainConfig(

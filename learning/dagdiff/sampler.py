@@ -25,34 +25,14 @@ SO(3), translations N(cloud mean, translation_std^2)) and all noise: a seed give
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from learning.dagdiff.config import DAGDiffSamplerConfig
-from learning.diffusion.langevin import energy_gradient, langevin_update
-from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, step_size
-from learning.diffusion.se3 import nearest_rotation, random_rotations
-
-
-@dataclass(frozen=True)
-class GuidanceStep:
-    """One update of the guided sampler (module docstring's delta and g).
-
-    Attributes:
-        stage: "anneal", "fit" or "refine". phase: diffusion time the heads are evaluated at.
-        step: multiplier of -g. noise: std of the added N(0, I) noise (0: noise-free).
-        energy_weight, fc_weight, collision_weight: w_E, w_FC, w_C.
-    """
-
-    stage: str
-    phase: float
-    step: float
-    noise: float
-    energy_weight: float
-    fc_weight: float
-    collision_weight: float
+from learning.diffusion.langevin import energy_gradient, initial_poses, run_langevin
+from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, LangevinStep, annealing
+from learning.diffusion.se3 import nearest_rotation
 
 
 def guidance_schedule(
@@ -61,32 +41,27 @@ def guidance_schedule(
     *,
     fc_guidance: bool = True,
     collision_guidance: bool = True,
-) -> list[GuidanceStep]:
-    """Every update of one sampling run, in order (module docstring)."""
-    steps = []
-    T = sampler.steps
-    for i in range(T):
-        phase = (T - i) / T + FINAL_PHASE
-        c = step_size(phase, sampler, diffusion)
-        fc = phase**2 if fc_guidance else 0.0
-        for _ in range(sampler.inner_steps):
-            steps.append(GuidanceStep("anneal", phase, c / 2, c**0.5 / 2, 1.0, fc, 0.0))
-    fc = FINAL_PHASE**2 if fc_guidance else 0.0
-    for _ in range(sampler.fit_steps):
-        steps.append(GuidanceStep("fit", FINAL_PHASE, sampler.fit_step_size / 2, 0.0, 1.0, fc, 0.0))
+) -> list[LangevinStep]:
+    """Every update of one sampling run, in order (module docstring): the released annealing
+    schedule (``learning.diffusion.schedule.annealing``) with w_FC = phase^2, then the
+    refinement steps."""
+    steps = [
+        dataclasses.replace(step, fc_weight=step.phase**2 if fc_guidance else 0.0)
+        for step in annealing(sampler, diffusion)
+    ]
     S = sampler.refine_steps
     for s in range(S):
         ramp = (s / S) ** 2
         collision = sampler.refine_scale * (1 - ramp) if collision_guidance else 0.0
         steps.append(
-            GuidanceStep(
+            LangevinStep(
                 "refine", FINAL_PHASE, 1.0, 0.0, sampler.refine_scale * ramp, 0.0, collision
             )
         )
     return steps
 
 
-def guided_gradient(model, context, X: torch.Tensor, step: GuidanceStep, translation_scale: float):
+def guided_gradient(model, context, X: torch.Tensor, step: LangevinStep, translation_scale: float):
     """g (M, 2, 6) of (M, 2, 4, 4) pairs at one step, in the coordinates [k p, w] per arm."""
     t = torch.full((len(X),), step.phase, dtype=X.dtype, device=X.device)
 
@@ -102,40 +77,6 @@ def guided_gradient(model, context, X: torch.Tensor, step: GuidanceStep, transla
 
     _, grad = energy_gradient(potential, X, t, translation_scale)
     return grad
-
-
-def guided_step(
-    model,
-    context,
-    X: torch.Tensor,
-    step: GuidanceStep,
-    *,
-    translation_scale: float,
-    generator: torch.Generator | None = None,
-) -> torch.Tensor:
-    """(M, 2, 4, 4) pairs after one update ``step`` (noise from ``generator`` where noisy)."""
-    if not (step.energy_weight or step.fc_weight or step.collision_weight or step.noise):
-        return X
-    delta = -step.step * guided_gradient(model, context, X, step, translation_scale)
-    if step.noise:
-        eps = torch.randn(delta.shape, generator=generator, dtype=delta.dtype)
-        delta = delta + step.noise * eps.to(delta.device)
-    moved = langevin_update(X.reshape(-1, 4, 4), delta.reshape(-1, 6), translation_scale)
-    return moved.reshape(X.shape)
-
-
-def initial_pairs(
-    n: int, centre: torch.Tensor, translation_std: float, generator: torch.Generator
-) -> torch.Tensor:
-    """(n, 2, 4, 4) pairs: rotations uniform on SO(3), translations N(centre, std^2) (m)."""
-    dtype = centre.dtype
-    X = torch.zeros(n, 2, 4, 4, dtype=dtype)
-    X[..., :3, :3] = random_rotations(2 * n, generator=generator, dtype=dtype).reshape(n, 2, 3, 3)
-    X[..., :3, 3] = centre.cpu() + translation_std * torch.randn(
-        n, 2, 3, generator=generator, dtype=dtype
-    )
-    X[..., 3, 3] = 1
-    return X.to(centre.device)
 
 
 def sample_pairs(
@@ -164,7 +105,7 @@ def sample_pairs(
     with torch.no_grad():
         context = model.encode(cloud_t)
     generator = torch.Generator().manual_seed(int(seed))
-    X = initial_pairs(n, context.centre[0], config.sampler.translation_std, generator)
+    X = initial_poses((n, 2), context.centre[0], config.sampler.translation_std, generator)
     k = config.diffusion.translation_scale
     schedule = guidance_schedule(
         config.sampler,
@@ -172,8 +113,11 @@ def sample_pairs(
         fc_guidance=fc_guidance,
         collision_guidance=collision_guidance,
     )
-    for step in schedule:
-        X = guided_step(model, context, X, step, translation_scale=k, generator=generator).detach()
+
+    def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
+        return guided_gradient(model, context, X, step, k)
+
+    X = run_langevin(X, schedule, gradient, translation_scale=k, generator=generator)
     with torch.no_grad():
         t = torch.full((1, n), FINAL_PHASE, dtype=dtype, device=device)
         energy = model.energy(context, X[None], t)[0]
@@ -181,8 +125,3 @@ def sample_pairs(
     # Float32 steps drift off SO(3) by ~1e-7 per step: the written rotations are exact.
     X[..., :3, :3] = nearest_rotation(X[..., :3, :3])
     return X.numpy(), energy.cpu().double().numpy()
-
-
-def without_noise(step: GuidanceStep, **weights) -> GuidanceStep:
-    """``step`` made noise-free with some weights replaced (e.g. ``energy_weight=0``)."""
-    return dataclasses.replace(step, noise=0.0, **weights)

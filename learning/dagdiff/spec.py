@@ -48,8 +48,8 @@ from learning.dagdiff.generate import generate
 from learning.dagdiff.model import DAGDiff, build_dagdiff
 from learning.data.objects import CACHE_FOLDER
 from learning.data.pairs import PairDataset, PairObjectData, balanced_indices
-from learning.data.transforms import augmentation_rotation, moved_poses
-from learning.diffusion.losses import denoising_loss, sdf_loss
+from learning.data.transforms import draw_frame, slot_batch
+from learning.diffusion.losses import denoising_loss, diffusion_noise, sdf_loss
 from learning.diffusion.schedule import FINAL_PHASE, noise_std
 from learning.diffusion.se3 import coordinates_to_poses, poses_to_coordinates
 from learning.registry import CHECKPOINTS, LearnerSpec
@@ -191,13 +191,10 @@ def build_model(config: DAGDiffConfig, record: dict) -> DAGDiff:
 
 def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: int, slots):
     """The batch of some object slots of a step (module docstring)."""
-    items = []
-    for j in slots:
-        rng = np.random.default_rng([seed, step, int(j)])
-        index = int(rng.integers(len(dataset)))
+
+    def draw(index: int, rng: np.random.Generator) -> dict:
         if config.stage == "collision":
-            items.append(_collision_item(dataset, index, config, rng))
-            continue
+            return _collision_item(dataset, index, config, rng)
         item = dataset.pairs.draw(
             index,
             rng,
@@ -208,11 +205,9 @@ def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: i
         labels = item.pop("labels"), item.pop("da2_labels")
         item["fc_labels"] = labels[0] if config.labels == "ours" else labels[1]
         K = item["pairs"].shape[0]
-        t_min = config.diffusion.t_min
-        item["t"] = torch.as_tensor(t_min + (1 - t_min) * rng.random(K), dtype=torch.float32)
-        item["z"] = torch.as_tensor(rng.standard_normal((K, 2, 6)), dtype=torch.float32)
-        items.append(item)
-    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+        return item | diffusion_noise(rng, (K,), (2, 6), config.diffusion.t_min)
+
+    return slot_batch(len(dataset), seed, step, slots, draw)
 
 
 def _collision_item(dataset: DAGDiffDataset, index: int, config: DAGDiffConfig, rng):
@@ -220,13 +215,10 @@ def _collision_item(dataset: DAGDiffDataset, index: int, config: DAGDiffConfig, 
     obj, samples = dataset.objects[index], dataset.collision[index]
     cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
     chosen = balanced_indices(samples.free, config.collision.grasps_per_object, 0.5, rng)
-    centre = cloud.mean(0)
-    R = augmentation_rotation(config.data.augment, rng)
+    frame = draw_frame(cloud, config.data.augment, rng)
     return {
-        "cloud": torch.as_tensor((cloud - centre) @ R.T, dtype=torch.float32),
-        "grasps": torch.as_tensor(
-            moved_poses(samples.grasps[chosen], centre, R), dtype=torch.float32
-        ),
+        "cloud": torch.as_tensor(frame.points(cloud), dtype=torch.float32),
+        "grasps": torch.as_tensor(frame.poses(samples.grasps[chosen]), dtype=torch.float32),
         "arms": torch.as_tensor(samples.arms[chosen]),
         "free": torch.as_tensor(samples.free[chosen], dtype=torch.float32),
     }
@@ -272,7 +264,6 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
         energy,
         batch["pairs"],
         sigma=config.diffusion.sigma,
-        t_min=config.diffusion.t_min,
         t=t,
         z=batch["z"],
         translation_scale=k,

@@ -37,7 +37,7 @@ from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import atomic_output
 from learning.data.config import DataConfig
-from learning.data.transforms import augmentation_rotation
+from learning.data.transforms import draw_frame
 
 CACHE_FOLDER = ".learning_cache"
 CACHE_VERSION = 1
@@ -340,18 +340,13 @@ class ObjectDataset(torch.utils.data.Dataset):
         """
         obj, config = self.objects[index], self.config
         cloud = obj.surface[rng.choice(len(obj.surface), config.num_points, replace=False)]
-        grasps = obj.grasps[rng.integers(0, len(obj.grasps), config.grasps_per_object)].copy()
+        grasps = obj.grasps[rng.integers(0, len(obj.grasps), config.grasps_per_object)]
         pick = rng.integers(0, len(obj.sdf), config.sdf_points_per_object)
         sdf_points, sdf = obj.sdf_points[pick], obj.sdf[pick]
-        centre = cloud.mean(0)
-        R = augmentation_rotation(config.augment, rng)
-        cloud = (cloud - centre) @ R.T
-        sdf_points = (sdf_points - centre) @ R.T
-        grasps[:, :3, 3] -= centre
-        grasps[:, :3, :] = R @ grasps[:, :3, :]
+        frame = draw_frame(cloud, config.augment, rng)
         return {
-            "cloud": torch.as_tensor(cloud, dtype=torch.float32),
-            "grasps": torch.as_tensor(grasps, dtype=torch.float32),
-            "sdf_points": torch.as_tensor(sdf_points, dtype=torch.float32),
+            "cloud": torch.as_tensor(frame.points(cloud), dtype=torch.float32),
+            "grasps": torch.as_tensor(frame.poses(grasps), dtype=torch.float32),
+            "sdf_points": torch.as_tensor(frame.points(sdf_points), dtype=torch.float32),
             "sdf": torch.as_tensor(sdf, dtype=torch.float32),
         }

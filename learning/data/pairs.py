@@ -37,7 +37,7 @@ from learning.data.objects import (
     split_name,
     used_files_summary,
 )
-from learning.data.transforms import augmentation_rotation, moved_poses
+from learning.data.transforms import draw_frame
 
 
 @dataclass
@@ -254,21 +254,20 @@ class PairDataset(torch.utils.data.Dataset):
         X = obj.pairs[chosen].copy()
         pick = rng.integers(0, len(obj.sdf), config.sdf_points_per_object)
         sdf_points, sdf = obj.sdf_points[pick], obj.sdf[pick]
-        centre = cloud.mean(0)
-        R = augmentation_rotation(config.augment, rng)
+        frame = draw_frame(cloud, config.augment, rng)
         item = {
-            "cloud": (cloud - centre) @ R.T,
-            "pairs": moved_poses(X, centre, R),
+            "cloud": frame.points(cloud),
+            "pairs": frame.poses(X),
             "labels": obj.labels[chosen].astype(float),
             "da2_labels": obj.da2_labels[chosen].astype(float),
-            "sdf_points": (sdf_points - centre) @ R.T,
+            "sdf_points": frame.points(sdf_points),
             "sdf": sdf,
         }
         if singles:
             if len(obj.singles) == 0:
                 raise ValueError(f"{obj.path}: no single grasps (singles/transforms) to draw")
             drawn = obj.singles[rng.integers(0, len(obj.singles), singles)]
-            item["singles"] = moved_poses(drawn, centre, R)
+            item["singles"] = frame.poses(drawn)
         return {key: torch.as_tensor(value, dtype=torch.float32) for key, value in item.items()}
 
 

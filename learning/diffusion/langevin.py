@@ -1,20 +1,24 @@
-"""Annealed Langevin dynamics on an energy over grasp poses (thesis eq. 3.9, the released schedule).
+"""Annealed Langevin dynamics on an energy over grasp poses: the one sampling loop.
 
-Start with rotations uniform on SO(3) and translations N(centre, (0.25 m)^2); for annealing step
-i of T, phase = (T - i) / T + 1e-3 and step c = base std(phase)^2 / std(1e-3)^2
-(``learning.diffusion.schedule``); k inner steps each move the coordinates by
-delta = -c/2 dE/dx + 0.5 sqrt(c) eps, translations added and rotations composed on the left
-(R <- exp(delta_w) R); then T_fit noise-free steps at c = fit_step_size.
+The loop (``run_langevin``) walks a schedule of ``LangevinStep`` (``learning.diffusion.
+schedule``: the released annealing schedule, and DAGDiff's guided one built on it), as
+diffusers' pipeline walks its scheduler's timesteps: each step moves the coordinates x =
+[k p, w] of every pose by delta = -step g + noise eps, with g the gradient the caller's
+``gradient(X, step)`` returns (CGDF: dE/dx; DAGDiff: its guided potential's), translations
+added and rotations composed on the left (R <- exp(delta_w) R). Chains start with rotations
+uniform on SO(3) and translations N(centre, translation_std^2) (``initial_poses``); one
+generator seeds them and all the noise, so a seed gives the same samples.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 import torch
 
-from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, step_size
+from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, LangevinStep, annealing
 from learning.diffusion.se3 import (
     coordinates_to_poses,
     poses_to_coordinates,
@@ -23,6 +27,8 @@ from learning.diffusion.se3 import (
 )
 
 EnergyFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+GradientFn = Callable[[torch.Tensor, LangevinStep], torch.Tensor]
+"""(poses (..., 4, 4), step) -> (..., 6) the gradient the step descends, in [k p, w]."""
 
 
 def energy_gradient(
@@ -47,6 +53,51 @@ def langevin_update(
     return out
 
 
+def initial_poses(
+    shape: tuple[int, ...], centre: torch.Tensor, translation_std: float, generator
+) -> torch.Tensor:
+    """(*shape, 4, 4) poses: rotations uniform on SO(3), translations N(centre, std^2) (m).
+
+    Drawn on the CPU from ``generator`` (rotations first), in ``centre``'s dtype, then moved to
+    its device.
+    """
+    dtype = centre.dtype
+    X = torch.zeros(*shape, 4, 4, dtype=dtype)
+    rotations = random_rotations(math.prod(shape), generator=generator, dtype=dtype)
+    X[..., :3, :3] = rotations.reshape(*shape, 3, 3)
+    X[..., :3, 3] = centre.cpu() + translation_std * torch.randn(
+        *shape, 3, generator=generator, dtype=dtype
+    )
+    X[..., 3, 3] = 1
+    return X.to(centre.device)
+
+
+def run_langevin(
+    X: torch.Tensor,
+    schedule: list[LangevinStep],
+    gradient: GradientFn,
+    *,
+    translation_scale: float,
+    generator: torch.Generator,
+) -> torch.Tensor:
+    """The poses X (..., 4, 4) after every step of ``schedule`` (module docstring).
+
+    A step with no weight and no noise is skipped; noise is drawn from ``generator`` on the
+    CPU, only for noisy steps.
+    """
+    shape = X.shape
+    for step in schedule:
+        if not (step.energy_weight or step.fc_weight or step.collision_weight or step.noise):
+            continue
+        delta = -step.step * gradient(X, step)
+        if step.noise:
+            eps = torch.randn(delta.shape, generator=generator, dtype=delta.dtype)
+            delta = delta + step.noise * eps.to(delta.device)
+        moved = langevin_update(X.reshape(-1, 4, 4), delta.reshape(-1, 6), translation_scale)
+        X = moved.reshape(shape).detach()
+    return X
+
+
 def langevin(
     energy_fn: EnergyFn,
     n: int,
@@ -56,7 +107,7 @@ def langevin(
     centre: torch.Tensor,
     generator: torch.Generator,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """n grasps from annealed Langevin dynamics on ``energy_fn``.
+    """n grasps from annealed Langevin dynamics on ``energy_fn`` (the released schedule).
 
     Args:
         energy_fn: (M, 4, 4) poses, (M,) times -> (M,) energies.
@@ -68,33 +119,19 @@ def langevin(
     Returns:
         (X (n, 4, 4), energy (n,) at the final phase); poses in the energy's frame.
     """
-    dtype, device = centre.dtype, centre.device
-    X = torch.zeros(n, 4, 4, dtype=dtype)
-    X[:, :3, :3] = random_rotations(n, generator=generator, dtype=dtype)
-    X[:, :3, 3] = centre.cpu() + sampler.translation_std * torch.randn(
-        n, 3, generator=generator, dtype=dtype
-    )
-    X[:, 3, 3] = 1
-    X = X.to(device)
-
-    def noise() -> torch.Tensor:
-        return torch.randn(n, 6, generator=generator, dtype=dtype).to(device)
-
     k = diffusion.translation_scale
-    T = sampler.steps
-    for i in range(T):
-        phase = (T - i) / T + FINAL_PHASE
-        c = step_size(phase, sampler, diffusion)
-        t = torch.full((n,), phase, dtype=dtype, device=device)
-        for _ in range(sampler.inner_steps):
-            _, grad = energy_gradient(energy_fn, X, t, k)
-            X = langevin_update(X, -0.5 * c * grad + 0.5 * c**0.5 * noise(), k)
-    t = torch.full((n,), FINAL_PHASE, dtype=dtype, device=device)
-    for _ in range(sampler.fit_steps):
-        _, grad = energy_gradient(energy_fn, X, t, k)
-        X = langevin_update(X, -0.5 * sampler.fit_step_size * grad, k)
+
+    def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
+        t = torch.full((n,), step.phase, dtype=X.dtype, device=X.device)
+        return energy_gradient(energy_fn, X, t, k)[1]
+
+    X = initial_poses((n,), centre, sampler.translation_std, generator)
+    X = run_langevin(
+        X, annealing(sampler, diffusion), gradient, translation_scale=k, generator=generator
+    )
+    t = torch.full((n,), FINAL_PHASE, dtype=X.dtype, device=X.device)
     energy, _ = energy_gradient(energy_fn, X, t, k)
-    return X.detach(), energy
+    return X, energy
 
 
 def energy_filter(energy: np.ndarray, quantile: float) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 
 from learning.diffusion.schedule import noise_std
@@ -19,19 +20,21 @@ from learning.diffusion.se3 import coordinates_to_poses, poses_to_coordinates
 EnergyFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def perturb(
-    x: torch.Tensor, *, sigma: float, t_min: float, generator: torch.Generator | None = None
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Noisy coordinates of (..., D) data coordinates x.
+def diffusion_noise(
+    rng: np.random.Generator, shape: tuple[int, ...], coordinates: tuple[int, ...], t_min: float
+) -> dict[str, torch.Tensor]:
+    """A training draw's diffusion times and noise, the one draw of every diffusion learner.
 
     Returns:
-        (x_noisy, t, std, z): x_noisy = x + std[..., None] z; t, std: (...,); z: (..., D).
+        t: (*shape) float32 times U(t_min, 1), then z: (*shape, *coordinates) float32 standard
+        normal noise (CGDF: coordinates (6,) per grasp; DAGDiff: (2, 6) per pair).
     """
-    t = t_min + (1 - t_min) * torch.rand(x.shape[:-1], generator=generator, dtype=x.dtype)
-    std = noise_std(t, sigma)
-    z = torch.randn(x.shape, generator=generator, dtype=x.dtype)
-    t, std, z = t.to(x.device), std.to(x.device), z.to(x.device)
-    return x + std[..., None] * z, t, std, z
+    t = t_min + (1 - t_min) * rng.random(shape)
+    z = rng.standard_normal((*shape, *coordinates))
+    return {
+        "t": torch.as_tensor(t, dtype=torch.float32),
+        "z": torch.as_tensor(z, dtype=torch.float32),
+    }
 
 
 def denoising_loss(
@@ -39,10 +42,8 @@ def denoising_loss(
     X_WG: torch.Tensor,
     *,
     sigma: float,
-    t_min: float,
-    generator: torch.Generator | None = None,
-    t: torch.Tensor | None = None,
-    z: torch.Tensor | None = None,
+    t: torch.Tensor,
+    z: torch.Tensor,
     translation_scale: float = 1.0,
 ) -> torch.Tensor:
     """Mean L1(dE/dx~, z / std) over the grasps and the 6 coordinates.
@@ -50,18 +51,14 @@ def denoising_loss(
     Args:
         energy_fn: (..., 4, 4) poses, (...,) times -> (...,) energies.
         X_WG: (..., 4, 4) data grasps.
-        sigma, t_min: the noise schedule (``DiffusionConfig``).
-        generator: of t and z, where they are not given.
-        t: (...,) times in (0, 1] and z: (..., 6) standard normal noise, drawn by the caller.
+        sigma: the noise schedule's s (``DiffusionConfig``).
+        t: (...,) times in (0, 1] and z: (..., 6) standard normal noise (``diffusion_noise``).
         translation_scale: k of the coordinates [k p, w] (``DiffusionConfig``).
     """
     x = poses_to_coordinates(X_WG, translation_scale).detach()
-    if t is None or z is None:
-        x_noisy, t, std, z = perturb(x, sigma=sigma, t_min=t_min, generator=generator)
-    else:
-        t, z = t.to(x), z.to(x)
-        std = noise_std(t, sigma)
-        x_noisy = x + std[..., None] * z
+    t, z = t.to(x), z.to(x)
+    std = noise_std(t, sigma)
+    x_noisy = x + std[..., None] * z
     x_noisy = x_noisy.detach().requires_grad_(True)
     energy = energy_fn(coordinates_to_poses(x_noisy, translation_scale), t)
     (grad,) = torch.autograd.grad(energy.sum(), x_noisy, create_graph=True)

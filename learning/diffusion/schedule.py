@@ -52,3 +52,43 @@ def step_size(phase: float, sampler, diffusion: DiffusionConfig) -> float:
     """
     std = noise_std(torch.tensor([phase, FINAL_PHASE], dtype=torch.float64), diffusion.sigma)
     return float(sampler.base_step * (std[0] / std[1]) ** 2)
+
+
+@dataclass(frozen=True)
+class LangevinStep:
+    """One update of a Langevin sampler: x <- x - step g + noise eps (``learning.diffusion.
+    langevin.run_langevin``).
+
+    Attributes:
+        stage: "anneal", "fit" or (DAGDiff) "refine". phase: the diffusion time the energy and
+            the heads are evaluated at.
+        step: multiplier of -g. noise: std of the added N(0, I) noise (0: noise-free).
+        energy_weight, fc_weight, collision_weight: w_E, w_FC, w_C of DAGDiff's guided g
+            (CGDF's g is the energy's gradient: w_E = 1, the others 0).
+    """
+
+    stage: str
+    phase: float
+    step: float
+    noise: float
+    energy_weight: float = 1.0
+    fc_weight: float = 0.0
+    collision_weight: float = 0.0
+
+
+def annealing(sampler, diffusion: DiffusionConfig) -> list[LangevinStep]:
+    """The released annealing schedule (thesis eq. 3.9), every update in order.
+
+    Annealing step i of T = ``sampler.steps``: phase = (T - i) / T + ``FINAL_PHASE``,
+    c = ``step_size(phase)``, ``sampler.inner_steps`` updates of step c / 2 and noise
+    sqrt(c) / 2; then ``sampler.fit_steps`` noise-free updates at the final phase of step
+    ``fit_step_size`` / 2.
+    """
+    steps = []
+    T = sampler.steps
+    for i in range(T):
+        phase = (T - i) / T + FINAL_PHASE
+        c = step_size(phase, sampler, diffusion)
+        steps += [LangevinStep("anneal", phase, c / 2, c**0.5 / 2)] * sampler.inner_steps
+    fit = LangevinStep("fit", FINAL_PHASE, sampler.fit_step_size / 2, 0.0)
+    return steps + [fit] * sampler.fit_steps

@@ -40,15 +40,35 @@ def region_parts(
     return parts, n if len(parts) == 2 else (2 * n if pairs else n)
 
 
-Draw = Callable[[], tuple[list[np.ndarray], list[np.ndarray], int]]
-"""A single-arm generator's sampling: () -> (X_WG (M_i, 4, 4) and energies (M_i,) of each
-part's kept samples, chains run)."""
+SamplePart = Callable[[np.ndarray | None, int], tuple[np.ndarray, np.ndarray, int]]
+"""A single-arm generator's sampling on one part: (part (K, 3) or None for the whole object,
+seed) -> (X_WG (M, 4, 4) and energies (M,) of the samples kept, samples drawn)."""
+
+
+def sample_parts(
+    sample_part: SamplePart, parts: list[np.ndarray], seed: int
+) -> tuple[list[np.ndarray], list[np.ndarray], int]:
+    """Every part's samples (the whole object's where there is no part): the per-region loop of
+    every single-arm generator. Part i samples with seed + i, so that region B's samples are not
+    region A's copy.
+
+    Returns:
+        (X_WG per part, energies per part, samples drawn in all).
+    """
+    X_parts, energy_parts, sampled = [], [], 0
+    for index, part in enumerate(parts or [None]):
+        X, energy, drawn = sample_part(part, seed + index)
+        X_parts.append(X)
+        energy_parts.append(energy)
+        sampled += drawn
+    return X_parts, energy_parts, sampled
 
 
 def single_arm_result(
-    draw: Draw,
+    sample_part: SamplePart,
     parts: list[np.ndarray],
     *,
+    seed: int,
     source: GenerationObject,
     gripper,
     n: int,
@@ -60,12 +80,13 @@ def single_arm_result(
     """A single-arm generator's result: its samples, the pairs where asked, the file written.
 
     Args:
-        draw: samples the request (``Draw``). parts: the 0, 1 or 2 target parts (stored in
-            the file). n: pairs asked (with ``pairs``).
+        sample_part: samples one part (``SamplePart``), for each of ``parts`` (the 0, 1 or 2
+            target parts, stored in the file) with ``seed`` + its index. n: pairs asked (with
+            ``pairs``).
         meta: the generator's ``meta/config``; it gains kept, sampled, regions, the pairing,
             and with ``pairs`` pairs_asked, pairs_made and pairs_short (why fewer, or null).
     """
-    X_parts, energy_parts, sampled = draw()
+    X_parts, energy_parts, sampled = sample_parts(sample_part, parts, seed)
     pair_X = pair_energy = shortfall = None
     if pairs:
         pair_X, pair_energy = pair_singles(

@@ -101,25 +101,17 @@ def generate(
         sample_count(count, keep_fraction) * max(1, len(parts)), chunk=chunk, enabled=progress
     )
 
-    def draw():
-        decoded = 0
-        X_parts, energy_parts = [], []
-        # Each region's z gets its own seed so that region B's samples are not region A's copy.
-        for index, part in enumerate(parts or [None]):
-            X, energy, sampled = sample_vcgs(
-                model,
-                cloud,
-                count,
-                keep_fraction=keep_fraction,
-                seed=seed + index,
-                part=part,
-                chunk=chunk,
-                progress=bar,
-            )
-            decoded += sampled
-            X_parts.append(X)
-            energy_parts.append(energy)
-        return X_parts, energy_parts, decoded
+    def sample_part(part, part_seed: int):
+        return sample_vcgs(
+            model,
+            cloud,
+            count,
+            keep_fraction=keep_fraction,
+            seed=part_seed,
+            part=part,
+            chunk=chunk,
+            progress=bar,
+        )
 
     meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
         "sampler": dict(vars(config.sampler)),
@@ -129,8 +121,9 @@ def generate(
     }
     try:
         return single_arm_result(
-            draw,
+            sample_part,
             parts,
+            seed=seed,
             source=source,
             gripper=gripper,
             n=n,

@@ -27,7 +27,7 @@ from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from drake_grasp.poses import grasp_centers
 from learning.cgdf.spec import describe_batch
 from learning.data.objects import ObjectDataset
-from learning.data.transforms import augmentation_rotation
+from learning.data.transforms import draw_frame, slot_batch
 from learning.generation.regions import TargetRegion, on_region, region_mask
 from learning.registry import CHECKPOINTS, LearnerSpec
 from learning.vcgs.config import VCGSConfig, config_from_dict, load_config
@@ -88,21 +88,13 @@ def draw_object(
     if constrained and len(off):
         half = count // 2
         negatives[:half] = obj.grasps[off[rng.integers(0, len(off), half)]]
-    centre = cloud.mean(0)
-    R = augmentation_rotation(data.augment, rng)
-
-    def moved(X: np.ndarray) -> np.ndarray:
-        X = X.copy()
-        X[:, :3, 3] -= centre
-        X[:, :3, :] = R @ X[:, :3, :]
-        return X
-
+    frame = draw_frame(cloud, data.augment, rng)
     eps = rng.standard_normal((count, config.model.latent_dim))
     return {
-        "cloud": torch.as_tensor((cloud - centre) @ R.T, dtype=torch.float32),
+        "cloud": torch.as_tensor(frame.points(cloud), dtype=torch.float32),
         "mask": torch.as_tensor(mask, dtype=torch.float32),
-        "grasps": torch.as_tensor(moved(targets), dtype=torch.float32),
-        "negatives": torch.as_tensor(moved(negatives), dtype=torch.float32),
+        "grasps": torch.as_tensor(frame.poses(targets), dtype=torch.float32),
+        "negatives": torch.as_tensor(frame.poses(negatives), dtype=torch.float32),
         "eps": torch.as_tensor(eps, dtype=torch.float32),
         "constrained": torch.tensor(float(constrained)),
     }
@@ -110,11 +102,9 @@ def draw_object(
 
 def draw_step(dataset: VCGSDataset, config: VCGSConfig, seed: int, step: int, slots) -> dict:
     """The batch of some object slots of a step; slot j of step k draws from (seed, k, j)."""
-    items = []
-    for j in slots:
-        rng = np.random.default_rng([seed, step, int(j)])
-        items.append(draw_object(dataset, config, int(rng.integers(len(dataset))), rng))
-    return {key: torch.stack([item[key] for item in items]) for key in items[0]}
+    return slot_batch(
+        len(dataset), seed, step, slots, lambda i, rng: draw_object(dataset, config, i, rng)
+    )
 
 
 def step_losses(model: VCGS, batch: dict, config: VCGSConfig):
