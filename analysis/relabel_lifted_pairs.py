@@ -56,16 +56,14 @@ from drake_grasp.evaluation.label_fidelity import (
 from drake_grasp.evaluation.label_fidelity import (
     ContactModel,
     closed_poses,
+    com_distance,
     gripper_sum_stable,
+    model_labels,
     model_name,
-    model_stable,
-    pair_patches,
 )
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
-from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
-from drake_grasp.simulation import LiftConfig
 from drake_grasp.stability import force_closure
 from drake_grasp.stability.presets import resolve_physics
 
@@ -84,37 +82,6 @@ def parse_model(text: str) -> ContactModel:
         )
     tilt = next((tilts[e] for e in extras if e in tilts), None)
     return ContactModel(squeeze=squeeze, torsion="torsion" in extras, tilt=tilt)
-
-
-def com_distance(source, X_WG: np.ndarray, spec_offsets) -> np.ndarray:
-    """(N,) the centre of mass's distance from the segment between the two grasp centres, m."""
-    p_WT = np.stack([grasp_centers(X_WG[:, arm], spec_offsets[arm]) for arm in range(2)], axis=1)
-    com = np.asarray(source.obj.com, float)
-    a, d = p_WT[:, 0], p_WT[:, 1] - p_WT[:, 0]
-    s = np.clip(((com - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(a + s[:, None] * d - com, axis=1)
-
-
-def model_labels(
-    source, X_WG: np.ndarray, models: list[ContactModel], step_peak: float, prefix: str
-) -> dict[str, np.ndarray]:
-    """{name: (N,) label} of the pairs X_WG under each contact model on pressed-patch contacts,
-    the tilt limited to the rotation the lift tolerates over `step_peak`."""
-    if not len(X_WG):
-        return {f"{prefix}, {model.name}": np.zeros(0, bool) for model in models}
-    scene = GraspScene(source.obj, source.gripper_names)
-    c = scene.contacts(X_WG)
-    physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
-    tolerance = LiftConfig()
-    distance = com_distance(source, X_WG, [g.tcp_offset for g in scene.grippers])
-    theta = np.minimum(
-        tolerance.rotation_tolerance, tolerance.translation_tolerance / np.maximum(distance, 1e-9)
-    )
-    patches = pair_patches(scene, X_WG, theta / step_peak)
-    return {
-        f"{prefix}, {model.name}": model_stable(c.points, c.normals, physics, model, patches)
-        for model in models
-    }
 
 
 def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:

@@ -26,11 +26,12 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
 from drake_grasp.evaluation.sources import EvaluationSource
+from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
 from drake_grasp.scene.patch_moments import patch_moments
-from drake_grasp.simulation import LiftResult, LiftSimulator, simulate_lift
+from drake_grasp.simulation import LiftConfig, LiftResult, LiftSimulator, simulate_lift
 from drake_grasp.stability.grasp_matrix import contact_frames, grasp_matrix_from_frames
-from drake_grasp.stability.presets import ContactPhysics
+from drake_grasp.stability.presets import ContactPhysics, resolve_physics
 
 QUANTITIES = ("point_to_pressure", "centroid", "area_ratio", "at_rest")
 """Per pad: label point to the simulated centre of pressure (m) and area centroid to the simulated
@@ -256,6 +257,61 @@ def _contact_wrench(
             else:
                 prog.AddLinearEqualityConstraint(push == bound)
     return wrench
+
+
+def com_distance(source: EvaluationSource, X_WG: np.ndarray, tcp_offsets) -> np.ndarray:
+    """(N,) the centre of mass's distance from the segment between the two grasp centres, m.
+
+    Args:
+        source: the data set file (its object's ``com`` in W).
+        X_WG: (N, 2, 4, 4) the pairs' gripper poses.
+        tcp_offsets: the (left, right) grippers' grasp-centre offsets along z_G, m.
+    """
+    p_WT = np.stack([grasp_centers(X_WG[:, arm], tcp_offsets[arm]) for arm in range(2)], axis=1)
+    com = np.asarray(source.obj.com, float)
+    a, d = p_WT[:, 0], p_WT[:, 1] - p_WT[:, 0]
+    s = np.clip(((com - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(a + s[:, None] * d - com, axis=1)
+
+
+def tolerated_rotation(
+    source: EvaluationSource, X_WG: np.ndarray, scene: GraspScene, step_peak: float = 2.0
+) -> np.ndarray:
+    """(N,) the object's static rotation relative to the grippers that the default lift
+    tolerates, rad: min(rotation_tolerance, translation_tolerance / d) (turning the object by
+    theta about the line between the grasp centres moves its centre of mass, d from that line,
+    by theta d), over `step_peak`, the peak over the static deflection of a lightly damped
+    elastic support under the step load the lift applies when it removes the weight-cancelling
+    force (2 undamped; the pads' Hunt-Crossley dissipation damps the tilt by about 1 % of
+    critical)."""
+    tolerance = LiftConfig()
+    distance = com_distance(source, X_WG, [g.tcp_offset for g in scene.grippers])
+    theta = np.minimum(
+        tolerance.rotation_tolerance, tolerance.translation_tolerance / np.maximum(distance, 1e-9)
+    )
+    return theta / step_peak
+
+
+def model_labels(
+    source: EvaluationSource,
+    X_WG: np.ndarray,
+    models: list[ContactModel],
+    step_peak: float,
+    prefix: str,
+) -> dict[str, np.ndarray]:
+    """{"PREFIX, MODEL NAME": (N,) label} of the pairs X_WG (poses relative to the object at
+    rest) under each contact model on pressed-patch contacts, the tilt limited to
+    :func:`tolerated_rotation`."""
+    if not len(X_WG):
+        return {f"{prefix}, {model.name}": np.zeros(0, bool) for model in models}
+    scene = GraspScene(source.obj, source.gripper_names)
+    c = scene.contacts(X_WG)
+    physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
+    patches = pair_patches(scene, X_WG, tolerated_rotation(source, X_WG, scene, step_peak))
+    return {
+        f"{prefix}, {model.name}": model_stable(c.points, c.normals, physics, model, patches)
+        for model in models
+    }
 
 
 def model_stable(
