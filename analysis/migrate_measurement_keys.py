@@ -19,6 +19,24 @@ A record that fails a check is left as it is (a rerun measures it again) and nam
 differs. Usage:
 
     PYTHONPATH=. python analysis/migrate_measurement_keys.py DATA_DIR CACHE_DIR [--lift YAML]
+
+A second step, ``held-out``, rekeys the held-out experiments' records (``OUT/evaluations/METHOD/
+STEM.json`` of ``analysis/cgdf_held_out.py`` and ``dual_arm_held_out.py``) from keys of file
+bytes to keys of what is read (issue 22):
+
+* a Chamfer record was keyed by its checkpoint's sha256. The checkpoint of those bytes is found
+  in this repository's history (``git log -- learning/checkpoints/``; loaded in full, it is our
+  own file) and its ``learning.held_out.record_digest`` (weights, config, learner, gripper)
+  compared with the shipped checkpoint's today: equal, the record is keyed by that digest;
+* an evaluation record was keyed by its grasp file's sha256 (``evaluation.held_out``'s key
+  version 1). Those files lived in the data folder of the machine that made them; the record is
+  checked against ``FILES/METHOD/STEM.h5`` (the learners' files sampled again from the shipped
+  checkpoints, the baselines written from the data set files): the target regions must be
+  those it was keyed by, and today's evaluator must give its pairs, FCE, GCR and TG counts and
+  failure reasons (GSR too with ``--lift``, which lifts every pair again). Then it is keyed by
+  ``evaluation_key`` of that file (version 2: today's evaluator reproduced it on these poses).
+
+    PYTHONPATH=. python analysis/migrate_measurement_keys.py held-out --files FILES OUT... [--lift]
 """
 
 from __future__ import annotations
@@ -26,9 +44,14 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import functools
+import hashlib
+import io
 import json
+import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -56,6 +79,8 @@ from drake_grasp.evaluation.pairings import (
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.scene import GraspScene
+
+ROOT = Path(__file__).resolve().parent.parent
 
 # Relative gap between neighbouring margins above which round-off cannot swap them: 26 times
 # the largest change of a stored margin between the records' files and a rebuild (3.8e-8).
@@ -188,5 +213,122 @@ def main(argv: list[str] | None = None) -> int:
     return 1 if left else 0
 
 
+def history_checkpoints(wanted: set[str]) -> dict[str, dict]:
+    """sha256 of a checkpoint's bytes -> its record, for the ``wanted`` digests among every
+    ``learning/checkpoints/*.pt`` this repository's history holds (trusted: unpickled in full)."""
+    import torch
+
+    def git(*args: str) -> bytes:
+        return subprocess.run(["git", *args], cwd=ROOT, check=True, capture_output=True).stdout
+
+    commits = git("log", "--format=%H", "--", "learning/checkpoints/").decode().split()
+    blobs = set()
+    for commit in commits:
+        for line in git("ls-tree", commit, "learning/checkpoints/").decode().splitlines():
+            meta, path = line.split("\t")
+            if path.endswith(".pt"):
+                blobs.add(meta.split()[2])
+    found = {}
+    for blob in sorted(blobs):
+        content = git("cat-file", "blob", blob)
+        sha = hashlib.sha256(content).hexdigest()
+        if sha in wanted:
+            found[sha] = torch.load(io.BytesIO(content), map_location="cpu", weights_only=False)
+    return found
+
+
+def rekey_chamfer(data: dict, history: dict[str, dict]) -> tuple[str, dict | None]:
+    """(what differs or "", the new key) of a Chamfer record keyed by checkpoint bytes."""
+    from learning.held_out import chamfer_key, record_digest
+    from learning.registry import shipped_checkpoint
+
+    old = data["key"]
+    if old["checkpoint"] not in history:
+        return f"no checkpoint of sha256 {old['checkpoint'][:12]} in the history", None
+    key = chamfer_key(shipped_checkpoint(data["method"].split("_")[0]), seed=old["seed"])
+    if record_digest(history[old["checkpoint"]]) != key["checkpoint"]:
+        return "the shipped checkpoint's weights or config", None
+    return "", key
+
+
+@functools.cache
+def _cgdf_config():
+    """The shipped CGDF checkpoint's config: the held-out regions are on its cloud."""
+    import learning
+    from learning.registry import shipped_checkpoint
+
+    return learning.load_checkpoint(shipped_checkpoint("cgdf"))[1]
+
+
+def rekey_evaluation(data: dict, method: str, path: Path, *, lift: bool) -> tuple[str, dict | None]:
+    """(what differs or "", the new key) of an evaluation record keyed by its file's bytes."""
+    from drake_grasp.evaluation.evaluate import evaluate_file
+    from drake_grasp.evaluation.held_out import evaluation_key, regions_digest
+    from learning.held_out import SINGLE_METHODS, held_out_regions
+
+    if not path.is_file():
+        return f"no grasp file '{path}'", None
+    old = data["key"]
+    source = load_source(path)
+    config = _cgdf_config()
+    obj = SimpleNamespace(category=source.data.category, object_seed=source.data.object_seed)
+    regions = held_out_regions(obj, config, old["seed"])
+    regions = regions[:1] if method in SINGLE_METHODS else regions
+    if regions_digest(regions) != old["regions"]:
+        return "target regions", None
+    metrics = tuple(m for m in ("fce", "gcr", "gsr", "tg") if lift or m != "gsr")
+    row = evaluate_file(path, metrics=metrics, target_regions=regions, seed=old["seed"], workers=1)
+    differ = [] if row.pairs_in_file == data["pairs"] else ["pairs"]
+    for m in metrics:
+        rate, stored = row.rates[m], data["rates"][m]
+        here = (rate.computed, rate.count if rate.computed else None, rate.total)
+        there = (stored["computed"], stored["count"] if stored["computed"] else None)
+        if here[:2] != there or (rate.computed and rate.total != stored["total"]):
+            differ.append(f"{m} {stored['count']}/{stored['total']} -> {rate.count}/{rate.total}")
+        elif dict(row.failures.get(m, {})) != dict(data["failures"].get(m, {})):
+            differ.append(f"{m} failures")
+    if differ:
+        return ", ".join(differ), None
+    return "", evaluation_key(path, regions, seed=old["seed"])
+
+
+def held_out_main(argv: list[str]) -> int:
+    """The ``held-out`` step (module docstring); exit status 0, or 1 when a record was left."""
+    from drake_grasp.evaluation.held_out import EVALUATION_VERSION
+    from learning.held_out import CHAMFER_VERSION
+
+    parser = argparse.ArgumentParser(prog="migrate_measurement_keys.py held-out")
+    parser.add_argument("outs", nargs="+", type=Path, help="folders holding evaluations/")
+    parser.add_argument("--files", required=True, type=Path, help="FILES/METHOD/STEM.h5")
+    parser.add_argument("--lift", action="store_true", help="lift every pair again (GSR)")
+    args = parser.parse_args(argv)
+    paths = sorted(p for out in args.outs for p in (out / "evaluations").glob("*/*.json"))
+    records = {p: json.loads(p.read_text()) for p in paths}
+    chamfer = {p for p, r in records.items() if "chamfer_m" in r}
+    history = history_checkpoints({records[p]["key"]["checkpoint"] for p in chamfer})
+    left = 0
+    for path, data in records.items():
+        name = f"{path.parent.name}/{path.stem}"
+        current = CHAMFER_VERSION if path in chamfer else EVALUATION_VERSION
+        if data["key"].get("version") == current:
+            print(f"{name}: already version {current}")
+            continue
+        if path in chamfer:
+            differ, key = rekey_chamfer(data, history)
+        else:
+            grasp_file = args.files / path.parent.name / f"{path.stem}.h5"
+            differ, key = rekey_evaluation(data, path.parent.name, grasp_file, lift=args.lift)
+        if key is None:
+            print(f"{name}: left as it is: {differ} differ", flush=True)
+            left += 1
+            continue
+        write_text_atomic(path, json_text(data | {"key": key}, indent=2) + "\n")
+        print(f"{name}: rekeyed", flush=True)
+    print(f"{len(records) - left} of {len(records)} records rekeyed", file=sys.stderr)
+    return 1 if left else 0
+
+
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["held-out"]:
+        sys.exit(held_out_main(sys.argv[2:]))
     sys.exit(main())

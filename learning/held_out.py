@@ -8,15 +8,21 @@ checkpoint can give:
   sees (the first two farthest-point samples, each grown to ``sampler.part_points`` nearest
   cloud points); fixed by the object and the seed, never chosen by looking at results;
 * ``write_generated`` (the single-arm learners' methods), ``write_dagdiff``: a method's file of
-  an object, sampled again only when the file was sampled from other checkpoint bytes;
+  an object, sampled again only when the file was sampled from other checkpoint bytes (seconds;
+  its evaluation is read back when the poses come out the same, ``evaluation.held_out``);
+* ``checkpoint_digest``: what a checkpoint's samples and surfaces depend on (its learner, model
+  version, config, gripper and weights), not its file's bytes: the shipped checkpoints were
+  re-saved as plain data in issue 24, every tensor kept bit for bit and every byte changed;
 * ``evaluation_of``: a method's evaluation of an object, cached, TG against the regions the
   method targets;
-* ``chamfer_record``: Table 3.2's Chamfer distance of the SDF head's surface, cached;
+* ``chamfer_record``: Table 3.2's Chamfer distance of the SDF head's surface, cached under the
+  checkpoint's digest;
 * ``budget_line``, ``classifier_budget_line``: a checkpoint's training budget for a caption.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -25,22 +31,23 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from drake_grasp.evaluation.cache_keys import cached_record, file_digest
-from drake_grasp.evaluation.held_out import (
-    EVALUATION_VERSION,
-    evaluation_key,
-    evaluation_record,
-)
+from drake_grasp.evaluation.cache_keys import cached_record, file_digest, value_digest
+from drake_grasp.evaluation.held_out import evaluation_key, evaluation_record
 
 __all__ = [
     "PAIR_METHODS",
     "SINGLE_METHODS",
+    "CHAMFER_VERSION",
+    "MODEL_FIELDS",
     "budget_line",
+    "chamfer_key",
     "chamfer_record",
+    "checkpoint_digest",
     "classifier_budget_line",
     "evaluation_of",
     "generated_by",
     "held_out_regions",
+    "record_digest",
     "write_dagdiff",
     "write_generated",
 ]
@@ -56,6 +63,53 @@ PAIR_METHODS = {
     "cgdf_regions": ("cgdf", "region pairs"),
 }
 SINGLE_METHODS = {"cgdf_guided": ("cgdf", "region singles"), "cgdf_unguided": ("cgdf", "singles")}
+# Version of the Chamfer records' keys; bumped when the reconstruction, its metric or the key
+# changes (2: the checkpoint by ``checkpoint_digest``, no longer by its file's sha256).
+CHAMFER_VERSION = 2
+# The fields of a checkpoint record, beside its weights ("model"), that sampling and the SDF
+# surface read: which learner, its model version and config, the gripper(s) it was trained for.
+# Training's bookkeeping (losses, times, machine, command, the torch that pickled it) is not
+# read, and re-saving a checkpoint (issue 24: plain data) changes the file's bytes, not these.
+MODEL_FIELDS = ("learner", "model_version", "config", "gripper", "grippers")
+
+
+def _plain(value):
+    """Tensors as numpy arrays, recursively (an old record holds numpy where a plain-data one
+    holds tensors: the same values digest the same)."""
+    import torch
+
+    if isinstance(value, torch.Tensor):
+        return value.detach().cpu().numpy()
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def record_digest(record: Mapping) -> str:
+    """sha256 (hex) of what a checkpoint record's model computes from: ``MODEL_FIELDS`` and
+    every weight of ``record["model"]`` (name, dtype, shape and bytes, in name order).
+
+    Args:
+        record: a checkpoint's record, as ``learning.training.checkpoints.read_checkpoint``
+            reads it (or, for a trusted file of the older format, ``torch.load``).
+    """
+    import torch
+
+    digest = hashlib.sha256(value_digest(_plain({f: record.get(f) for f in MODEL_FIELDS})).encode())
+    for name in sorted(record["model"]):
+        tensor = record["model"][name].detach().cpu().contiguous()
+        digest.update(f"{name}={tensor.dtype}{tuple(tensor.shape)};".encode())
+        digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
+
+
+def checkpoint_digest(ckpt: str | os.PathLike) -> str:
+    """``record_digest`` of a checkpoint file (read as plain data, checked to be ours)."""
+    from learning.training.checkpoints import read_checkpoint
+
+    return record_digest(read_checkpoint(ckpt))
 
 
 def held_out_regions(data, config, seed: int) -> list[np.ndarray]:
@@ -189,13 +243,19 @@ def evaluation_of(
     )
 
 
+def chamfer_key(ckpt: Path, *, seed: int) -> dict:
+    """The key of a Chamfer record: the checkpoint's weights and config
+    (``checkpoint_digest``) and the seed of its cloud; the object is the record's file name."""
+    return {"version": CHAMFER_VERSION, "checkpoint": checkpoint_digest(ckpt), "seed": seed}
+
+
 def chamfer_record(method: str, ckpt: Path, data, cache: Path, *, seed: int) -> dict:
     """Table 3.2's first row for one object (cached in ``cache/METHOD/<stem>.json``): the
     Chamfer distance of the checkpoint's SDF surface to the mesh, m (None: no surface)."""
     from learning.cgdf.reconstruction import reconstruction_chamfer
 
     stem = Path(data.path).stem
-    key = {"version": EVALUATION_VERSION, "checkpoint": file_digest(ckpt), "seed": seed}
+    key = chamfer_key(ckpt, seed=seed)
 
     def compute() -> dict:
         record = {"key": key, "object": stem, "method": method}

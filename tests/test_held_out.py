@@ -8,18 +8,25 @@ code must give the committed files byte for byte.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from drake_grasp.dataset import read_grasp_file
+from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation import held_out
+from drake_grasp.evaluation.cache_keys import changed_parts, file_digest, read_cached
 from drake_grasp.evaluation.held_out import (
     SPLITS,
+    evaluation_key,
     evaluation_record,
+    held_out_files,
     pairs_formed,
     pooled,
     pooled_rates,
+    write_baselines,
     write_rows,
 )
 from drake_grasp.evaluation.metrics import Rate
@@ -288,6 +295,69 @@ def test_held_out_scripts_end_to_end_and_a_rerun_reads_every_record_back(held_ou
     table = (dual / "table_5_1_held_out_instances.md").read_text()
     assert table in page and "| antipodal random |" in table and "(oracle) |" in table
     assert {p: p.stat().st_mtime_ns for p in records} == stamps
+
+
+def _generated(path: Path, *, seed: int = 100, shift: float = 0.0, **config) -> Path:
+    """A generated file of three pairs on the library bar (``shift``: m added to one pose)."""
+    X_WG = np.tile(np.eye(4), (3, 2, 1, 1))
+    X_WG[:, 1, 0, 3] = 0.3
+    X_WG[0, 0, 2, 3] += shift
+    grasps = GeneratedGrasps(
+        object_file="bar",
+        object_seed=seed,
+        category="bar",
+        gripper_names=("panda_hand", "panda_hand"),
+        pairs=X_WG,
+        config=config,
+    )
+    return write_generated_file(path, grasps)
+
+
+def test_evaluation_key_reads_the_poses_and_the_object_not_the_files_bytes(tmp_path):
+    regions = [np.zeros((4, 3))]
+    here = _generated(tmp_path / "a.h5", checkpoint="/here/c.pt", checkpoint_sha256="aa")
+    there = _generated(tmp_path / "b.h5", checkpoint="/there/c.pt", checkpoint_sha256="bb")
+    assert file_digest(here) != file_digest(there)
+    key = evaluation_key(here, regions, seed=0)
+    assert evaluation_key(there, regions, seed=0) == key
+    moved = evaluation_key(_generated(tmp_path / "c.h5", shift=1e-6), regions, seed=0)
+    assert changed_parts(key, moved) == ["grasps"]
+    other = evaluation_key(_generated(tmp_path / "d.h5", seed=101), regions, seed=0)
+    assert changed_parts(key, other) == ["mesh", "mass_properties"]
+    assert changed_parts(key, evaluation_key(here, regions, seed=1)) == ["seed"]
+    # A record of the former key (the file's sha256) is a miss that says why.
+    record = tmp_path / "old.json"
+    record.write_text(json.dumps({"key": {"version": 1, "file": file_digest(here)}}))
+    assert read_cached(record, key).reason == "cached with key version 1, now 2"
+
+
+def test_baselines_of_a_data_folder_moved_elsewhere_read_their_records_back(
+    held_out_data, tmp_path, monkeypatch
+):
+    calls = []
+
+    def evaluate_file(path, **options):
+        calls.append(path)
+        return FakeRow(passed=1)
+
+    monkeypatch.setattr(held_out, "evaluate_file", evaluate_file)
+    moved = shutil.copytree(held_out_data, tmp_path / "moved")
+    regions, options = [np.zeros((4, 3))], {"metrics": ("fce", "gsr"), "seed": 0, "workers": 1}
+    for split, path in held_out_files(held_out_data):
+        there = moved / split / path.name
+        made = write_baselines(read_grasp_file(path), tmp_path / "here", pairs=3, seed=0)
+        again = write_baselines(read_grasp_file(there), tmp_path / "there", pairs=3, seed=0)
+        assert sorted(made) == sorted(again) == ["antipodal_farthest", "antipodal_random"]
+        for method, file in made.items():
+            # The files name their data set file's path; the key does not read it.
+            assert file_digest(file) != file_digest(again[method])
+            cache = tmp_path / "evaluations" / method / f"{path.stem}.json"
+            key = evaluation_key(file, regions, seed=0)
+            first = evaluation_record(method, file, cache, key, **options)
+            key = evaluation_key(again[method], regions, seed=0)
+            assert read_cached(cache, key).hit
+            assert evaluation_record(method, again[method], cache, key, **options) == first
+    assert len(calls) == 4  # each (object, method) evaluated once, from the first folder
 
 
 def test_label_disagreement_table_is_the_committed_pages():

@@ -56,6 +56,7 @@ __all__ = [
     "array_digest",
     "grid_digest",
     "significant_digest",
+    "source_digests",
     "cached_record",
     "changed_parts",
     "file_digest",
@@ -217,6 +218,31 @@ def object_digests(obj: Any) -> dict[str, str]:
                 significant_digest(np.float64(obj.mass), np.float64(obj.friction), bits=MASS_BITS),
             ]
         ),
+    }
+
+
+def source_digests(source: Any) -> dict[str, str]:
+    """The parts of a grasp file that an evaluation of it reads, not the file's bytes.
+
+    A generated file's ``meta/config`` records where its checkpoint or data set file lay and
+    that file's sha256; no score reads them, and a file sampled again from a re-saved
+    checkpoint, or written from a data set in another folder, must find its scores.
+
+    Args:
+        source: an ``evaluation.sources.EvaluationSource`` (``load_source``).
+
+    Returns:
+        "grasps" (pairs or single grasps and their X_WG on ``POSE_STEP``), "object" (the row's
+        name), "mesh" and "mass_properties" (``object_digests`` of the object as loaded),
+        "grippers" (``gripper_digest``) and "preset".
+    """
+    kind = "pairs" if source.data.dual_arm else "singles"
+    return {
+        "grasps": f"{kind}:{grid_digest(source.data.X_WG, step=POSE_STEP)}",
+        "object": str(source.name),
+        **object_digests(source.obj),
+        "grippers": gripper_digest(source.gripper_names),
+        "preset": str(source.preset),
     }
 
 

@@ -11,7 +11,11 @@ evaluator. This module holds what those experiments share and what needs no lear
 * ``write_baselines``: the data set pipeline's pairs of an object (antipodal singles paired at
   random or farthest apart, force-closure passing pairs) as generated files;
 * ``evaluation_record``: one file's rates as counts and its failures, a JSON record cached with
-  ``cache_keys.cached_record`` under a key made of what the evaluation reads;
+  ``cache_keys.cached_record`` under a key made of what the evaluation reads
+  (``evaluation_key``: the poses, the object, the grippers, the lift settings, the regions and
+  the seed; not the file's bytes, which also hold where its checkpoint or data set file lay and
+  that checkpoint's sha256, so that a file sampled again from a re-saved checkpoint, or a
+  baseline written from a data set in another folder, reads its record back);
 * ``pooled``, ``pooled_rates``, ``write_rows``: a method's rates pooled over the objects of a
   split, written in the layout of ``drake-grasp evaluate --json``'s overall rates, which the
   tables of ``drake_grasp.reporting.tables`` read.
@@ -32,13 +36,20 @@ import h5py
 import numpy as np
 
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
-from drake_grasp.evaluation.cache_keys import cached_record, file_digest
+from drake_grasp.evaluation.cache_keys import (
+    cached_record,
+    file_digest,
+    lift_physics_key,
+    source_digests,
+)
 from drake_grasp.evaluation.evaluate import evaluate_file
 from drake_grasp.evaluation.metrics import METRICS, Rate
 from drake_grasp.evaluation.pairings import table_pairs
 from drake_grasp.evaluation.report import json_text
+from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.grippers import load_gripper
+from drake_grasp.simulation import LiftConfig
 
 __all__ = [
     "EVALUATION_VERSION",
@@ -58,7 +69,10 @@ __all__ = [
 
 SPLITS = ("held_out_instances", "held_out_categories")
 # Version of the records' keys; bumped when what a record holds or how it is scored changes.
-EVALUATION_VERSION = 1
+# 2: FCE's contacts where the pad presses (issue 23, commit 4bde7e9). On the same poses the
+#    evaluator of version 1 (commit 04e0ca0) and today's differ: bar_s100's antipodal_random
+#    pairs pass 12 then 11 of 20, its fc_selected pairs 20 then 19 (analysis/README.md).
+EVALUATION_VERSION = 2
 # Pairing of ``table_pairs`` -> the method name of its baseline files.
 BASELINE_METHODS = {
     "random": "antipodal_random",
@@ -141,12 +155,22 @@ def regions_digest(regions: Sequence[np.ndarray]) -> str:
     return hashlib.sha256(np.concatenate(regions).tobytes()).hexdigest()
 
 
-def evaluation_key(grasp_file: str | os.PathLike, regions: Sequence[np.ndarray], *, seed: int):
-    """The key of a held-out evaluation: the grasp file's bytes (a generated file is sampled,
-    never rebuilt), the seed of the lifts and the target regions TG is measured against."""
+def evaluation_key(
+    grasp_file: str | os.PathLike, regions: Sequence[np.ndarray], *, seed: int
+) -> dict[str, object]:
+    """The key of a held-out evaluation: what ``evaluate_file`` reads of the file and of the
+    object it names, not the file's bytes.
+
+    Parts: ``cache_keys.source_digests`` (the poses, the object's name, mesh and mass
+    properties, the grippers, the preset), "lift" (the default ``LiftConfig``'s settings that
+    can change an outcome), "seed" (of the lifts) and "regions" (the target regions TG is
+    measured against). A generated file's ``meta/config`` (the checkpoint's path and sha256,
+    the data set file's path) is not read by the evaluation, so not keyed.
+    """
     return {
         "version": EVALUATION_VERSION,
-        "file": file_digest(grasp_file),
+        **source_digests(load_source(grasp_file)),
+        "lift": lift_physics_key(LiftConfig()),
         "seed": seed,
         "regions": regions_digest(regions),
     }

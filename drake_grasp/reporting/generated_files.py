@@ -14,8 +14,8 @@ So the report scores it exactly as ``drake-grasp evaluate`` does, through the sa
 
 The measurements of one file, a ``GeneratedMeasurements``, hold the evaluator's JSON rows
 (``drake_grasp.evaluation.file_to_json``); they are cached like a data set file's
-(``REPORT_DIR/objects/<stem>.generated.json``) and read back by a rerun with the same file and
-settings.
+(``REPORT_DIR/objects/<stem>.generated.json``) and read back by a rerun while the poses, the
+object, the grippers and the settings are the same (``cache_keys.source_digests``).
 """
 
 from __future__ import annotations
@@ -43,19 +43,21 @@ from drake_grasp.evaluation import (
     report_to_json,
 )
 from drake_grasp.evaluation.cache_keys import (
-    file_digest,
     lift_physics_key,
     read_cached,
+    source_digests,
     write_cached,
 )
 from drake_grasp.evaluation.measurements import MeasurementConfig
 from drake_grasp.evaluation.metrics import METRICS
+from drake_grasp.evaluation.sources import load_source
 from drake_grasp.reporting.pictures import choose_pairs_to_draw
 from drake_grasp.reporting.table_format import Table
 from drake_grasp.reporting.tables import per_object_table, write_table
 
 # 2: the lift as ``cache_keys.lift_physics_key`` (the settings that can change an outcome).
-GENERATED_CACHE_VERSION = 2
+# 3: the file by what is read of it (``cache_keys.source_digests``), not by its sha256.
+GENERATED_CACHE_VERSION = 3
 CACHE_SUFFIX = ".generated.json"
 
 
@@ -141,15 +143,12 @@ def _rate(entry: dict) -> Rate:
 
 
 def measurement_key(path: Path, config: MeasurementConfig) -> dict:
-    """What a generated file's scores depend on (not the workers).
-
-    The file is keyed whole (its sha256), unlike a data set file: ``evaluate_file`` reads it
-    whole (the poses, and the object its ``meta/config`` names), and a generated file is
-    sampled, not rebuilt, so it has no metadata that moves on while its poses stay.
-    """
+    """What a generated file's scores depend on (not the workers): the poses and the object
+    ``evaluate_file`` reads (``cache_keys.source_digests``), not the file's bytes, whose
+    ``meta/config`` also holds where the checkpoint lay and its sha256."""
     return {
         "version": GENERATED_CACHE_VERSION,
-        "file_sha256": file_digest(path),
+        **source_digests(load_source(path)),
         "table_pairs": config.table_pairs,
         "sim_pairs": config.sim_pairs,
         "seed": config.seed,
@@ -374,7 +373,6 @@ def write_generated_pictures(
 ) -> dict[str, Path]:
     """pictures/generated_<file stem>.png: each pair file's scored pairs by the evaluator's
     outcome (FCE passed: "stable", failed: "unstable", one in collision); name -> path."""
-    from drake_grasp.evaluation import load_source
     from drake_grasp.grippers import load_gripper
     from drake_grasp.visualization.grasp_pictures import render_grasp_pairs
 
