@@ -10,7 +10,10 @@ samples, is the gate's signal of learning.
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +31,8 @@ from learning.fit_gate import (
     zero_score_loss,
 )
 from learning.training.loop import train
+
+ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
 
 
 def _fit(closing: int, singles: int = 10, pairs: int = 0, colliding: int = 0, seconds=0.0):
@@ -68,17 +73,18 @@ def test_the_zero_score_loss_is_the_denoising_loss_of_a_constant_energy():
     assert band.ratio == 0.25 and band.label == "0.001 <= t < 0.01"
 
 
-def test_a_tiny_cgdf_trained_on_one_object_learns_the_score_the_untrained_one_lacks(
-    bar_learning_data, tmp_path
-):
+@pytest.fixture(scope="module")
+def tiny_run(bar_learning_data, tmp_path_factory):
+    """(the data file, checkpoints of a tiny CGDF on it after 0 and 400 steps)."""
     files = [bar_learning_data / "bar_s0.h5"]
-    config = tmp_path / "tiny.yaml"
+    folder = tmp_path_factory.mktemp("tiny_run")
+    config = folder / "tiny.yaml"
     config.write_text("preset: tiny\n")
     checkpoints = []
     for steps in (0, 400):
         run = train(
             files,
-            out=tmp_path / "run",
+            out=folder / "run",
             config=str(config),
             steps=steps,
             seed=0,
@@ -86,8 +92,13 @@ def test_a_tiny_cgdf_trained_on_one_object_learns_the_score_the_untrained_one_la
             threads=1,
             progress=False,
         )
-        checkpoints.append(shutil.copy(run.checkpoint, tmp_path / f"step_{steps}.pt"))
-    objects = gate_objects(files)
+        checkpoints.append(shutil.copy(run.checkpoint, folder / f"step_{steps}.pt"))
+    return files[0], checkpoints
+
+
+def test_a_tiny_cgdf_trained_on_one_object_learns_the_score_the_untrained_one_lacks(tiny_run):
+    data_file, checkpoints = tiny_run
+    objects = gate_objects([data_file])
     assert [(o.name, o.category, o.object_seed) for o in objects] == [("bar_s0", "bar", 0)]
     # Given newest first: the gate orders checkpoints by training time.
     gate = fit_gate("cgdf", checkpoints[::-1], objects, n=16, loss_batches=8)
@@ -102,3 +113,25 @@ def test_a_tiny_cgdf_trained_on_one_object_learns_the_score_the_untrained_one_la
     assert untrained.bands[large_t].ratio == pytest.approx(1.0, abs=0.01)
     assert trained.bands[large_t].ratio < 0.95
     assert np.isfinite(gate.to_dict()["checkpoints"][1]["bands"][large_t]["ratio"])
+
+
+def test_the_script_writes_the_records_and_keeps_the_pages_notes(tiny_run, tmp_path):
+    data_file, checkpoints = tiny_run
+    script = importlib.util.spec_from_file_location("fit_gate_script", ANALYSIS / "fit_gate.py")
+    module = importlib.util.module_from_spec(script)
+    script.loader.exec_module(module)
+    out = tmp_path / "page"
+    argv = ["--data", str(data_file.parent), "--objects", "bar_s0", "--learners", "cgdf"]
+    argv += ["--ckpt", *map(str, checkpoints), "--n", "4", "--loss-batches", "1", "--out", str(out)]
+    assert module.main(argv) == 0
+    record = json.loads((out / "fit_gate_cgdf.json").read_text())
+    assert [c["step"] for c in record["checkpoints"]] == [0, 400]
+    assert record["objects"] == ["bar_s0"] and record["window_held"] == 2
+    page = (out / "README.md").read_text()
+    rows = [line for line in page.splitlines() if line.startswith("| CGDF | `")]
+    assert len(rows) == 2 and "bar_s0 " in rows[0]
+    assert "--data $DATA" in page and str(tmp_path) not in page  # no machine path on the page
+    (out / "README.md").write_text(page + "\n## Notes\n\nmeasured by hand\n")
+    assert module.main(argv) == 0
+    assert (out / "README.md").read_text().endswith("\n## Notes\n\nmeasured by hand\n")
+    assert (out / "fit_gate.png").stat().st_size > 0
