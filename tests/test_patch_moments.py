@@ -173,6 +173,22 @@ def test_the_pressure_centre_moving_toward_the_centre_of_mass_holds_it_and_away_
     assert not model_stable(p_WC, n_WC, physics, model, soft)[0]
 
 
+@pytest.mark.parametrize("tilt", ["contact", "object"])
+def test_the_moments_grow_with_the_tolerated_rotation_at_the_pads_stiffness(tilt):
+    """The plate of the test above, its centre of mass 0.05 m off the line: 0.98 N m about x.
+    Four pads of 10 N m / rad each at theta give 40 theta N m (plus at most 4 mu F h = 0.11 N m
+    of friction couple): held at theta = 0.05 rad (2 N m), not at 0.01 rad (0.51 N m)."""
+    p_WC, n_WC, x_W, u_W = _vertical_pinch()
+    physics = _physics(2.0, [0.0, 0.05, 0.0])
+    model = ContactModel(tilt=tilt)
+    for rotation, held in ((0.05, True), (0.01, False)):
+        patches = _patches(n_WC[0], x_W, u_W=u_W, stiffness=10.0, extent=0.01, rotation=rotation)
+        assert model_stable(p_WC, n_WC, physics, model, patches)[0] == held
+        # The capacity says the same: the multiple of the weight the pads balance.
+        capacity = model_capacity(p_WC, n_WC, physics, model, patches)[0]
+        assert (capacity >= 1.0) == held
+
+
 @pytest.mark.parametrize(("alpha_deg", "held"), [(10.0, True), (30.0, False)])
 def test_a_fixed_squeeze_pushes_a_wedge_out_when_it_is_steeper_than_the_friction_angle(
     alpha_deg, held
