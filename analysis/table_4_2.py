@@ -123,7 +123,7 @@ def describe(ckpt: Path) -> tuple[str, str, str]:
 
     _, config, record = learning.load_checkpoint(ckpt)
     learner = record.get("learner", "cgdf")
-    if learner not in ("pointnetgpd", "cgdf-classifier"):
+    if learner_spec(learner).kind != "classifier":
         raise ValueError(f"--ckpt {ckpt}: a {learner} checkpoint, not a stability classifier")
     return learner, learner_spec(learner).display_name, config.labels
 

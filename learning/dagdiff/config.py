@@ -245,20 +245,24 @@ def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConf
 def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
     """A config from a mapping: ``preset`` picks the base (``tiny`` if absent), the rest
     override it."""
-    return config_from_mapping(values, preset_config, where=where)
+    return check_config(config_from_mapping(values, preset_config, where=where), where=where)
 
 
 def load_config(name_or_path: str | os.PathLike | DAGDiffConfig | None) -> DAGDiffConfig:
-    """A preset name, a YAML file, a config (returned as is) or None (``small``).
+    """A preset name, a YAML file, a config (returned as is) or None (``small``), checked
+    (``check_config``).
 
     Raises:
-        ValueError: an unknown preset or field (naming it and the choices).
+        ValueError: an unknown preset or field (naming it and the choices); inconsistent
+            choices (``check_config``).
         FileNotFoundError: a path that does not exist.
     """
-    return load_preset_or_yaml(
-        name_or_path,
-        config_type=DAGDiffConfig,
-        presets=PRESETS,
-        preset_config=preset_config,
-        from_dict=config_from_dict,
+    return check_config(
+        load_preset_or_yaml(
+            name_or_path,
+            config_type=DAGDiffConfig,
+            presets=PRESETS,
+            preset_config=preset_config,
+            from_dict=config_from_dict,
+        )
     )

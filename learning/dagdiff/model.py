@@ -49,11 +49,22 @@ class DAGDiff(CGDF):
             )
         self.register_buffer("query_points_arms", torch.stack([left, right]))
         self.register_buffer("heads_trained", torch.zeros(2, dtype=torch.bool))
+        # Set for a head stage (``learning.dagdiff.spec.build_model``): the backbone is frozen.
+        self.backbone_frozen = False
         grasp_width = config.query_points * config.feature_out
         # Replaces CGDF's single-grasp energy head: the energy is the pair's.
         self.energy_head = mlp_head(2 * grasp_width, config.head_widths)
         self.fc_head = mlp_head(2 * grasp_width, config.head_widths)
         self.collision_head = mlp_head(grasp_width, config.head_widths)
+
+    def train(self, mode: bool = True):
+        # A frozen backbone's dropout stays off: its descriptor is a fixed function of the
+        # pair (as the CGDF-Classifier's backbone).
+        super().train(mode)
+        if self.backbone_frozen:
+            self.encoder.eval()
+            self.features.eval()
+        return self
 
     def set_query_points(self, query_points_G) -> None:
         """Uses other grippers' ((Q, 3), (Q, 3)) query points (generation with --gripper)."""

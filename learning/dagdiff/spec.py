@@ -185,8 +185,11 @@ def make_dataset(data, config: DAGDiffConfig, *, split="train", seed=0, progress
 
 
 def build_model(config: DAGDiffConfig, record: dict) -> DAGDiff:
-    """A fresh DAGDiff for the record's (left, right) grippers."""
-    return build_dagdiff(config, [drake_grasp.load_gripper(g) for g in record["grippers"]])
+    """A fresh DAGDiff for the record's (left, right) grippers; a head stage's backbone frozen
+    (``DAGDiff.train`` keeps it in eval mode, ``trainable_parameters`` leaves it out)."""
+    model = build_dagdiff(config, [drake_grasp.load_gripper(g) for g in record["grippers"]])
+    model.backbone_frozen = config.stage != "backbone"
+    return model
 
 
 def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: int, slots):
@@ -231,9 +234,7 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
     k = config.diffusion.translation_scale
     weights = config.train
     if config.stage != "backbone":
-        # The frozen backbone: no dropout, no gradient.
-        model.encoder.eval()
-        model.features.eval()
+        # The frozen backbone (``build_model``): no gradient through it.
         with torch.no_grad():
             context = model.encode(batch["cloud"])
             if config.stage == "collision":

@@ -25,8 +25,7 @@ import torch
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation.measurements import file_digest
-
-CLASSIFIER_LEARNERS = ("pointnetgpd", "cgdf-classifier")
+from learning.registry import learner_spec, learners_of_kind
 
 
 def top_k(scores: np.ndarray, k: int) -> np.ndarray:
@@ -200,10 +199,10 @@ def rank_folder(
 
     model, config, record = load_checkpoint(checkpoint, device=device)
     learner = record.get("learner", "cgdf")
-    if learner not in CLASSIFIER_LEARNERS:
+    if learner_spec(learner).kind != "classifier":
         raise ValueError(
             f"checkpoint {str(checkpoint)!r} is a {learner} checkpoint; rank with one of "
-            f"{', '.join(CLASSIFIER_LEARNERS)} (drake-grasp train pointnetgpd ...)"
+            f"{', '.join(learners_of_kind('classifier'))} (drake-grasp train pointnetgpd ...)"
         )
     if dataset is None:
         dataset = PairDataset(data, config.data, split="all", seed=seed, progress=progress)

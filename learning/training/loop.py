@@ -37,7 +37,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +45,7 @@ import torch
 
 import drake_grasp
 from drake_grasp.files import atomic_output, folder_lock, writable_folder
-from learning.registry import learner_spec
+from learning.registry import LearnerSpec, learner_spec
 from learning.training.checkpoints import (
     MODEL_VERSION,
     find_checkpoint,
@@ -235,11 +235,6 @@ def train(
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
     rank, world, torch_device = _distributed(resolve_device(device))
-
-    def requested_config():
-        cfg = spec.load_config(config)
-        return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
-
     total_steps = steps if steps is not None else (None if minutes is not None else 1000)
     with contextlib.ExitStack() as held:
         if rank == 0:  # the one writer of the folder
@@ -253,29 +248,7 @@ def train(
             )
         state = None
         if resume:
-            if not checkpoint_path.is_file():
-                raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
-            state = read_checkpoint(checkpoint_path)
-            if "optimizer" not in state:
-                raise ValueError(
-                    f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
-                    "resume from the run folder's own checkpoint"
-                )
-            if checkpoint_learner(state) != learner:
-                raise ValueError(
-                    f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume "
-                    f"it with drake-grasp train {checkpoint_learner(state)}"
-                )
-            stored = spec.load_config(spec.config_from_dict(state["config"]))
-            if (config is not None or overrides) and (
-                requested_config().to_dict() != stored.to_dict()
-            ):
-                raise ValueError(
-                    f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
-                    "and other values; resume with the same --config"
-                )
-            if int(state["seed"]) != seed:
-                raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
+            state = _resumable_state(checkpoint_path, spec, config, overrides, seed)
             if total_steps is not None and int(state["step"]) >= total_steps:
                 # Nothing to train: the run is left as it is, as build --resume skips a built
                 # object (the command says so).
@@ -287,171 +260,320 @@ def train(
                     dataset_hash=str(state["dataset_hash"]),
                     new_steps=0,
                 )
-            cfg = stored
-        else:
-            cfg = requested_config()
-        from learning.training.threads import run_threads
-
-        thread_count = run_threads(threads, recorded=state.get("threads") if state else None)
-        torch.set_num_threads(thread_count)
-        # A head stage's record says how the backbone it was trained on was trained, in turn;
-        # read before the data set, so that a bad backbone file is found before any work.
-        backbone_record = backbone_lineage(getattr(cfg, "backbone", ""))
-        dataset = spec.make_dataset(
-            data, cfg, split="train", seed=seed, progress=progress and rank == 0
+        run = _start_run(
+            spec,
+            data,
+            out,
+            _requested_config(spec, config, overrides)
+            if state is None
+            else _stored_config(spec, state),
+            state,
+            seed=seed,
+            threads=threads,
+            world=world,
+            rank=rank,
+            device=torch_device,
+            progress=progress,
         )
-        if state is not None and state["dataset_hash"] != dataset.hash:
-            raise ValueError(
-                f"--resume: the data set changed since {checkpoint_path} (hash "
-                f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
-            )
-        torch.manual_seed(seed)
-        record_fields = spec.dataset_record(dataset)
-        record_fields["backbone_record"] = backbone_record
-        model = spec.build_model(cfg, record_fields)
-        if state is None and spec.prepare_model is not None:
-            spec.prepare_model(model, cfg)
-        model = model.to(torch_device)
-        trained = (
-            list(model.parameters())
-            if spec.trainable_parameters is None
-            else list(spec.trainable_parameters(model, cfg))
-        )
-        optimiser = (
-            torch.optim.Adam(trained, lr=cfg.train.lr)
-            if spec.make_optimiser is None
-            else spec.make_optimiser(trained, cfg)
-        )
-        losses: list[list[float]] = []
-        done = 0
-        seconds_before = 0.0
-        if state is not None:
-            seconds_before = float(state.get("train_seconds", 0.0))
-            model.load_state_dict(state["model"])
-            optimiser.load_state_dict(state["optimizer"])
-            losses = [[float(v) for v in row] for row in state["losses"]]
-            done = int(state["step"])
-        first_step = done
-        if cfg.train.objects_per_batch % world:
-            raise ValueError(
-                f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
-                f"{world} processes; choose a multiple of {world}"
-            )
-        if world > 1:
-            for tensor in model.state_dict().values():
-                torch.distributed.broadcast(tensor, 0)
+        first_step = run.done
         # --minutes counts training only: the first run's SDF cache may take a while to fill.
         deadline = time.monotonic() + 60 * minutes if minutes is not None else math.inf
-
-        def save(final: bool) -> None:
-            if rank != 0:
-                return
-            record = {
-                **record_fields,
-                "model": model.state_dict(),
-                "optimizer": optimiser.state_dict(),
-                "step": done,
-                "losses": losses,
-                "loss_names": list(spec.loss_names),
-                "config": cfg.to_dict(),
-                "dataset_hash": dataset.hash,
-                "dataset_files": [o.path.name for o in dataset.objects],
-                "code_version": drake_grasp.__version__,
-                "model_version": MODEL_VERSION,
-                "learner": learner,
-                "torch_version": str(torch.__version__),
-                "seed": seed,
-                "world_size": world,
-                "threads": thread_count,
-                "train_seconds": seconds_before + time.monotonic() - loop_started,
-                "machine": machine_description(torch_device),
-                "final": final,
-            }
-            save_checkpoint(checkpoint_path, record)
-            with atomic_output(out / "config.json") as temporary:
-                temporary.write_text(json.dumps(cfg.to_dict(), indent=2, sort_keys=True))
-            if losses:
-                _plot_curve(
-                    out / CURVE_NAME,
-                    np.array(losses),
-                    spec.loss_names,
-                    f"{spec.display_name} {cfg.preset}, {done} steps",
-                )
-
-        bar = None
-        if progress and rank == 0:
-            from tqdm import tqdm
-
-            bar = tqdm(
-                total=total_steps,
-                initial=done,
-                desc=f"train {learner}",
-                file=sys.stderr,
-                unit="step",
-            )
-        last_save = loop_started = time.monotonic()
-        model.train()
-        # This process's object slots of every step's global batch.
-        slots = np.arange(cfg.train.objects_per_batch)[rank::world]
-        # Under torchrun the processes would have to agree on where to stop: Ctrl-C is plain.
-        with _interrupt_after_step(world == 1) as interrupted:
-            while (
-                (total_steps is None or done < total_steps)
-                and time.monotonic() < deadline
-                and not interrupted.is_set()
-            ):
-                batch = {
-                    k: v.to(torch_device)
-                    for k, v in spec.draw_step(dataset, cfg, seed, done, slots).items()
-                }
-                generator_seed = np.random.default_rng([seed, done, 2**31]).integers(2**62)
-                torch.manual_seed(int(generator_seed) + rank)
-                step_values = spec.step_losses(model, batch, cfg)
-                optimiser.zero_grad(set_to_none=True)
-                step_values[0].backward()
-                if world > 1:
-                    for parameter in trained:
-                        if parameter.grad is None:
-                            parameter.grad = torch.zeros_like(parameter)
-                        torch.distributed.all_reduce(parameter.grad)
-                        parameter.grad /= world
-                if cfg.train.grad_clip > 0:
-                    torch.nn.utils.clip_grad_norm_(trained, cfg.train.grad_clip)
-                optimiser.step()
-                row = torch.stack([value.detach().float() for value in step_values])
-                if world > 1:
-                    torch.distributed.all_reduce(row)
-                    row = row / world
-                losses.append([float(v) for v in row.cpu()])
-                done += 1
-                if bar is not None:
-                    bar.update(1)
-                    postfix = {"loss": f"{losses[-1][0]:.4f}"}
-                    if minutes is not None:
-                        postfix["left"] = f"{max(0.0, deadline - time.monotonic()) / 60:.1f} min"
-                    bar.set_postfix(postfix, refresh=False)
-                every = cfg.train.checkpoint_steps
-                if time.monotonic() - last_save >= 60 * cfg.train.checkpoint_minutes or (
-                    every > 0 and done % every == 0
-                ):
-                    save(final=False)
-                    last_save = time.monotonic()
-            if interrupted.is_set():
-                if bar is not None:
-                    bar.close()
-                save(final=False)
-                raise TrainingInterrupted(checkpoint_path, done, total_steps)
-        save(final=True)
-        if bar is not None:
-            bar.close()
+        _train_steps(run, total_steps, deadline, progress=progress and rank == 0, minutes=minutes)
     return TrainResult(
         checkpoint=checkpoint_path,
-        steps=done,
-        losses=np.array(losses).reshape(-1, len(spec.loss_names)),
+        steps=run.done,
+        losses=np.array(run.losses).reshape(-1, len(spec.loss_names)),
         seconds=time.monotonic() - started,
-        dataset_hash=dataset.hash,
-        new_steps=done - first_step,
+        dataset_hash=run.dataset.hash,
+        new_steps=run.done - first_step,
     )
+
+
+def _requested_config(spec: LearnerSpec, config, overrides: dict | None):
+    """The config a fresh run asks for: ``config`` loaded by the learner, ``overrides`` on top."""
+    cfg = spec.load_config(config)
+    return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
+
+
+def _stored_config(spec: LearnerSpec, state: dict):
+    """A checkpoint's config, as the learner loads it."""
+    return spec.load_config(spec.config_from_dict(state["config"]))
+
+
+def _resumable_state(checkpoint_path: Path, spec: LearnerSpec, config, overrides, seed: int):
+    """The record of the run ``--resume`` continues, checked against what this call asks.
+
+    Raises:
+        FileNotFoundError: no checkpoint. ValueError: a released checkpoint, another
+            learner's run, another config or seed (naming the fix).
+    """
+    if not checkpoint_path.is_file():
+        raise FileNotFoundError(f"--resume: no checkpoint {str(checkpoint_path)!r}")
+    state = read_checkpoint(checkpoint_path)
+    if "optimizer" not in state:
+        raise ValueError(
+            f"--resume: {checkpoint_path} is a released (weights-only) checkpoint; "
+            "resume from the run folder's own checkpoint"
+        )
+    if checkpoint_learner(state) != spec.name:
+        raise ValueError(
+            f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume "
+            f"it with drake-grasp train {checkpoint_learner(state)}"
+        )
+    stored = _stored_config(spec, state)
+    if (config is not None or overrides) and (
+        _requested_config(spec, config, overrides).to_dict() != stored.to_dict()
+    ):
+        raise ValueError(
+            f"--resume: {checkpoint_path} was trained with config {stored.preset!r} "
+            "and other values; resume with the same --config"
+        )
+    if int(state["seed"]) != seed:
+        raise ValueError(f"--resume: the checkpoint's seed is {state['seed']}, not {seed}")
+    return state
+
+
+@dataclass
+class _Run:
+    """A run in training: what ``_save`` writes and ``_train_steps`` advances.
+
+    Attributes:
+        spec, cfg: the learner and its config. out, checkpoint_path: the run folder and file.
+        dataset, model, optimiser: as built. trained: the parameters the optimiser moves.
+        record_fields: the data set's record fields and the backbone lineage.
+        seed, world, rank, threads, device: of this process.
+        losses: one row per step. done: steps done. seconds_before: training seconds of the
+            invocations before this one. loop_started: when this invocation's steps began
+            (``time.monotonic``).
+    """
+
+    spec: LearnerSpec
+    cfg: object
+    out: Path
+    checkpoint_path: Path
+    dataset: object
+    model: torch.nn.Module
+    optimiser: torch.optim.Optimizer
+    trained: list
+    record_fields: dict
+    seed: int
+    world: int
+    rank: int
+    threads: int
+    device: torch.device
+    losses: list[list[float]]
+    done: int
+    seconds_before: float
+    loop_started: float = field(default_factory=time.monotonic)
+
+
+def _start_run(
+    spec: LearnerSpec,
+    data,
+    out: Path,
+    cfg,
+    state: dict | None,
+    *,
+    seed: int,
+    threads: int | None,
+    world: int,
+    rank: int,
+    device: torch.device,
+    progress: bool,
+) -> _Run:
+    """The run's data set, model and optimiser, from ``state`` where it resumes one.
+
+    Raises:
+        ValueError: a data set that changed since ``state``; a batch that does not split over
+            the processes. FileNotFoundError and the like: the backbone or the data.
+    """
+    from learning.training.threads import run_threads
+
+    thread_count = run_threads(threads, recorded=state.get("threads") if state else None)
+    torch.set_num_threads(thread_count)
+    # A head stage's record says how the backbone it was trained on was trained, in turn;
+    # read before the data set, so that a bad backbone file is found before any work.
+    backbone_record = backbone_lineage(getattr(cfg, "backbone", ""))
+    dataset = spec.make_dataset(
+        data, cfg, split="train", seed=seed, progress=progress and rank == 0
+    )
+    checkpoint_path = out / CHECKPOINT_NAME
+    if state is not None and state["dataset_hash"] != dataset.hash:
+        raise ValueError(
+            f"--resume: the data set changed since {checkpoint_path} (hash "
+            f"{state['dataset_hash'][:12]} then, {dataset.hash[:12]} now)"
+        )
+    torch.manual_seed(seed)
+    record_fields = spec.dataset_record(dataset)
+    record_fields["backbone_record"] = backbone_record
+    model = spec.build_model(cfg, record_fields)
+    if state is None and spec.prepare_model is not None:
+        spec.prepare_model(model, cfg)
+    model = model.to(device)
+    trained = (
+        list(model.parameters())
+        if spec.trainable_parameters is None
+        else list(spec.trainable_parameters(model, cfg))
+    )
+    optimiser = (
+        torch.optim.Adam(trained, lr=cfg.train.lr)
+        if spec.make_optimiser is None
+        else spec.make_optimiser(trained, cfg)
+    )
+    run = _Run(
+        spec,
+        cfg,
+        out,
+        checkpoint_path,
+        dataset,
+        model,
+        optimiser,
+        trained,
+        record_fields,
+        seed,
+        world,
+        rank,
+        thread_count,
+        device,
+        losses=[],
+        done=0,
+        seconds_before=0.0,
+    )
+    if state is not None:
+        run.seconds_before = float(state.get("train_seconds", 0.0))
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimizer"])
+        run.losses = [[float(v) for v in row] for row in state["losses"]]
+        run.done = int(state["step"])
+    if cfg.train.objects_per_batch % world:
+        raise ValueError(
+            f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
+            f"{world} processes; choose a multiple of {world}"
+        )
+    if world > 1:
+        for tensor in model.state_dict().values():
+            torch.distributed.broadcast(tensor, 0)
+    return run
+
+
+def _save(run: _Run, final: bool) -> None:
+    """Writes the run's checkpoint (atomically), ``config.json`` and the loss curve (rank 0)."""
+    if run.rank != 0:
+        return
+    record = {
+        **run.record_fields,
+        "model": run.model.state_dict(),
+        "optimizer": run.optimiser.state_dict(),
+        "step": run.done,
+        "losses": run.losses,
+        "loss_names": list(run.spec.loss_names),
+        "config": run.cfg.to_dict(),
+        "dataset_hash": run.dataset.hash,
+        "dataset_files": [o.path.name for o in run.dataset.objects],
+        "code_version": drake_grasp.__version__,
+        "model_version": MODEL_VERSION,
+        "learner": run.spec.name,
+        "torch_version": str(torch.__version__),
+        "seed": run.seed,
+        "world_size": run.world,
+        "threads": run.threads,
+        "train_seconds": run.seconds_before + time.monotonic() - run.loop_started,
+        "machine": machine_description(run.device),
+        "final": final,
+    }
+    save_checkpoint(run.checkpoint_path, record)
+    with atomic_output(run.out / "config.json") as temporary:
+        temporary.write_text(json.dumps(run.cfg.to_dict(), indent=2, sort_keys=True))
+    if run.losses:
+        _plot_curve(
+            run.out / CURVE_NAME,
+            np.array(run.losses),
+            run.spec.loss_names,
+            f"{run.spec.display_name} {run.cfg.preset}, {run.done} steps",
+        )
+
+
+def _train_step(run: _Run, slots: np.ndarray) -> list[float]:
+    """One optimiser step on this process's slots of the global batch; the step's losses
+    (averaged over the processes)."""
+    spec, cfg, device = run.spec, run.cfg, run.device
+    batch = {
+        k: v.to(device)
+        for k, v in spec.draw_step(run.dataset, cfg, run.seed, run.done, slots).items()
+    }
+    generator_seed = np.random.default_rng([run.seed, run.done, 2**31]).integers(2**62)
+    torch.manual_seed(int(generator_seed) + run.rank)
+    step_values = spec.step_losses(run.model, batch, cfg)
+    run.optimiser.zero_grad(set_to_none=True)
+    step_values[0].backward()
+    if run.world > 1:
+        for parameter in run.trained:
+            if parameter.grad is None:
+                parameter.grad = torch.zeros_like(parameter)
+            torch.distributed.all_reduce(parameter.grad)
+            parameter.grad /= run.world
+    if cfg.train.grad_clip > 0:
+        torch.nn.utils.clip_grad_norm_(run.trained, cfg.train.grad_clip)
+    run.optimiser.step()
+    row = torch.stack([value.detach().float() for value in step_values])
+    if run.world > 1:
+        torch.distributed.all_reduce(row)
+        row = row / run.world
+    return [float(v) for v in row.cpu()]
+
+
+def _train_steps(
+    run: _Run, total_steps: int | None, deadline: float, *, progress: bool, minutes: float | None
+) -> None:
+    """Steps until ``total_steps`` or ``deadline``, checkpointing on the way and at the end.
+
+    Raises:
+        TrainingInterrupted: Ctrl-C, after the checkpoint of the steps done was saved.
+    """
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=total_steps,
+            initial=run.done,
+            desc=f"train {run.spec.name}",
+            file=sys.stderr,
+            unit="step",
+        )
+    last_save = run.loop_started = time.monotonic()
+    run.model.train()
+    # This process's object slots of every step's global batch.
+    slots = np.arange(run.cfg.train.objects_per_batch)[run.rank :: run.world]
+    every = run.cfg.train.checkpoint_steps
+    # Under torchrun the processes would have to agree on where to stop: Ctrl-C is plain.
+    with _interrupt_after_step(run.world == 1) as interrupted:
+        while (
+            (total_steps is None or run.done < total_steps)
+            and time.monotonic() < deadline
+            and not interrupted.is_set()
+        ):
+            run.losses.append(_train_step(run, slots))
+            run.done += 1
+            if bar is not None:
+                bar.update(1)
+                postfix = {"loss": f"{run.losses[-1][0]:.4f}"}
+                if minutes is not None:
+                    postfix["left"] = f"{max(0.0, deadline - time.monotonic()) / 60:.1f} min"
+                bar.set_postfix(postfix, refresh=False)
+            if time.monotonic() - last_save >= 60 * run.cfg.train.checkpoint_minutes or (
+                every > 0 and run.done % every == 0
+            ):
+                _save(run, final=False)
+                last_save = time.monotonic()
+        if interrupted.is_set():
+            if bar is not None:
+                bar.close()
+            _save(run, final=False)
+            raise TrainingInterrupted(run.checkpoint_path, run.done, total_steps)
+    _save(run, final=True)
+    if bar is not None:
+        bar.close()
 
 
 def machine_description(device: torch.device) -> str:

@@ -111,8 +111,8 @@ def _small() -> VCGSConfig:
     return VCGSConfig(
         preset="small",
         # CGDF small's cloud and cache sizes: the same cached surface pool (VCGS uses no SDF).
-        # 16 targets (and 16 negatives) per object and a last per-point layer of 64: about
-        # 6 steps/s on one loaded core, three times the rate of 32 grasps and (32, 64, 128).
+        # 16 targets (and 16 negatives) per object and a last per-point layer of 64: the
+        # rate measured in benchmarks/RESULTS.md ("VCGS design choices").
         data=DataConfig(num_points=1000, grasps_per_object=16),
         model=VCGSModelConfig(point_widths=(32, 64, 64), head_width=128, latent_dim=4),
         # KL weight below the paper's 0.01: with a few hundred positives per object and minutes
@@ -131,8 +131,8 @@ def _tiny() -> VCGSConfig:
         data=DataConfig(num_points=128, grasps_per_object=8, sdf_cache_points=2000),
         model=VCGSModelConfig(point_widths=(32, 64), head_width=64, latent_dim=4),
         sampler=VCGSSamplerConfig(part_points=24, regions=4),
-        # Measured on the tests' bar data set (800 steps): KL weight 0.01 leaves the KL at
-        # ~1e-3 nats and the reconstruction where it starts; 0.001 halves the reconstruction.
+        # KL weight 0.001: the paper's 0.01 collapses the posterior on the tests' data set
+        # (benchmarks/RESULTS.md, "VCGS design choices").
         train=VCGSTrainConfig(
             lr=2e-3, objects_per_batch=2, checkpoint_minutes=1.0, kl_weight=0.001
         ),
@@ -151,9 +151,21 @@ def preset_config(name: str) -> VCGSConfig:
     return named_preset(PRESETS, name, kind="VCGS config")
 
 
+def check_config(config: VCGSConfig, *, where: str = "config") -> VCGSConfig:
+    """``config`` if its values are usable.
+
+    Raises:
+        ValueError: ``sampler.keep_fraction`` outside (0, 1] (naming the field).
+    """
+    keep = config.sampler.keep_fraction
+    if not 0 < keep <= 1:
+        raise ValueError(f"{where}: sampler.keep_fraction = {keep} must be in (0, 1]")
+    return config
+
+
 def config_from_dict(values: dict, *, where: str = "config") -> VCGSConfig:
     """A config from a mapping: ``preset`` picks the base (``tiny``), the rest override it."""
-    return config_from_mapping(values, preset_config, where=where)
+    return check_config(config_from_mapping(values, preset_config, where=where), where=where)
 
 
 def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConfig:
@@ -164,10 +176,12 @@ def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConf
             another learner.
         FileNotFoundError: a path that does not exist.
     """
-    return load_preset_or_yaml(
-        name_or_path,
-        config_type=VCGSConfig,
-        presets=PRESETS,
-        preset_config=preset_config,
-        from_dict=config_from_dict,
+    return check_config(
+        load_preset_or_yaml(
+            name_or_path,
+            config_type=VCGSConfig,
+            presets=PRESETS,
+            preset_config=preset_config,
+            from_dict=config_from_dict,
+        )
     )

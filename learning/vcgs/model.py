@@ -10,9 +10,9 @@ region: every point of the object cloud carries a mask bit (1 on the region), an
 * the decoder p(grasp | cloud, mask, z) is a PointNet over the points, each with its mask bit,
   max-pooled, and the pooled feature with z through an MLP to a translation and a 6-D rotation
   (Zhou et al.'s two columns, made orthonormal by Gram-Schmidt, so every decoded R is a
-  rotation). 6-DOF GraspNet concatenates z to every point instead; joined after the pool, one
-  cloud pass serves all of an object's samples, and it trained faster here (tiny bar data set:
-  the control-point loss at step 350 of one batch 0.022 m against 0.036 m with z per point).
+  rotation). 6-DOF GraspNet concatenates z to every point instead;
+  joined after the pool, one cloud pass serves all of an object's samples (and it trained
+  faster: benchmarks/RESULTS.md, "VCGS design choices").
   The translation is predicted
   relative to the mean of the masked points: with the all-ones mask that is the cloud mean,
   with a region the region's centre, so that the region conditions where the samples land
