@@ -28,7 +28,7 @@ import numpy as np
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line, shown_path
-from drake_grasp.reporting.plot_helpers import new_figure, save_figure
+from drake_grasp.reporting.plot_helpers import new_figure, rate_label, save_figure
 from learning.fit_gate import MAX_PAIR_GCR, MIN_SHARE, WINDOW, fit_gate, gate_objects
 from learning.registry import learner_spec, shipped_checkpoint
 
@@ -46,6 +46,11 @@ def _percent(count: int, total: int) -> str:
     return f"{100 * count / total:.1f} % ({count}/{total})" if total else "n/a"
 
 
+def _rate(scores: list[dict], count: str, total: str, label=_percent) -> str:
+    """A count over a total, summed over the objects' scores ("n/a" without any)."""
+    return label(sum(s[count] for s in scores), sum(s[total] for s in scores))
+
+
 def _name(record: dict) -> str:
     return learner_spec(record["learner"]).display_name
 
@@ -60,8 +65,10 @@ def checkpoint_table(records: list[dict]) -> str:
     """The page's table: one row per learner and checkpoint."""
     first = next((c["bands"] for r in records for c in r["checkpoints"] if c["bands"]), [])
     bands = [_band_label(b) for b in first]
-    head = ["learner", "checkpoint", "steps", "training min", "closing-and-clear singles"]
-    head += ["pair GCR", "per object (closing-and-clear)"] + [f"loss ratio, {b}" for b in bands]
+    head = ["learner", "checkpoint", "steps", "training min", "closing-and-clear singles [95 %]"]
+    head += ["pair GCR [95 %]", "per object (closing-and-clear)"]
+    head += ["lowest-energy quarter: singles", "lowest-energy quarter: pair GCR"]
+    head += [f"loss ratio, {b}" for b in bands]
     head += ["meets gate"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for record in records:
@@ -76,13 +83,11 @@ def checkpoint_table(records: list[dict]) -> str:
                 f"`{fit['shown']}`",
                 str(fit["step"]),
                 f"{fit['seconds'] / 60:.1f}",
-                _percent(
-                    sum(s["closing_clear"] for s in scores), sum(s["singles"] for s in scores)
-                ),
-                _percent(
-                    sum(s["pairs_colliding"] for s in scores), sum(s["pairs"] for s in scores)
-                ),
+                _rate(scores, "closing_clear", "singles", rate_label),
+                _rate(scores, "pairs_colliding", "pairs", rate_label),
                 objects,
+                _rate(scores, "quarter_closing_clear", "quarter_singles"),
+                _rate(scores, "quarter_pairs_colliding", "quarter_pairs"),
                 *ratios,
                 "yes" if fit["passes"] else "no",
             ]

@@ -72,6 +72,10 @@ class SampleScore:
             open gripper clear of it.
         pairs: pairs scored (0 for a single-arm learner). pairs_colliding: pairs where either
             gripper hits the object or the two grippers hit each other (GCR's count).
+        quarter_singles, quarter_closing_clear, quarter_pairs, quarter_pairs_colliding: the same
+            counts over the quarter of the samples (pairs) of lowest energy (VCGS: of best
+            evaluator score), a selection ``generate`` does not make: what ranking by the
+            learner's own energy would give.
     """
 
     object: str
@@ -79,6 +83,10 @@ class SampleScore:
     closing_clear: int
     pairs: int = 0
     pairs_colliding: int = 0
+    quarter_singles: int = 0
+    quarter_closing_clear: int = 0
+    quarter_pairs: int = 0
+    quarter_pairs_colliding: int = 0
 
 
 @dataclass
@@ -138,6 +146,12 @@ class CheckpointFit:
         return self.closing_clear / self.singles if self.singles else float("nan")
 
     @property
+    def quarter_share(self) -> float:
+        """Closing-and-clear singles of the lowest-energy quarters (NaN without any)."""
+        total = sum(s.quarter_singles for s in self.scores)
+        return sum(s.quarter_closing_clear for s in self.scores) / total if total else np.nan
+
+    @property
     def pairs(self) -> int:
         return sum(s.pairs for s in self.scores)
 
@@ -194,6 +208,7 @@ class FitGate:
         for row, fit in zip(record["checkpoints"], self.checkpoints, strict=True):
             row |= {
                 "share": fit.share,
+                "quarter_share": fit.quarter_share,
                 "pair_gcr": fit.pair_gcr,
                 "passes": self.checkpoint_passes(fit),
             }
@@ -260,16 +275,32 @@ def score_samples(
         grippers = tuple(drake_grasp.load_gripper(g) for g in result.grippers)
         scene = drake_grasp.GraspScene(grasp_object, grippers=grippers)
         contacts = scene.contacts(result.pairs)
-        clear = contacts.found & ~contacts.object_collision
+        clear = contacts.found & ~contacts.object_collision  # (N, 2): each pair's two singles
         colliding = contacts.object_collision.any(axis=1) | contacts.gripper_collision
-        return SampleScore(
-            obj.name, clear.size, int(clear.sum()), len(colliding), int(colliding.sum())
-        )
-    gripper = drake_grasp.load_gripper(read_checkpoint(ckpt)["gripper"])
-    scene = drake_grasp.GraspScene(grasp_object, grippers=(gripper, gripper))
-    contacts = scene.single_contacts(result.singles, arm=0)
-    clear = contacts.found[:, 0] & ~contacts.object_collision[:, 0]
-    return SampleScore(obj.name, len(clear), int(clear.sum()))
+    else:
+        gripper = drake_grasp.load_gripper(read_checkpoint(ckpt)["gripper"])
+        scene = drake_grasp.GraspScene(grasp_object, grippers=(gripper, gripper))
+        contacts = scene.single_contacts(result.singles, arm=0)
+        clear = (contacts.found[:, 0] & ~contacts.object_collision[:, 0])[:, None]
+        colliding = np.zeros(0, bool)
+    quarter = lowest_quarter(result.energy)
+    return SampleScore(
+        obj.name,
+        clear.size,
+        int(clear.sum()),
+        len(colliding),
+        int(colliding.sum()),
+        clear[quarter].size,
+        int(clear[quarter].sum()),
+        len(colliding[quarter]) if len(colliding) else 0,
+        int(colliding[quarter].sum()) if len(colliding) else 0,
+    )
+
+
+def lowest_quarter(energy: np.ndarray) -> np.ndarray:
+    """Indices of the ceil(M / 4) lowest of M energies (ties in sample order)."""
+    energy = np.asarray(energy, float)
+    return np.argsort(energy, kind="stable")[: -(-len(energy) // 4)]
 
 
 def zero_score_loss(t: torch.Tensor, z: torch.Tensor, sigma: float) -> torch.Tensor:
