@@ -57,7 +57,8 @@ def _uniform_patch(triangles: np.ndarray) -> ContactPatch:
         p_WPcm=centre,
         area=area,
         p_WCp=centre,
-        triangles_W=triangles,
+        triangles_G=triangles,
+        X_WG=np.eye(4),
         penetration=np.full((len(triangles), 3), 1e-4),
     )
 

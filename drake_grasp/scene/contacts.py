@@ -164,10 +164,11 @@ class ContactPatch:
             area-weighted one under a fixed band), metres.
         depth: how far the patch reaches below the finger's first touch along x_G (the pressed
             depth delta, or the fixed band), metres.
-        triangles_W: (T, 3, 3) the patch's triangles in W, metres (None for a sliver), for
-            what the resultant leaves out: the moments a pressed patch can transmit
-            (:mod:`drake_grasp.scene.patch_moments`).
-        penetration: (T, 3) the pad's penetration at each vertex of `triangles_W`, metres
+        triangles_G: (T, 3, 3) the patch's triangles in the gripper frame G, metres (None for
+            a sliver), for what the resultant leaves out: the moments a pressed patch can
+            transmit (:mod:`drake_grasp.scene.patch_moments`); ``triangles_W`` gives them in W.
+        X_WG: (4, 4) the pose of G in W that `triangles_G` are expressed in.
+        penetration: (T, 3) the pad's penetration at each vertex of `triangles_G`, metres
             (the pressure over E / H, linear on each triangle); None under a fixed band.
     """
 
@@ -177,8 +178,17 @@ class ContactPatch:
     area: float
     p_WCp: np.ndarray | None = None
     depth: float = 0.0
-    triangles_W: np.ndarray | None = None
+    triangles_G: np.ndarray | None = None
+    X_WG: np.ndarray | None = None
     penetration: np.ndarray | None = None
+
+    @property
+    def triangles_W(self) -> np.ndarray | None:
+        """(T, 3, 3) the patch's triangles in W, metres (None for a sliver). Computed when
+        asked: the build's queries read only the resultant."""
+        if self.triangles_G is None:
+            return None
+        return self.triangles_G @ self.X_WG[:3, :3].T + self.X_WG[:3, 3]
 
 
 class ObjectSurface:
@@ -455,7 +465,8 @@ def _patch_resultant(
         area=area,
         p_WCp=R_WG @ p_GCp + p_WG,
         depth=float(depth),
-        triangles_W=patch_G @ R_WG.T + p_WG,
+        triangles_G=patch_G,
+        X_WG=X_WG,
         penetration=penetration,
     )
 
