@@ -18,7 +18,10 @@ A learner is worth measuring on held-out objects only once it fits its own train
 
 The verdict: every one of the run's last ``window`` checkpoints (by training time) reaches
 ``min_share`` closing-and-clear singles (dual-arm: at most ``max_pair_gcr`` pair GCR): a gate
-held by one lucky checkpoint is not held.
+held by one lucky checkpoint is not held. Beside it, the same counts over each object's
+lowest-energy quarter of samples say what ranking by the learner's own energy would give (not
+part of the verdict: ``generate`` does not rank so). The training loop keeps one checkpoint per
+run folder; ``train_snapshots`` trains a run in stages and keeps one per stage for the gate.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -182,7 +185,6 @@ class FitGate:
     min_share: float = MIN_SHARE
     max_pair_gcr: float = MAX_PAIR_GCR
     window: int = WINDOW
-    notes: list[str] = field(default_factory=list)
 
     def checkpoint_passes(self, fit: CheckpointFit) -> bool:
         """Whether one checkpoint meets the gate (dual-arm: pair GCR; else the singles' share)."""
@@ -400,6 +402,54 @@ def measure_checkpoint(
         device=device,
     )
     return CheckpointFit(str(ckpt), int(record["step"]), training_seconds(record), scores, bands)
+
+
+def train_snapshots(
+    data: str | os.PathLike | Sequence,
+    out: str | os.PathLike,
+    steps: Sequence[int],
+    *,
+    learner: str = "cgdf",
+    config=None,
+    seed: int = 0,
+    threads: int | None = None,
+) -> list[Path]:
+    """Trains one run to each of ``steps`` in turn and keeps a copy of its checkpoint at each.
+
+    The training loop keeps one ``checkpoint.pt`` per run folder, overwritten as it goes; the
+    gate needs the run's last few. Resuming is exact on the CPU (``learning.training.loop``), so
+    the snapshots are those of one uninterrupted run.
+
+    Args:
+        data: the data set (folder or files). out: the run folder; snapshots go to
+            ``out/snapshots/step_K.pt``. steps: increasing total step counts.
+        learner, config, seed, threads: as ``learning.training.loop.train`` (a fresh run:
+            ``out`` must not hold one).
+
+    Returns:
+        The snapshot files, in step order.
+    """
+    import shutil
+
+    from learning.training.loop import train
+
+    snapshots = Path(out) / "snapshots"
+    snapshots.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for index, total in enumerate(steps):
+        run = train(
+            data,
+            out=out,
+            learner=learner,
+            config=config,
+            steps=total,
+            seed=seed,
+            resume=index > 0,
+            threads=threads,
+            progress=False,
+        )
+        paths.append(Path(shutil.copy(run.checkpoint, snapshots / f"step_{total}.pt")))
+    return paths
 
 
 def fit_gate(

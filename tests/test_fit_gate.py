@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +27,9 @@ from learning.fit_gate import (
     SampleScore,
     fit_gate,
     gate_objects,
+    train_snapshots,
     zero_score_loss,
 )
-from learning.training.loop import train
 
 ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
 
@@ -80,19 +79,8 @@ def tiny_run(bar_learning_data, tmp_path_factory):
     folder = tmp_path_factory.mktemp("tiny_run")
     config = folder / "tiny.yaml"
     config.write_text("preset: tiny\n")
-    checkpoints = []
-    for steps in (0, 400):
-        run = train(
-            files,
-            out=folder / "run",
-            config=str(config),
-            steps=steps,
-            seed=0,
-            resume=steps > 0,
-            threads=1,
-            progress=False,
-        )
-        checkpoints.append(shutil.copy(run.checkpoint, folder / f"step_{steps}.pt"))
+    checkpoints = train_snapshots(files, folder / "run", (0, 400), config=str(config), threads=1)
+    assert [p.name for p in checkpoints] == ["step_0.pt", "step_400.pt"]
     return files[0], checkpoints
 
 
