@@ -18,17 +18,16 @@ finger) and ``gripper_sum`` (f_n1 + f_n2 <= 2 F per gripper, what the mimic-coup
 gripper squeezes in total; solved here by a MathematicalProgram variant of the reference SOCP).
 
 ``--models`` adds labels on the pressed-patch contacts under other contact models
-(``label_fidelity.ContactModel``), each written SQUEEZE[+torsion][+tilt|+object_tilt]: SQUEEZE
-one of ``finger``, ``normal_sum``, ``axial_sum``, ``axial_equal``; ``torsion`` the soft finger's
-torque about the normal; ``tilt`` the patch's moments about its tangent axes at the rotation the
-lift tolerates, each contact on its own (``object_tilt``: all four from one rotation of the
-object). The tolerated rotation is min(rotation_tolerance, translation_tolerance / d) of the
-default ``LiftConfig``, d the centre of mass's distance from the line between the grasp centres
-(turning the object by theta about that line moves its centre of mass by theta d), divided by
-``--step-peak``: the lift removes the weight-cancelling force at once, and a lightly damped
-elastic support under a step load peaks at twice its static deflection (the pads'
-Hunt-Crossley dissipation, 5 s/m, damps the tilt by a few per cent of critical), so the static
-tilt may reach only half the tolerance.
+(``label_fidelity.ContactModel``), each written SQUEEZE[+torsion][+tilt|+object_tilt][+kern]:
+SQUEEZE one of ``finger``, ``normal_sum``, ``axial_sum``, ``axial_equal``; ``torsion`` the soft
+finger's torque about the normal; ``tilt`` the patch's moments about its tangent axes at the
+rotation the lift tolerates, each contact on its own (``object_tilt``: all four from one
+rotation of the object; ``+kern`` keeps each centre of pressure within its patch's kern, where
+the patch does not lift off). The tolerated rotation is ``label_fidelity.tolerated_rotation``:
+min(rotation_tolerance, translation_tolerance / d) of the default ``LiftConfig``, d the centre
+of mass's distance from the line between the grasp centres, divided by ``--step-peak`` (the
+lift removes the weight-cancelling force at once, and a lightly damped elastic support under a
+step load peaks at twice its static deflection).
 
 With ``--closed-pose`` the contacts are also computed at the grippers' poses relative to the
 object at the end of the simulated closing (``LiftSimulator.closed_contacts``; the closing
@@ -75,13 +74,14 @@ def parse_model(text: str) -> ContactModel:
     """A ``--models`` entry, SQUEEZE[+torsion][+tilt]."""
     squeeze, *extras = text.split("+")
     tilts = {"tilt": "contact", "object_tilt": "object"}
-    if squeeze not in MODEL_SQUEEZES or not set(extras) <= {"torsion", *tilts}:
+    if squeeze not in MODEL_SQUEEZES or not set(extras) <= {"torsion", "kern", *tilts}:
         raise argparse.ArgumentTypeError(
             f"--models {text!r}: expected one of {MODEL_SQUEEZES}, then +torsion, +tilt or "
             "+object_tilt"
         )
     tilt = next((tilts[e] for e in extras if e in tilts), None)
-    return ContactModel(squeeze=squeeze, torsion="torsion" in extras, tilt=tilt)
+    centre = "kern" if "kern" in extras else "patch"
+    return ContactModel(squeeze=squeeze, torsion="torsion" in extras, tilt=tilt, centre=centre)
 
 
 def kinds(source, X_WG: np.ndarray, spec_offsets, far_com: float) -> dict[str, np.ndarray]:

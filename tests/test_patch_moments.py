@@ -81,6 +81,9 @@ def test_a_rectangles_first_axis_is_its_long_side_and_the_axes_are_right_handed(
     )
     np.testing.assert_allclose(moments.extent[0], length / 2.0, rtol=1e-9)
     np.testing.assert_allclose(moments.extent[1], width / 2.0, rtol=1e-9)
+    # The kern of a uniformly pressed rectangle: a third of its half size, I / (A c) = L / 6.
+    np.testing.assert_allclose(moments.kern[0], length / 6.0, rtol=1e-9)
+    np.testing.assert_allclose(moments.kern[1], width / 6.0, rtol=1e-9)
     np.testing.assert_allclose(np.cross(moments.u_W[0], moments.u_W[1]), [-1.0, 0.0, 0.0])
 
 
@@ -97,6 +100,7 @@ def _patches(n_WC, x_W, *, torsion_arm=0.0, u_W=None, stiffness=0.0, extent=0.0,
         u_W=np.zeros((1, 4, 2, 3)) if u_W is None else np.asarray(u_W, float)[None],
         tilt_stiffness=np.broadcast_to(np.asarray(stiffness, float), (1, 4, 2)).copy(),
         extent=np.broadcast_to(np.asarray(extent, float), (1, 4, 2, 2)).copy(),
+        kern=np.broadcast_to(np.asarray(extent, float), (1, 4, 2, 2)).copy(),
         rotation=np.array([rotation]),
     )
 

@@ -122,17 +122,22 @@ class ContactModel:
             rotation theta of the object relative to the grippers (the mounts hold the two
             grippers rigidly to each other), m_1 = K_2 (u_1 . theta), m_2 = K_1 (u_2 . theta),
             with ||theta|| at most the tolerated rotation.
+        centre: where the tilt may move each centre of pressure: "patch" (anywhere on the
+            patch) or "kern" (within its kern: no lift-off, the regime of the tilt stiffness).
     """
 
     squeeze: str = "finger"
     torsion: bool = False
     tilt: str | None = None
+    centre: str = "patch"
 
     @property
     def name(self) -> str:
         parts = [self.squeeze] + ["torsion"] * self.torsion
         if self.tilt is not None:
             parts.append("tilt" if self.tilt == "contact" else "tilt of the object")
+            if self.centre == "kern":
+                parts[-1] += " in the kern"
         return " + ".join(parts)
 
 
@@ -147,6 +152,8 @@ class PairPatches:
         tilt_stiffness: (N, 4, 2) the moment about u_1 and about u_2 per radian of the object's
             rotation about that axis, N m / rad: (E / H) I_2 and (E / H) I_1.
         extent: (N, 4, 2, 2) each patch's reach from its contact point along -u_j, +u_j, m.
+        kern: (N, 4, 2, 2) how far each patch's centre of pressure may move along -u_j, +u_j
+            before the patch lifts off on the other side, m.
         rotation: (N,) the object's tolerated rotation relative to the grippers, rad.
     """
 
@@ -155,6 +162,7 @@ class PairPatches:
     u_W: np.ndarray
     tilt_stiffness: np.ndarray
     extent: np.ndarray
+    kern: np.ndarray
     rotation: np.ndarray
 
 
@@ -174,6 +182,7 @@ def pair_patches(scene: GraspScene, X_WG: np.ndarray, theta: np.ndarray | float)
         u_W=np.zeros((n, 4, 2, 3)),
         tilt_stiffness=np.zeros((n, 4, 2)),
         extent=np.zeros((n, 4, 2, 2)),
+        kern=np.zeros((n, 4, 2, 2)),
         rotation=theta.copy(),
     )
     stiffness = [press.stiffness for arm in scene.pad_presses for press in arm]
@@ -184,6 +193,7 @@ def pair_patches(scene: GraspScene, X_WG: np.ndarray, theta: np.ndarray | float)
             out.u_W[i, k] = moments.u_W
             out.tilt_stiffness[i, k] = stiffness[k] * moments.second_moment[::-1]
             out.extent[i, k] = moments.extent
+            out.kern[i, k] = moments.kern
     return out
 
 
@@ -221,7 +231,8 @@ def _contact_wrench(
             prog.AddLorentzConeConstraint(np.array([physics.mu * f_n, f_t1, f_t2]))
         if model.tilt is not None:
             m_1, m_2 = prog.NewContinuousVariables(2, "m_t")
-            stiffness, reach = patches.tilt_stiffness[k, i], patches.extent[k, i]
+            stiffness = patches.tilt_stiffness[k, i]
+            reach = (patches.kern if model.centre == "kern" else patches.extent)[k, i]
             u = patches.u_W[k, i]
             # m_1 = r_2 f_n and m_2 = -r_1 f_n for the pressure centre's offset r = r_j u_j
             # (u_1 x n = -u_2, u_2 x n = u_1).

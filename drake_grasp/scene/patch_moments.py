@@ -15,7 +15,10 @@ moments, from the same pressure field:
   moment grows as (E / H) theta I_v, I_v = int v^2 dA the patch's second moment of area across u
   (the *tilt stiffness*, N m / rad), while the centre of pressure stays on the patch: its moment
   about the contact point is at most f_n times the patch's reach from the contact point across
-  u (the *extent*, m, on either side).
+  u (the *extent*, m, on either side). While the pressure stays positive over the whole patch
+  (no lift-off: the linear regime the tilt stiffness describes) the centre of pressure stays
+  within the patch's *kern*, I_v / (A c) from the centroid toward a side, c the patch's reach
+  on the other side (a third of the half width of a uniformly pressed rectangle).
 
 Both are computed on the patch at the grip force F (the patch the label's contact comes from);
 a patch of zero area (a sliver, or a fixed band's first touch) carries no moment.
@@ -64,12 +67,15 @@ class PatchMoments:
             (E / H) theta I_j.
         extent: (2, 2) how far the patch reaches from the contact point along -u_j and +u_j
             (rows j, columns [minus, plus]), m.
+        kern: (2, 2) how far the centre of pressure may move along -u_j and +u_j before the
+            other side lifts off, I_j / (A c_j), c_j the extent on the other side, m.
     """
 
     torsion_arm: float
     u_W: np.ndarray
     second_moment: np.ndarray
     extent: np.ndarray
+    kern: np.ndarray
 
 
 def _tangent_basis(n: np.ndarray) -> np.ndarray:
@@ -93,7 +99,9 @@ def patch_moments(patch: ContactPatch | None) -> PatchMoments:
     """
     if patch is None or patch.triangles_W is None or patch.area <= 0.0:
         n = np.array([0.0, 0.0, 1.0]) if patch is None else np.asarray(patch.n_WC, float)
-        return PatchMoments(0.0, _tangent_basis(n), np.zeros(2), np.zeros((2, 2)))
+        return PatchMoments(
+            0.0, _tangent_basis(n), np.zeros(2), np.zeros((2, 2)), np.zeros((2, 2))
+        )
     n = np.asarray(patch.n_WC, float)
     triangles = np.asarray(patch.triangles_W, float)
     edges = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
@@ -127,4 +135,9 @@ def patch_moments(patch: ContactPatch | None) -> PatchMoments:
     mass = areas[:, None] * _WEIGHTS * pressure
     total = mass.sum()
     torsion_arm = float((mass * rho).sum() / total) if total > 0.0 else 0.0
-    return PatchMoments(torsion_arm, u_W, values[::-1].copy(), extent)
+    second_moment = values[::-1].copy()
+    with np.errstate(divide="ignore"):
+        kern = np.where(
+            extent[:, ::-1] > 0.0, second_moment[:, None] / (area * extent[:, ::-1]), 0.0
+        )
+    return PatchMoments(torsion_arm, u_W, second_moment, extent, np.minimum(kern, extent))
