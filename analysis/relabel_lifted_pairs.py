@@ -18,7 +18,7 @@ finger) and ``gripper_sum`` (f_n1 + f_n2 <= 2 F per gripper, what the mimic-coup
 gripper squeezes in total; solved here by a MathematicalProgram variant of the reference SOCP).
 
 ``--models`` adds labels on the pressed-patch contacts under other contact models
-(``label_fidelity.ContactModel``), each written SQUEEZE[+torsion][+tilt|+object_tilt][+kern]:
+(``contact_models.ContactModel``), each written SQUEEZE[+torsion][+tilt|+object_tilt][+kern]:
 SQUEEZE one of ``finger``, ``normal_sum``, ``axial_sum``, ``axial_equal``; ``torsion`` the soft
 finger's torque about the normal; ``tilt`` the patch's moments about its tangent axes at the
 rotation the lift tolerates, each contact on its own (``object_tilt``: all four from one
@@ -49,14 +49,11 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_grasp.evaluation.contact_models import SQUEEZES as MODEL_SQUEEZES
+from drake_grasp.evaluation.contact_models import ContactModel, gripper_sum_stable
 from drake_grasp.evaluation.label_fidelity import (
-    SQUEEZES as MODEL_SQUEEZES,
-)
-from drake_grasp.evaluation.label_fidelity import (
-    ContactModel,
     closed_poses,
     com_distance,
-    gripper_sum_stable,
     model_labels,
     model_name,
 )

@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from drake_grasp.evaluation.label_fidelity import (
+from drake_grasp.evaluation.contact_models import (
     ContactModel,
     PairPatches,
     model_capacity,

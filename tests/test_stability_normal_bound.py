@@ -221,10 +221,10 @@ def test_the_per_finger_and_the_per_gripper_sum_bounds_differ_by_the_factor_two(
     """Two grippers pinching a box vertically, 0.2 m apart about its centre of mass: the lower
     fingers carry the weight. Per finger (f_n <= F, the `physical` label) they lift at most 2F;
     with each gripper's two normals summed (f_n1 + f_n2 <= 2F, the simulated coupled squeeze;
-    ``label_fidelity.gripper_sum_stable``) at most 4F, the upper fingers pushing nothing."""
+    ``contact_models.gripper_sum_stable``) at most 4F, the upper fingers pushing nothing."""
     from types import SimpleNamespace
 
-    from drake_grasp.evaluation.label_fidelity import gripper_sum_stable
+    from drake_grasp.evaluation.contact_models import gripper_sum_stable
     from drake_grasp.stability import force_closure
     from drake_grasp.stability.presets import resolve_physics
 
