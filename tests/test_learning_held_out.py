@@ -8,12 +8,20 @@ from types import SimpleNamespace
 
 import pytest
 
-pytest.importorskip("torch")
+torch = pytest.importorskip("torch")
 
 import learning  # noqa: E402
-from drake_grasp.evaluation.held_out import regions_digest  # noqa: E402
-from learning.held_out import budget_line, held_out_regions, write_generated  # noqa: E402
+from drake_grasp.evaluation.cache_keys import file_digest, read_cached  # noqa: E402
+from drake_grasp.evaluation.held_out import evaluation_key, regions_digest  # noqa: E402
+from learning.held_out import (  # noqa: E402
+    budget_line,
+    chamfer_key,
+    checkpoint_digest,
+    held_out_regions,
+    write_generated,
+)
 from learning.registry import shipped_checkpoint  # noqa: E402
+from learning.training.checkpoints import read_checkpoint, save_checkpoint  # noqa: E402
 
 EVALUATIONS = Path(__file__).resolve().parent.parent / "analysis" / "cgdf_held_out" / "evaluations"
 
@@ -52,3 +60,58 @@ def test_region_methods_need_regions(tmp_path):
             singles=0,
             seed=0,
         )
+
+
+def test_checkpoint_digest_reads_weights_and_config_not_the_files_bytes(tmp_path):
+    shipped = shipped_checkpoint("cgdf")
+    record = read_checkpoint(shipped)
+    resaved = save_checkpoint(tmp_path / "resaved.pt", record | {"train_seconds": 1.0})
+    assert file_digest(resaved) != file_digest(shipped)
+    assert checkpoint_digest(resaved) == checkpoint_digest(shipped)
+    name = sorted(record["model"])[0]
+    weights = dict(record["model"]) | {name: record["model"][name] + 1e-7}
+    moved = save_checkpoint(tmp_path / "moved.pt", record | {"model": weights})
+    assert checkpoint_digest(moved) != checkpoint_digest(shipped)
+    config = record["config"] | {"preset": "other"}
+    other = save_checkpoint(tmp_path / "other.pt", record | {"config": config})
+    assert checkpoint_digest(other) != checkpoint_digest(shipped)
+
+
+@pytest.mark.parametrize(
+    ("method", "learner"), [("cgdf_chamfer", "cgdf"), ("se3dif_chamfer", "se3dif")]
+)
+def test_the_committed_chamfer_records_are_hits_for_the_shipped_checkpoints(method, learner):
+    # They were measured from the checkpoints before issue 24 re-saved them (other bytes, the
+    # same tensors): analysis/migrate_measurement_keys.py held-out matched them tensor for tensor.
+    key = chamfer_key(shipped_checkpoint(learner), seed=0)
+    records = sorted((EVALUATIONS / method).glob("*.json"))
+    assert len(records) == 34
+    assert all(read_cached(path, key).hit for path in records)
+
+
+def test_a_file_sampled_again_from_the_shipped_checkpoint_reads_its_committed_record(tmp_path):
+    # The committed record was keyed by the bytes of a file sampled from the checkpoint before
+    # its re-save; the file sampled today from the shipped one has other bytes (its checkpoint's
+    # path and sha256) and the same poses, so the record is read back, not evaluated again.
+    _, config, _ = learning.load_checkpoint(shipped_checkpoint("cgdf"))
+    data = SimpleNamespace(category="bar", object_seed=100, path=str(tmp_path / "bar_s100.h5"))
+    regions = held_out_regions(data, config, 0)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the scripts sample (two threads sum in another order)
+    try:
+        files = write_generated(
+            data,
+            tmp_path,
+            regions,
+            checkpoints={"cgdf": shipped_checkpoint("cgdf")},
+            methods={"cgdf_farthest"},
+            pairs=20,
+            singles=0,
+            seed=0,
+        )
+    finally:
+        torch.set_num_threads(threads)
+    record = EVALUATIONS / "cgdf_farthest" / "bar_s100.json"
+    found = read_cached(record, evaluation_key(files["cgdf_farthest"], regions, seed=0))
+    assert found.hit, found.reason
+    assert found.record["rates"]["fce"]["count"] == 4 and found.record["pairs"] == 18
