@@ -108,6 +108,28 @@ def test_unstable_and_rank_deficient_pairs_have_zero_margin_and_failures_are_nan
     assert np.isnan(failed).all()
 
 
+def test_a_pair_whose_small_programs_fail_gets_the_full_programs_margin(monkeypatch):
+    """One pair of three fails in its one-direction programs: it alone goes to the program with
+    every direction, with its own length scale's directions (a drone build once failed here,
+    passing every pair's directions for the failed pairs only)."""
+    obj = library_like_objects()[0]
+    physics = resolve_physics(obj, "dg16m")
+    p, n, G = full_rank_pairs(obj, 20, 1, physics)
+    p, n, G = p[:3], n[:3], G[:3]
+    expected = robust_margin(p, n, obj, physics=physics)
+    solve = _MarginProgram.solve
+
+    def fail_small_programs_of_the_second_pair(self, G_k):
+        if len(self._disturbances) == 1 and np.array_equal(G_k, G[1]):
+            return float("nan")
+        return solve(self, G_k)
+
+    monkeypatch.setattr(_MarginProgram, "solve", fail_small_programs_of_the_second_pair)
+    margin = robust_margin(p, n, obj, physics=physics)
+    np.testing.assert_allclose(margin, expected, atol=ATOL_N)
+    assert np.all(np.isfinite(margin))
+
+
 def test_a_skipped_direction_is_feasible_at_the_margin_it_was_checked_at():
     obj = library_like_objects()[2]
     physics = resolve_physics(obj, "physical", f_max=70.0)

@@ -279,7 +279,7 @@ def _margins_by_direction(G: np.ndarray, d: np.ndarray, physics: ContactPhysics,
         for i in pending:  # the most likely binding of the directions still open
             nxt[i] = next(k for k in order[i] if open_[i, k])
     if failed.any():
-        value[failed] = _reference_margins(G[failed], d, physics, solver=solver)
+        value[failed] = _reference_margins(G[failed], d[failed], physics, solver=solver)
     return value
 
 
