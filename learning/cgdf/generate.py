@@ -23,41 +23,24 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-import numpy as np
-
-import drake_grasp
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from learning.cgdf.config import check_learner
 from learning.cgdf.sampler import sample_grasps
 from learning.diffusion.langevin import energy_filter
-from learning.generation.chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
-from learning.generation.inputs import check_grippers
-from learning.generation.objects import load_generator
-from learning.generation.output import GenerationResult, checkpoint_meta
+from learning.generation.objects import GenerationRequest
+from learning.generation.output import GenerationResult
 from learning.generation.regions import TargetRegion, on_region
-from learning.generation.single_arm import region_parts, single_arm_result
+from learning.generation.single_arm import PartSampler, generate_single_arm
 
 
 def generate(
     ckpt: str | os.PathLike | None = None,
     *,
     learner: str = "cgdf",
-    n: int,
-    out: str | os.PathLike | None = None,
-    object: str | None = None,  # noqa: A002 (the command line's --object)
-    object_seed: int = 0,
-    mesh: str | os.PathLike | None = None,
-    scale: float | None = None,
-    points: np.ndarray | str | os.PathLike | None = None,
     target_region: TargetRegion | str | Sequence[TargetRegion | str] | None = None,
     region_mode: str = "guided",
     pairs: bool = False,
-    seed: int = 0,
-    device: str = "cpu",
-    grippers: Sequence[str] | None = None,
-    chunk: int = DEFAULT_CHUNK,
-    progress: bool = False,
-    overwrite: bool = True,
+    **request,
 ) -> GenerationResult:
     """Generates grasps on one object with a CGDF or SE(3)-DiF checkpoint.
 
@@ -67,10 +50,6 @@ def generate(
             learning/checkpoints/README.md).
         learner: "cgdf" or "se3dif": the learner the checkpoint must be of; the file's
             ``meta/config`` "generator" names it.
-        n: grasps to sample (pairs: pairs wanted; 2 n singles are sampled for them).
-        out: generated-grasps file to write (``.h5``), or None.
-        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
-            ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
         target_region: sample on this region (``TargetRegion`` or its text), or on each of
             two regions, one per arm (with ``pairs``: n grasps on each region, paired across
             them by summed energy; the singles written are both regions' grasps).
@@ -79,16 +58,17 @@ def generate(
             centre is within the TG threshold, 6 cm, of a part point).
         pairs: also form dual-arm pairs by the farthest-region heuristic (at most n; the
             result's ``shortfall`` says why where fewer).
-        seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
-        grippers: (left, right) asked for; both must be the checkpoint's gripper (None: it).
-        chunk: Langevin chains run at once (``DEFAULT_CHUNK``; memory is one chunk's).
-        progress: a tqdm bar on stderr, and for n over one chunk the cost said up front.
-        overwrite: whether an existing ``out`` may be replaced (the command: ``--overwrite``).
+        request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
+            n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
+            progress, overwrite.
+            n: grasps to sample (with ``pairs``: pairs wanted; 2 n singles are sampled for
+            them); grippers: both must be the checkpoint's gripper; chunk: Langevin chains.
 
     Raises:
         ValueError: not exactly one of object, mesh and points (naming them); a cloud, a
             gripper or a target region that cannot be used; more than two regions, or two
             without ``pairs``; a checkpoint of another learner.
+        TypeError: a keyword that is not a request field.
         FileNotFoundError: no checkpoint file (or none shipped for the learner).
         IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
             (found before any sampling).
@@ -96,64 +76,36 @@ def generate(
     check_learner(learner)
     if region_mode not in ("guided", "filter"):
         raise ValueError(f"region_mode must be 'guided' or 'filter', got {region_mode!r}")
-    chunk_sizes(1, chunk)
-    ckpt, model, config, state, source = load_generator(
-        ckpt,
-        learner,
-        device=device,
-        object=object,
-        object_seed=object_seed,
-        mesh=mesh,
-        scale=scale,
-        points=points,
-        seed=seed,
-        out=out,
-        overwrite=overwrite,
-    )
-    check_grippers(grippers, state["gripper"], ckpt)
-    gripper = drake_grasp.load_gripper(state["gripper"])
-    cloud = source.cloud
-    parts, count = region_parts(
-        target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
-    )
-    guided = bool(parts) and region_mode == "guided"
-    bar = SamplingProgress(count * max(1, len(parts)), chunk=chunk, enabled=progress)
+    request = GenerationRequest(**request)
 
-    def sample_part(part, part_seed: int):
-        X, energy = sample_grasps(
-            model,
-            cloud,
-            count,
-            config=config,
-            seed=part_seed,
-            part=part if guided else None,
-            chunk=chunk,
-            progress=bar,
-        )
-        keep = energy_filter(energy, config.sampler.energy_quantile)
-        if part is not None and not guided:
-            keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
-        return X[keep], energy[keep], count
+    def sampler(loaded, count: int, parts: list, gripper) -> PartSampler:
+        model, config, cloud = loaded.model, loaded.config, loaded.source.cloud
+        guided = bool(parts) and region_mode == "guided"
 
-    meta = checkpoint_meta(learner, ckpt, state, seed=seed, n=n) | {
-        "sampler": dict(vars(config.sampler)),
-        "diffusion": dict(vars(config.diffusion)),
-        "part_guided": guided,
-        "region_filter": bool(parts) and not guided,
-        "chunk": int(chunk),
-    }
-    try:
-        return single_arm_result(
-            sample_part,
-            parts,
-            seed=seed,
-            source=source,
-            gripper=gripper,
-            n=n,
-            pairs=pairs,
-            regions=config.sampler.regions,
-            out=out,
-            meta=meta,
-        )
-    finally:
-        bar.close()
+        def sample_part(part, part_seed: int, progress):
+            X, energy = sample_grasps(
+                model,
+                cloud,
+                count,
+                config=config,
+                seed=part_seed,
+                part=part if guided else None,
+                chunk=request.chunk,
+                progress=progress,
+            )
+            keep = energy_filter(energy, config.sampler.energy_quantile)
+            if part is not None and not guided:
+                keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
+            return X[keep], energy[keep], count
+
+        meta = {
+            "sampler": dict(vars(config.sampler)),
+            "diffusion": dict(vars(config.diffusion)),
+            "part_guided": guided,
+            "region_filter": bool(parts) and not guided,
+        }
+        return PartSampler(sample_part, count, meta)
+
+    return generate_single_arm(
+        ckpt, learner, request, target_region=target_region, pairs=pairs, sampler=sampler
+    )

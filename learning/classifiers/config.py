@@ -18,15 +18,12 @@ Command-line flags reach the same fields: ``--labels`` sets ``labels``, ``--back
 from __future__ import annotations
 
 import dataclasses
-import os
 from dataclasses import dataclass, field
 
 from learning.data.config import DataConfig
 from learning.training.configs import (
     TrainConfig,
-    config_from_mapping,
-    load_preset_or_yaml,
-    named_preset,
+    config_functions,
 )
 
 LABEL_SOURCES = ("ours", "da2")
@@ -214,32 +211,7 @@ def check_classifier_config(config: ClassifierConfig, *, where: str = "config") 
     return config
 
 
-def preset_config(name: str) -> ClassifierConfig:
-    """A fresh copy of a named preset ("tiny", "small", "paper")."""
-    return named_preset(PRESETS, name)
-
-
-def config_from_dict(values: dict, *, where: str = "config") -> ClassifierConfig:
-    """A config from a mapping: ``preset`` picks the base (default ``tiny``), the rest override
-    it."""
-    return check_classifier_config(
-        config_from_mapping(values, preset_config, where=where), where=where
-    )
-
-
-def load_config(name_or_path: str | os.PathLike | ClassifierConfig | None) -> ClassifierConfig:
-    """A preset name, a YAML file, a config (returned as is, checked) or None (``small``).
-
-    Raises:
-        ValueError: an unknown preset or field, or unusable values (naming them).
-        FileNotFoundError: a path that does not exist.
-    """
-    return check_classifier_config(
-        load_preset_or_yaml(
-            name_or_path,
-            config_type=ClassifierConfig,
-            presets=PRESETS,
-            preset_config=preset_config,
-            from_dict=config_from_dict,
-        )
-    )
+# The learner's preset_config, config_from_dict and load_config, each config checked.
+preset_config, config_from_dict, load_config = config_functions(
+    ClassifierConfig, PRESETS, check=check_classifier_config
+)

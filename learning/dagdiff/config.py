@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass, field
 
 from learning.cgdf.config import ModelConfig
@@ -42,9 +41,7 @@ from learning.data.config import DataConfig
 from learning.diffusion.schedule import DiffusionConfig
 from learning.training.configs import (
     TrainConfig,
-    config_from_mapping,
-    load_preset_or_yaml,
-    named_preset,
+    config_functions,
 )
 
 STAGES = ("backbone", "fc", "collision")
@@ -209,11 +206,6 @@ def _tiny() -> DAGDiffConfig:
 PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
 
 
-def preset_config(name: str) -> DAGDiffConfig:
-    """A fresh copy of a named preset ("tiny", "small", "paper")."""
-    return named_preset(PRESETS, name, kind="DAGDiff")
-
-
 def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConfig:
     """``config`` if its choices are consistent.
 
@@ -242,27 +234,7 @@ def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConf
     return config
 
 
-def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
-    """A config from a mapping: ``preset`` picks the base (``tiny`` if absent), the rest
-    override it."""
-    return check_config(config_from_mapping(values, preset_config, where=where), where=where)
-
-
-def load_config(name_or_path: str | os.PathLike | DAGDiffConfig | None) -> DAGDiffConfig:
-    """A preset name, a YAML file, a config (returned as is) or None (``small``), checked
-    (``check_config``).
-
-    Raises:
-        ValueError: an unknown preset or field (naming it and the choices); inconsistent
-            choices (``check_config``).
-        FileNotFoundError: a path that does not exist.
-    """
-    return check_config(
-        load_preset_or_yaml(
-            name_or_path,
-            config_type=DAGDiffConfig,
-            presets=PRESETS,
-            preset_config=preset_config,
-            from_dict=config_from_dict,
-        )
-    )
+# The learner's preset_config, config_from_dict and load_config, each config checked.
+preset_config, config_from_dict, load_config = config_functions(
+    DAGDiffConfig, PRESETS, kind="DAGDiff", check=check_config
+)

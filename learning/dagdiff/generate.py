@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,8 +19,8 @@ import drake_grasp
 from learning.cgdf.model import gripper_query_points
 from learning.dagdiff.sampler import sample_pairs
 from learning.diffusion.langevin import energy_filter
-from learning.generation.chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes, derived_seed
-from learning.generation.objects import load_generator
+from learning.generation.chunks import SamplingProgress, chunk_sizes, derived_seed
+from learning.generation.objects import GenerationRequest, load_generator
 from learning.generation.output import checkpoint_meta, write_generation
 
 
@@ -61,62 +60,44 @@ def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt)
 def generate(
     ckpt: str | os.PathLike | None = None,
     *,
-    n: int,
-    out: str | os.PathLike | None = None,
-    object: str | None = None,  # noqa: A002 (the command line's --object)
-    object_seed: int = 0,
-    mesh: str | os.PathLike | None = None,
-    scale: float | None = None,
-    points: np.ndarray | str | os.PathLike | None = None,
-    grippers: Sequence[str] | None = None,
-    seed: int = 0,
     fc_guidance: bool | None = None,
     collision_guidance: bool | None = None,
-    device: str = "cpu",
-    chunk: int = DEFAULT_CHUNK,
-    progress: bool = False,
-    overwrite: bool = True,
+    **request,
 ) -> PairGenerationResult:
     """Generates n dual-arm pairs on one object with a DAGDiff checkpoint.
 
     Args:
         ckpt: the checkpoint (``drake-grasp train dagdiff``; the last stage's holds every head);
             None: the shipped ``small`` one (learning/checkpoints/README.md).
-        n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run, the energy filter
-            keeps those at or below the quantile and the n lowest-energy of them are written.
-        out: generated-grasps file to write (``.h5``), or None.
-        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
-            ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator.
-        grippers: (left, right) gripper names; None: the checkpoint's. Other grippers move
-            their own query points (the model's features are the trained ones).
-        seed: of the cloud draw and the sampler (the first chunk's; later chunks' are
-            ``derived_seed(seed, chunk index)``).
         fc_guidance, collision_guidance: use the FC / collision head (None: where the
             checkpoint trained it and its config enables it; False: the ablations).
-        device: "cpu", "cuda" or "auto".
-        chunk: pair chains run at once (memory is one chunk's). progress: a tqdm bar on stderr.
+        request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
+            n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
+            progress, overwrite.
+            n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run, the energy
+            filter keeps those at or below the quantile and the n lowest-energy of them are
+            written. grippers: (left, right) names, None: the checkpoint's; other grippers
+            move their own query points (the model's features are the trained ones). seed: of
+            the cloud draw and the first chunk's chains (later chunks' are
+            ``derived_seed(seed, chunk index)``). chunk: pair chains run at once.
 
     Raises:
         ValueError: not exactly one of object, mesh and points; a checkpoint of another learner;
             guidance asked of a head that was not trained; a cloud that cannot be used.
+        TypeError: a keyword that is not a request field.
         FileNotFoundError: no checkpoint file.
         IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
             (found before any sampling; ``overwrite``: an existing file may be replaced).
     """
-    chunk_sizes(1, chunk)
-    ckpt, model, config, state, source = load_generator(
-        ckpt,
-        "dagdiff",
-        device=device,
-        object=object,
-        object_seed=object_seed,
-        mesh=mesh,
-        scale=scale,
-        points=points,
-        seed=seed,
-        out=out,
-        overwrite=overwrite,
+    request = GenerationRequest(**request)
+    n, out, seed, chunk, grippers = (
+        request.n,
+        request.out,
+        request.seed,
+        request.chunk,
+        request.grippers,
     )
+    ckpt, model, config, state, source = load_generator(ckpt, "dagdiff", request)
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
         raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
@@ -129,7 +110,7 @@ def generate(
     cloud = source.cloud
     quantile = config.sampler.energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
-    bar = SamplingProgress(chains, chunk=chunk, unit="pair", enabled=progress)
+    bar = SamplingProgress(chains, chunk=chunk, unit="pair", enabled=request.progress)
     X_chunks, energy_chunks = [np.zeros((0, 2, 4, 4))], [np.zeros(0)]
     try:
         for index, size in enumerate(chunk_sizes(chains, chunk)):

@@ -9,6 +9,7 @@ where it is. ``farthest_point_sampling`` seeds the dual-arm pairing's regions on
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -19,6 +20,7 @@ import trimesh
 
 import drake_grasp
 from drake_grasp.dataset.generated import mesh_sha256
+from learning.generation.chunks import DEFAULT_CHUNK, chunk_sizes
 from learning.generation.inputs import check_cloud_size, check_output, cloud_label, read_cloud
 from learning.registry import shipped_checkpoint
 from learning.training.loop import load_checkpoint
@@ -125,56 +127,76 @@ class LoadedGenerator(NamedTuple):
     source: GenerationObject
 
 
+@dataclass(frozen=True)
+class GenerationRequest:
+    """What every generator is asked beside its own options (``drake-grasp generate``'s shared
+    flags); each learner's ``generate(ckpt, **request)`` takes these fields as keywords.
+
+    Attributes:
+        n: grasps to deliver (single-arm; with pairs: pairs wanted) or pairs (dual-arm).
+        out: the generated-grasps file to write (``.h5``), or None.
+        object: a library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
+            ``points``, a (P, 3) cloud in m (array or ``.npy``) with no object for the evaluator
+            (``generation_object``).
+        seed: of the cloud draw and the sampler. device: "cpu", "cuda" or "auto".
+        grippers: (left, right) asked for (None: the checkpoint's).
+        chunk: chains run at once (``DEFAULT_CHUNK``; memory is one chunk's).
+        progress: a tqdm bar on stderr, and for n over one chunk the cost said up front.
+        overwrite: whether an existing ``out`` may be replaced (the command: ``--overwrite``).
+    """
+
+    n: int
+    out: str | os.PathLike | None = None
+    object: str | None = None
+    object_seed: int = 0
+    mesh: str | os.PathLike | None = None
+    scale: float | None = None
+    points: np.ndarray | str | os.PathLike | None = None
+    seed: int = 0
+    device: str = "cpu"
+    grippers: Sequence[str] | None = None
+    chunk: int = DEFAULT_CHUNK
+    progress: bool = False
+    overwrite: bool = True
+
+
 def load_generator(
-    ckpt: str | os.PathLike | None,
-    learner: str,
-    *,
-    device: str,
-    object: str | None,  # noqa: A002 (the command line's --object)
-    object_seed: int,
-    mesh: str | os.PathLike | None,
-    scale: float | None,
-    points: np.ndarray | str | os.PathLike | None,
-    seed: int,
-    out: str | os.PathLike | None = None,
-    overwrite: bool = True,
+    ckpt: str | os.PathLike | None, learner: str, request: GenerationRequest
 ) -> LoadedGenerator:
     """What every ``generate`` starts from: ``learner``'s checkpoint and the object's cloud.
 
-    The object arguments and a ``points`` cloud (``read_cloud``) are checked before the
-    checkpoint loads, the output file once it has (a checkpoint of another learner is the
-    first thing to say); the cloud has the config's ``data.num_points`` points, drawn with
-    ``seed`` (``generation_object``).
+    The chunk, the object arguments and a ``points`` cloud (``read_cloud``) are checked before
+    the checkpoint loads, the output file once it has (a checkpoint of another learner is the
+    first thing to say); the cloud has the config's ``data.num_points`` points, drawn with the
+    request's seed (``generation_object``).
 
     Args:
         ckpt: the checkpoint; None for the learner's shipped ``small`` one.
-        learner: the learner the checkpoint must be of.
-        device: "cpu", "cuda" or "auto".
-        object, object_seed, mesh, scale, points, seed: as ``generation_object``.
-        out: the file that will be written (checked writable), or None. overwrite: whether
-            an existing ``out`` may be replaced.
+        learner: the learner the checkpoint must be of. request: what is asked.
 
     Raises:
-        ValueError: not exactly one of object, mesh and points; a cloud that cannot be used;
-            a checkpoint of another learner (naming both).
+        ValueError: a chunk below 1; not exactly one of object, mesh and points; a cloud that
+            cannot be used; a checkpoint of another learner (naming both).
         FileNotFoundError: no checkpoint file (or none shipped for the learner), no cloud file.
         IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written.
     """
-    check_one_object(object=object, mesh=mesh, points=points)
+    chunk_sizes(1, request.chunk)
+    points = request.points
+    check_one_object(object=request.object, mesh=request.mesh, points=points)
     cloud = None if points is None else read_cloud(points)
     ckpt = shipped_checkpoint(learner) if ckpt is None else Path(ckpt)
-    model, config, state = load_checkpoint(ckpt, device=device, learner=learner)
-    check_output(out, overwrite=overwrite)
+    model, config, state = load_checkpoint(ckpt, device=request.device, learner=learner)
+    check_output(request.out, overwrite=request.overwrite)
     if cloud is not None:
         check_cloud_size(cloud, config.data.num_points, label=cloud_label(points))
         points = cloud
     source = generation_object(
-        object=object,
-        object_seed=object_seed,
-        mesh=mesh,
-        scale=scale,
+        object=request.object,
+        object_seed=request.object_seed,
+        mesh=request.mesh,
+        scale=request.scale,
         points=points,
         num_points=config.data.num_points,
-        seed=seed,
+        seed=request.seed,
     )
     return LoadedGenerator(ckpt, model, config, state, source)

@@ -9,12 +9,20 @@ result's ``shortfall``, printed by the command, and ``meta/config``'s pairs_aske
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
-from learning.generation.inputs import check_region
-from learning.generation.objects import GenerationObject
-from learning.generation.output import GenerationResult, write_generation
+import drake_grasp
+from learning.generation.chunks import SamplingProgress
+from learning.generation.inputs import check_grippers, check_region
+from learning.generation.objects import (
+    GenerationObject,
+    GenerationRequest,
+    LoadedGenerator,
+    load_generator,
+)
+from learning.generation.output import GenerationResult, checkpoint_meta, write_generation
 from learning.generation.pairs import farthest_region_pairs, region_pairs
 from learning.generation.regions import target_regions
 
@@ -153,3 +161,68 @@ def pair_singles(
         in_left = np.arange(len(X)) < len(X_parts[0])
         return region_pairs(X, energy, in_left, (gripper, gripper), count)
     return farthest_region_pairs(X, energy, cloud, (gripper, gripper), count, regions=regions)
+
+
+class PartSampler(NamedTuple):
+    """A single-arm learner's sampler for one request (``generate_single_arm``).
+
+    Attributes:
+        sample: (part or None, seed, progress) -> (X_WG kept, energies kept, samples drawn) on
+            one part (``SamplePart`` with the progress bar).
+        chains: samples drawn per part (for the progress bar's total).
+        meta: the learner's fields of ``meta/config`` (its sampler settings, ...).
+    """
+
+    sample: Callable
+    chains: int
+    meta: dict
+
+
+def generate_single_arm(
+    ckpt,
+    learner: str,
+    request: GenerationRequest,
+    *,
+    target_region,
+    pairs: bool,
+    sampler: Callable[[LoadedGenerator, int, list[np.ndarray], object], PartSampler],
+) -> GenerationResult:
+    """A single-arm learner's generation (CGDF, SE(3)-DiF, VCGS), everything but its sampler.
+
+    The checkpoint and the object (``load_generator``), the gripper asked against the
+    checkpoint's, the target regions (``region_parts``), then ``sampler(loaded, samples per
+    part, parts, gripper)`` on each part, the pairs where asked and the file
+    (``single_arm_result``), with a progress bar over all parts' chains.
+    """
+    loaded = load_generator(ckpt, learner, request)
+    state, config, source = loaded.state, loaded.config, loaded.source
+    check_grippers(request.grippers, state["gripper"], loaded.ckpt)
+    gripper = drake_grasp.load_gripper(state["gripper"])
+    parts, count = region_parts(
+        target_region,
+        source.cloud,
+        part_points=config.sampler.part_points,
+        pairs=pairs,
+        n=request.n,
+    )
+    plan = sampler(loaded, count, parts, gripper)
+    bar = SamplingProgress(
+        plan.chains * max(1, len(parts)), chunk=request.chunk, enabled=request.progress
+    )
+    meta = checkpoint_meta(learner, loaded.ckpt, state, seed=request.seed, n=request.n)
+    meta |= plan.meta | {"chunk": int(request.chunk)}
+    try:
+        return single_arm_result(
+            lambda part, seed: plan.sample(part, seed, bar),
+            parts,
+            seed=request.seed,
+            source=source,
+            gripper=gripper,
+            n=request.n,
+            pairs=pairs,
+            regions=config.sampler.regions,
+            out=request.out,
+            meta=meta,
+        )
+    finally:
+        bar.close()

@@ -16,8 +16,10 @@ user gave and nothing else.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import yaml
 
@@ -145,3 +147,55 @@ def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_conf
     if not isinstance(values, dict):
         raise ValueError(f"config file {text!r}: expected a mapping at the top level")
     return from_dict(values, where=text)
+
+
+class ConfigFunctions(NamedTuple):
+    """A learner's config functions (``config_functions``).
+
+    Attributes:
+        preset_config: name -> a fresh preset (ValueError naming the choices).
+        config_from_dict: (mapping, *, where="config") -> a config: ``preset`` picks the base
+            (``tiny`` if absent), the other keys override its fields; checked.
+        load_config: (preset name | YAML path | config | None) -> a config
+            (``load_preset_or_yaml``: None is ``small``, a config is returned as is); checked.
+    """
+
+    preset_config: Callable
+    config_from_dict: Callable
+    load_config: Callable
+
+
+def config_functions(
+    config_type: type, presets: dict, *, kind: str = "config", check: Callable | None = None
+) -> ConfigFunctions:
+    """The preset, mapping and file loaders of a learner whose config is ``config_type``.
+
+    Args:
+        config_type: the learner's config dataclass. presets: name -> builder.
+        kind: the presets' name in messages ("unknown {kind} preset ...").
+        check: (config, *, where) -> the config or ValueError, applied to every config loaded
+            (from a mapping, a file or as given), so that training and generation alike (a
+            checkpoint's stored config) refuse an unusable one. None: no check.
+    """
+
+    def checked(config, where: str = "config"):
+        return config if check is None else check(config, where=where)
+
+    def preset_config(name: str):
+        return named_preset(presets, name, kind=kind)
+
+    def config_from_dict(values: dict, *, where: str = "config"):
+        return checked(config_from_mapping(values, preset_config, where=where), where)
+
+    def load_config(name_or_path):
+        return checked(
+            load_preset_or_yaml(
+                name_or_path,
+                config_type=config_type,
+                presets=presets,
+                preset_config=preset_config,
+                from_dict=config_from_dict,
+            )
+        )
+
+    return ConfigFunctions(preset_config, config_from_dict, load_config)

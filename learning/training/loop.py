@@ -39,6 +39,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -161,16 +162,24 @@ def _plot_curve(path: Path, losses: np.ndarray, names: tuple[str, ...], title: s
     plt.close(figure)
 
 
-def _distributed(device: torch.device) -> tuple[int, int, torch.device]:
-    """(rank, world size, this process's device) under torchrun; (0, 1, device) otherwise."""
+class _Process(NamedTuple):
+    """This process of a run: its rank, the world size (processes) and its device."""
+
+    rank: int
+    world: int
+    device: torch.device
+
+
+def _distributed(device: torch.device) -> _Process:
+    """This process under torchrun; (0, 1, device) otherwise."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world == 1:
-        return 0, 1, device
+        return _Process(0, 1, device)
     if not torch.distributed.is_initialized():
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cuda":
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-    return torch.distributed.get_rank(), world, device
+    return _Process(torch.distributed.get_rank(), world, device)
 
 
 def train(
@@ -234,10 +243,10 @@ def train(
     started = time.monotonic()
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
-    rank, world, torch_device = _distributed(resolve_device(device))
+    process = _distributed(resolve_device(device))
     total_steps = steps if steps is not None else (None if minutes is not None else 1000)
     with contextlib.ExitStack() as held:
-        if rank == 0:  # the one writer of the folder
+        if process.rank == 0:  # the one writer of the folder
             writable_folder(out, flag="--out")
             held.enter_context(folder_lock(out, what=f"drake-grasp train {learner}"))
         # Checked under the lock: no other run can write a checkpoint between check and use.
@@ -270,15 +279,15 @@ def train(
             state,
             seed=seed,
             threads=threads,
-            world=world,
-            rank=rank,
-            device=torch_device,
+            process=process,
             progress=progress,
         )
         first_step = run.done
         # --minutes counts training only: the first run's SDF cache may take a while to fill.
         deadline = time.monotonic() + 60 * minutes if minutes is not None else math.inf
-        _train_steps(run, total_steps, deadline, progress=progress and rank == 0, minutes=minutes)
+        _train_steps(
+            run, total_steps, deadline, progress=progress and process.rank == 0, minutes=minutes
+        )
     return TrainResult(
         checkpoint=checkpoint_path,
         steps=run.done,
@@ -341,7 +350,7 @@ class _Run:
         spec, cfg: the learner and its config. out, checkpoint_path: the run folder and file.
         dataset, model, optimiser: as built. trained: the parameters the optimiser moves.
         record_fields: the data set's record fields and the backbone lineage.
-        seed, world, rank, threads, device: of this process.
+        seed, threads: of the run. process: this process (rank, world size, device).
         losses: one row per step. done: steps done. seconds_before: training seconds of the
             invocations before this one. loop_started: when this invocation's steps began
             (``time.monotonic``).
@@ -357,10 +366,8 @@ class _Run:
     trained: list
     record_fields: dict
     seed: int
-    world: int
-    rank: int
+    process: _Process
     threads: int
-    device: torch.device
     losses: list[list[float]]
     done: int
     seconds_before: float
@@ -376,9 +383,7 @@ def _start_run(
     *,
     seed: int,
     threads: int | None,
-    world: int,
-    rank: int,
-    device: torch.device,
+    process: _Process,
     progress: bool,
 ) -> _Run:
     """The run's data set, model and optimiser, from ``state`` where it resumes one.
@@ -395,7 +400,7 @@ def _start_run(
     # read before the data set, so that a bad backbone file is found before any work.
     backbone_record = backbone_lineage(getattr(cfg, "backbone", ""))
     dataset = spec.make_dataset(
-        data, cfg, split="train", seed=seed, progress=progress and rank == 0
+        data, cfg, split="train", seed=seed, progress=progress and process.rank == 0
     )
     checkpoint_path = out / CHECKPOINT_NAME
     if state is not None and state["dataset_hash"] != dataset.hash:
@@ -409,7 +414,7 @@ def _start_run(
     model = spec.build_model(cfg, record_fields)
     if state is None and spec.prepare_model is not None:
         spec.prepare_model(model, cfg)
-    model = model.to(device)
+    model = model.to(process.device)
     trained = (
         list(model.parameters())
         if spec.trainable_parameters is None
@@ -431,10 +436,8 @@ def _start_run(
         trained,
         record_fields,
         seed,
-        world,
-        rank,
+        process,
         thread_count,
-        device,
         losses=[],
         done=0,
         seconds_before=0.0,
@@ -445,12 +448,12 @@ def _start_run(
         optimiser.load_state_dict(state["optimizer"])
         run.losses = [[float(v) for v in row] for row in state["losses"]]
         run.done = int(state["step"])
-    if cfg.train.objects_per_batch % world:
+    if cfg.train.objects_per_batch % process.world:
         raise ValueError(
             f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
-            f"{world} processes; choose a multiple of {world}"
+            f"{process.world} processes; choose a multiple of {process.world}"
         )
-    if world > 1:
+    if process.world > 1:
         for tensor in model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
     return run
@@ -458,7 +461,7 @@ def _start_run(
 
 def _save(run: _Run, final: bool) -> None:
     """Writes the run's checkpoint (atomically), ``config.json`` and the loss curve (rank 0)."""
-    if run.rank != 0:
+    if run.process.rank != 0:
         return
     record = {
         **run.record_fields,
@@ -475,10 +478,10 @@ def _save(run: _Run, final: bool) -> None:
         "learner": run.spec.name,
         "torch_version": str(torch.__version__),
         "seed": run.seed,
-        "world_size": run.world,
+        "world_size": run.process.world,
         "threads": run.threads,
         "train_seconds": run.seconds_before + time.monotonic() - run.loop_started,
-        "machine": machine_description(run.device),
+        "machine": machine_description(run.process.device),
         "final": final,
     }
     save_checkpoint(run.checkpoint_path, record)
@@ -496,29 +499,29 @@ def _save(run: _Run, final: bool) -> None:
 def _train_step(run: _Run, slots: np.ndarray) -> list[float]:
     """One optimiser step on this process's slots of the global batch; the step's losses
     (averaged over the processes)."""
-    spec, cfg, device = run.spec, run.cfg, run.device
+    spec, cfg, device = run.spec, run.cfg, run.process.device
     batch = {
         k: v.to(device)
         for k, v in spec.draw_step(run.dataset, cfg, run.seed, run.done, slots).items()
     }
     generator_seed = np.random.default_rng([run.seed, run.done, 2**31]).integers(2**62)
-    torch.manual_seed(int(generator_seed) + run.rank)
+    torch.manual_seed(int(generator_seed) + run.process.rank)
     step_values = spec.step_losses(run.model, batch, cfg)
     run.optimiser.zero_grad(set_to_none=True)
     step_values[0].backward()
-    if run.world > 1:
+    if run.process.world > 1:
         for parameter in run.trained:
             if parameter.grad is None:
                 parameter.grad = torch.zeros_like(parameter)
             torch.distributed.all_reduce(parameter.grad)
-            parameter.grad /= run.world
+            parameter.grad /= run.process.world
     if cfg.train.grad_clip > 0:
         torch.nn.utils.clip_grad_norm_(run.trained, cfg.train.grad_clip)
     run.optimiser.step()
     row = torch.stack([value.detach().float() for value in step_values])
-    if run.world > 1:
+    if run.process.world > 1:
         torch.distributed.all_reduce(row)
-        row = row / run.world
+        row = row / run.process.world
     return [float(v) for v in row.cpu()]
 
 
@@ -544,10 +547,10 @@ def _train_steps(
     last_save = run.loop_started = time.monotonic()
     run.model.train()
     # This process's object slots of every step's global batch.
-    slots = np.arange(run.cfg.train.objects_per_batch)[run.rank :: run.world]
+    slots = np.arange(run.cfg.train.objects_per_batch)[run.process.rank :: run.process.world]
     every = run.cfg.train.checkpoint_steps
     # Under torchrun the processes would have to agree on where to stop: Ctrl-C is plain.
-    with _interrupt_after_step(run.world == 1) as interrupted:
+    with _interrupt_after_step(run.process.world == 1) as interrupted:
         while (
             (total_steps is None or run.done < total_steps)
             and time.monotonic() < deadline

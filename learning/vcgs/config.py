@@ -15,11 +15,12 @@ by default) and the other keys are the fields, e.g.::
 from __future__ import annotations
 
 import dataclasses
-import os
 from dataclasses import dataclass, field
 
 from learning.data.config import DataConfig
-from learning.training.configs import config_from_mapping, load_preset_or_yaml, named_preset
+from learning.training.configs import (
+    config_functions,
+)
 
 
 @dataclass
@@ -142,15 +143,6 @@ def _tiny() -> VCGSConfig:
 PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
 
 
-def preset_config(name: str) -> VCGSConfig:
-    """A fresh copy of a named preset ("tiny", "small", "paper").
-
-    Raises:
-        ValueError: another name (naming the choices).
-    """
-    return named_preset(PRESETS, name, kind="VCGS config")
-
-
 def check_config(config: VCGSConfig, *, where: str = "config") -> VCGSConfig:
     """``config`` if its values are usable.
 
@@ -163,25 +155,7 @@ def check_config(config: VCGSConfig, *, where: str = "config") -> VCGSConfig:
     return config
 
 
-def config_from_dict(values: dict, *, where: str = "config") -> VCGSConfig:
-    """A config from a mapping: ``preset`` picks the base (``tiny``), the rest override it."""
-    return check_config(config_from_mapping(values, preset_config, where=where), where=where)
-
-
-def load_config(name_or_path: str | os.PathLike | VCGSConfig | None) -> VCGSConfig:
-    """A preset name, a YAML file, a config (returned as is) or None (``small``).
-
-    Raises:
-        ValueError: an unknown preset or field (naming it and the choices); a config of
-            another learner.
-        FileNotFoundError: a path that does not exist.
-    """
-    return check_config(
-        load_preset_or_yaml(
-            name_or_path,
-            config_type=VCGSConfig,
-            presets=PRESETS,
-            preset_config=preset_config,
-            from_dict=config_from_dict,
-        )
-    )
+# The learner's preset_config, config_from_dict and load_config, each config checked.
+preset_config, config_from_dict, load_config = config_functions(
+    VCGSConfig, PRESETS, kind="VCGS config", check=check_config
+)

@@ -16,54 +16,35 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-import numpy as np
-
-import drake_grasp
-from learning.generation.chunks import DEFAULT_CHUNK, SamplingProgress, chunk_sizes
-from learning.generation.inputs import check_grippers
-from learning.generation.objects import load_generator
-from learning.generation.output import GenerationResult, checkpoint_meta
+from learning.generation.objects import GenerationRequest
+from learning.generation.output import GenerationResult
 from learning.generation.regions import TargetRegion
-from learning.generation.single_arm import region_parts, single_arm_result
+from learning.generation.single_arm import PartSampler, generate_single_arm
 from learning.vcgs.sampler import sample_count, sample_vcgs
 
 
 def generate(
     ckpt: str | os.PathLike | None = None,
     *,
-    n: int,
-    out: str | os.PathLike | None = None,
-    object: str | None = None,  # noqa: A002 (the command line's --object)
-    object_seed: int = 0,
-    mesh: str | os.PathLike | None = None,
-    scale: float | None = None,
-    points: np.ndarray | str | os.PathLike | None = None,
     target_region: TargetRegion | str | Sequence[TargetRegion | str] | None = None,
     pairs: bool = False,
-    seed: int = 0,
-    device: str = "cpu",
-    grippers: Sequence[str] | None = None,
-    chunk: int = DEFAULT_CHUNK,
-    progress: bool = False,
-    overwrite: bool = True,
+    **request,
 ) -> GenerationResult:
     """Generates grasps on one object with a VCGS checkpoint (``drake-grasp train vcgs``).
 
     Args:
         ckpt: the checkpoint (None: the shipped ``small`` one).
-        n: grasps to deliver (pairs: pairs wanted; 2 n singles are sampled for them, or n on
-            each of two regions).
-        out: generated-grasps file to write (``.h5``), or None.
-        object: library name, with ``object_seed``; or ``mesh`` (with ``scale``); or
-            ``points``, a (P, 3) cloud in m (array or ``.npy``).
         target_region: sample on this region (``TargetRegion`` or its text), or on each of two
             regions, one per arm (with ``pairs``; the singles written are both regions').
         pairs: also form dual-arm pairs (farthest regions, or across the two regions; at most
             n, the result's ``shortfall`` says why where fewer).
-        seed: of the cloud draw and of z (region i's samples use seed + i).
-        device: "cpu", "cuda" or "auto".
-        grippers: (left, right) asked for; both must be the checkpoint's gripper (None: it).
-        chunk: grasps decoded at once. progress: a tqdm bar on stderr.
+        request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
+            n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
+            progress, overwrite.
+            n: grasps to deliver (with ``pairs``: pairs wanted; 2 n singles are sampled for
+            them, or n on each of two regions); seed: of the cloud draw and of z (region i's
+            samples use seed + i); grippers: both must be the checkpoint's gripper; chunk:
+            grasps decoded at once.
 
     Returns:
         A ``GenerationResult`` (energy: the negated evaluator logits).
@@ -72,65 +53,36 @@ def generate(
         ValueError: not exactly one of object, mesh and points; a cloud, a gripper or a
             target region that cannot be used; more than two regions, or two without
             ``pairs``; a checkpoint of another learner (naming it).
+        TypeError: a keyword that is not a request field.
         FileNotFoundError: no checkpoint file.
         IsADirectoryError, PermissionError, FileExistsError: ``out`` cannot be written
             (found before any sampling; ``overwrite``: an existing file may be replaced).
     """
-    chunk_sizes(1, chunk)
-    ckpt, model, config, state, source = load_generator(
-        ckpt,
-        "vcgs",
-        device=device,
-        object=object,
-        object_seed=object_seed,
-        mesh=mesh,
-        scale=scale,
-        points=points,
-        seed=seed,
-        out=out,
-        overwrite=overwrite,
-    )
-    check_grippers(grippers, state["gripper"], ckpt)
-    gripper = drake_grasp.load_gripper(state["gripper"])
-    cloud = source.cloud
-    parts, count = region_parts(
-        target_region, cloud, part_points=config.sampler.part_points, pairs=pairs, n=n
-    )
-    keep_fraction = config.sampler.keep_fraction
-    bar = SamplingProgress(
-        sample_count(count, keep_fraction) * max(1, len(parts)), chunk=chunk, enabled=progress
-    )
+    request = GenerationRequest(**request)
 
-    def sample_part(part, part_seed: int):
-        return sample_vcgs(
-            model,
-            cloud,
-            count,
-            keep_fraction=keep_fraction,
-            seed=part_seed,
-            part=part,
-            chunk=chunk,
-            progress=bar,
-        )
+    def sampler(loaded, count: int, parts: list, gripper) -> PartSampler:
+        config = loaded.config
+        keep_fraction = config.sampler.keep_fraction
 
-    meta = checkpoint_meta("vcgs", ckpt, state, seed=seed, n=n) | {
-        "sampler": dict(vars(config.sampler)),
-        "latent_dim": int(config.model.latent_dim),
-        "region_conditioned": bool(parts),
-        "chunk": int(chunk),
-    }
-    try:
-        return single_arm_result(
-            sample_part,
-            parts,
-            seed=seed,
-            source=source,
-            gripper=gripper,
-            n=n,
-            pairs=pairs,
-            regions=config.sampler.regions,
-            out=out,
-            meta=meta,
-        )
-    finally:
-        bar.close()
+        def sample_part(part, part_seed: int, progress):
+            return sample_vcgs(
+                loaded.model,
+                loaded.source.cloud,
+                count,
+                keep_fraction=keep_fraction,
+                seed=part_seed,
+                part=part,
+                chunk=request.chunk,
+                progress=progress,
+            )
+
+        meta = {
+            "sampler": dict(vars(config.sampler)),
+            "latent_dim": int(config.model.latent_dim),
+            "region_conditioned": bool(parts),
+        }
+        return PartSampler(sample_part, sample_count(count, keep_fraction), meta)
+
+    return generate_single_arm(
+        ckpt, "vcgs", request, target_region=target_region, pairs=pairs, sampler=sampler
+    )
