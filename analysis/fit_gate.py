@@ -143,7 +143,8 @@ def plot(records: list[dict], path: Path) -> None:
             label = f"{name}: {_band_label(band)}"
             ratio_ax.plot(minutes, ratios, marker=marker, color=colour, label=label)
     share_ax.axhline(MIN_SHARE, color="0.4", lw=0.8, ls=":", label="gate: singles at least")
-    share_ax.axhline(MAX_PAIR_GCR, color="0.4", lw=0.8, ls="-.", label="gate: pair GCR at most")
+    if any(record["kind"] == "dual-arm" for record in records):
+        share_ax.axhline(MAX_PAIR_GCR, color="0.4", lw=0.8, ls="-.", label="gate: pair GCR at most")
     share_ax.set(xlabel="training time (min)", ylabel="share", ylim=(0, 1), title="samples")
     ratio_ax.axhline(1.0, color="0.4", lw=0.8, ls=":", label="zero score")
     ratio_ax.set(xlabel="training time (min)", ylabel="loss / zero-score loss", title="loss")
