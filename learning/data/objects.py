@@ -248,6 +248,37 @@ def load_object_data(path: Path, config: DataConfig, gripper: str, *, source=Non
     )
 
 
+def check_split(split: str) -> None:
+    """Raises ValueError unless ``split`` is "train", "held_out" or "all" (naming them)."""
+    if split not in ("train", "held_out", "all"):
+        raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
+
+
+def read_split(
+    files: list[Path], read, split: str, config: DataConfig, *, progress: bool, desc: str
+) -> tuple[list, list[str]]:
+    """The objects of a split, read from a data set's files, and the names of those left out.
+
+    Both data sets' split by object (``is_held_out``): "train" leaves out the held-out objects,
+    "held_out" keeps only them, "all" keeps every object.
+
+    Args:
+        files: the data set's files. read: file -> its object (read once: it rebuilds the
+            object). progress: a tqdm bar on stderr over the files, titled ``desc``.
+
+    """
+    if progress:
+        from tqdm import tqdm
+
+        files = tqdm(files, desc=desc, unit="file", file=sys.stderr)
+    objects = [read(path) for path in files]
+    if split == "all":
+        return objects, []
+    keep_held_out = split == "held_out"
+    held_out = [o.name for o in objects if is_held_out(o, config) != keep_held_out]
+    return [o for o in objects if is_held_out(o, config) == keep_held_out], held_out
+
+
 def is_held_out(obj: ObjectData, config: DataConfig) -> bool:
     return obj.category in config.held_out_categories or (
         obj.object_seed >= 0 and obj.object_seed in config.held_out_seeds
@@ -285,8 +316,7 @@ class ObjectDataset(torch.utils.data.Dataset):
         seed: int = 0,
         progress: bool = False,
     ):
-        if split not in ("train", "held_out", "all"):
-            raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
+        check_split(split)
         self.config, self.seed = config, seed
         self.files = data_files(data)
         # Before any file's SDF cache is computed: a file without the learned gripper would be
@@ -294,18 +324,14 @@ class ObjectDataset(torch.utils.data.Dataset):
         self.gripper = learned_gripper(
             self.files, [file_grippers(p) for p in self.files], config.gripper, data
         )
-        files = self.files
-        if progress:
-            from tqdm import tqdm
-
-            files = tqdm(files, desc="reading data", unit="file", file=sys.stderr)
-        # Each source is loaded once (it rebuilds the object).
-        objects = [load_object_data(path, config, self.gripper) for path in files]
-        held_out = []
-        if split != "all":
-            keep_held_out = split == "held_out"
-            held_out = [o.name for o in objects if is_held_out(o, config) != keep_held_out]
-            objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
+        objects, held_out = read_split(
+            self.files,
+            lambda path: load_object_data(path, config, self.gripper),
+            split,
+            config,
+            progress=progress,
+            desc="reading data",
+        )
         self.skipped = [o.name for o in objects if len(o.grasps) == 0]
         self.objects = [o for o in objects if len(o.grasps)]
         if not self.objects:

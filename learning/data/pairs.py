@@ -29,11 +29,12 @@ from drake_grasp.evaluation.sources import load_source
 from drake_grasp.stability.da2 import DA2_QUALITY, da2_force_closure
 from learning.data.config import DataConfig
 from learning.data.objects import (
+    check_split,
     data_files,
     dataset_hash,
     file_grippers,
-    is_held_out,
     load_object_data,
+    read_split,
     split_name,
     used_files_summary,
 )
@@ -184,24 +185,20 @@ class PairDataset(torch.utils.data.Dataset):
         progress: bool = False,
         pairs_per_object: int = 64,
     ):
-        if split not in ("train", "held_out", "all"):
-            raise ValueError(f"split must be 'train', 'held_out' or 'all', got {split!r}")
+        check_split(split)
         self.config, self.seed, self.pairs_per_object = config, seed, pairs_per_object
         self.files = data_files(data)
         # Before any file's SDF cache is computed: a pair learner's model is built for one
         # (left, right) pair, so files of another pair cannot be used.
         self.grippers: tuple[str, str] = one_gripper_pair(self.files, data)
-        files = self.files
-        if progress:
-            from tqdm import tqdm
-
-            files = tqdm(files, desc="reading pair data", unit="file", file=sys.stderr)
-        objects = [load_pair_object(path, config) for path in files]
-        held_out = []
-        if split != "all":
-            keep_held_out = split == "held_out"
-            held_out = [o.name for o in objects if is_held_out(o, config) != keep_held_out]
-            objects = [o for o in objects if is_held_out(o, config) == keep_held_out]
+        objects, held_out = read_split(
+            self.files,
+            lambda path: load_pair_object(path, config),
+            split,
+            config,
+            progress=progress,
+            desc="reading pair data",
+        )
         empty = [o.name for o in objects if len(o.pairs) == 0]
         self.objects = [o for o in objects if len(o.pairs)]
         if not self.objects:
