@@ -11,6 +11,11 @@ parts, each the digest (sha256, hex) of exactly one thing the result reads, e.g.
 so that on a miss ``changed_parts`` can say which of them changed ("labels, lift"), one line
 per record, instead of a bare "different file".
 
+A grasp file that is scored whole (a generated file: a learner's samples, or a held-out
+baseline's pairs) is keyed by what the evaluator reads of it (``source_digests``: its poses, the
+object, the grippers, the preset), not by its bytes, which also record where its checkpoint or
+data set file lay.
+
 Integer, boolean and string arrays are digested exactly, with their dtype and shape
 (``array_digest``). Computed floats are digested on a grid (``grid_digest``: a fixed step, for
 poses and points in m; ``significant_digest``: a number of significant bits, for quantities of
