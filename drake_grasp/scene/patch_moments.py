@@ -99,9 +99,7 @@ def patch_moments(patch: ContactPatch | None) -> PatchMoments:
     """
     if patch is None or patch.triangles_W is None or patch.area <= 0.0:
         n = np.array([0.0, 0.0, 1.0]) if patch is None else np.asarray(patch.n_WC, float)
-        return PatchMoments(
-            0.0, _tangent_basis(n), np.zeros(2), np.zeros((2, 2)), np.zeros((2, 2))
-        )
+        return PatchMoments(0.0, _tangent_basis(n), np.zeros(2), np.zeros((2, 2)), np.zeros((2, 2)))
     n = np.asarray(patch.n_WC, float)
     triangles = np.asarray(patch.triangles_W, float)
     edges = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
