@@ -15,7 +15,7 @@ from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation import (
     evaluate_file,
     evaluate_path,
-    parse_target_region,
+    parse_region_points,
     report_to_json,
     select_pairs,
     target_distances,
@@ -199,8 +199,8 @@ def test_target_grasp_rate_uses_the_fingertip_centres(built, tmp_path, capsys):
     right_file = tmp_path / "right.npy"
     np.save(right_file, right[None])
     regions = [
-        parse_target_region(",".join(map(str, left))),
-        parse_target_region(str(right_file)),
+        parse_region_points(",".join(map(str, left))),
+        parse_region_points(str(right_file)),
     ]
     row = evaluate_file(built / "bar_s0.h5", metrics=("tg",), target_regions=regions, limit=10)
     assert row.outcomes.tg[0]  # 5 cm and 0 cm from the regions: within 6 cm
@@ -210,7 +210,7 @@ def test_target_grasp_rate_uses_the_fingertip_centres(built, tmp_path, capsys):
     expected = np.all(target_distances(p_WT, regions) <= 0.06, axis=1)
     assert row.rates["tg"].count == int(expected.sum())
     with pytest.raises(ValueError, match="x,y,z"):
-        parse_target_region("1,2")
+        parse_region_points("1,2")
     argv = ["evaluate", str(built / "bar_s0.h5"), "--metrics", "tg", "--limit", "10", "--json"]
     argv += ["--target-region", ",".join(map(str, left)), "--target-region", str(right_file)]
     assert main(argv) == 0

@@ -119,7 +119,7 @@ def add_options(evaluate: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from drake_grasp.evaluation import evaluate_path, format_report, parse_target_region
+    from drake_grasp.evaluation import evaluate_path, format_report, parse_region_points
     from drake_grasp.evaluation.evaluate import MESH_MISMATCH_NOTE, grasp_files
     from drake_grasp.evaluation.report import report_to_json
     from drake_grasp.simulation import lift_worker_pool
@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     if args.target_region:
         if len(args.target_region) > 2:
             raise ValueError("--target-region is given once, or twice (one region per arm)")
-        regions = [parse_target_region(r) for r in args.target_region]
+        regions = [parse_region_points(r) for r in args.target_region]
     overrides = {k: getattr(args, k) for k in ("scale", "mass", "friction")}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if overrides and args.mesh is None:

@@ -12,7 +12,7 @@ from drake_grasp.evaluation.evaluate import (
     EvaluationReport,
     evaluate_file,
     evaluate_path,
-    parse_target_region,
+    parse_region_points,
     select_pairs,
 )
 from drake_grasp.evaluation.measurements import (
@@ -74,7 +74,7 @@ __all__ = [
     "load_source",
     "measure_file",
     "measure_folder",
-    "parse_target_region",
+    "parse_region_points",
     "report_to_json",
     "resolve_lift_config",
     "rigid_pose_mask",

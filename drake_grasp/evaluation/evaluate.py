@@ -54,7 +54,7 @@ class EvaluationReport:
     errors: list[tuple[str, str]] = field(default_factory=list)
 
 
-def parse_target_region(text: str) -> np.ndarray:
+def parse_region_points(text: str) -> np.ndarray:
     """A target region from the command line: (K, 3) points in W, m.
 
     Args:

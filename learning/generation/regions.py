@@ -63,9 +63,9 @@ def parse_target_region(text: str) -> TargetRegion:
     """
     forms = "'x,y,z', 'x,y,z,r', 'box:x0,y0,z0,x1,y1,z1' or a file of (K, 3) points"
     if Path(text).is_file():
-        from drake_grasp.evaluation import parse_target_region as parse_points
+        from drake_grasp.evaluation import parse_region_points
 
-        return TargetRegion(points=parse_points(text))
+        return TargetRegion(points=parse_region_points(text))
     body = text[4:] if text.startswith("box:") else text
     try:
         values = np.array([float(v) for v in body.split(",")], float)
