@@ -1,7 +1,8 @@
 """Type checks of a configuration mapping (a YAML file's) against its dataclass schema.
 
 A config file is turned into a config dataclass by Drake's ``yaml_load_typed`` (the core's
-``BuildConfig``, ``ReportConfig``) or by ``learning.training.configs.update_dataclass`` (the learners).
+``BuildConfig``, ``ReportConfig``) or by ``learning.training.configs.update_dataclass`` (the
+learners).
 Neither named the key of every mistyped value: a string for a number failed inside ``float()``
 as ``could not convert string to float: 'fast'``, and ``int(100.7)`` truncated to 100 silently.
 Here every value is checked against its field's annotation before it is used, and an error
