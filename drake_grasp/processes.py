@@ -68,10 +68,15 @@ def _init_worker(
 
 
 def stop_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
-    """Cancels the pool's pending tasks and terminates its workers now (no waiting for tasks)."""
+    """Cancels the pool's pending tasks and terminates its workers now (no waiting for tasks).
+
+    On return every future of the pool is done (failed with ``BrokenProcessPool``) or cancelled.
+    """
     # ProcessPoolExecutor has no public way to stop running tasks before Python 3.14
     # (terminate_workers); its worker table is the documented-in-source way to reach them.
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    # shutdown() forgets the manager thread, which is what cancels and fails the futures.
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         with contextlib.suppress(OSError, ValueError):
@@ -83,6 +88,13 @@ def stop_pool(pool: concurrent.futures.ProcessPoolExecutor) -> None:
             if process.is_alive():
                 process.kill()
                 process.join(1.0)
+    # The pending tasks are cancelled by the pool's manager thread, and the tasks already handed
+    # to a worker ("running", not cancellable) failed by it (BrokenProcessPool) once it sees their
+    # workers gone: waiting for it means every future is done or cancelled when this returns,
+    # however loaded the machine (without the wait, 3 of 15 interrupts on a busy machine left
+    # every future as it was).
+    if manager is not None:
+        manager.join(TERMINATE_GRACE_S)
 
 
 @contextlib.contextmanager

@@ -45,8 +45,9 @@ def test_interrupt_terminates_the_running_tasks():
             time.sleep(0.05)
         workers = [p.pid for p in pool._processes.values()]
         raise KeyboardInterrupt  # what Ctrl-C raises in the main thread
-    # Returned without waiting for the two-minute tasks: the workers were terminated.
-    assert all(f.cancelled() or f.done() for f in futures[2:])
+    # Returned without waiting for the two-minute tasks: the workers were terminated, and no
+    # future is left "running" or pending (the running ones failed, the queued ones cancelled).
+    assert all(f.cancelled() or f.done() for f in futures)
     assert not _wait_until_gone(workers, 5.0)
 
 
