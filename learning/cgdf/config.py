@@ -179,7 +179,6 @@ PRESETS = {"tiny": _tiny, "small": _small, "paper": _paper}
 
 # The learners that share CGDF's model, loss and sampler, and the encoder each one uses.
 LEARNER_ENCODERS = {"cgdf": "local", "se3dif": "global"}
-LEARNER_NAMES = {"cgdf": "CGDF", "se3dif": "SE(3)-DiF"}
 
 
 def check_learner(learner: str) -> str:
