@@ -80,7 +80,7 @@ def checkpoint_table(records: list[dict]) -> str:
             ratios = [f"{b['ratio']:.3f}" for b in fit["bands"] or []] or ["n/a"] * len(bands)
             row = [
                 _name(record),
-                f"`{fit['shown']}`",
+                f"`{fit['checkpoint']}`",
                 str(fit["step"]),
                 f"{fit['seconds'] / 60:.1f}",
                 _rate(scores, "closing_clear", "singles", rate_label),
@@ -271,7 +271,11 @@ def main(argv: list[str] | None = None) -> int:
             "command": {"text": command.text, "variables": command.variables_line()},
         }
         for row in record["checkpoints"]:
-            row["shown"] = command.shown.get(row["checkpoint"], shown_path(row["checkpoint"], ROOT))
+            # The record names a checkpoint as the page does (relative, or $NAME), never by a
+            # path of the machine it was measured on.
+            row["checkpoint"] = command.shown.get(
+                row["checkpoint"], shown_path(row["checkpoint"], ROOT)
+            )
         write_text_atomic(out / f"fit_gate_{learner}.json", json_text(record) + "\n")
     write_page(out)
     return 0
