@@ -128,41 +128,43 @@ def _finite_flags(a: np.ndarray) -> np.ndarray:
     return flags
 
 
+def _quantised_digest(arrays, quantise) -> str:
+    """sha256 (hex) of float arrays, each digested as ``quantise(finite values, NaN/inf set to
+    0)`` and its kind flags (``_finite_flags``); None counts as a value."""
+    digest = hashlib.sha256()
+    for array in arrays:
+        if array is None:
+            _update_array(digest, None)
+            continue
+        a = np.asarray(array, float)
+        finite = np.isfinite(a)
+        _update_array(digest, quantise(np.where(finite, a, 0.0)))
+        _update_array(digest, _finite_flags(a))
+    return digest.hexdigest()
+
+
 def grid_digest(*arrays: Any, step: float) -> str:
     """sha256 (hex) of float arrays rounded to multiples of ``step`` (their shapes included;
     None counts as a value): equal for arrays that differ by noise far below ``step``."""
     if not step > 0:
         raise ValueError(f"step must be positive, got {step}")
-    digest = hashlib.sha256()
-    for array in arrays:
-        if array is None:
-            _update_array(digest, None)
-            continue
-        a = np.asarray(array, float)
-        finite = np.isfinite(a)
-        _update_array(digest, np.where(finite, np.round(np.where(finite, a, 0.0) / step), 0.0))
-        _update_array(digest, _finite_flags(a))
-    return digest.hexdigest()
+    # Non-finite entries are 0 here (and told apart by their flags).
+    return _quantised_digest(arrays, lambda a: np.round(a / step))
 
 
 def significant_digest(*arrays: Any, bits: int) -> str:
     """sha256 (hex) of float arrays rounded to ``bits`` significant bits (a relative step of
     2^-bits to 2^(1-bits)); zero, NaN and infinities kept apart."""
-    digest = hashlib.sha256()
-    for array in arrays:
-        if array is None:
-            _update_array(digest, None)
-            continue
-        a = np.asarray(array, float)
-        finite = np.isfinite(a)
-        mantissa, exponent = np.frexp(np.where(finite, a, 0.0))
+
+    def rounded(a: np.ndarray) -> np.ndarray:
+        mantissa, exponent = np.frexp(a)
         q = np.round(mantissa * 2.0**bits).astype(np.int64)
         carry = np.abs(q) == 2**bits  # rounded up to the next power of two: one spelling
         q = np.where(carry, q // 2, q)
         exponent = np.where(carry, exponent + 1, exponent)
-        _update_array(digest, np.stack([q, exponent.astype(np.int64)]))
-        _update_array(digest, _finite_flags(a))
-    return digest.hexdigest()
+        return np.stack([q, exponent.astype(np.int64)])
+
+    return _quantised_digest(arrays, rounded)
 
 
 def mapping_digest(arrays: Mapping[str, Any]) -> str:
