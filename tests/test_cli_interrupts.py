@@ -150,18 +150,29 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
 
 def test_second_build_into_a_folder_in_use_fails_at_once(tmp_path):
     out = tmp_path / "data"
-    first = _start_build(out)
-    lock = out / ".drake_grasp.lock"
-    _wait_for(
-        lambda: lock.is_file() and f"PID {first.pid}" in lock.read_text(),
-        STARTUP_TIMEOUT_S,
+    _second_command_is_refused_while_the_first_holds_the_lock(
+        _start_build(out),
+        out,
+        ["build", "--objects", "bucket", "--out", str(out), "--seed", "1", "--no-progress"],
         "the first build's lock",
-        first,
     )
+
+
+def _second_command_is_refused_while_the_first_holds_the_lock(
+    first: subprocess.Popen, out: Path, argv: list[str], what: str
+) -> str:
+    """Runs ``drake-grasp ARGV`` into ``out`` once ``first`` holds its lock; asserts exit 2 with
+    one line naming the folder and the first's PID; kills ``first``; returns that line."""
+    lock = out / ".drake_grasp.lock"
     try:
+        _wait_for(
+            lambda: lock.is_file() and f"PID {first.pid}" in lock.read_text(),
+            STARTUP_TIMEOUT_S,
+            what,
+            first,
+        )
         second = subprocess.run(
-            [sys.executable, "-m", "drake_grasp.cli", "build", "--objects", "bucket"]
-            + ["--out", str(out), "--seed", "1", "--no-progress"],
+            [sys.executable, "-m", "drake_grasp.cli", *argv],
             capture_output=True,
             timeout=STARTUP_TIMEOUT_S,
             check=False,
@@ -172,6 +183,7 @@ def test_second_build_into_a_folder_in_use_fails_at_once(tmp_path):
     err = second.stderr.decode().strip()
     assert second.returncode == 2, err
     assert len(err.splitlines()) == 1 and str(out) in err and f"PID {first.pid}" in err
+    return err
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -322,26 +334,9 @@ def test_second_training_into_a_folder_in_use_fails_at_once(
 ):
     out = tmp_path / "run"
     first, _, _ = _start_training(bar_learning_data, out, no_periodic_checkpoint)
-    lock = out / ".drake_grasp.lock"
-    try:
-        _wait_for(
-            lambda: lock.is_file() and f"PID {first.pid}" in lock.read_text(),
-            STARTUP_TIMEOUT_S,
-            "the first training's lock",
-            first,
-        )
-        second = subprocess.run(
-            [sys.executable, "-m", "drake_grasp.cli", "train", "cgdf"]
-            + ["--data", str(bar_learning_data), "--out", str(out), "--config", "tiny"]
-            + ["--steps", "2", "--seed", "2", "--no-progress", "--overwrite"],
-            capture_output=True,
-            timeout=STARTUP_TIMEOUT_S,
-            check=False,
-        )
-    finally:
-        os.killpg(first.pid, signal.SIGKILL)
-        first.wait()
-    err = second.stderr.decode().strip()
-    assert second.returncode == 2, err
-    assert len(err.splitlines()) == 1 and str(out) in err and f"PID {first.pid}" in err
+    argv = ["train", "cgdf", "--data", str(bar_learning_data), "--out", str(out)]
+    argv += ["--config", "tiny", "--steps", "2", "--seed", "2", "--no-progress", "--overwrite"]
+    err = _second_command_is_refused_while_the_first_holds_the_lock(
+        first, out, argv, "the first training's lock"
+    )
     assert "drake-grasp train cgdf" in err
