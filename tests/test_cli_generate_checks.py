@@ -187,7 +187,7 @@ def test_a_target_region_off_the_object_or_not_finite_is_refused(
 def test_the_target_region_is_stored_and_evaluate_computes_tg_from_it(tmp_path, capsys):
     out = tmp_path / "g.h5"
     # The middle of the empty bucket: a seed point whose nearest cloud points are its floor.
-    argv = [*GENERATE, "--object", "bucket", "--n", "3", "--target-region", "0,0,0.1"]
+    argv = [*GENERATE, "--object", "bucket", "--n", "3", "--target-region", "0,0,0.1", "--raw"]
     assert main([*argv, "--out", str(out)]) == 0
     (stored,) = read_target_regions(out)
     assert stored.shape == (100, 3) and meta_of(out)["regions"] == 1
@@ -246,7 +246,8 @@ def test_the_command_says_when_it_made_fewer_pairs(tmp_path, capsys, monkeypatch
 
     monkeypatch.setattr(single_arm, "pair_singles", one_pair)
     out = tmp_path / "g.h5"
-    assert main([*GENERATE, "--object", "bar", "--n", "3", "--pairs", "--out", str(out)]) == 0
+    argv = [*GENERATE, "--object", "bar", "--n", "3", "--pairs", "--raw", "--out", str(out)]
+    assert main(argv) == 0
     err = capsys.readouterr().err
     assert "drake-grasp: generate: only 1 of 3 pairs: the 6 grasps kept of 6 sampled" in err
     meta = meta_of(out)
@@ -258,7 +259,7 @@ def test_the_command_says_when_it_made_fewer_pairs(tmp_path, capsys, monkeypatch
 
 
 def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
-    chunked = generate(None, object="bar", n=7, chunk=3, progress=True)
+    chunked = generate(None, object="bar", n=7, chunk=3, progress=True, raw=True)
     err = capsys.readouterr().err
     assert "7 grasps to sample, 3 at a time (3 chunks)" in err
     assert "the first 3 grasps took" in err and "for the other 4" in err
@@ -270,7 +271,7 @@ def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
     )
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
     # One generator runs through the chunks: the first chunk is the batch of its size alone.
-    first = generate(None, object="bar", n=3)
+    first = generate(None, object="bar", n=3, raw=True)
     np.testing.assert_array_equal(X[:3], first.singles)
     assert not np.allclose(X[3:6], first.singles)
     assert "chunks" not in capsys.readouterr().err  # one chunk: nothing said

@@ -20,7 +20,12 @@ file needs ``--overwrite``; a folder or an unwritable place is refused), the clo
 ``--points`` (readable, (P, 3), finite, in metres, enough points), the gripper, and the target
 regions (finite, on the object). Sampling runs in chunks (``--chunk``) with a progress bar on
 stderr; with ``--pairs``, fewer pairs than asked are said on stderr and in the file's meta.
-torch is imported only when the command runs.
+With ``--object`` or ``--mesh`` the samples are checked by Drake: the learner oversamples in
+rounds and only the singles and pairs the evaluator's query calls closing and collision-free
+are written, the best n (``learning.generation.checked``; fewer at the cap are said on stderr
+and in the file's meta); ``--raw`` writes the samples as they are, and with ``--points`` alone
+nothing can be checked (said on stderr and in the meta). torch is imported only when the
+command runs.
 """
 
 from __future__ import annotations
@@ -96,6 +101,13 @@ def register(subparsers) -> None:
         help="chains sampled at once (default: learning.generation.chunks.DEFAULT_CHUNK); memory "
         "grows with it, not with --n",
     )
+    generate.add_argument(
+        "--raw",
+        action="store_true",
+        help="write the learner's samples as they are; default: with --object or --mesh, keep "
+        "only those Drake's query (the evaluator's) calls closing and collision-free, "
+        "oversampling in rounds (--points: nothing can be checked, said on stderr)",
+    )
     generate.add_argument("--no-progress", action="store_true", help="no progress output")
     generate.add_argument("--out", required=True, help="generated-grasps file (.h5)")
     generate.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
@@ -134,15 +146,19 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         overwrite=args.overwrite,
         grippers=args.gripper,
+        raw=args.raw,
         **options,
     )
+    if result.note is not None:
+        print(f"drake-grasp: generate: {result.note}", file=sys.stderr)
     if result.shortfall is not None:
         print(f"drake-grasp: generate: {result.shortfall}", file=sys.stderr)
+    checked = ", checked by Drake" if result.checked else ""
     if spec.kind == "dual-arm":
-        print(f"{len(result.pairs)} pairs -> {result.path}", file=sys.stderr)
+        print(f"{len(result.pairs)} pairs{checked} -> {result.path}", file=sys.stderr)
         return 0
     pairs = "" if result.pairs is None else f", {len(result.pairs)} pairs"
-    print(f"{len(result.singles)} grasps{pairs} -> {result.path}", file=sys.stderr)
+    print(f"{len(result.singles)} grasps{pairs}{checked} -> {result.path}", file=sys.stderr)
     return 0
 
 

@@ -4,6 +4,11 @@ The object is a library object (name, dimension seed), a mesh file (with a scale
 point cloud, as for CGDF (``learning.generation.objects``); sampling runs in the object's frame W,
 so ``drake-grasp evaluate FILE`` scores the pairs where they are. The file holds ``grasps/grasps``
 (N, 2, 4, 4) and ``grasps/energy`` (N,), no singles.
+
+Where the object's mesh is known (and ``raw`` is not asked) the pairs are checked by Drake
+(``learning.generation.checked``): rounds of chains until n pairs pass the evaluator's query
+(both grippers close on the object, neither intersects it nor the other), ranked by the FC
+head where it was trained, else by energy. A bare cloud's pairs are written raw, said so.
 """
 
 from __future__ import annotations
@@ -14,11 +19,23 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 import drake_grasp
 from learning.cgdf.model import gripper_query_points
 from learning.dagdiff.sampler import sample_pairs
 from learning.diffusion.langevin import energy_filter
+from learning.diffusion.schedule import FINAL_PHASE
+from learning.generation.checked import (
+    DrakeCheck,
+    check_meta,
+    drake_check,
+    next_round,
+    round_seed,
+    say_round,
+    shortfall_line,
+    unchecked_meta,
+)
 from learning.generation.chunks import SamplingProgress, chunk_sizes, derived_seed
 from learning.generation.objects import GenerationRequest, load_generator
 from learning.generation.output import checkpoint_meta, write_generation
@@ -34,6 +51,8 @@ class PairGenerationResult:
         fc_guidance, collision_guidance: which guidance the sampler used.
         path: the file written, or None.
         shortfall: why fewer pairs than asked were kept, or None (all of them).
+        checked: whether Drake's query checked every pair written. note: why nothing was
+            checked (a bare cloud), or None.
     """
 
     pairs: np.ndarray
@@ -44,6 +63,8 @@ class PairGenerationResult:
     collision_guidance: bool
     path: Path | None
     shortfall: str | None = None
+    checked: bool = False
+    note: str | None = None
 
 
 def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt) -> bool:
@@ -73,13 +94,16 @@ def generate(
             checkpoint trained it and its config enables it; False: the ablations).
         request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
             n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
-            progress, overwrite.
-            n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run, the energy
-            filter keeps those at or below the quantile and the n lowest-energy of them are
-            written. grippers: (left, right) names, None: the checkpoint's; other grippers
-            move their own query points (the model's features are the trained ones). seed: of
-            the cloud draw and the first chunk's chains (later chunks' are
-            ``derived_seed(seed, chunk index)``). chunk: pair chains run at once.
+            progress, overwrite, raw.
+            n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run (the raw path;
+            checked: rounds of ``START_FACTOR`` times that and more, up to ``MAX_FACTOR``), the
+            energy filter keeps those at or below the quantile and the n lowest-energy of them
+            (checked: the n best that pass Drake's query) are written. grippers: (left, right)
+            names, None: the checkpoint's; other grippers move their own query points (the
+            model's features are the trained ones). seed: of the cloud draw and the first
+            chunk's chains (later chunks' are ``derived_seed(seed, chunk index)``; a checked
+            run's later rounds' ``round_seed``). chunk: pair chains run at once. raw: write
+            the sampler's pairs as they are.
 
     Raises:
         ValueError: not exactly one of object, mesh and points; a checkpoint of another learner;
@@ -110,7 +134,95 @@ def generate(
     cloud = source.cloud
     quantile = config.sampler.energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
-    bar = SamplingProgress(chains, chunk=chunk, unit="pair", enabled=request.progress)
+
+    def draw(count: int, draw_seed: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` chains, the energy filter's survivors (X (K, 2, 4, 4), energy (K,))."""
+        X, energy = _sample(
+            model,
+            cloud,
+            count,
+            config=config,
+            seed=draw_seed,
+            fc=fc,
+            collision=collision,
+            chunk=chunk,
+            progress=request.progress,
+        )
+        keep = energy_filter(energy, quantile)
+        return X[keep], energy[keep]
+
+    meta = checkpoint_meta("dagdiff", ckpt, state, seed=seed, n=n) | {
+        "sampler": dict(vars(config.sampler)),
+        "diffusion": dict(vars(config.diffusion)),
+        "fc_guidance": fc,
+        "collision_guidance": collision,
+        "pairs": "dagdiff",
+        "chunk": int(chunk),
+        "pairs_asked": int(n),
+    }
+    check, note = drake_check(request.raw, source, names)
+    if check is None:
+        X, energy = draw(chains, seed)
+        sampled, meta = chains, meta | unchecked_meta(note)
+    else:
+        X, energy, sampled, meta = _checked(
+            model,
+            cloud,
+            draw,
+            check,
+            n=n,
+            base=chains,
+            seed=seed,
+            meta=meta,
+            progress=request.progress,
+        )
+    keep = np.argsort(energy, kind="stable")[:n] if check is None else np.arange(min(n, len(X)))
+    shortfall = meta.get("check_short")
+    if check is None and len(keep) < n:
+        shortfall = (
+            f"only {len(keep)} of {n} pairs: the energy filter (quantile {quantile:g}) kept "
+            f"{len(keep)} of the {chains} sampled"
+        )
+    result = PairGenerationResult(
+        X[keep],
+        energy[keep],
+        cloud,
+        names,
+        fc,
+        collision,
+        None,
+        shortfall=shortfall,
+        checked=check is not None,
+        note=note,
+    )
+    if out is not None:
+        meta |= {
+            "sampled": int(sampled),
+            "kept": len(keep),
+            "pairs_made": len(keep),
+            "pairs_short": shortfall,
+        }
+        result.path = write_generation(
+            out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy
+        )
+    return result
+
+
+def _sample(
+    model,
+    cloud,
+    chains: int,
+    *,
+    config,
+    seed: int,
+    fc: bool,
+    collision: bool,
+    chunk: int,
+    progress: bool,
+):
+    """(X (chains, 2, 4, 4), energy (chains,)): ``chains`` pairs sampled ``chunk`` at a time
+    (chunk 0 with ``seed``, chunk i with ``derived_seed(seed, 0, i)``) with a progress bar."""
+    bar = SamplingProgress(chains, chunk=chunk, unit="pair", enabled=progress)
     X_chunks, energy_chunks = [np.zeros((0, 2, 4, 4))], [np.zeros(0)]
     try:
         for index, size in enumerate(chunk_sizes(chains, chunk)):
@@ -128,33 +240,47 @@ def generate(
             bar(size)
     finally:
         bar.close()
-    X, energy = np.concatenate(X_chunks), np.concatenate(energy_chunks)
-    keep = np.flatnonzero(energy_filter(energy, quantile))
-    keep = keep[np.argsort(energy[keep], kind="stable")][:n]
-    shortfall = None
-    if len(keep) < n:
-        shortfall = (
-            f"only {len(keep)} of {n} pairs: the energy filter (quantile {quantile:g}) kept "
-            f"{len(keep)} of the {chains} sampled"
+    return np.concatenate(X_chunks), np.concatenate(energy_chunks)
+
+
+def _checked(
+    model, cloud, draw, check: DrakeCheck, *, n: int, base: int, seed: int, meta: dict, progress
+):
+    """The pairs Drake's query passes, best first, in rounds (``learning.generation.checked``).
+
+    Each round draws ``next_round`` chains (``draw(count, seed)``: sampled and energy
+    filtered) and keeps the pairs ``check.pairs`` passes, until n are kept or the cap; they are
+    ranked by the FC head's logit at the final phase where it was trained (highest first), else
+    by energy (lowest first).
+
+    Returns:
+        (X (K, 2, 4, 4), energy (K,), chains sampled, meta with the check's fields).
+    """
+    X_kept, energy_kept = [np.zeros((0, 2, 4, 4))], [np.zeros(0)]
+    sampled = rounds = kept = 0
+    while size := next_round(base, n, sampled, kept):
+        X, energy = draw(size, round_seed(seed, rounds))
+        ok = check.pairs(X)
+        X_kept.append(X[ok])
+        energy_kept.append(energy[ok])
+        sampled, rounds, kept = sampled + size, rounds + 1, kept + int(ok.sum())
+        say_round(progress, rounds, kept, n, "pair", sampled)
+    X, energy = np.concatenate(X_kept), np.concatenate(energy_kept)
+    ranked_by = "fc_head" if bool(model.heads_trained[0]) else "energy"
+    score = -_fc_logits(model, cloud, X) if ranked_by == "fc_head" else energy
+    order = np.argsort(score, kind="stable")
+    shortfall = None if kept >= n else shortfall_line(kept, n, "pair", sampled, base)
+    meta = meta | check_meta(check, base=base, sampled=sampled, rounds=rounds, ranked_by=ranked_by)
+    return X[order], energy[order], sampled, meta | {"check_short": shortfall}
+
+
+def _fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
+    """(K,) the FC head's logits of pairs X_WG (K, 2, 4, 4) at the final phase (clean pairs)."""
+    parameter = next(model.parameters())
+    with torch.no_grad():
+        context = model.encode(
+            torch.as_tensor(cloud, dtype=parameter.dtype, device=parameter.device)[None]
         )
-    result = PairGenerationResult(
-        X[keep], energy[keep], cloud, names, fc, collision, None, shortfall=shortfall
-    )
-    if out is not None:
-        meta = checkpoint_meta("dagdiff", ckpt, state, seed=seed, n=n) | {
-            "sampler": dict(vars(config.sampler)),
-            "diffusion": dict(vars(config.diffusion)),
-            "fc_guidance": fc,
-            "collision_guidance": collision,
-            "sampled": int(chains),
-            "kept": len(keep),
-            "pairs": "dagdiff",
-            "chunk": int(chunk),
-            "pairs_asked": int(n),
-            "pairs_made": len(keep),
-            "pairs_short": shortfall,
-        }
-        result.path = write_generation(
-            out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy
-        )
-    return result
+        X = torch.as_tensor(X_WG, dtype=parameter.dtype, device=parameter.device)[None]
+        t = torch.full((1, len(X_WG)), FINAL_PHASE, dtype=parameter.dtype, device=parameter.device)
+        return model.fc_logit(context, X, t)[0].cpu().double().numpy()

@@ -37,6 +37,7 @@ class GenerationObject:
         scale: the mesh scale (1 for a library object or a cloud).
         mesh_sha256: ``drake_grasp.dataset.generated.mesh_sha256`` of the object's mesh as
             loaded ("" for a bare cloud).
+        obj: the ``GraspObject`` as loaded, for Drake's check (None for a bare cloud).
     """
 
     cloud: np.ndarray
@@ -46,6 +47,7 @@ class GenerationObject:
     category: str
     scale: float
     mesh_sha256: str = ""
+    obj: object | None = None
 
 
 def check_one_object(*, object=None, mesh=None, points=None) -> None:  # noqa: A002
@@ -86,12 +88,12 @@ def generation_object(
         cloud = object_cloud(obj, num_points, seed)
         name = f"{object}_s{object_seed}"
         digest = mesh_sha256(obj.mesh)
-        return GenerationObject(cloud, name, object, object_seed, object, 1.0, digest)
+        return GenerationObject(cloud, name, object, object_seed, object, 1.0, digest, obj)
     obj = drake_grasp.load_object(mesh, scale=scale)
     scale_out = 1.0 if scale is None else float(scale)
     cloud = object_cloud(obj, num_points, seed)
     digest = mesh_sha256(obj.mesh)
-    return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out, digest)
+    return GenerationObject(cloud, Path(mesh).stem, str(mesh), -1, "mesh", scale_out, digest, obj)
 
 
 def object_cloud(obj, count: int, seed: int) -> np.ndarray:
@@ -143,6 +145,9 @@ class GenerationRequest:
         chunk: chains run at once (``DEFAULT_CHUNK``; memory is one chunk's).
         progress: a tqdm bar on stderr, and for n over one chunk the cost said up front.
         overwrite: whether an existing ``out`` may be replaced (the command: ``--overwrite``).
+        raw: write the learner's samples as they are; False (default): where the object's
+            mesh is known, keep those Drake's query calls closing and collision-free
+            (``learning.generation.checked``; a bare ``points`` cloud is never checked).
     """
 
     n: int
@@ -158,6 +163,7 @@ class GenerationRequest:
     chunk: int = DEFAULT_CHUNK
     progress: bool = False
     overwrite: bool = True
+    raw: bool = False
 
 
 def load_generator(

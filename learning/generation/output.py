@@ -27,6 +27,9 @@ class GenerationResult:
         cloud: (P, 3) the cloud the model saw. part: (K, 3) the target part or None.
         path: the file written, or None.
         shortfall: why fewer pairs than asked were made, or None (all of them).
+        checked: whether Drake's query checked every grasp and pair written
+            (``learning.generation.checked``). note: why nothing was checked (a bare cloud), or
+            None.
     """
 
     singles: np.ndarray
@@ -37,6 +40,8 @@ class GenerationResult:
     part: np.ndarray | None
     path: Path | None
     shortfall: str | None = None
+    checked: bool = False
+    note: str | None = None
 
 
 def checkpoint_meta(generator: str, ckpt: Path, state: dict, *, seed: int, n: int) -> dict:

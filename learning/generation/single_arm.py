@@ -3,7 +3,9 @@
 Pairs: 2 n singles are sampled (n on each of two regions) and paired, each single used once;
 where they hold fewer than n collision-free pairs, the shortfall and its reason are stated (the
 result's ``shortfall``, printed by the command, and ``meta/config``'s pairs_asked / pairs_made
-/ pairs_short), never silent.
+/ pairs_short), never silent. Where the object's mesh is known and ``raw`` is not asked, the
+samples are checked by Drake first (``checked_single_arm_result``, ``learning.generation.checked``):
+only the singles and pairs the evaluator's query passes are written.
 """
 
 from __future__ import annotations
@@ -14,6 +16,17 @@ from typing import NamedTuple
 import numpy as np
 
 import drake_grasp
+from learning.generation.checked import (
+    CheckCounts,
+    DrakeCheck,
+    check_meta,
+    drake_check,
+    next_round,
+    round_seed,
+    say_round,
+    shortfall_line,
+    unchecked_meta,
+)
 from learning.generation.chunks import SamplingProgress
 from learning.generation.inputs import check_grippers, check_region
 from learning.generation.objects import (
@@ -85,7 +98,7 @@ def single_arm_result(
     out,
     meta: dict,
 ) -> GenerationResult:
-    """A single-arm generator's result: its samples, the pairs where asked, the file written.
+    """A single-arm generator's raw result: its samples, the pairs where asked, the file written.
 
     Args:
         sample_part: samples one part (``SamplePart``), for each of ``parts`` (the 0, 1 or 2
@@ -109,28 +122,142 @@ def single_arm_result(
                 "once); ask for more, or try another --sample-seed"
             )
     X, energy = np.concatenate(X_parts), np.concatenate(energy_parts)
-    part = np.concatenate(parts) if parts else None
-    result = GenerationResult(
-        X, energy, pair_X, pair_energy, source.cloud, part, None, shortfall=shortfall
+    return _written(
+        GenerationResult(X, energy, pair_X, pair_energy, source.cloud, None, None, shortfall),
+        parts,
+        sampled=sampled,
+        source=source,
+        gripper=gripper,
+        n=n,
+        pairs=pairs,
+        out=out,
+        meta=meta,
     )
+
+
+def checked_single_arm_result(
+    plan_of: Callable[[int], PartSampler],
+    parts: list[np.ndarray],
+    *,
+    check: DrakeCheck,
+    count: int,
+    request: GenerationRequest,
+    source: GenerationObject,
+    gripper,
+    pairs: bool,
+    regions: int,
+    meta: dict,
+) -> GenerationResult:
+    """A single-arm generator's result checked by Drake (``learning.generation.checked``).
+
+    Rounds of samples on every part, ``next_round`` of the raw path's ``count`` per part at a
+    time, keep the singles ``check.singles`` passes; with ``pairs`` they are paired as the raw
+    path pairs them (``pair_singles``) and the pairs ``check.pairs`` passes are kept (the
+    pairing's gripper test is not the evaluator's). The rounds stop once n singles (lowest
+    energy first) or n pairs are kept, or at the cap (the result's ``shortfall`` says so).
+
+    Args:
+        plan_of: the learner's ``PartSampler`` for a number of samples per part.
+        parts: the 0, 1 or 2 target parts. count: samples per part of the raw path.
+    """
+    n, seed = request.n, request.seed
+    passed_X: list[list[np.ndarray]] = [[] for _ in parts or [None]]
+    passed_energy: list[list[np.ndarray]] = [[] for _ in parts or [None]]
+    sampled = rounds = kept = 0
+    pair_X = pair_energy = None
+    while size := next_round(count, n, sampled, kept):
+        plan = plan_of(size)
+        bar = SamplingProgress(
+            plan.chains * max(1, len(parts)), chunk=request.chunk, enabled=request.progress
+        )
+        try:
+            X_parts, energy_parts, _ = sample_parts(
+                lambda part, part_seed, plan=plan, bar=bar: plan.sample(part, part_seed, bar),
+                parts,
+                round_seed(seed, rounds),
+            )
+        finally:
+            bar.close()
+        for index, (X, energy) in enumerate(zip(X_parts, energy_parts, strict=True)):
+            ok = check.singles(X)
+            passed_X[index].append(X[ok])
+            passed_energy[index].append(energy[ok])
+        sampled, rounds = sampled + size, rounds + 1
+        X_kept = [np.concatenate(X) for X in passed_X]
+        energy_kept = [np.concatenate(e) for e in passed_energy]
+        if pairs:
+            pair_X, pair_energy = pair_singles(
+                X_kept, energy_kept, source.cloud, gripper, n, regions=regions
+            )
+            check.pairs_counts = CheckCounts("pair")  # the last pairing's, not every round's
+            ok = check.pairs(pair_X)
+            pair_X, pair_energy = pair_X[ok], pair_energy[ok]
+            kept = len(pair_X)
+        else:
+            kept = sum(len(X) for X in X_kept)
+        say_round(request.progress, rounds, kept, n, "pair" if pairs else "grasp", sampled)
+    X, energy = np.concatenate(X_kept), np.concatenate(energy_kept)
+    order = np.argsort(energy, kind="stable")[: None if pairs else n]
+    unit = "pair" if pairs else "grasp"
+    shortfall = None if kept >= n else shortfall_line(kept, n, unit, sampled, count)
+    meta = meta | check_meta(check, base=count, sampled=sampled, rounds=rounds, ranked_by="energy")
+    meta |= {"check_short": shortfall}
+    result = GenerationResult(
+        X[order], energy[order], pair_X, pair_energy, source.cloud, None, None, shortfall
+    )
+    return _written(
+        result,
+        parts,
+        sampled=sampled * max(1, len(parts)),
+        source=source,
+        gripper=gripper,
+        n=n,
+        pairs=pairs,
+        out=request.out,
+        meta=meta,
+        checked=True,
+    )
+
+
+def _written(
+    result: GenerationResult,
+    parts: list[np.ndarray],
+    *,
+    sampled: int,
+    source: GenerationObject,
+    gripper,
+    n: int,
+    pairs: bool,
+    out,
+    meta: dict,
+    checked: bool = False,
+) -> GenerationResult:
+    """``result`` with its part and its file (where ``out`` is given): meta gains kept,
+    sampled, regions, the pairing and, with ``pairs``, pairs_asked / pairs_made / pairs_short."""
+    result.part = np.concatenate(parts) if parts else None
+    result.checked = checked
     if out is not None:
         meta = meta | {
-            "kept": len(X),
+            "kept": len(result.singles),
             "sampled": int(sampled),
             "regions": len(parts),
             "pairs": (None if not pairs else "regions" if len(parts) == 2 else "farthest_regions"),
         }
         if pairs:
-            meta |= {"pairs_asked": int(n), "pairs_made": len(pair_X), "pairs_short": shortfall}
+            meta |= {
+                "pairs_asked": int(n),
+                "pairs_made": len(result.pairs),
+                "pairs_short": result.shortfall,
+            }
         result.path = write_generation(
             out,
             source,
             (gripper.name, gripper.name),
             meta,
-            singles=X,
-            singles_energy=energy,
-            pairs=pair_X,
-            pairs_energy=pair_energy,
+            singles=result.singles,
+            singles_energy=result.energy,
+            pairs=result.pairs,
+            pairs_energy=result.pairs_energy,
             target_regions=parts,
         )
     return result
@@ -206,13 +333,27 @@ def generate_single_arm(
         n=request.n,
     )
     plan = sampler(loaded, count, parts, gripper)
+    meta = checkpoint_meta(learner, loaded.ckpt, state, seed=request.seed, n=request.n)
+    meta |= plan.meta | {"chunk": int(request.chunk)}
+    check, note = drake_check(request.raw, source, (gripper, gripper))
+    if check is not None:
+        return checked_single_arm_result(
+            lambda size: sampler(loaded, size, parts, gripper),
+            parts,
+            check=check,
+            count=count,
+            request=request,
+            source=source,
+            gripper=gripper,
+            pairs=pairs,
+            regions=config.sampler.regions,
+            meta=meta,
+        )
     bar = SamplingProgress(
         plan.chains * max(1, len(parts)), chunk=request.chunk, enabled=request.progress
     )
-    meta = checkpoint_meta(learner, loaded.ckpt, state, seed=request.seed, n=request.n)
-    meta |= plan.meta | {"chunk": int(request.chunk)}
     try:
-        return single_arm_result(
+        result = single_arm_result(
             lambda part, seed: plan.sample(part, seed, bar),
             parts,
             seed=request.seed,
@@ -222,7 +363,9 @@ def generate_single_arm(
             pairs=pairs,
             regions=config.sampler.regions,
             out=request.out,
-            meta=meta,
+            meta=meta | unchecked_meta(note),
         )
     finally:
         bar.close()
+    result.note = note
+    return result
