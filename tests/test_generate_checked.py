@@ -1,0 +1,161 @@
+"""Generation checked by Drake (issue 25 item 3): what the file holds passes the evaluator's query.
+
+The shipped ``small`` checkpoints on the bar (where their samples pass often enough to keep the
+file quick): every checked single closes on the object with its gripper clear of it, every
+checked pair passes what FCE asks before its force-closure program, as the evaluator itself
+finds on the written file; ``raw`` is the sampler's output as before; a bare cloud says that
+nothing was checked; the cap's shortfall is said.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+import drake_grasp as dg
+import learning.generation.checked as checked
+from drake_grasp.cli import build_parser, main
+from drake_grasp.evaluation import evaluate_file
+from drake_grasp.evaluation.metrics import REASONS
+from learning.cgdf.generate import generate as generate_cgdf
+from learning.cgdf.sampler import sample_grasps
+from learning.dagdiff.generate import generate as generate_dagdiff
+from learning.dagdiff.sampler import sample_pairs
+from learning.generation.checked import next_round
+from learning.generation.objects import object_cloud
+from learning.generation.pairs import farthest_region_pairs
+from learning.registry import shipped_checkpoint
+from learning.training.loop import load_checkpoint
+
+torch.set_num_threads(1)
+
+
+def meta_of(path) -> dict:
+    with h5py.File(path) as f:
+        return json.loads(f["meta/config"][()])
+
+
+def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
+    out = tmp_path / "d.h5"
+    result = generate_dagdiff(None, object="bar", n=6, seed=1, out=out)
+    assert result.checked and result.shortfall is None and len(result.pairs) == 6
+    evaluation = evaluate_file(out, metrics=("fce", "gcr"))
+    assert evaluation.rates["gcr"].count == 0 and evaluation.rates["gcr"].total == 6
+    assert not set(evaluation.outcomes.fce_reason) & set(REASONS)
+    meta = meta_of(out)
+    counts = meta["check"]["counts"]["pairs"]
+    assert meta["checked"] is True and counts["passed"] >= 6
+    assert counts["sampled"] == meta["sampled"] >= 4 * 6  # the first round's factor at least
+    assert counts["passed"] <= min(counts["closing"], counts["object_clear"])
+    assert meta["check"]["factor"] == meta["sampled"] / 6
+    if meta["check"]["ranked_by"] == "energy":
+        assert np.all(np.diff(result.energy) >= 0)
+
+
+def test_checked_cgdf_singles_and_pairs_pass_the_evaluators_own_query(tmp_path):
+    pairs_file, singles_file = tmp_path / "p.h5", tmp_path / "s.h5"
+    paired = generate_cgdf(None, object="bar", n=4, pairs=True, seed=2, out=pairs_file)
+    assert paired.checked and len(paired.pairs) == 4
+    evaluation = evaluate_file(pairs_file, metrics=("fce", "gcr"))
+    assert evaluation.rates["gcr"].count == 0 and evaluation.rates["gcr"].total == 4
+    assert not set(evaluation.outcomes.fce_reason) & set(REASONS)
+    singles = generate_cgdf(None, object="bar", n=5, seed=2, out=singles_file)
+    assert singles.checked and len(singles.singles) == 5
+    assert np.all(np.diff(singles.energy) >= 0)  # the best n: lowest energy first
+    single_arm = evaluate_file(singles_file, metrics=("gcr",))
+    assert single_arm.rates["gcr"].count == 0 and single_arm.rates["gcr"].total == 5
+    # The evaluator scores single-arm files by GCR only: "closes on the object" is the
+    # scene's own query, run here on the poses as written.
+    scene = dg.GraspScene(dg.load_object("bar"), ("panda_hand", "panda_hand"))
+    with h5py.File(singles_file) as f:
+        written = f["singles/transforms"][()]
+    assert scene.single_contacts(written, arm=0).found[:, 0].all()
+    counts = meta_of(singles_file)["check"]["counts"]["grasps"]
+    assert counts["passed"] >= 5 and counts["sampled"] >= 4 * 5
+
+
+def test_raw_is_the_sampler_output_as_before(tmp_path):
+    """--raw: DAGDiff's n lowest-energy chains and CGDF's farthest pairs of its 2 n singles,
+    rebuilt here from the samplers themselves with the same seed."""
+    n, seed = 5, 3
+    out = tmp_path / "raw.h5"
+    argv = ["generate", "dagdiff", "--object", "bar", "--n", str(n), "--sample-seed", str(seed)]
+    assert main([*argv, "--raw", "--threads", "1", "--no-progress", "--out", str(out)]) == 0
+    model, config, _ = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
+    cloud = object_cloud(dg.load_object("bar"), config.data.num_points, seed)
+    trained = [bool(v) for v in model.heads_trained]
+    X, energy = sample_pairs(
+        model,
+        cloud,
+        n,
+        config=config,
+        seed=seed,
+        fc_guidance=trained[0] and config.fc_head,
+        collision_guidance=trained[1] and config.collision_head,
+    )
+    order = np.argsort(energy, kind="stable")
+    with h5py.File(out) as f:
+        np.testing.assert_array_equal(f["grasps/grasps"][()], X[order])
+    assert meta_of(out)["checked"] is False
+
+    raw = generate_cgdf(None, object="bar", n=n, pairs=True, seed=seed, raw=True)
+    model, config, _ = load_checkpoint(shipped_checkpoint("cgdf"), learner="cgdf")
+    cloud = object_cloud(dg.load_object("bar"), config.data.num_points, seed)
+    singles, energy = sample_grasps(model, cloud, 2 * n, config=config, seed=seed)
+    gripper = dg.load_gripper("panda_hand")
+    pairs, _ = farthest_region_pairs(
+        singles, energy, cloud, (gripper, gripper), n, regions=config.sampler.regions
+    )
+    assert not raw.checked
+    np.testing.assert_array_equal(raw.singles, singles)
+    np.testing.assert_array_equal(raw.pairs, pairs)
+
+
+def test_a_bare_cloud_says_that_nothing_was_checked(tmp_path, capsys):
+    cloud = tmp_path / "cloud.npy"
+    np.save(cloud, object_cloud(dg.load_object("bar"), 1000, 0))
+    out = tmp_path / "c.h5"
+    argv = ["generate", "dagdiff", "--points", str(cloud), "--n", "2", "--threads", "1"]
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "nothing was checked" in err and "2 pairs ->" in err
+    meta = meta_of(out)
+    assert meta["checked"] is False and "nothing was checked" in meta["check_note"]
+
+
+def test_the_cap_says_the_shortfall(tmp_path, capsys, monkeypatch):
+    # At the cap of 1x the raw path's samples, 8 DAGDiff pairs on the bucket (about 1 in 40
+    # passes) cannot all pass.
+    monkeypatch.setattr(checked, "MAX_FACTOR", 1.0)
+    out = tmp_path / "b.h5"
+    argv = ["generate", "dagdiff", "--object", "bucket", "--n", "8", "--threads", "1"]
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    meta = meta_of(out)
+    assert meta["sampled"] == 8 and meta["pairs_made"] < 8
+    assert meta["check_short"].startswith(f"only {meta['pairs_made']} of 8 pairs passed")
+    assert meta["pairs_short"] == meta["check_short"]
+    assert f"drake-grasp: generate: {meta['check_short']}" in err
+    with h5py.File(out) as f:
+        assert len(f["grasps/grasps"]) == meta["pairs_made"]
+
+
+def test_rounds_start_at_the_factor_grow_by_the_pass_rate_and_stop_at_the_cap():
+    assert next_round(10, 10, 0, 0) == 40  # START_FACTOR
+    assert next_round(10, 10, 40, 0) == 40  # nothing passed: double
+    assert next_round(10, 10, 40, 5) == 50  # 1.25 x the 40 the pass rate asks for
+    assert next_round(10, 10, 120, 5) == 40  # what is left under the 16x cap
+    assert next_round(10, 10, 160, 5) == 0  # the cap
+    assert next_round(10, 10, 40, 10) == 0  # done
+
+
+def test_raw_flag_parses():
+    base = ["generate", "cgdf", "--object", "bar", "--n", "2", "--out", "g.h5"]
+    assert build_parser(base).parse_args(base).raw is False
+    assert build_parser(base).parse_args([*base, "--raw"]).raw is True
+    with pytest.raises(SystemExit):
+        build_parser(base).parse_args([*base, "--raw=1"])
