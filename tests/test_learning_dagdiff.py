@@ -19,12 +19,25 @@ from scipy.spatial.transform import Rotation
 import drake_grasp as dg
 import learning
 from drake_grasp.cli import main
+from drake_grasp.evaluation.statistics import roc_auc
 from drake_grasp.scene import GraspScene
 from learning.cgdf.model import gripper_query_points
 from learning.dagdiff.config import load_config, preset_config
-from learning.dagdiff.model import build_dagdiff
+from learning.dagdiff.model import (
+    FC_MAX_T,
+    PAIR_FEATURES,
+    ForceClosureHead,
+    RunningStandardiser,
+    build_dagdiff,
+    pair_features,
+)
 from learning.dagdiff.sampler import guidance_schedule, guided_gradient
-from learning.dagdiff.spec import load_collision_samples, make_dataset, perturbed_grasps
+from learning.dagdiff.spec import (
+    draw_step,
+    load_collision_samples,
+    make_dataset,
+    perturbed_grasps,
+)
 from learning.diffusion.langevin import run_langevin
 from learning.diffusion.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
 from learning.training.checkpoints import read_checkpoint
@@ -242,7 +255,9 @@ def test_presets_and_stage_checks(tmp_path):
     )
     model = build_dagdiff(paper, (dg.load_gripper("panda_hand"),) * 2)
     assert model.energy_head[0].in_features == 420 and model.collision_head[0].in_features == 210
-    assert model.fc_head[0].bias is None
+    # The FC head reads the pair descriptor beside the geometric features.
+    assert model.fc_head.mlp[0].in_features == 420 + len(PAIR_FEATURES)
+    assert model.fc_head.mlp[0].bias is None
     path = tmp_path / "c.yaml"
     path.write_text("preset: tiny\nstage: fc\nbackbone: b.pt\n")
     with pytest.raises(ValueError, match="fc_stage: after"):
@@ -287,7 +302,7 @@ def test_train_stages_and_generate_through_the_command_line(data, tmp_path, caps
     outs = [tmp_path / name for name in ("a.h5", "b.h5", "c.h5")]
     for out, seed in zip(outs, (0, 0, 1), strict=True):
         argv = ["generate", "dagdiff", "--ckpt", str(collision), "--object", "bar", "--n", "5"]
-        assert main(argv + ["--sample-seed", str(seed), "--out", str(out)]) == 0
+        assert main(argv + ["--sample-seed", str(seed), "--raw", "--out", str(out)]) == 0
     pairs = []
     for out in outs:
         with h5py.File(out) as f:
@@ -356,3 +371,138 @@ def test_resumed_collision_stage_matches_an_uninterrupted_one(data, tmp_path):
     run(tmp_path / "half", 2)
     resumed = run(tmp_path / "half", 4, resume=True)
     np.testing.assert_array_equal(resumed.losses, whole.losses)
+
+
+def rotated_about_z(X: np.ndarray, cloud: np.ndarray, angle: float, shift: np.ndarray):
+    """The scene rotated by ``angle`` about z through the cloud mean, then moved by ``shift``."""
+    R = Rotation.from_rotvec([0, 0, angle]).as_matrix()
+    c = cloud.mean(0)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, c - R @ c + shift
+    return T @ X, cloud @ R.T + (c - R @ c + shift)
+
+
+def test_pair_features_are_the_geometry_and_invariant_to_the_augmentation(model_and_context):
+    model, _, config, _ = model_and_context
+    rng = np.random.default_rng(3)
+    cloud = rng.uniform(-0.1, 0.1, (config.data.num_points, 3)) * [3.0, 1.0, 0.5]
+    X = random_pairs(6, 8, spread=0.2)
+    features = []
+    for angle, shift in ((0.0, np.zeros(3)), (1.1, np.array([0.4, -0.2, 0.3]))):
+        X2, cloud2 = rotated_about_z(X, cloud, angle, shift)
+        with torch.no_grad():
+            context = model.encode(torch.as_tensor(cloud2)[None])
+        got = pair_features(context, torch.as_tensor(X2)[None], model.grasp_centre_G.double())
+        features.append(got[0].numpy())
+    assert features[0].shape == (6, len(PAIR_FEATURES))
+    np.testing.assert_allclose(features[1], features[0], atol=1e-9)
+    # By hand: the distance between the closing-region centres, the approach axes' cosine and
+    # the cloud's largest principal std.
+    q = model.grasp_centre_G.double().numpy()
+    g = np.einsum("kaij,aj->kai", X[..., :3, :3], q) + X[..., :3, 3]
+    np.testing.assert_allclose(features[0][:, 0], np.linalg.norm(g[:, 1] - g[:, 0], axis=1))
+    np.testing.assert_allclose(
+        features[0][:, 1], np.einsum("ki,ki->k", X[:, 0, :3, 2], X[:, 1, :3, 2]), atol=1e-12
+    )
+    principal = np.sqrt(np.linalg.eigvalsh(np.cov(cloud.T, bias=True))[::-1])
+    np.testing.assert_allclose(features[0][0, -4:-1], principal, rtol=1e-6)
+    # The heads read the grasps' own closing-region centres.
+    np.testing.assert_allclose(
+        model.grasp_centre_G.numpy(),
+        [dg.load_gripper(n).closing_region_center_G for n in ("panda_hand", "robotiq_2f85")],
+        atol=1e-7,
+    )
+
+
+def test_the_standardiser_keeps_its_statistics_and_applies_them():
+    scale = RunningStandardiser(3)
+    rng = np.random.default_rng(0)
+    x = torch.as_tensor(rng.normal([1.0, -2.0, 0.01], [2.0, 0.5, 0.001], (2, 2000, 3)))
+    scale.train()
+    for batch in x:
+        scale(batch)
+    # Two batches, fewer than 1 / momentum: the plain average of their statistics.
+    np.testing.assert_allclose(scale.mean.numpy(), x.mean(1).mean(0).numpy(), rtol=1e-6)
+    np.testing.assert_allclose(scale.var.numpy(), x.var(1, unbiased=False).mean(0), rtol=1e-6)
+    assert int(scale.count) == 2
+    scale.eval()
+    flat = x.reshape(-1, 3)
+    y = scale(flat)
+    np.testing.assert_allclose(y.mean(0).numpy(), 0, atol=0.05)
+    np.testing.assert_allclose(y.std(0).numpy(), 1, atol=0.05)
+    before = scale.mean.clone()
+    scale(flat + 100)  # eval mode: applied, not updated
+    assert torch.equal(scale.mean, before)
+    fresh = RunningStandardiser(3)
+    fresh.load_state_dict(scale.state_dict())
+    fresh.eval()
+    torch.testing.assert_close(fresh(flat), y)
+
+
+def test_the_fc_head_learns_a_geometric_class_from_clean_pairs(model_and_context):
+    """Two classes that differ in the distance between the grasp centres only (a pair 6 cm
+    apart fails, 30 cm apart passes): the head separates them on fresh pairs."""
+    model, context, config, _ = model_and_context
+    head = ForceClosureHead(model.fc_head.mlp[0].in_features - len(PAIR_FEATURES), (32, 16))
+    head = head.double()
+    torch.manual_seed(0)
+
+    def draw(n, seed):
+        rng = np.random.default_rng(seed)
+        X = random_pairs(n, seed, spread=0.02)
+        label = rng.random(n) < 0.5
+        # Both grasps about the cloud mean, the left one moved along a random direction.
+        direction = rng.normal(size=(n, 3))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        X[:, 0, :3, 3] += np.where(label, 0.3, 0.06)[:, None] * direction
+        return torch.as_tensor(X)[None], torch.as_tensor(label, dtype=torch.float64)[None]
+
+    t = torch.full((1, 64), 1e-3, dtype=torch.float64)
+    optimiser = torch.optim.Adam(head.parameters(), lr=3e-3)
+    head.train()
+    for step in range(60):
+        X, y = draw(64, 100 + step)
+        with torch.no_grad():
+            inputs = model.fc_inputs(context, X, t)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(head(*inputs)[..., 0], y)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    head.eval()
+    X, y = draw(256, 1)
+    with torch.no_grad():
+        logit = head(*model.fc_inputs(context, X, torch.full((1, 256), 1e-3, dtype=torch.float64)))
+    assert roc_auc(logit[0, :, 0].numpy(), y[0].numpy() > 0.5) > 0.95
+
+
+def test_an_older_checkpoint_loads_with_its_fc_head_marked_untrained(tmp_path):
+    model, config, state = load_checkpoint(learning.registry.CHECKPOINTS / "dagdiff_small.pt")
+    assert "fc_head.feature_scale.mean" not in state["model"]  # written before the new head
+    assert model.heads_trained.tolist() == [False, True]  # its FC head is dropped, not used
+    np.testing.assert_allclose(
+        model.grasp_centre_G[0].numpy(),
+        dg.load_gripper(state["grippers"][0]).closing_region_center_G,
+        atol=1e-7,
+    )
+    for key, value in state["model"].items():
+        if not key.startswith(("fc_head.", "heads_trained")):
+            assert torch.equal(model.state_dict()[key], value), key
+    from learning.dagdiff.generate import generate
+
+    result = generate(None, object="bar", n=2)
+    assert result.pairs.shape == (2, 2, 4, 4) and not result.fc_guidance
+    assert result.collision_guidance
+    with pytest.raises(ValueError, match="no trained force-closure head"):
+        generate(None, object="bar", n=2, fc_guidance=True)
+
+
+def test_the_fc_stage_reads_pairs_at_low_noise(data):
+    config = dataclasses.replace(
+        preset_config("tiny"), stage="fc", fc_stage="after", backbone="x.pt"
+    )
+    dataset = make_dataset(data, config)
+    batch = draw_step(dataset, config, 0, 0, [0, 1])
+    assert (batch["fc_t"] <= FC_MAX_T).all() and (batch["fc_t"] > 0).all()
+    assert batch["fc_z"].shape == batch["z"].shape
+    # The denoising draw's times span (0, 1] as before.
+    assert batch["t"].max() > 0.1

@@ -130,8 +130,8 @@ def test_resume_continues_se3dif_and_refuses_the_other_learner(data, trained, tm
 
 
 def test_se3dif_samples_are_valid_poses_deterministically(trained):
-    a = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3)
-    b = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3)
+    a = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3, raw=True)
+    b = generate(trained.checkpoint, learner="se3dif", object="bar", n=10, seed=3, raw=True)
     np.testing.assert_array_equal(a.singles, b.singles)
     R = a.singles[:, :3, :3]
     np.testing.assert_allclose(
@@ -152,7 +152,7 @@ def test_generate_refuses_a_checkpoint_of_another_learner(trained, cgdf_checkpoi
     del state["learner"]
     old = tmp_path / "old.pt"
     torch.save(state, old)
-    assert len(generate(old, object="bar", n=2).singles) == 2
+    assert len(generate(old, object="bar", n=2, raw=True).singles) == 2
     with pytest.raises(ValueError, match="is a cgdf checkpoint"):
         generate(old, learner="se3dif", object="bar", n=2)
 
@@ -164,7 +164,7 @@ def test_commands_train_generate_evaluate_se3dif(data, trained, tmp_path, capsys
     assert read_checkpoint(run / "checkpoint.pt")["learner"] == "se3dif"
     out = tmp_path / "g.h5"
     argv = ["generate", "se3dif", "--ckpt", str(trained.checkpoint), "--object", "bar"]
-    assert main(argv + ["--n", "4", "--pairs", "--out", str(out)]) == 0
+    assert main(argv + ["--n", "4", "--pairs", "--raw", "--out", str(out)]) == 0
     with h5py.File(out) as f:
         meta = json.loads(f["meta/config"][()])
         assert meta["generator"] == "se3dif" and meta["checkpoint_steps"] == STEPS

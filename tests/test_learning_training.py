@@ -180,9 +180,9 @@ def test_a_run_killed_with_sigkill_resumes_with_the_same_losses(data, trained, t
 
 
 def test_sampling_returns_valid_poses_deterministically(trained):
-    a = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=3)
-    b = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=3)
-    c = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=4)
+    a = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=3, raw=True)
+    b = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=3, raw=True)
+    c = generate(trained.checkpoint, object="bar", object_seed=0, n=12, seed=4, raw=True)
     np.testing.assert_array_equal(a.singles, b.singles)
     assert not np.allclose(a.singles, c.singles)
     R = a.singles[:, :3, :3]
@@ -197,7 +197,7 @@ def test_sampling_returns_valid_poses_deterministically(trained):
 def test_part_guided_generation_writes_the_part_and_pairs(trained, tmp_path):
     out = tmp_path / "g.h5"
     result = generate(
-        trained.checkpoint, object="bar", n=6, pairs=True, target_region="0,0,0", out=out
+        trained.checkpoint, object="bar", n=6, pairs=True, target_region="0,0,0", out=out, raw=True
     )
     assert result.part.shape == (preset_config("tiny").sampler.part_points, 3)
     with h5py.File(out) as f:
@@ -218,7 +218,7 @@ def test_two_target_regions_give_pairs_across_them(trained, tmp_path):
     regions = [TargetRegion(centre=end) for end in ends]
     out = tmp_path / "two.h5"
     result = generate(
-        trained.checkpoint, object="bar", n=8, pairs=True, target_region=regions, out=out
+        trained.checkpoint, object="bar", n=8, pairs=True, target_region=regions, out=out, raw=True
     )
     parts = [r.part(result.cloud, preset_config("tiny").sampler.part_points) for r in regions]
     assert len(result.singles) == 16 and len(result.pairs) > 0
@@ -236,7 +236,7 @@ def test_two_target_regions_give_pairs_across_them(trained, tmp_path):
 
 def test_region_filter_keeps_only_grasps_near_the_part(trained):
     gripper = dg.load_gripper("panda_hand")
-    unguided = generate(trained.checkpoint, object="bar", n=24)
+    unguided = generate(trained.checkpoint, object="bar", n=24, raw=True)
     centres = unguided.singles[:, :3, 3] + gripper.tcp_offset * unguided.singles[:, :3, 2]
     # A region on the object (generate refuses one off it) at the cloud point nearest to the
     # sample nearest to the object: the filter keeps (at least) that sample.
@@ -244,7 +244,7 @@ def test_region_filter_keeps_only_grasps_near_the_part(trained):
     first = int(np.argmin(distance.min(1)))
     region = TargetRegion(points=unguided.cloud[[int(np.argmin(distance[first]))]])
     result = generate(
-        trained.checkpoint, object="bar", n=24, target_region=region, region_mode="filter"
+        trained.checkpoint, object="bar", n=24, target_region=region, region_mode="filter", raw=True
     )
     near = np.linalg.norm(centres[:, None] - region.points[None], axis=-1).min(1) <= 0.06
     assert near[first]

@@ -211,7 +211,7 @@ def test_command_line_trains_and_generates_region_pairs(data, tmp_path, capsys):
     regions = [",".join(f"{v:.4f}" for v in end) for end in ends]
     out = tmp_path / "two.h5"
     argv = ["generate", "vcgs", "--ckpt", str(ckpt), "--object", "bar", "--seed", "100"]
-    argv += ["--n", "8", "--pairs", "--out", str(out), "--threads", "1"]
+    argv += ["--n", "8", "--pairs", "--out", str(out), "--threads", "1", "--raw"]
     assert main([*argv, f"--target-region={regions[0]}", f"--target-region={regions[1]}"]) == 0
     with h5py.File(out) as f:
         meta = json.loads(f["meta/config"][()])
@@ -228,7 +228,9 @@ def test_command_line_trains_and_generates_region_pairs(data, tmp_path, capsys):
     with pytest.raises(ValueError, match="need --pairs"):
         generate(ckpt, object="bar", object_seed=100, n=4, target_region=regions)
     # Unconstrained pairs: 2 n singles paired by the farthest-region rule.
-    farthest = generate(ckpt, object="bar", object_seed=100, n=6, pairs=True, out=tmp_path / "f.h5")
+    farthest = generate(
+        ckpt, object="bar", object_seed=100, n=6, pairs=True, out=tmp_path / "f.h5", raw=True
+    )
     assert farthest.singles.shape == (12, 4, 4) and farthest.part is None
     assert farthest.pairs is not None and len(farthest.pairs) <= 6
     with h5py.File(tmp_path / "f.h5") as f:

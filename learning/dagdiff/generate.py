@@ -52,7 +52,8 @@ class PairGenerationResult:
         path: the file written, or None.
         shortfall: why fewer pairs than asked were kept, or None (all of them).
         checked: whether Drake's query checked every pair written. note: why nothing was
-            checked (a bare cloud), or None.
+            checked (a bare cloud), or None. check: what was checked (``meta/config``'s
+            "check": counts, factor, rounds, ranking), or None.
     """
 
     pairs: np.ndarray
@@ -65,6 +66,7 @@ class PairGenerationResult:
     shortfall: str | None = None
     checked: bool = False
     note: str | None = None
+    check: dict | None = None
 
 
 def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt) -> bool:
@@ -194,6 +196,7 @@ def generate(
         shortfall=shortfall,
         checked=check is not None,
         note=note,
+        check=meta.get("check"),
     )
     if out is not None:
         meta |= {
@@ -276,6 +279,8 @@ def _checked(
 
 def _fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
     """(K,) the FC head's logits of pairs X_WG (K, 2, 4, 4) at the final phase (clean pairs)."""
+    if len(X_WG) == 0:
+        return np.zeros(0)
     parameter = next(model.parameters())
     with torch.no_grad():
         context = model.encode(

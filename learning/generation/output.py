@@ -29,7 +29,8 @@ class GenerationResult:
         shortfall: why fewer pairs than asked were made, or None (all of them).
         checked: whether Drake's query checked every grasp and pair written
             (``learning.generation.checked``). note: why nothing was checked (a bare cloud), or
-            None.
+            None. check: what was checked (``meta/config``'s "check": counts, factor, rounds,
+            ranking), or None.
     """
 
     singles: np.ndarray
@@ -42,6 +43,7 @@ class GenerationResult:
     shortfall: str | None = None
     checked: bool = False
     note: str | None = None
+    check: dict | None = None
 
 
 def checkpoint_meta(generator: str, ckpt: Path, state: dict, *, seed: int, n: int) -> dict:

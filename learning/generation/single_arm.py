@@ -236,6 +236,7 @@ def _written(
     sampled, regions, the pairing and, with ``pairs``, pairs_asked / pairs_made / pairs_short."""
     result.part = np.concatenate(parts) if parts else None
     result.checked = checked
+    result.check = meta.get("check")
     if out is not None:
         meta = meta | {
             "kept": len(result.singles),
