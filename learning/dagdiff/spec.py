@@ -3,13 +3,17 @@
 Backbone stage (the released losses): per object K pairs from ``learning.data.pairs``, passing
 and failing alike (``train.fc_balance`` of them passing), noised in the 12-d pair coordinates
 with one time t per pair; total = denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 +
-fc_weight BCE(FC head on the noisy pair's descriptor at t, the clean pair's label). The FC head
-is a noise-conditional classifier: the sampler guides with it at every phase.
+fc_weight BCE(FC head, the pair's label). The FC head is a classifier of nearly clean pairs: it
+reads the same pairs noised again at their own t_fc ~ U(t_min, ``FC_MAX_T``) (std <= 4 mm,
+1.8 degrees), so its label is the pair's own (the released head read the denoising draw's
+pairs, 90 % of them >= 3.8 cm / 17 degrees from the pair whose label it was given, and learnt a
+constant: issue 25).
 
 Head stages train one head on the frozen backbone named by ``backbone`` (its encoder and
 feature net in eval mode, no gradient through them):
 
-* ``fc``: the FC BCE alone (the "FC head trained afterwards" ablation);
+* ``fc``: the FC BCE alone (the "FC head trained afterwards" ablation, or a new FC head on an
+  older backbone);
 * ``collision``: BCE of the collision head at the final phase on single grasps of each arm,
   half positives (the data set's grasps, collision-free by Drake's query) and half negatives
   (the data set's grasps perturbed as the released code does, Rz(U(+-pi/6)) Ry(U(+-pi)) in G,
@@ -45,7 +49,7 @@ from learning.dagdiff.config import (
     load_config,
 )
 from learning.dagdiff.generate import generate
-from learning.dagdiff.model import DAGDiff, build_dagdiff
+from learning.dagdiff.model import FC_MAX_T, DAGDiff, build_dagdiff
 from learning.data.objects import CACHE_FOLDER
 from learning.data.pairs import PairDataset, PairObjectData, balanced_indices
 from learning.data.transforms import draw_frame, slot_batch
@@ -208,7 +212,11 @@ def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: i
         labels = item.pop("labels"), item.pop("da2_labels")
         item["fc_labels"] = labels[0] if config.labels == "ours" else labels[1]
         K = item["pairs"].shape[0]
-        return item | diffusion_noise(rng, (K,), (2, 6), config.diffusion.t_min)
+        item |= diffusion_noise(rng, (K,), (2, 6), config.diffusion.t_min)
+        # The FC head's own low noise (drawn last: the other draws are the released ones).
+        fc = diffusion_noise(rng, (K,), (2, 6), 0.0)
+        t_min = config.diffusion.t_min
+        return item | {"fc_t": t_min + (FC_MAX_T - t_min) * fc["t"], "fc_z": fc["z"]}
 
     return slot_batch(len(dataset), seed, step, slots, draw)
 
@@ -241,24 +249,19 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
                 t = torch.full(batch["arms"].shape, FINAL_PHASE, device=zero.device)
                 descriptor = model.grasp_descriptor(context, batch["grasps"], t, batch["arms"])
             else:
-                x = poses_to_coordinates(batch["pairs"], k)
-                std = noise_std(batch["t"], config.diffusion.sigma)[..., None, None]
-                noisy = coordinates_to_poses(x + std * batch["z"], k)
-                descriptor = model.pair_descriptor(context, noisy, batch["t"])
+                inputs = _fc_inputs(model, context, batch, config)
         if config.stage == "collision":
             logit = model.collision_head(descriptor)[..., 0]
             collision = bce(logit, batch["free"])
             return weights.collision_weight * collision, zero, zero, zero, collision
-        logit = model.fc_head(descriptor)[..., 0]
+        logit = model.fc_head(*inputs)[..., 0]
         fc = bce(logit, batch["fc_labels"])
         return weights.fc_weight * fc, zero, zero, fc, zero
     context = model.encode(batch["cloud"])
-    captured = {}
 
     def energy(X, t):
         # t: (B, K, 2), both arms at their pair's time.
-        captured["descriptor"] = model.pair_descriptor(context, X, t[..., 0])
-        return model.energy_head(captured["descriptor"])[..., 0]
+        return model.energy(context, X, t[..., 0])
 
     t = batch["t"][..., None].expand(*batch["t"].shape, 2)
     denoise = denoising_loss(
@@ -273,10 +276,18 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
     total = weights.denoise_weight * denoise + weights.sdf_weight * sdf
     fc = zero
     if config.trains_fc_jointly:
-        logit = model.fc_head(captured["descriptor"])[..., 0]
+        logit = model.fc_head(*_fc_inputs(model, context, batch, config))[..., 0]
         fc = bce(logit, batch["fc_labels"])
         total = total + weights.fc_weight * fc
     return total, denoise, sdf, fc, zero
+
+
+def _fc_inputs(model: DAGDiff, context, batch: dict, config: DAGDiffConfig):
+    """What the FC head reads of a batch's pairs noised at their ``fc_t`` (``fc_inputs``)."""
+    k = config.diffusion.translation_scale
+    x = poses_to_coordinates(batch["pairs"], k)
+    std = noise_std(batch["fc_t"], config.diffusion.sigma)[..., None, None]
+    return model.fc_inputs(context, coordinates_to_poses(x + std * batch["fc_z"], k), batch["fc_t"])
 
 
 def trainable_parameters(model: DAGDiff, config: DAGDiffConfig):
@@ -309,7 +320,8 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
                 f"--backbone {str(path)!r} is a {checkpoint_learner(state)} checkpoint; give a "
                 "drake-grasp train dagdiff run's checkpoint"
             )
-        if state["config"]["model"] != config.to_dict()["model"]:
+        # Through the config loader: fields newer than the checkpoint take their defaults.
+        if config_from_dict(state["config"]).model != config.model:
             raise ValueError(
                 f"--backbone {str(path)!r} has other model sizes (preset "
                 f"{state['config']['preset']!r}); train the head with the backbone's --config"
