@@ -37,6 +37,7 @@ from learning.dagdiff.spec import (
     load_collision_samples,
     make_dataset,
     perturbed_grasps,
+    step_losses,
 )
 from learning.diffusion.langevin import run_langevin
 from learning.diffusion.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
@@ -506,3 +507,39 @@ def test_the_fc_stage_reads_pairs_at_low_noise(data):
     assert batch["fc_z"].shape == batch["z"].shape
     # The denoising draw's times span (0, 1] as before.
     assert batch["t"].max() > 0.1
+
+
+def test_passing_only_denoising_ignores_the_failing_pairs(data):
+    config = preset_config("tiny")
+    dataset = make_dataset(data, config)
+    batch = draw_step(dataset, config, 0, 0, [0, 1])
+    passing = batch["fc_labels"] > 0.5
+    assert passing.any(1).all() and (~passing).any(1).all()
+    # Every denoised pair is one of its object's passing pairs.
+    for b in range(2):
+        same = (batch["denoise_pairs"][b, :, None] == batch["pairs"][b, None]).flatten(2).all(-1)
+        assert same.any(1).all() and not same[:, ~passing[b]].any()
+    torch.manual_seed(0)
+    model = build_dagdiff(config, [dg.load_gripper(g) for g in dataset.grippers]).eval()
+
+    def denoising(batch, config):
+        return step_losses(model, batch, config)[1].item()
+
+    moved = dict(batch)
+    moved["pairs"] = batch["pairs"].clone()
+    moved["pairs"][~passing] = torch.as_tensor(
+        random_pairs(int((~passing).sum()), 9), dtype=torch.float32
+    )
+    assert denoising(moved, config) == denoising(batch, config)
+    # Released (every pair): the failing pairs are part of the loss.
+    released = dataclasses.replace(
+        config, train=dataclasses.replace(config.train, denoise_passing_only=False)
+    )
+    all_pairs = draw_step(dataset, released, 0, 0, [0, 1])
+    assert torch.equal(all_pairs["denoise_pairs"], all_pairs["pairs"])
+    moved = dict(all_pairs)
+    moved["denoise_pairs"] = moved["pairs"] = moved["pairs"].clone()
+    moved["pairs"][~passing] = torch.as_tensor(
+        random_pairs(int((~passing).sum()), 9), dtype=torch.float32
+    )
+    assert denoising(moved, released) != denoising(all_pairs, released)

@@ -115,6 +115,10 @@ class DAGDiffTrainConfig(TrainConfig):
     Attributes:
         pairs_per_object: pairs drawn per object and step (released 64), passing and failing.
         fc_balance: share of force-closure passing pairs in a draw (None: as in the file).
+        denoise_passing_only: the pair energy's denoising loss trains on the draw's passing
+            pairs only (resampled to ``pairs_per_object``), so its minima are force-closure
+            pairs; the FC head still sees both classes. False: on every pair, as released (an
+            energy that fits them reproduces the data's pass rate, about 50 %).
         fc_weight: weight of the force-closure BCE (released 1/5). collision_weight: of the
             collision BCE (1/5). denoise_weight (1/10) and sdf_weight (5) as ``TrainConfig``.
     """
@@ -125,6 +129,7 @@ class DAGDiffTrainConfig(TrainConfig):
     sdf_weight: float = 5.0
     pairs_per_object: int = 64
     fc_balance: float | None = 0.5
+    denoise_passing_only: bool = True
     fc_weight: float = 0.2
     collision_weight: float = 0.2
 

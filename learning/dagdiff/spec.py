@@ -1,11 +1,13 @@
 """DAGDiff's hooks of the training loop: pair data, collision negatives, losses, stages (ch. 5).
 
-Backbone stage (the released losses): per object K pairs from ``learning.data.pairs``, passing
-and failing alike (``train.fc_balance`` of them passing), noised in the 12-d pair coordinates
-with one time t per pair; total = denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 +
-fc_weight BCE(FC head, the pair's label). The FC head is a classifier of nearly clean pairs: it
-reads the same pairs noised again at their own t_fc ~ U(t_min, ``FC_MAX_T``) (std <= 4 mm,
-1.8 degrees), so its label is the pair's own (the released head read the denoising draw's
+Backbone stage: per object K pairs from ``learning.data.pairs``, passing and failing alike
+(``train.fc_balance`` of them passing); the denoising loss reads the passing ones only (K of
+them, drawn again with replacement; ``train.denoise_passing_only``, False: every pair, as
+released), noised in the 12-d pair coordinates with one time t per pair; total =
+denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 + fc_weight BCE(FC head, the pair's
+label). The FC head is a classifier of nearly clean pairs: it reads the draw's pairs noised
+again at their own t_fc ~ U(t_min, ``FC_MAX_T``) (std <= 4 mm, 1.8 degrees), so its label is
+the pair's own (the released head read the denoising draw's
 pairs, 90 % of them >= 3.8 cm / 17 degrees from the pair whose label it was given, and learnt a
 constant: issue 25).
 
@@ -216,7 +218,13 @@ def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: i
         # The FC head's own low noise (drawn last: the other draws are the released ones).
         fc = diffusion_noise(rng, (K,), (2, 6), 0.0)
         t_min = config.diffusion.t_min
-        return item | {"fc_t": t_min + (FC_MAX_T - t_min) * fc["t"], "fc_z": fc["z"]}
+        item |= {"fc_t": t_min + (FC_MAX_T - t_min) * fc["t"], "fc_z": fc["z"]}
+        item["denoise_pairs"] = item["pairs"]
+        passing = np.flatnonzero(item["fc_labels"].numpy() > 0.5)
+        # A draw without a passing pair (an object whose file has none) keeps them all.
+        if config.train.denoise_passing_only and len(passing):
+            item["denoise_pairs"] = item["pairs"][passing[rng.integers(0, len(passing), K)]]
+        return item
 
     return slot_batch(len(dataset), seed, step, slots, draw)
 
@@ -266,7 +274,7 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
     t = batch["t"][..., None].expand(*batch["t"].shape, 2)
     denoise = denoising_loss(
         energy,
-        batch["pairs"],
+        batch["denoise_pairs"],
         sigma=config.diffusion.sigma,
         t=t,
         z=batch["z"],
