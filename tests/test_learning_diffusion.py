@@ -66,6 +66,76 @@ def test_denoising_target_vanishes_on_the_exact_energy_and_catches_a_flipped_sig
     assert float(flipped.detach()) == pytest.approx(float(expected), rel=1e-9)
 
 
+@pytest.mark.parametrize("k", [1.0, 8.0])
+def test_the_noise_parametrisation_vanishes_on_the_exact_energy_times_std(k):
+    # "noise": the network outputs E~ = std E, and the loss L1(dE~/dx~, z) vanishes on it.
+    g = torch.Generator().manual_seed(1)
+    X = _pose(X0.expand(64, 6))
+    t = 1e-5 + torch.rand(64, generator=g, dtype=torch.float64)
+    z = torch.randn(64, 6, generator=g, dtype=torch.float64)
+    exact = quadratic_energy(X0, k=k)
+
+    def network(X, t):
+        return exact(X, t) * noise_std(t, SIGMA)
+
+    kwargs = {"sigma": SIGMA, "t": t, "z": z, "translation_scale": k}
+    assert float(denoising_loss(network, X, parametrisation="noise", **kwargs).detach()) < 1e-8
+    # The released loss on the same network, or the noise loss on the exact energy, does not.
+    assert float(denoising_loss(network, X, **kwargs).detach()) > 0.1
+    assert float(denoising_loss(exact, X, parametrisation="noise", **kwargs).detach()) > 0.1
+    flipped = denoising_loss(lambda X, t: -network(X, t), X, parametrisation="noise", **kwargs)
+    assert float(flipped.detach()) == pytest.approx(float(2 * z.abs().mean()), rel=1e-9)
+
+
+def test_the_sampler_walks_the_network_energy_divided_by_std_under_the_noise_parametrisation():
+    exact = quadratic_energy(X0)
+
+    def network(X, t):
+        return exact(X, t) * noise_std(t, SIGMA)
+
+    def run(energy, parametrisation):
+        return langevin(
+            energy,
+            16,
+            sampler=_sampler(),
+            diffusion=DiffusionConfig(
+                sigma=SIGMA, translation_scale=1.0, parametrisation=parametrisation
+            ),
+            centre=torch.zeros(3, dtype=torch.float64),
+            generator=torch.Generator().manual_seed(5),
+        )
+
+    X_noise, energy_noise = run(network, "noise")
+    X_score, energy_score = run(exact, "score")
+    np.testing.assert_allclose(X_noise, X_score, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(energy_noise, energy_score, rtol=1e-9)
+    # Read as a score, the same network ends elsewhere (its gradient is std times too small).
+    X_wrong, _ = run(network, "score")
+    assert float((X_wrong - X_score).abs().max()) > 1e-3
+    with pytest.raises(ValueError, match="parametrisation"):
+        DiffusionConfig(parametrisation="epsilon")
+
+
+def test_the_log_std_time_input_spreads_the_noise_decades_over_zero_to_one():
+    from learning.cgdf.config import ModelConfig
+    from learning.cgdf.model import TimeCoordinate
+
+    diffusion = DiffusionConfig(sigma=SIGMA, t_min=1e-5)
+    coordinate = TimeCoordinate(ModelConfig(time_input="log_std"), diffusion)
+    t = torch.tensor([0.0, 1e-5, 1e-3, 1e-1, 1.0], dtype=torch.float64)
+    tau = coordinate(t)
+    std = noise_std(t.clamp(min=1e-5), SIGMA)
+    expected = torch.log(std / std[1]) / torch.log(std[-1] / std[1])
+    np.testing.assert_allclose(tau, expected, atol=1e-12)
+    assert tau[1] == 0 and tau[-1] == pytest.approx(1.0)
+    # std(1e-3) / std(1e-5) = 10 of the 232x from t_min to 1: tau 0.42.
+    assert float(tau[2]) == pytest.approx(np.log(10) / np.log(float(std[-1] / std[1])), rel=1e-3)
+    released = TimeCoordinate(ModelConfig(), diffusion)
+    assert torch.equal(released(t), t)
+    with pytest.raises(ValueError, match="time_input"):
+        TimeCoordinate(ModelConfig(time_input="sigma"), diffusion)
+
+
 def test_energy_gradient_points_away_from_the_minimum():
     x = X0 + torch.tensor([0.05, -0.02, 0.01, 0.03, 0.0, -0.01], dtype=torch.float64)
     t = torch.full((1,), 0.2, dtype=torch.float64)

@@ -261,3 +261,56 @@ def test_sigint_inside_a_step_saves_that_whole_step_and_the_run_resumes_exactly(
         "unused", out=tmp_path / "part", learner=toy, steps=20, resume=True, progress=False
     )
     np.testing.assert_array_equal(resumed.losses, full.losses)
+
+
+def test_learning_rate_decay_and_weight_average_resume_exactly_and_average_by_hand(
+    toy, tmp_path, monkeypatch
+):
+    decayed = TrainConfig(lr=0.2, checkpoint_steps=5, lr_decay_steps=30, ema_decay=0.9)
+    monkeypatch.setattr(ToyConfig, "__init__", _with_train(decayed))
+    full = train("unused", out=tmp_path / "full", learner=toy, steps=60, progress=False)
+    record = read_checkpoint(full.checkpoint)
+    # The rate followed the half cosine to lr_final_fraction and stayed there.
+    assert record["optimizer"]["param_groups"][0]["lr"] == pytest.approx(0.2 * 0.1)
+    # The average by hand: the weight after step k is the one the loss of step k + 1 read,
+    # the first update copies it.
+    after = list(full.losses[1:, 1]) + [float(record["model"]["trained.weight"])]
+    average = after[0]
+    for weight in after[1:]:
+        average = 0.9 * average + 0.1 * weight
+    assert record["ema_updates"] == 60
+    assert float(record["ema_parameters"]["trained.weight"]) == pytest.approx(average, rel=1e-5)
+    model, _, _ = load_checkpoint(full.checkpoint, learner=toy)
+    assert model.trained.weight.item() == pytest.approx(average, rel=1e-5)
+    assert model.trained.weight.item() != pytest.approx(after[-1], rel=1e-3)
+
+    train("unused", out=tmp_path / "part", learner=toy, steps=15, progress=False)
+    resumed = train(
+        "unused", out=tmp_path / "part", learner=toy, steps=60, resume=True, progress=False
+    )
+    np.testing.assert_array_equal(resumed.losses, full.losses)
+    again = read_checkpoint(resumed.checkpoint)
+    assert torch.equal(
+        again["ema_parameters"]["trained.weight"], record["ema_parameters"]["trained.weight"]
+    )
+
+
+def _with_train(train_config: TrainConfig):
+    original = ToyConfig.__init__
+
+    def init(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        self.train = dataclasses.replace(train_config)
+
+    return init
+
+
+def test_learning_rate_factor_is_a_half_cosine_then_flat():
+    from learning.training.configs import learning_rate_factor
+
+    config = TrainConfig(lr_decay_steps=100, lr_final_fraction=0.2)
+    assert learning_rate_factor(config, 0) == 1.0
+    assert learning_rate_factor(config, 50) == pytest.approx(0.6)
+    assert learning_rate_factor(config, 100) == pytest.approx(0.2)
+    assert learning_rate_factor(config, 1000) == pytest.approx(0.2)
+    assert learning_rate_factor(TrainConfig(), 10**6) == 1.0

@@ -52,6 +52,8 @@ class ModelConfig:
             the input is concatenated again before this layer).
         feature_out: outputs per query point (channel 0 the SDF).
         time_dim: size of the Fourier time embedding. time_scale: its frequency scale.
+        time_input: what the embedding reads: "t" (released) or "log_std", the noise level's
+            log mapped to [0, 1] (``learning.cgdf.model.TimeCoordinate``).
         dropout: dropout of the feature net.
         energy_width: hidden width of the energy head.
     """
@@ -72,6 +74,7 @@ class ModelConfig:
     feature_out: int = 7
     time_dim: int = 32
     time_scale: float = 30.0
+    time_input: str = "t"
     dropout: float = 0.2
     energy_width: int = 512
 

@@ -21,6 +21,7 @@ from torch import nn
 from torch.nn.utils.parametrizations import weight_norm
 
 from learning.cgdf.config import ModelConfig
+from learning.diffusion.schedule import DiffusionConfig, noise_std
 from learning.networks.encoders import make_encoder
 
 # Margin around the open gripper's collision boxes, m: docs/design.md's query box
@@ -56,6 +57,35 @@ class FourierTime(nn.Module):
     def forward(self, t: torch.Tensor) -> torch.Tensor:
         angle = 2 * math.pi * t[..., None] * self.W
         return torch.cat([torch.sin(angle), torch.cos(angle)], -1)
+
+
+class TimeCoordinate(nn.Module):
+    """What the Fourier time embedding reads: t ("t", released) or
+    tau = log(std(t) / std(t_min)) / log(std(1) / std(t_min)) in [0, 1] ("log_std").
+
+    Under the released schedule t = 1e-5 and t = 1e-3 differ by 0.06 rad in the released
+    embedding's typical phase while the noise std differs tenfold; tau spreads the decades of
+    std evenly over [0, 1] (EDM's c_noise = log(sigma) / 4 plays the same role).
+    """
+
+    def __init__(self, config: ModelConfig, diffusion: DiffusionConfig):
+        super().__init__()
+        if config.time_input not in TIME_INPUTS:
+            raise ValueError(
+                f"model.time_input is {config.time_input!r}; choose from {', '.join(TIME_INPUTS)}"
+            )
+        self.kind, self.sigma, self.t_min = config.time_input, diffusion.sigma, diffusion.t_min
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        if self.kind == "t":
+            return t
+        t = t.clamp(min=self.t_min)
+        ends = torch.tensor([self.t_min, 1.0], dtype=torch.float64)
+        low, high = noise_std(ends, self.sigma).log().tolist()
+        return (noise_std(t, self.sigma).log() - low) / (high - low)
+
+
+TIME_INPUTS = ("t", "log_std")
 
 
 class FeatureNet(nn.Module):
@@ -104,9 +134,15 @@ class CGDF(nn.Module):
     Args:
         config: the sizes.
         query_points_G: (Q, 3) the gripper's query points in G, metres (``gripper_query_points``).
+        diffusion: the noise schedule (read by the "log_std" time input; default: the released).
     """
 
-    def __init__(self, config: ModelConfig, query_points_G: np.ndarray | torch.Tensor):
+    def __init__(
+        self,
+        config: ModelConfig,
+        query_points_G: np.ndarray | torch.Tensor,
+        diffusion: DiffusionConfig | None = None,
+    ):
         super().__init__()
         self.config = config
         query = torch.as_tensor(np.asarray(query_points_G), dtype=torch.float32)
@@ -117,6 +153,7 @@ class CGDF(nn.Module):
             )
         self.register_buffer("query_points_G", query)
         self.encoder = make_encoder(config)
+        self.time_coordinate = TimeCoordinate(config, diffusion or DiffusionConfig())
         self.time = FourierTime(config.time_dim, config.time_scale)
         self.features = FeatureNet(self.encoder.channels + 3 + config.time_dim, config)
         width = config.query_points * config.feature_out
@@ -136,7 +173,7 @@ class CGDF(nn.Module):
         """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
         q = p - context.centre[:, None]
         z = self.encoder.query(context.latent, q)
-        return self.features(torch.cat([z, q, self.time(t)], -1))
+        return self.features(torch.cat([z, q, self.time(self.time_coordinate(t))], -1))
 
     def descriptor(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, G, Q feature_out) grasp descriptors of (B, G, 4, 4) poses at times (B, G)."""

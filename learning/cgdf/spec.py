@@ -23,7 +23,11 @@ from learning.registry import CHECKPOINTS, LearnerSpec
 def build_model(config: CGDFConfig, gripper_name: str) -> CGDF:
     """A fresh CGDF for a gripper (its query points from the gripper's SDF geometry)."""
     gripper = drake_grasp.load_gripper(gripper_name)
-    return CGDF(config.model, gripper_query_points(gripper, config.model.query_points))
+    return CGDF(
+        config.model,
+        gripper_query_points(gripper, config.model.query_points),
+        config.diffusion,
+    )
 
 
 def draw_step(dataset: ObjectDataset, config: CGDFConfig, seed: int, step: int, slots) -> dict:
@@ -54,6 +58,7 @@ def step_losses(model, batch: dict, config: CGDFConfig):
         t=batch["t"],
         z=batch["z"],
         translation_scale=config.diffusion.translation_scale,
+        parametrisation=config.diffusion.parametrisation,
     )
     sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], config.train.sdf_clip)
     total = config.train.denoise_weight * denoise + config.train.sdf_weight * sdf

@@ -18,7 +18,13 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, LangevinStep, annealing
+from learning.diffusion.schedule import (
+    FINAL_PHASE,
+    DiffusionConfig,
+    LangevinStep,
+    annealing,
+    scaled_energy,
+)
 from learning.diffusion.se3 import (
     coordinates_to_poses,
     poses_to_coordinates,
@@ -110,7 +116,8 @@ def langevin(
     """n grasps from annealed Langevin dynamics on ``energy_fn`` (the released schedule).
 
     Args:
-        energy_fn: (M, 4, 4) poses, (M,) times -> (M,) energies.
+        energy_fn: (M, 4, 4) poses, (M,) times -> (M,) the network's energies (read through
+            ``scaled_energy``: the sampler walks the energy the loss trained).
         n: number of samples. sampler: its schedule (``steps``, ``inner_steps``,
             ``base_step``, ``translation_std``, ``fit_steps``, ``fit_step_size``).
         centre: (3,) the initial translations' mean (the cloud mean), m.
@@ -121,17 +128,20 @@ def langevin(
     """
     k = diffusion.translation_scale
 
+    def energy(X: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        return scaled_energy(energy_fn(X, t), t, diffusion)
+
     def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
         t = torch.full((n,), step.phase, dtype=X.dtype, device=X.device)
-        return energy_gradient(energy_fn, X, t, k)[1]
+        return energy_gradient(energy, X, t, k)[1]
 
     X = initial_poses((n,), centre, sampler.translation_std, generator)
     X = run_langevin(
         X, annealing(sampler, diffusion), gradient, translation_scale=k, generator=generator
     )
     t = torch.full((n,), FINAL_PHASE, dtype=X.dtype, device=X.device)
-    energy, _ = energy_gradient(energy_fn, X, t, k)
-    return X, energy
+    final_energy, _ = energy_gradient(energy, X, t, k)
+    return X, final_energy
 
 
 def energy_filter(energy: np.ndarray, quantile: float) -> np.ndarray:

@@ -5,6 +5,10 @@ perturbed density's score is -(x~ - x) / std^2 = -z / std, so an energy E = -log
 dE/dx~ = z / std. The loss is the L1 distance between the model's dE/dx~ (through exp, so the
 loss differentiates the model twice) and z / std. A sign error shows up as a loss that does
 not vanish on the exact quadratic energy (tests/test_learning_diffusion.py).
+
+With the "noise" parametrisation (``DiffusionConfig.parametrisation``) the energy is the
+network's E~ divided by std, so std dE/dx~ = dE~/dx~ and the loss is L1(dE~/dx~, z): the same
+minimiser, weighted by std, so every t asks the network for an output of unit scale.
 """
 
 from __future__ import annotations
@@ -45,15 +49,17 @@ def denoising_loss(
     t: torch.Tensor,
     z: torch.Tensor,
     translation_scale: float = 1.0,
+    parametrisation: str = "score",
 ) -> torch.Tensor:
-    """Mean L1(dE/dx~, z / std) over the grasps and the 6 coordinates.
+    """Mean L1(dE/dx~, z / std) over the grasps and the 6 coordinates ("noise": L1(dE~/dx~, z)).
 
     Args:
-        energy_fn: (..., 4, 4) poses, (...,) times -> (...,) energies.
+        energy_fn: (..., 4, 4) poses, (...,) times -> (...,) the network's energies E~.
         X_WG: (..., 4, 4) data grasps.
         sigma: the noise schedule's s (``DiffusionConfig``).
         t: (...,) times in (0, 1] and z: (..., 6) standard normal noise (``diffusion_noise``).
         translation_scale: k of the coordinates [k p, w] (``DiffusionConfig``).
+        parametrisation: "score" or "noise" (``DiffusionConfig.parametrisation``).
     """
     x = poses_to_coordinates(X_WG, translation_scale).detach()
     t, z = t.to(x), z.to(x)
@@ -62,6 +68,8 @@ def denoising_loss(
     x_noisy = x_noisy.detach().requires_grad_(True)
     energy = energy_fn(coordinates_to_poses(x_noisy, translation_scale), t)
     (grad,) = torch.autograd.grad(energy.sum(), x_noisy, create_graph=True)
+    if parametrisation == "noise":
+        return (grad - z).abs().mean()
     return (grad - z / std[..., None]).abs().mean()
 
 

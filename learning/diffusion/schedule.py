@@ -29,11 +29,28 @@ class DiffusionConfig:
             1/k m. The released code multiplies every length by 8; here only the diffusion's
             coordinates are scaled (the encoder and the SDF stay metric). With k = 8 the
             final phase's std(1e-3) is 4 mm, not 3 cm: the precision of a grasp on a 5 mm wall.
+        parametrisation: "score" (released): the network's output is the energy E and the loss
+            L1(dE/dx~, z / std). "noise": the energy is the network's output divided by std(t)
+            (E = E~ / std) and the loss L1(std dE/dx~, z) = L1(dE~/dx~, z), the noise
+            prediction of NCSN/DDPM (``scaled_energy``, ``learning.diffusion.losses``). The
+            score's target z / std grows 230x from t = 1 to t = 1e-5; a network asked for it
+            directly learns nothing below t = 1e-2 (issue 25: 0.997x the zero score's loss).
     """
 
     sigma: float = 0.5
     t_min: float = 1e-5
     translation_scale: float = 8.0
+    parametrisation: str = "score"
+
+    def __post_init__(self) -> None:
+        if self.parametrisation not in PARAMETRISATIONS:
+            raise ValueError(
+                f"diffusion.parametrisation is {self.parametrisation!r}; choose from "
+                f"{', '.join(PARAMETRISATIONS)}"
+            )
+
+
+PARAMETRISATIONS = ("score", "noise")
 
 
 def noise_std(t: torch.Tensor, sigma: float = 0.5) -> torch.Tensor:
@@ -43,6 +60,20 @@ def noise_std(t: torch.Tensor, sigma: float = 0.5) -> torch.Tensor:
     """
     log_sigma = math.log(sigma)
     return torch.sqrt((torch.exp(2 * t * log_sigma) - 1) / (2 * log_sigma))
+
+
+def scaled_energy(
+    network_energy: torch.Tensor, t: torch.Tensor, diffusion: DiffusionConfig
+) -> torch.Tensor:
+    """The energy E at times t of the network's output E~ (same shape as t): E~ itself
+    ("score") or E~ / std(t) ("noise", ``DiffusionConfig.parametrisation``).
+
+    Every learner's loss and sampler read the energy through this, so that training and
+    sampling cannot disagree about what the network outputs.
+    """
+    if diffusion.parametrisation == "score":
+        return network_energy
+    return network_energy / noise_std(t.to(network_energy), diffusion.sigma)
 
 
 def step_size(phase: float, sampler, diffusion: DiffusionConfig) -> float:

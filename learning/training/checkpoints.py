@@ -137,6 +137,13 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     return checked_record(state, name)
 
 
+def model_weights(record: dict) -> dict:
+    """The weights a checkpoint generates with: ``record["model"]`` with the parameters'
+    exponential moving average (``record["ema_parameters"]``, ``TrainConfig.ema_decay``) in
+    place of the parameters where the run kept one. Resuming reads ``record["model"]``."""
+    return {**record["model"], **record.get("ema_parameters", {})}
+
+
 def checked_record(state, name: str) -> dict:
     """``state`` if it is a record of ours of this code's model version.
 

@@ -16,6 +16,7 @@ user gave and nothing else.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,12 @@ class TrainConfig:
         checkpoint_minutes: wall-clock minutes between checkpoints.
         checkpoint_steps: also checkpoint every this many steps (0: off).
         grad_clip: max gradient norm (0: off).
+        lr_decay_steps: the learning rate follows a half cosine from ``lr`` down to
+            ``lr_final_fraction`` lr over this many steps and stays there (0: constant ``lr``,
+            released). Sample quality swung by a quarter between checkpoints 3 minutes apart
+            at a constant rate (issue 25).
+        ema_decay: the checkpoint also keeps an exponential moving average of the parameters
+            with this decay, and generation reads it (0: off, released).
     """
 
     lr: float = 5e-4
@@ -49,6 +56,19 @@ class TrainConfig:
     checkpoint_minutes: float = 5.0
     checkpoint_steps: int = 0
     grad_clip: float = 0.0
+    lr_decay_steps: int = 0
+    lr_final_fraction: float = 0.1
+    ema_decay: float = 0.0
+
+
+def learning_rate_factor(train: TrainConfig, step: int) -> float:
+    """The factor on the initial learning rate at a step (0-based): ``lr_decay_steps``' half
+    cosine from 1 to ``lr_final_fraction``, then flat."""
+    if train.lr_decay_steps <= 0:
+        return 1.0
+    progress = min(step, train.lr_decay_steps) / train.lr_decay_steps
+    final = train.lr_final_fraction
+    return final + (1 - final) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
 def named_preset(presets: dict, name: str, *, kind: str = "config"):

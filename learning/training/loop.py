@@ -50,10 +50,11 @@ from learning.registry import LearnerSpec, learner_spec
 from learning.training.checkpoints import (
     MODEL_VERSION,
     find_checkpoint,
+    model_weights,
     read_checkpoint,
     save_checkpoint,
 )
-from learning.training.configs import update_dataclass
+from learning.training.configs import learning_rate_factor, update_dataclass
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_NAME = "loss_curve.png"
@@ -354,6 +355,7 @@ class _Run:
         losses: one row per step. done: steps done. seconds_before: training seconds of the
             invocations before this one. loop_started: when this invocation's steps began
             (``time.monotonic``).
+        ema: the parameters' moving average (``TrainConfig.ema_decay``), or None.
     """
 
     spec: LearnerSpec
@@ -372,6 +374,7 @@ class _Run:
     done: int
     seconds_before: float
     loop_started: float = field(default_factory=time.monotonic)
+    ema: torch.optim.swa_utils.AveragedModel | None = None
 
 
 def _start_run(
@@ -448,6 +451,8 @@ def _start_run(
         optimiser.load_state_dict(state["optimizer"])
         run.losses = [[float(v) for v in row] for row in state["losses"]]
         run.done = int(state["step"])
+    if cfg.train.ema_decay > 0:
+        run.ema = _moving_average(model, cfg.train.ema_decay, state)
     if cfg.train.objects_per_batch % process.world:
         raise ValueError(
             f"train.objects_per_batch = {cfg.train.objects_per_batch} does not split over "
@@ -457,6 +462,21 @@ def _start_run(
         for tensor in model.state_dict().values():
             torch.distributed.broadcast(tensor, 0)
     return run
+
+
+def _moving_average(model: torch.nn.Module, decay: float, state: dict | None):
+    """The parameters' EMA (torch's ``AveragedModel``), resumed from ``state``'s where it has
+    one. Buffers are not averaged: the checkpoint keeps the model's own."""
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    ema = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay))
+    if state is not None and "ema_parameters" in state:
+        parameters = dict(ema.module.named_parameters())
+        with torch.no_grad():
+            for name, value in state["ema_parameters"].items():
+                parameters[name].copy_(value)
+        ema.n_averaged.fill_(int(state["ema_updates"]))
+    return ema
 
 
 def _save(run: _Run, final: bool) -> None:
@@ -484,6 +504,11 @@ def _save(run: _Run, final: bool) -> None:
         "machine": machine_description(run.process.device),
         "final": final,
     }
+    if run.ema is not None:
+        record["ema_parameters"] = {
+            name: value.detach().clone() for name, value in run.ema.module.named_parameters()
+        }
+        record["ema_updates"] = int(run.ema.n_averaged)
     save_checkpoint(run.checkpoint_path, record)
     with atomic_output(run.out / "config.json") as temporary:
         temporary.write_text(json.dumps(run.cfg.to_dict(), indent=2, sort_keys=True))
@@ -517,7 +542,12 @@ def _train_step(run: _Run, slots: np.ndarray) -> list[float]:
             parameter.grad /= run.process.world
     if cfg.train.grad_clip > 0:
         torch.nn.utils.clip_grad_norm_(run.trained, cfg.train.grad_clip)
+    factor = learning_rate_factor(cfg.train, run.done)
+    for group in run.optimiser.param_groups:
+        group["lr"] = group.setdefault("initial_lr", group["lr"]) * factor
     run.optimiser.step()
+    if run.ema is not None:
+        run.ema.update_parameters(run.model)
     row = torch.stack([value.detach().float() for value in step_values])
     if run.process.world > 1:
         torch.distributed.all_reduce(row)
@@ -641,6 +671,9 @@ def release_checkpoint(
     """
     state = read_checkpoint(Path(path))
     state.pop("optimizer", None)
+    # Shipped weights are the ones generation reads; without the optimiser there is no resume.
+    state["model"] = model_weights(state)
+    state.pop("ema_parameters", None)
     if not state.get("backbone_record"):
         # Records written before the field: the backbone is read where the config names it.
         state["backbone_record"] = backbone_lineage(state["config"].get("backbone", ""))
@@ -684,6 +717,6 @@ def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu", learner: st
     spec = learner_spec(found)
     cfg = spec.config_from_dict(state["config"])
     model = spec.build_model(cfg, state)
-    model.load_state_dict(state["model"])
+    model.load_state_dict(model_weights(state))
     model.to(resolve_device(device)).eval()
     return model, cfg, state
