@@ -269,8 +269,15 @@ def score_samples(
         n: asked of ``generate``. seed: of the cloud draw and the sampler. device: torch's.
     """
     spec = learner_spec(learner)
+    # raw: the learner's own output, not generation checked by Drake (the gate's question).
     result = spec.generate(
-        ckpt, n=n, object=obj.category, object_seed=obj.object_seed, seed=seed, device=device
+        ckpt,
+        n=n,
+        object=obj.category,
+        object_seed=obj.object_seed,
+        seed=seed,
+        device=device,
+        raw=True,
     )
     grasp_object = drake_grasp.load_object(obj.category, seed=obj.object_seed)
     if spec.kind == "dual-arm":
@@ -305,13 +312,19 @@ def lowest_quarter(energy: np.ndarray) -> np.ndarray:
     return np.argsort(energy, kind="stable")[: -(-len(energy) // 4)]
 
 
-def zero_score_loss(t: torch.Tensor, z: torch.Tensor, sigma: float) -> torch.Tensor:
-    """The denoising loss of a zero score: mean |0 - z / std(t)| (``denoising_loss``'s L1).
+def zero_score_loss(
+    t: torch.Tensor, z: torch.Tensor, sigma: float, parametrisation: str = "score"
+) -> torch.Tensor:
+    """The denoising loss of a zero score: mean |0 - z / std(t)| (``denoising_loss``'s L1);
+    under the "noise" parametrisation mean |0 - z|.
 
     Args:
         t: (...,) times. z: (..., *coordinates) the noise (CGDF (..., 6), DAGDiff (..., 2, 6)).
         sigma: the schedule's s (``DiffusionConfig.sigma``).
+        parametrisation: ``DiffusionConfig.parametrisation``.
     """
+    if parametrisation == "noise":
+        return z.double().abs().mean()
     std = noise_std(t.double(), sigma).reshape(*t.shape, *[1] * (z.dim() - t.dim()))
     return (z.double().abs() / std).mean()
 
@@ -369,7 +382,11 @@ def denoising_bands(
                 t = torch.as_tensor(rng.uniform(low, high, t.shape), dtype=t.dtype, device=t.device)
             losses = spec.step_losses(model, batch | {"t": t}, config)
             model_sum[i] += float(losses[column].detach())
-            zero_sum[i] += float(zero_score_loss(t, batch["z"], config.diffusion.sigma))
+            zero_sum[i] += float(
+                zero_score_loss(
+                    t, batch["z"], config.diffusion.sigma, config.diffusion.parametrisation
+                )
+            )
             counts[i] += t.numel()
     return [
         LossBand(low, high, model_sum[i] / batches, zero_sum[i] / batches, int(counts[i]))

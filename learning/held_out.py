@@ -89,7 +89,8 @@ def _plain(value):
 
 def record_digest(record: Mapping) -> str:
     """sha256 (hex) of what a checkpoint record's model computes from: ``MODEL_FIELDS`` and
-    every weight of ``record["model"]`` (name, dtype, shape and bytes, in name order).
+    every weight it generates with (``model_weights``: name, dtype, shape and bytes, in name
+    order).
 
     Args:
         record: a checkpoint's record, as ``learning.training.checkpoints.read_checkpoint``
@@ -97,9 +98,12 @@ def record_digest(record: Mapping) -> str:
     """
     import torch
 
+    from learning.training.checkpoints import model_weights
+
+    weights = model_weights(record)
     digest = hashlib.sha256(value_digest(_plain({f: record.get(f) for f in MODEL_FIELDS})).encode())
-    for name in sorted(record["model"]):
-        tensor = record["model"][name].detach().cpu().contiguous()
+    for name in sorted(weights):
+        tensor = weights[name].detach().cpu().contiguous()
         digest.update(f"{name}={tensor.dtype}{tuple(tensor.shape)};".encode())
         digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes())
     return digest.hexdigest()
@@ -189,6 +193,7 @@ def write_generated(
                 object_seed=data.object_seed,
                 seed=seed,
                 out=path,
+                raw=True,
                 **options[what],
             )
         out[method] = path
@@ -213,6 +218,7 @@ def write_dagdiff(
             object_seed=data.object_seed,
             seed=seed,
             out=path,
+            raw=True,
             **dict(options or {}),
         )
     return path
