@@ -13,8 +13,17 @@ Untrained models of the preset's sizes: the arithmetic, not the weights, sets th
 thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a shared machine
 are noisy: compare the two methods within one run (the ratio).
 
+``--checked``: generation checked by Drake (issue 25 item 3; goal 64 pairs in < 20 s on this
+CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` on each ``--objects``
+library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint, cloud, scene,
+sampling, check, ranking; no file), checked and ``raw`` interleaved in one run: here the weights
+set the time, through the share of pairs that pass. The check's own seconds (every
+``DrakeCheck.pairs`` call) are timed apart.
+
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
        [--device cpu|cuda|auto] [--threads N] [--repeats 3] [--json OUT]
+       python benchmarks/bench_generation.py --checked [--objects bar bucket] [--pairs 64]
+       [--threads 1] [--repeats 3] [--json OUT]
 """
 
 from __future__ import annotations
@@ -95,6 +104,53 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
     }
 
 
+def bench_checked(object_name: str, *, pairs: int, repeats: int) -> dict:
+    """Median seconds of ``pairs`` checked and raw shipped-DAGDiff pairs on one object."""
+    from learning.dagdiff.generate import generate
+    from learning.generation.checked import DrakeCheck
+
+    check_seconds: list[float] = []
+    query = DrakeCheck.pairs
+
+    def timed_query(self, X_WG):
+        started = time.perf_counter()
+        try:
+            return query(self, X_WG)
+        finally:
+            check_seconds[-1] += time.perf_counter() - started
+
+    times: dict[str, list[float]] = {"raw": [], "checked": []}
+    DrakeCheck.pairs = timed_query
+    try:
+        for _ in range(repeats):
+            for method in ("raw", "checked"):
+                check_seconds.append(0.0)
+                started = time.perf_counter()
+                result = generate(None, object=object_name, n=pairs, raw=method == "raw")
+                times[method].append(time.perf_counter() - started)
+                if method == "checked":
+                    checked = result
+    finally:
+        DrakeCheck.pairs = query
+    check = checked.check
+    return {
+        "object": object_name,
+        "pairs_asked": pairs,
+        "raw_seconds": float(np.median(times["raw"])),
+        "checked_seconds": float(np.median(times["checked"])),
+        "check_query_seconds": float(np.median(check_seconds[1::2])),
+        "checked_pairs": len(checked.pairs),
+        "shortfall": checked.shortfall,
+        "sampled": check["counts"]["pairs"]["sampled"],
+        "passed": check["counts"]["pairs"]["passed"],
+        "factor": check["factor"],
+        "rounds": check["rounds"],
+        "raw_seconds_all": times["raw"],
+        "checked_seconds_all": times["checked"],
+        "repeats": repeats,
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", help="presets (default: small, + paper on CUDA)")
@@ -104,9 +160,25 @@ def main() -> None:
     parser.add_argument("--threads", type=int, help="torch CPU threads")
     parser.add_argument("--repeats", type=int, default=3, help="runs of each (medians)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument("--checked", action="store_true", help="time checked generation")
+    parser.add_argument("--objects", nargs="+", default=["bar"], help="--checked's objects")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.checked:
+        rows = [bench_checked(o, pairs=args.pairs, repeats=args.repeats) for o in args.objects]
+        for row in rows:
+            print(
+                f"{row['object']:8s} (medians of {args.repeats}) checked {row['checked_pairs']} "
+                f"of {row['pairs_asked']} pairs in {row['checked_seconds']:.2f} s (the check "
+                f"{row['check_query_seconds']:.2f} s; {row['sampled']} sampled, "
+                f"{row['passed']} passed, factor {row['factor']:.2f}, {row['rounds']} rounds); "
+                f"raw {row['pairs_asked']} pairs in {row['raw_seconds']:.2f} s"
+            )
+        if args.json:
+            with open(args.json, "w") as handle:
+                json.dump(rows, handle, indent=2)
+        return
     device = resolve_device(args.device)
     presets = args.presets or (["small", "paper"] if device.type == "cuda" else ["small"])
     where = torch.cuda.get_device_name(device) if device.type == "cuda" else "CPU"

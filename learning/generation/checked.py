@@ -34,8 +34,8 @@ START_FACTOR = 4.0
 
 Measured (``benchmarks/RESULTS.md``, "Checked generation"): the shipped CGDF's singles pass at
 about 28 % (the fit gate's 120 objects), so n pairs from 2 n singles' worth of draws need about
-3.6x; DAGDiff's pairs pass at 2.5-19 % (bucket, bar), so it usually needs a second round, which
-is sized from the first round's pass rate.
+3.6x; the shipped DAGDiff's pairs pass at 2.9 % (bucket) to 21.5 % (bar), so it needs a second
+round, sized from the first round's pass rate.
 """
 
 MAX_FACTOR = 16.0
