@@ -25,6 +25,7 @@ from learning.cgdf.generate import generate as generate_cgdf
 from learning.cgdf.sampler import sample_grasps
 from learning.dagdiff.generate import generate as generate_dagdiff
 from learning.dagdiff.sampler import sample_pairs
+from learning.diffusion.schedule import FINAL_PHASE
 from learning.generation.checked import next_round
 from learning.generation.objects import object_cloud
 from learning.generation.pairs import farthest_region_pairs
@@ -54,6 +55,32 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     assert meta["check"]["factor"] == meta["sampled"] / 6
     if meta["check"]["ranked_by"] == "energy":
         assert np.all(np.diff(result.energy) >= 0)
+
+
+def test_checked_dagdiff_pairs_are_ranked_by_a_trained_fc_head(monkeypatch):
+    # The shipped FC head predates today's head (loaded as untrained): mark the fresh head
+    # trained, sample without its guidance, and the kept pairs come highest logit first.
+    import learning.dagdiff.generate as dagdiff_generate
+
+    loaded = {}
+
+    def with_fc_head(*args, **kwargs):
+        generator = load_generator(*args, **kwargs)
+        generator.model.heads_trained[0] = True
+        loaded["model"] = generator.model
+        return generator
+
+    load_generator = dagdiff_generate.load_generator
+    monkeypatch.setattr(dagdiff_generate, "load_generator", with_fc_head)
+    result = generate_dagdiff(None, object="bar", n=6, seed=1, fc_guidance=False)
+    assert result.check["ranked_by"] == "fc_head" and len(result.pairs) == 6
+    model = loaded["model"]
+    with torch.no_grad():
+        context = model.encode(torch.as_tensor(result.cloud, dtype=torch.float32)[None])
+        X = torch.as_tensor(result.pairs, dtype=torch.float32)[None]
+        t = torch.full((1, 6), FINAL_PHASE)
+        logits = model.fc_logit(context, X, t)[0].numpy()
+    assert np.all(np.diff(logits) <= 1e-6)
 
 
 def test_checked_cgdf_singles_and_pairs_pass_the_evaluators_own_query(tmp_path):
