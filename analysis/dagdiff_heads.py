@@ -9,12 +9,16 @@ and a logistic regression on the geometric pair features alone (``pair_features`
 by the training objects' statistics; fitted on the training split's draw), all on the same
 pairs. AUC is pooled over the split's objects and per object.
 
-Guidance: ``--guidance-pairs`` data pairs per training object whose grasps the scene's exact
-query calls clear, moved by the sampler's refinement steps with the energy's weight set to 0
-(collision guidance only, noise-free at the final phase); reported: the displacement of each
-pair's grasps (the larger of its two arms, mm and degrees), and how many pairs the same query
-then finds colliding. Rows: the released potential (w_C logit p_free) and the new one
-(w_C log p_free), each with the shipped collision head and with each ``--collision`` run's.
+Guidance: ``--guidance-pairs`` data pairs per seed-0 training object that the scene's exact
+query calls clear, and as many pairs with one grasp perturbed into collision (the collision
+negatives' perturbation, kept where the query finds a collision), moved by the sampler's
+refinement steps with the energy's weight set to 0 (collision guidance alone, noise-free at the
+final phase). Reported: the displacement of each pair (its closing-region centres, the larger
+of its two arms, mm; rotation, degrees), how many clear pairs the same query then finds
+colliding and how many colliding ones clear. Rows: each collision head (the shipped one,
+trained on the released negatives, and each ``--collision`` run's) with each collision term
+(``POTENTIALS``: the released -logit p_free, -log p_free, the sampler's max(0, -logit p_free)).
+Beside them, each head's AUC on near-surface perturbations of the held-out objects' grasps.
 
     .venv/bin/python analysis/dagdiff_heads.py --data /work/exp/dd_heads/data \
         --fc runs/fc/checkpoint.pt --collision runs/collision/checkpoint.pt \
@@ -33,7 +37,10 @@ import torch
 
 from drake_grasp.evaluation.statistics import roc_auc
 from learning.dagdiff.model import PAIR_FEATURES, pair_features
+from learning.dagdiff.sampler import guidance_schedule, guided_gradient
+from learning.dagdiff.spec import compute_collision_samples, perturbed_grasps
 from learning.data.pairs import PairDataset
+from learning.diffusion.langevin import energy_gradient, run_langevin
 from learning.diffusion.schedule import FINAL_PHASE
 from learning.networks.heads import mlp_head
 from learning.registry import CHECKPOINTS
@@ -183,10 +190,186 @@ def print_fc(section: dict) -> None:
         print(f"{split}: {count['pairs']} pairs, {count['passing']} passing, {count['objects']}")
 
 
+POTENTIALS = {
+    "released: -w_C logit p_free": lambda logit: -logit,
+    "-w_C log p_free": lambda logit: -torch.nn.functional.logsigmoid(logit),
+    "sampler: w_C max(0, -logit p_free)": None,  # DAGDiff.potential's, through the sampler
+}
+
+
+def collision_guidance_only(model, context, X: torch.Tensor, config, potential: str):
+    """(M, 2, 4, 4) pairs after the sampler's refinement steps with w_E = 0 (collision
+    guidance alone, noise-free at the final phase), the collision term one of ``POTENTIALS``
+    (applied to each grasp's logit, summed over the pair)."""
+    k = config.diffusion.translation_scale
+    steps = guidance_schedule(config.sampler, config.diffusion)[-config.sampler.refine_steps :]
+    steps = [dataclasses.replace(s, energy_weight=0.0) for s in steps]
+    term = POTENTIALS[potential]
+
+    def gradient(X: torch.Tensor, step) -> torch.Tensor:
+        if term is None:
+            return guided_gradient(model, context, X, step, k)
+
+        def value(pairs: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+            B = len(pairs)
+            arms = torch.arange(2).repeat(B)
+            grasps, t = pairs.reshape(1, 2 * B, 4, 4), times.repeat_interleave(2)[None]
+            logit = model.collision_logit(context, grasps, t, arms).reshape(B, 2)
+            return step.collision_weight * term(logit).sum(-1)
+
+        t = torch.full((len(X),), step.phase, dtype=X.dtype)
+        return energy_gradient(value, X, t, k)[1]
+
+    return run_langevin(X, steps, gradient, translation_scale=k, generator=torch.Generator())
+
+
+def colliding(scene, X_WG: np.ndarray) -> np.ndarray:
+    """(M,) whether the scene's exact query finds either gripper in the object or the two
+    grippers in each other."""
+    c = scene.contacts(X_WG)
+    return c.object_collision.any(1) | c.gripper_collision
+
+
+def displacement(X: np.ndarray, Y: np.ndarray, centre_G: np.ndarray):
+    """(mm of the closing-region centre, degrees) per pair, the larger of its two arms."""
+    c = np.einsum("kaij,aj->kai", X[..., :3, :3], centre_G) + X[..., :3, 3]
+    c2 = np.einsum("kaij,aj->kai", Y[..., :3, :3], centre_G) + Y[..., :3, 3]
+    R = np.einsum("kaji,kajl->kail", X[..., :3, :3], Y[..., :3, :3])
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1, 1)
+    return 1000 * np.linalg.norm(c2 - c, axis=-1).max(1), np.degrees(np.arccos(cos)).max(1)
+
+
+def guidance_starts(data, config, pairs: int, seed: int):
+    """Per seed-0 training object: (name, scene, cloud, clear data pairs, colliding pairs).
+
+    Clear: data pairs the scene's exact query finds clear of the object and of each other.
+    Colliding: other clear data pairs with one arm (alternating) perturbed as the collision
+    negatives are (``perturbed_grasps``, the config's ranges), kept where the query finds a
+    collision.
+    """
+    from drake_grasp import load_gripper
+    from drake_grasp.evaluation.sources import load_source
+    from drake_grasp.scene import GraspScene
+
+    train = PairDataset(data, config.data, split="train", seed=seed)
+    starts = []
+    for index, obj in enumerate(o for o in train.objects if o.object_seed == 0):
+        scene = GraspScene(load_source(obj.path).obj, grippers=obj.gripper_names)
+        rng = np.random.default_rng([seed, index])
+        tried = obj.pairs[rng.choice(len(obj.pairs), 8 * pairs, replace=False)]
+        clear = tried[~colliding(scene, tried)]
+        cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
+        hit = clear[pairs:].copy()
+        for arm in (0, 1):
+            centre = load_gripper(obj.gripper_names[arm]).closing_region_center_G
+            rows = np.arange(arm, len(hit), 2)
+            hit[rows, arm] = perturbed_grasps(hit[rows, arm], config.collision, rng, centre)
+        hit = hit[colliding(scene, hit)][:pairs]
+        starts.append((obj.name, scene, cloud, clear[:pairs], hit))
+    return starts
+
+
+def guidance_rows(model, config, starts, potential: str, centre_G: np.ndarray) -> dict:
+    """Displacement and collisions after collision guidance alone, from clear and from
+    colliding starts."""
+    row = {}
+    for kind, index in (("clear", 3), ("colliding", 4)):
+        moved_mm, turned, hits = [], [], 0
+        for start in starts:
+            scene, cloud, X = start[1], start[2], start[index]
+            with torch.no_grad():
+                context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
+            X_t = torch.as_tensor(X, dtype=torch.float32)
+            Y = collision_guidance_only(model, context, X_t, config, potential).double().numpy()
+            mm, degrees = displacement(X, Y, centre_G)
+            moved_mm.append(mm)
+            turned.append(degrees)
+            hits += int(colliding(scene, Y).sum())
+        mm, degrees = np.concatenate(moved_mm), np.concatenate(turned)
+        row[kind] = {
+            "pairs": int(len(mm)),
+            "max_mm": float(mm.max()),
+            "median_mm": float(np.median(mm)),
+            "max_deg": float(degrees.max()),
+            "median_deg": float(np.median(degrees)),
+            "over_5mm": int((mm > 5).sum()),
+            "colliding_after": hits,
+        }
+    return row
+
+
+def guidance_section(data, collision_ckpts: list[Path], pairs: int, seed: int) -> dict:
+    """Collision guidance alone on clear and on colliding pairs of the seed-0 training
+    objects, and the collision heads' AUC on near-surface perturbations of the held-out
+    objects' grasps (``compute_collision_samples``)."""
+    shipped, config, _ = load_checkpoint(SHIPPED, learner="dagdiff")
+    models = {"shipped (released negatives)": shipped}
+    for path in collision_ckpts:
+        model, _, state = load_checkpoint(path, learner="dagdiff")
+        minutes = state["train_seconds"] / 60
+        models[f"{path.parent.name} ({state['step']} steps, {minutes:.1f} min)"] = model
+    centre_G = shipped.grasp_centre_G.double().numpy()
+    starts = guidance_starts(data, config, pairs, seed)
+    rows = [
+        {"head": name, "potential": potential}
+        | guidance_rows(model, config, starts, potential, centre_G)
+        for name, model in models.items()
+        for potential in POTENTIALS
+    ]
+    held_out = PairDataset(data, config.data, split="held_out", seed=seed)
+    heads = {name: [] for name in models}
+    labels = []
+    for index, obj in enumerate(held_out.objects):
+        rng = np.random.default_rng([seed, index])
+        samples = compute_collision_samples(obj, config.collision, rng)
+        cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
+        labels.append(samples.free)
+        X = torch.as_tensor(samples.grasps, dtype=torch.float32)[None]
+        t = torch.full(X.shape[:2], FINAL_PHASE)
+        arms = torch.as_tensor(samples.arms)
+        for name, model in models.items():
+            with torch.no_grad():
+                context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
+                heads[name].append(model.collision_logit(context, X, t, arms)[0].numpy())
+    labels = np.concatenate(labels)
+    return {
+        "starts": {s[0]: [len(s[3]), len(s[4])] for s in starts},
+        "negatives": dataclasses.asdict(config.collision),
+        "rows": rows,
+        "held_out_collision_auc": {
+            name: roc_auc(np.concatenate(v), labels) for name, v in heads.items()
+        },
+        "held_out_samples": {"count": int(len(labels)), "clear": int(labels.sum())},
+    }
+
+
+def print_guidance(section: dict) -> None:
+    print(
+        "| collision head | potential | clear starts: max mm | median mm | max deg | "
+        "moved > 5 mm | into collision | colliding starts: cleared | median mm |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for row in section["rows"]:
+        c, h = row["clear"], row["colliding"]
+        print(
+            f"| {row['head']} | {row['potential']} | {c['max_mm']:.1f} | {c['median_mm']:.2f} | "
+            f"{c['max_deg']:.1f} | {c['over_5mm']}/{c['pairs']} | "
+            f"{c['colliding_after']}/{c['pairs']} | "
+            f"{h['pairs'] - h['colliding_after']}/{h['pairs']} | {h['median_mm']:.1f} |"
+        )
+    print(f"(clear, colliding) start pairs per object: {section['starts']}")
+    count = section["held_out_samples"]
+    print(f"held-out near-surface samples: {count['count']} ({count['clear']} clear)")
+    for name, value in section["held_out_collision_auc"].items():
+        print(f"collision AUC, held out, {name}: {value:.3f}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True, type=Path)
     parser.add_argument("--fc", nargs="*", default=[], type=Path, help="FC head checkpoints")
+    parser.add_argument("--collision", nargs="*", default=[], type=Path, help="collision heads")
+    parser.add_argument("--guidance-pairs", type=int, default=16, help="pairs per object")
     parser.add_argument("--pairs", type=int, default=1000, help="pairs per object (FC)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, required=True)
@@ -195,6 +378,10 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     results = {"fc": fc_section(args.data, args.fc, args.pairs, args.seed)}
     print_fc(results["fc"])
+    results["guidance"] = guidance_section(
+        args.data, args.collision, args.guidance_pairs, args.seed
+    )
+    print_guidance(results["guidance"])
     (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     return 0
 

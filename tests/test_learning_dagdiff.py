@@ -39,7 +39,7 @@ from learning.dagdiff.spec import (
     perturbed_grasps,
     step_losses,
 )
-from learning.diffusion.langevin import run_langevin
+from learning.diffusion.langevin import energy_gradient, run_langevin
 from learning.diffusion.se3 import coordinates_to_pairs, pairs_to_coordinates, poses_to_coordinates
 from learning.training.checkpoints import read_checkpoint
 from learning.training.loop import load_checkpoint
@@ -120,10 +120,11 @@ def test_the_guidance_potential_is_the_heads_weighted_sum(model_and_context):
     X = torch.as_tensor(random_pairs(4, 7))[None]
     t = torch.full((1, 4), 0.5, dtype=torch.float64)
     weights = {"energy_weight": 0.5, "fc_weight": 0.25, "collision_weight": 2.0}
+    arms = torch.arange(2).repeat(4)
+    collision = model.collision_logit(context, X.reshape(1, 8, 4, 4), t.repeat(1, 2), arms)
+    colliding = torch.relu(-collision).reshape(1, 4, 2).sum(-1)
     expected = (
-        0.5 * model.energy(context, X, t)
-        - 0.25 * model.fc_logit(context, X, t)
-        - 2.0 * model.pair_collision_logit(context, X, t)
+        0.5 * model.energy(context, X, t) - 0.25 * model.fc_logit(context, X, t) + 2.0 * colliding
     )
     torch.testing.assert_close(model.potential(context, X, t, **weights), expected)
 
@@ -189,41 +190,59 @@ def test_collision_term_is_off_before_refinement_and_on_in_it(model_and_context)
     assert torch.equal(before[0], after[0]) and not torch.allclose(before[1], after[1])
 
 
-def test_one_refinement_step_raises_p_collision_free(model_and_context):
+def test_one_refinement_step_raises_p_collision_free_of_the_grasps_called_colliding(
+    model_and_context,
+):
     model, context, config, _ = model_and_context
     first = guidance_schedule(config.sampler, config.diffusion)[-config.sampler.refine_steps]
     assert first.energy_weight == 0 and first.collision_weight > 0
     X = torch.as_tensor(random_pairs(8, 5))
-    moved = guided_step(model, context, X, first, translation_scale=8.0)
     t = torch.full((1, 16), first.phase, dtype=torch.float64)
     arms = torch.arange(2).repeat(8)
 
     def p_free(pairs):
-        return torch.sigmoid(model.collision_logit(context, pairs.reshape(1, 16, 4, 4), t, arms))
+        logit = model.collision_logit(context, pairs.reshape(1, 16, 4, 4), t, arms)
+        return torch.sigmoid(logit)[0].detach()
 
-    assert (p_free(moved) > p_free(X)).all()  # each grasp's own p(collision-free)
+    bias = model.collision_head[-1].bias
+    saved = bias.detach().clone()
+    try:
+        with torch.no_grad():
+            # Centre the head's logits on these grasps: about half are called colliding.
+            bias -= torch.logit(p_free(X)).median() + 1e-6
+        before = p_free(X)
+        moved = guided_step(model, context, X, first, translation_scale=8.0)
+        after = p_free(moved)
+        shift = (moved[..., :3, 3] - X[..., :3, 3]).norm(dim=-1).reshape(-1)
+    finally:
+        with torch.no_grad():
+            bias.copy_(saved)
+    colliding = before < 0.5
+    assert colliding.any() and (~colliding).any()
+    assert (after[colliding] > before[colliding]).all()  # each grasp's own p(collision-free)
+    # A grasp the head calls clear is not moved (its pair partner may be).
+    assert (shift[~colliding] == 0).all()
 
 
-def test_collision_negatives_are_the_released_perturbations():
+def test_collision_negatives_are_small_moves_about_the_closing_centre():
     config = preset_config("tiny").collision
-    X = random_pairs(200, 6)[:, 0]
-    out = perturbed_grasps(X, config, np.random.default_rng(0))
+    X = random_pairs(400, 6)[:, 0]
+    centre_G = np.array([0.0, 0.0, 0.1])
+    out = perturbed_grasps(X, config, np.random.default_rng(0), centre_G)
     R, R2 = X[:, :3, :3], out[:, :3, :3]
     np.testing.assert_allclose(
         np.einsum("nij,nik->njk", R2, R2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
     )
-    # R2 = R Rz(a) Ry(b): y_G' = R Rz(a) e_y stays normal to z_G, at angle |a| <= pi/6 to y_G.
-    y, y2, z = R[:, :, 1], R2[:, :, 1], R[:, :, 2]
-    np.testing.assert_allclose(np.einsum("ni,ni->n", y2, z), 0, atol=1e-12)
-    cos_a = np.einsum("ni,ni->n", y, y2)
-    assert (cos_a >= np.cos(np.pi / 6) - 1e-12).all() and cos_a.min() < np.cos(np.pi / 8)
-    # z_G' = R Rz(a) (sin b, 0, cos b): cos b spans (-1, 1) for b in +-pi.
-    cos_b = np.einsum("ni,ni->n", z, R2[:, :, 2])
-    assert cos_b.min() < -0.9 and cos_b.max() > 0.9
-    shift = out[:, :3, 3] - X[:, :3, 3]
-    along = np.einsum("ni,ni->n", shift, y2)
-    np.testing.assert_allclose(shift, along[:, None] * y2, atol=1e-12)
-    assert (along >= 0).all() and (along <= 0.02).all() and along.max() > 0.015
+    angle = Rotation.from_matrix(np.einsum("nji,njk->nik", R, R2)).magnitude()
+    assert angle.max() <= config.max_rotation + 1e-9 and angle.max() > 0.9 * config.max_rotation
+    # The closing-region centre moves by the shift alone, d in G within its box: +-x, +-y along
+    # the closing axis and sideways, 0..z along the approach (towards the object).
+    c, c2 = R @ centre_G + X[:, :3, 3], R2 @ centre_G + out[:, :3, 3]
+    d_G = np.einsum("nji,nj->ni", R, c2 - c)
+    high = np.array(config.max_shift)
+    low = high * [-1, -1, 0]
+    assert (d_G >= low - 1e-12).all() and (d_G <= high + 1e-12).all()
+    assert (d_G.min(0) < low + 0.1 * high).all() and (d_G.max(0) > 0.9 * high).all()
 
 
 def test_collision_samples_are_drakes_labels_cached_once(data, monkeypatch):
@@ -231,6 +250,10 @@ def test_collision_samples_are_drakes_labels_cached_once(data, monkeypatch):
     dataset = make_dataset(data, config, split="all")
     obj, samples = dataset.objects[0], dataset.collision[0]
     assert samples.free.any() and (~samples.free).any() and set(samples.arms) == {0, 1}
+    # Every data set grasp is clear; the negatives are all perturbed copies.
+    data_grasps = np.concatenate([obj.pairs[:, 0], obj.pairs[:, 1]]).reshape(-1, 16).round(9)
+    is_data = (samples.grasps.reshape(-1, 1, 16).round(9) == data_grasps[None]).all(-1).any(1)
+    assert is_data.any() and samples.free[is_data].all() and (~is_data).sum() == 2 * 12
     # An independent query of Drake's scene agrees with every stored label.
     scene = GraspScene(dg.load_object("bar", seed=obj.object_seed), grippers=obj.gripper_names)
     for arm in (0, 1):
@@ -543,3 +566,60 @@ def test_passing_only_denoising_ignores_the_failing_pairs(data):
         random_pairs(int((~passing).sum()), 9), dtype=torch.float32
     )
     assert denoising(moved, released) != denoising(all_pairs, released)
+
+
+def collision_guidance_only(model, context, X, config, potential=None):
+    """The pairs after the sampler's refinement steps with w_E = 0; ``potential``: (pairs,
+    times, step) -> (M,) replaces the model's (the released logit)."""
+    k = config.diffusion.translation_scale
+    steps = guidance_schedule(config.sampler, config.diffusion)[-config.sampler.refine_steps :]
+    steps = [dataclasses.replace(s, energy_weight=0.0) for s in steps]
+
+    def gradient(X, step):
+        if potential is None:
+            return guided_gradient(model, context, X, step, k)
+        t = torch.full((len(X),), step.phase, dtype=X.dtype)
+        return energy_gradient(lambda p, times: potential(p, times, step), X, t, k)[1]
+
+    return run_langevin(X, steps, gradient, translation_scale=k, generator=torch.Generator())
+
+
+def test_collision_guidance_leaves_a_pair_the_head_calls_clear_in_place(model_and_context):
+    """A head that calls both grasps clear (every logit >= +12) with a steep gradient: the
+    released logit potential moves the pair by centimetres, the sampler's not at all; a head
+    that calls them colliding (every logit <= -12) moves them either way."""
+    model, context, config, _ = model_and_context
+    X = torch.as_tensor(random_pairs(8, 11))
+    last = model.collision_head[-1]
+    saved = last.weight.clone(), last.bias.clone()
+    with torch.no_grad():
+        t = torch.full((1, 8), 1e-3, dtype=X.dtype)
+        hidden = model.collision_head[:-1](
+            model.pair_descriptor(context, X[None], t).unflatten(-1, (2, -1))
+        )
+
+    def released(pairs, times, step):
+        logit = model.pair_collision_logit(context, pairs[None], times[None])[0]
+        return -step.collision_weight * logit
+
+    def moved_mm(Y):
+        return 1000 * (Y[..., :3, 3] - X[..., :3, 3]).norm(dim=-1).max().item()
+
+    moves = {}
+    try:
+        with torch.no_grad():
+            last.weight.mul_(1000.0)
+        for sure in ("clear", "colliding"):
+            with torch.no_grad():
+                slope = hidden @ last.weight.T
+                last.bias.copy_(12 - slope.min() if sure == "clear" else -12 - slope.max())
+            moves[sure] = [
+                moved_mm(collision_guidance_only(model, context, X, config, potential))
+                for potential in (None, released)
+            ]
+    finally:
+        with torch.no_grad():
+            last.weight.copy_(saved[0])
+            last.bias.copy_(saved[1])
+    assert moves["clear"][0] == 0 and moves["clear"][1] > 20
+    assert moves["colliding"][0] > 20 and moves["colliding"][1] > 20

@@ -90,21 +90,29 @@ class DAGDiffSamplerConfig:
 
 @dataclass
 class CollisionNegativesConfig:
-    """Collision-head training data: data set grasps and perturbed ones, labelled by Drake.
+    """Collision-head training data: data set grasps and small perturbations of them, labelled
+    by Drake.
+
+    The released negatives (Rz U(+-pi/6), Ry U(+-pi), 0-2 cm along y_G) are mostly large
+    rotations, far from the near-surface shifts that decide a refined grasp: the head trained on
+    them moved collision-free data pairs by 19.5 mm and put 14 of 64 into collision (issue 25).
 
     Attributes:
-        perturbations: perturbed copies tried per object and arm (those that collide are the
-            negatives; computed once and cached beside the data set).
-        max_rotation_z: rad, the rotation about z_G is U(-this, this) (released pi/6).
-        max_rotation_y: rad, then about y_G, U(-this, this) (released pi).
-        max_shift_y: m, then the origin moves U(0, this) along y_G (released 0.02).
+        perturbations: perturbed copies tried per object and arm (computed once and cached
+            beside the data set); each is a positive or a negative as Drake's query finds it.
+        max_shift: m, (x, y, z) in G: each copy moves U(-x, x) along its closing axis x_G,
+            U(-y, y) along y_G and U(0, z) along its approach z_G, towards the object. The
+            defaults straddle the boundary of the data set's grasps: an open finger meets the
+            object 2-4 cm along x_G, the palm within 2 cm along z_G (1 cm: 33 %, 2 cm: 56 % of
+            the bucket's and the crate's grasps), 1 cm in a uniform direction only 6-10 %.
+        max_rotation: rad, and turns by U(0, this) about a uniform axis through its closing-region
+            centre (a few degrees: the fingertips move by millimetres).
         grasps_per_object: grasps per object and step, half positives and half negatives.
     """
 
     perturbations: int = 400
-    max_rotation_z: float = math.pi / 6
-    max_rotation_y: float = math.pi
-    max_shift_y: float = 0.02
+    max_shift: tuple[float, float, float] = (0.04, 0.02, 0.02)
+    max_rotation: float = math.radians(5.0)
     grasps_per_object: int = 64
 
 
@@ -240,6 +248,21 @@ def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConf
 
 
 # The learner's preset_config, config_from_dict and load_config, each config checked.
-preset_config, config_from_dict, load_config = config_functions(
+preset_config, _config_from_dict, load_config = config_functions(
     DAGDiffConfig, PRESETS, kind="DAGDiff", check=check_config
 )
+
+# Fields that older checkpoints' configs hold and this code no longer has (the released
+# collision negatives' ranges, replaced by max_shift and max_rotation).
+RETIRED_FIELDS = {"collision": ("max_rotation_z", "max_rotation_y", "max_shift_y")}
+
+
+def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
+    """A config from a mapping (``config_functions``'s), a checkpoint's stored config included:
+    the ``RETIRED_FIELDS`` of an older one are dropped (a YAML file through ``load_config``
+    still refuses them as unknown)."""
+    values = dict(values)
+    for section, names in RETIRED_FIELDS.items():
+        if isinstance(values.get(section), dict):
+            values[section] = {k: v for k, v in values[section].items() if k not in names}
+    return _config_from_dict(values, where=where)

@@ -340,27 +340,32 @@ class DAGDiff(CGDF):
         fc_weight: float,
         collision_weight: float,
     ) -> torch.Tensor:
-        """(B, K) w_E E - w_FC logit(p_fc) - w_C logit(p_free) of (B, K, 2, 4, 4) pairs at
-        times (B, K); logit(p_free) is ``pair_collision_logit``'s sum over the two grasps.
+        """(B, K) w_E E - w_FC logit(p_fc) + w_C sum max(0, -logit(p_free)) of (B, K, 2, 4, 4)
+        pairs at times (B, K), the last sum over the pair's two grasps.
 
-        One descriptor evaluation serves all terms where t <= ``FC_MAX_T`` (the pair's is its
-        grasps' side by side); above it the FC head reads its own at ``FC_MAX_T``.
+        The collision term pushes a grasp only while the head calls it colliding (p_free < 1/2)
+        and stops where the head calls it clear. The released term, -w_C logit(p_free), pushes
+        every grasp, clear ones too: on clear data pairs it moved them by a median 21 mm and put
+        10 of 64 into collision (``analysis/dagdiff_heads``); log p_free, whose gradient fades
+        as the head grows sure, still moved them by a median 5-12 mm. One descriptor evaluation
+        serves all terms where t <= ``FC_MAX_T`` (the pair's is its grasps' side by side);
+        above it the FC head reads its own at ``FC_MAX_T``.
         """
         descriptor = self.pair_descriptor(context, X_WG, t)
         value = torch.zeros(descriptor.shape[:2], dtype=descriptor.dtype, device=descriptor.device)
         if energy_weight:
             value = value + energy_weight * self.energy_head(descriptor)[..., 0]
         if fc_weight:
+            fc_t = t.clamp(max=FC_MAX_T)
             fc_descriptor = (
-                descriptor
-                if bool((t <= FC_MAX_T).all())
-                else self.pair_descriptor(context, X_WG, t.clamp(max=FC_MAX_T))
+                descriptor if torch.equal(fc_t, t) else self.pair_descriptor(context, X_WG, fc_t)
             )
             features = pair_features(context, X_WG, self.grasp_centre_G)
             value = value - fc_weight * self.fc_head(fc_descriptor, features)[..., 0]
         if collision_weight:
             grasps = descriptor.unflatten(-1, (2, -1))
-            value = value - collision_weight * self.collision_head(grasps)[..., 0].sum(-1)
+            colliding = torch.relu(-self.collision_head(grasps)[..., 0])
+            value = value + collision_weight * colliding.sum(-1)
         return value
 
     def backbone_parameters(self):

@@ -3,12 +3,15 @@
 A pair is diffused in the 12-d coordinates x = [k p_left, w_left, k p_right, w_right]
 (``learning.diffusion.se3``; one noise level for both grasps). Every step moves x by
 
-    delta = -step g + noise eps,   g = w_E dE/dx - w_FC dlogit(p_fc)/dx - w_C dlogit(p_free)/dx
+    delta = -step g + noise eps,   g = w_E dE/dx - w_FC dlogit(p_fc)/dx + w_C dC/dx
 
 (translations added, rotations composed on the left, as CGDF's ``langevin_update``), where
-logit(p_free) of a pair is the sum of its two grasps' collision-head logits. The schedule is the
-released code's (``paper``: T = 200 annealing steps of 1 inner step, T_fit = 25, then S = 100
-refinement steps), not the thesis text's 250 steps with the last 50 for collision:
+C = sum over the pair's two grasps of max(0, -logit(p_free)): a grasp moves while the collision
+head calls it colliding and stays where the head calls it clear. The released code's
+-logit(p_free) pushed every grasp, clear ones too (``DAGDiff.potential``). The FC head reads
+each pair at min(phase, 1e-3), the noise level it was trained at (``FC_MAX_T``). The schedule
+is the released code's (``paper``: T = 200 annealing steps of 1 inner step, T_fit = 25, then
+S = 100 refinement steps), not the thesis text's 250 steps with the last 50 for collision:
 
 * annealing step i of T: phase = (T - i) / T + 1e-3, c = base_step std(phase)^2 / std(1e-3)^2,
   step = c / 2, noise = sqrt(c) / 2, w_E = 1, w_FC = phase^2, w_C = 0;

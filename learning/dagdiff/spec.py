@@ -17,12 +17,14 @@ feature net in eval mode, no gradient through them):
 * ``fc``: the FC BCE alone (the "FC head trained afterwards" ablation, or a new FC head on an
   older backbone);
 * ``collision``: BCE of the collision head at the final phase on single grasps of each arm,
-  half positives (the data set's grasps, collision-free by Drake's query) and half negatives
-  (the data set's grasps perturbed as the released code does, Rz(U(+-pi/6)) Ry(U(+-pi)) in G,
-  then the origin moved U(0, 0.02) m along the perturbed y_G, kept where Drake's scene says the
-  gripper hits the object). The labels come from ``drake_grasp.scene.GraspScene.single_contacts``
-  (each arm with its own gripper), once per object, cached beside the data set like
-  ``learning.data.objects``'s SDF cache (atomic .npz keyed by the file's bytes and the settings).
+  half positives and half negatives: the data set's grasps that are clear, and copies of them
+  turned by up to ``max_rotation`` (5 degrees) about their closing-region centre and moved by up
+  to ``max_shift`` (4 cm along the closing axis, 2 cm sideways, 2 cm along the approach towards
+  the object), each labelled clear or colliding by Drake's query (the released
+  negatives were large rotations: ``CollisionNegativesConfig``). The labels come from
+  ``drake_grasp.scene.GraspScene.single_contacts`` (each arm with its own gripper), once per
+  object, cached beside the data set like ``learning.data.objects``'s SDF cache (atomic .npz
+  keyed by the file's bytes and the settings).
 
 Every draw of step k, slot j comes from ``np.random.default_rng([seed, k, j])``. One noise
 schedule serves training and sampling (``DiffusionConfig.sigma`` = 0.5): the released DAGDiff
@@ -61,7 +63,7 @@ from learning.diffusion.se3 import coordinates_to_poses, poses_to_coordinates
 from learning.registry import CHECKPOINTS, LearnerSpec
 from learning.training.checkpoints import find_checkpoint
 
-COLLISION_CACHE_VERSION = 1
+COLLISION_CACHE_VERSION = 2
 LOSS_NAMES = ("total", "denoising", "SDF", "FC BCE", "collision BCE")
 
 
@@ -80,20 +82,26 @@ class CollisionSamples:
 
 
 def perturbed_grasps(
-    X_WG: np.ndarray, config: CollisionNegativesConfig, rng: np.random.Generator
+    X_WG: np.ndarray,
+    config: CollisionNegativesConfig,
+    rng: np.random.Generator,
+    centre_G: np.ndarray,
 ) -> np.ndarray:
-    """(M, 4, 4) poses X_WG Rz(a) Ry(b), a ~ U(+-max_rotation_z), b ~ U(+-max_rotation_y), then
-    moved U(0, max_shift_y) m along their y_G (the released code's negatives)."""
+    """(M, 4, 4) copies of X_WG turned by U(0, max_rotation) rad about a uniform axis through
+    ``centre_G`` (3,) (m, in G: the gripper's closing-region centre) and moved by d in G,
+    d = (U(-x, x), U(-y, y), U(0, z)) for ``max_shift`` (x, y, z) m: X_WG [R_GP, c - R_GP c + d]."""
     from scipy.spatial.transform import Rotation
 
     m = len(X_WG)
-    a = rng.uniform(-config.max_rotation_z, config.max_rotation_z, m)
-    b = rng.uniform(-config.max_rotation_y, config.max_rotation_y, m)
-    R_GP = Rotation.from_euler("ZY", np.stack([a, b], 1)).as_matrix()  # intrinsic: Rz then Ry
-    out = np.array(X_WG, float, copy=True)
-    out[:, :3, :3] = X_WG[:, :3, :3] @ R_GP
-    out[:, :3, 3] += rng.uniform(0, config.max_shift_y, m)[:, None] * out[:, :3, 1]
-    return out
+    axis = rng.standard_normal((m, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    R_GP = Rotation.from_rotvec(axis * rng.uniform(0, config.max_rotation, m)[:, None])
+    x, y, z = config.max_shift
+    d = rng.uniform([-x, -y, 0.0], [x, y, z], (m, 3))
+    X_GP = np.tile(np.eye(4), (m, 1, 1))
+    X_GP[:, :3, :3] = R_GP.as_matrix()
+    X_GP[:, :3, 3] = centre_G - R_GP.apply(centre_G) + d
+    return np.asarray(X_WG, float) @ X_GP
 
 
 def _unique(X: np.ndarray) -> np.ndarray:
@@ -104,7 +112,9 @@ def _unique(X: np.ndarray) -> np.ndarray:
 def compute_collision_samples(
     obj: PairObjectData, config: CollisionNegativesConfig, rng: np.random.Generator, scene=None
 ) -> CollisionSamples:
-    """Positives and negatives of one object, labelled by Drake's collision query.
+    """Positives and negatives of one object, labelled by Drake's collision query: the data
+    set's grasps that are clear, and every perturbed copy (``perturbed_grasps``) as the query
+    finds it.
 
     ``scene``: a ``GraspScene`` of the object and the pair's grippers (None: built here).
     """
@@ -116,16 +126,17 @@ def compute_collision_samples(
     grasps, arms, free = [], [], []
     for arm in (0, 1):
         base = _unique(obj.pairs[:, arm])
+        centre = drake_grasp.load_gripper(obj.gripper_names[arm]).closing_region_center_G
         tried = perturbed_grasps(
-            base[rng.integers(0, len(base), config.perturbations)], config, rng
+            base[rng.integers(0, len(base), config.perturbations)], config, rng, centre
         )
-        for X, keep_free in ((base, True), (tried, False)):
-            hit = scene.single_contacts(X, arm=arm).object_collision[:, arm]
-            # Data set grasps are positives where clear; perturbed ones negatives where they hit.
-            keep = ~hit if keep_free else hit
+        for X, is_data in ((base, True), (tried, False)):
+            clear = ~scene.single_contacts(X, arm=arm).object_collision[:, arm]
+            # A data set grasp that hits (none should) is left out, not made a negative.
+            keep = clear if is_data else np.ones(len(X), bool)
             grasps.append(X[keep])
             arms.append(np.full(int(keep.sum()), arm, np.int64))
-            free.append(np.full(int(keep.sum()), keep_free))
+            free.append(clear[keep])
     return CollisionSamples(np.concatenate(grasps), np.concatenate(arms), np.concatenate(free))
 
 
@@ -136,12 +147,7 @@ def load_collision_samples(obj: PairObjectData, config: CollisionNegativesConfig
         "version": COLLISION_CACHE_VERSION,
         "file": file_digest(obj.path),
         "grippers": list(obj.gripper_names),
-        "negatives": [
-            config.perturbations,
-            config.max_rotation_z,
-            config.max_rotation_y,
-            config.max_shift_y,
-        ],
+        "negatives": [config.perturbations, list(config.max_shift), config.max_rotation],
     }
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     cache = obj.path.parent / CACHE_FOLDER / f"{obj.path.stem}.collision.{key}.npz"
@@ -309,7 +315,8 @@ def trainable_parameters(model: DAGDiff, config: DAGDiffConfig):
 
 
 def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
-    """Marks the head this run trains; a head stage first loads its backbone checkpoint.
+    """Marks the head this run trains; a head stage first loads its backbone checkpoint (all
+    but its own head, which it trains from its initialisation).
 
     Raises:
         FileNotFoundError: no backbone file. ValueError: a backbone of another learner, other
@@ -340,7 +347,11 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
                 f"--backbone {str(path)!r} was trained for grippers {state['grippers']}, "
                 "not this data set's; use a data set of the same gripper pair"
             )
-        model.load_state_dict(state["model"])
+        # The stage's head starts from its initialisation, whatever the backbone's run left in it.
+        head = "fc_head." if config.stage == "fc" else "collision_head."
+        fresh = {k: v for k, v in model.state_dict().items() if k.startswith(head)}
+        kept = {k: v for k, v in state["model"].items() if not k.startswith(head)}
+        model.load_state_dict(kept | fresh)
     with torch.no_grad():
         if config.stage == "backbone":
             model.heads_trained[0] = config.trains_fc_jointly
