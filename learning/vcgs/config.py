@@ -67,7 +67,8 @@ class VCGSTrainConfig:
     Attributes:
         lr: Adam learning rate. objects_per_batch: objects per step (each with
             ``data.grasps_per_object`` target grasps).
-        checkpoint_minutes, checkpoint_steps, grad_clip: as CGDF's.
+        checkpoint_minutes, checkpoint_steps, grad_clip, lr_decay_steps, lr_final_fraction,
+            ema_decay: as CGDF's (``TrainConfig``).
         kl_weight: loss = control-point L1 + kl_weight KL + evaluator_weight BCE.
         evaluator_weight: of the evaluator's binary cross-entropy (its own parameters: the
             weight only scales its learning rate).
@@ -81,6 +82,9 @@ class VCGSTrainConfig:
     checkpoint_minutes: float = 5.0
     checkpoint_steps: int = 0
     grad_clip: float = 0.0
+    lr_decay_steps: int = 0
+    lr_final_fraction: float = 0.1
+    ema_decay: float = 0.0
     kl_weight: float = 0.01
     evaluator_weight: float = 1.0
     unconstrained_fraction: float = 0.3
