@@ -190,10 +190,11 @@ def print_fc(section: dict) -> None:
         print(f"{split}: {count['pairs']} pairs, {count['passing']} passing, {count['objects']}")
 
 
+# The sampler's two (``sampler.collision_term``, through ``guided_gradient``) and one tried.
 POTENTIALS = {
-    "released: -w_C logit p_free": lambda logit: -logit,
+    "released: -w_C logit p_free": "logit",
     "-w_C log p_free": lambda logit: -torch.nn.functional.logsigmoid(logit),
-    "sampler: w_C max(0, -logit p_free)": None,  # DAGDiff.potential's, through the sampler
+    "new: w_C max(0, -logit p_free)": "hinge",
 }
 
 
@@ -207,8 +208,8 @@ def collision_guidance_only(model, context, X: torch.Tensor, config, potential: 
     term = POTENTIALS[potential]
 
     def gradient(X: torch.Tensor, step) -> torch.Tensor:
-        if term is None:
-            return guided_gradient(model, context, X, step, k)
+        if isinstance(term, str):
+            return guided_gradient(model, context, X, step, k, term)
 
         def value(pairs: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
             B = len(pairs)

@@ -503,6 +503,9 @@ def test_an_older_checkpoint_loads_with_its_fc_head_marked_untrained(tmp_path):
     model, config, state = load_checkpoint(learning.registry.CHECKPOINTS / "dagdiff_small.pt")
     assert "fc_head.feature_scale.mean" not in state["model"]  # written before the new head
     assert model.heads_trained.tolist() == [False, True]  # its FC head is dropped, not used
+    # Its collision guidance is the released term it was sampled with.
+    assert config.sampler.collision_term == "logit"
+    assert preset_config("small").sampler.collision_term == "hinge"
     np.testing.assert_allclose(
         model.grasp_centre_G[0].numpy(),
         dg.load_gripper(state["grippers"][0]).closing_region_center_G,

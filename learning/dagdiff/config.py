@@ -46,6 +46,7 @@ from learning.training.configs import (
 
 STAGES = ("backbone", "fc", "collision")
 FC_STAGES = ("joint", "after")
+COLLISION_TERMS = ("hinge", "logit")
 
 
 @dataclass
@@ -75,6 +76,10 @@ class DAGDiffSamplerConfig:
             (released 100). refine_scale: w_E = scale (s/S)^2, w_C = scale (1 - (s/S)^2).
         energy_quantile: pairs are kept at or below this quantile of their energy (1.0: all);
             ``ceil(n / quantile)`` chains are run for n pairs.
+        collision_term: the refinement's collision term per grasp (``DAGDiff.potential``):
+            "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
+            "logit", the released -w_C logit p_free, pushes every grasp. A checkpoint's config
+            stored without the field (written before it) reads "logit": it samples as it did.
     """
 
     steps: int = 200
@@ -86,6 +91,7 @@ class DAGDiffSamplerConfig:
     refine_steps: int = 100
     refine_scale: float = 5e-3
     energy_quantile: float = 1.0
+    collision_term: str = "hinge"
 
 
 @dataclass
@@ -232,6 +238,11 @@ def check_config(config: DAGDiffConfig, *, where: str = "config") -> DAGDiffConf
         raise ValueError(
             f"{where}: fc_stage {config.fc_stage!r}; choose from {', '.join(FC_STAGES)}"
         )
+    if config.sampler.collision_term not in COLLISION_TERMS:
+        raise ValueError(
+            f"{where}: sampler.collision_term {config.sampler.collision_term!r}; choose from "
+            f"{', '.join(COLLISION_TERMS)}"
+        )
     if config.labels not in ("ours", "da2"):
         raise ValueError(f"{where}: labels {config.labels!r}; choose 'ours' or 'da2'")
     if config.stage != "backbone" and not config.backbone:
@@ -260,9 +271,12 @@ RETIRED_FIELDS = {"collision": ("max_rotation_z", "max_rotation_y", "max_shift_y
 def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
     """A config from a mapping (``config_functions``'s), a checkpoint's stored config included:
     the ``RETIRED_FIELDS`` of an older one are dropped (a YAML file through ``load_config``
-    still refuses them as unknown)."""
+    still refuses them as unknown), and a stored sampler without ``collision_term`` keeps the
+    released "logit" it was sampled with."""
     values = dict(values)
     for section, names in RETIRED_FIELDS.items():
         if isinstance(values.get(section), dict):
             values[section] = {k: v for k, v in values[section].items() if k not in names}
+    if isinstance(values.get("sampler"), dict) and "collision_term" not in values["sampler"]:
+        values["sampler"] = values["sampler"] | {"collision_term": "logit"}
     return _config_from_dict(values, where=where)

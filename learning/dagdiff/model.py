@@ -339,12 +339,14 @@ class DAGDiff(CGDF):
         energy_weight: float,
         fc_weight: float,
         collision_weight: float,
+        collision_term: str = "hinge",
     ) -> torch.Tensor:
         """(B, K) w_E E - w_FC logit(p_fc) + w_C sum max(0, -logit(p_free)) of (B, K, 2, 4, 4)
-        pairs at times (B, K), the last sum over the pair's two grasps.
+        pairs at times (B, K), the last sum over the pair's two grasps (``collision_term``
+        "hinge"; "logit": the released - w_C sum logit(p_free)).
 
-        The collision term pushes a grasp only while the head calls it colliding (p_free < 1/2)
-        and stops where the head calls it clear. The released term, -w_C logit(p_free), pushes
+        The hinge pushes a grasp only while the head calls it colliding (p_free < 1/2) and
+        stops where the head calls it clear. The released term, -w_C logit(p_free), pushes
         every grasp, clear ones too: on clear data pairs it moved them by a median 21 mm and put
         10 of 64 into collision (``analysis/dagdiff_heads``); log p_free, whose gradient fades
         as the head grows sure, still moved them by a median 5-12 mm. One descriptor evaluation
@@ -364,8 +366,9 @@ class DAGDiff(CGDF):
             value = value - fc_weight * self.fc_head(fc_descriptor, features)[..., 0]
         if collision_weight:
             grasps = descriptor.unflatten(-1, (2, -1))
-            colliding = torch.relu(-self.collision_head(grasps)[..., 0])
-            value = value + collision_weight * colliding.sum(-1)
+            logit = self.collision_head(grasps)[..., 0]
+            term = torch.relu(-logit) if collision_term == "hinge" else -logit
+            value = value + collision_weight * term.sum(-1)
         return value
 
     def backbone_parameters(self):

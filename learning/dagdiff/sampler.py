@@ -8,7 +8,8 @@ A pair is diffused in the 12-d coordinates x = [k p_left, w_left, k p_right, w_r
 (translations added, rotations composed on the left, as CGDF's ``langevin_update``), where
 C = sum over the pair's two grasps of max(0, -logit(p_free)): a grasp moves while the collision
 head calls it colliding and stays where the head calls it clear. The released code's
--logit(p_free) pushed every grasp, clear ones too (``DAGDiff.potential``). The FC head reads
+-logit(p_free) pushed every grasp, clear ones too (``sampler.collision_term`` "logit", what
+checkpoints written before the field sample with; ``DAGDiff.potential``). The FC head reads
 each pair at min(phase, 1e-3), the noise level it was trained at (``FC_MAX_T``). The schedule
 is the released code's (``paper``: T = 200 annealing steps of 1 inner step, T_fit = 25, then
 S = 100 refinement steps), not the thesis text's 250 steps with the last 50 for collision:
@@ -64,8 +65,16 @@ def guidance_schedule(
     return steps
 
 
-def guided_gradient(model, context, X: torch.Tensor, step: LangevinStep, translation_scale: float):
-    """g (M, 2, 6) of (M, 2, 4, 4) pairs at one step, in the coordinates [k p, w] per arm."""
+def guided_gradient(
+    model,
+    context,
+    X: torch.Tensor,
+    step: LangevinStep,
+    translation_scale: float,
+    collision_term: str = "hinge",
+):
+    """g (M, 2, 6) of (M, 2, 4, 4) pairs at one step, in the coordinates [k p, w] per arm
+    (``collision_term``: ``DAGDiffSamplerConfig``'s)."""
     t = torch.full((len(X),), step.phase, dtype=X.dtype, device=X.device)
 
     def potential(pairs: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
@@ -76,6 +85,7 @@ def guided_gradient(model, context, X: torch.Tensor, step: LangevinStep, transla
             energy_weight=step.energy_weight,
             fc_weight=step.fc_weight,
             collision_weight=step.collision_weight,
+            collision_term=collision_term,
         )[0]
 
     _, grad = energy_gradient(potential, X, t, translation_scale)
@@ -118,7 +128,7 @@ def sample_pairs(
     )
 
     def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
-        return guided_gradient(model, context, X, step, k)
+        return guided_gradient(model, context, X, step, k, config.sampler.collision_term)
 
     X = run_langevin(X, schedule, gradient, translation_scale=k, generator=generator)
     with torch.no_grad():
