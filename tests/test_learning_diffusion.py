@@ -136,6 +136,55 @@ def test_the_log_std_time_input_spreads_the_noise_decades_over_zero_to_one():
         TimeCoordinate(ModelConfig(time_input="sigma"), diffusion)
 
 
+def test_the_chart_update_samples_the_trained_density_where_the_left_composition_does_not():
+    # Langevin at one noise level on the exact energy of a point mass, with step c / 2 and
+    # noise sqrt(c), samples N(x0, s^2) in the chart the loss perturbs. A rotation of 2.5 rad
+    # is where composing on the left (J_l^-1 of the chart) turns and shrinks the steps.
+    from learning.diffusion.langevin import langevin_update, run_langevin
+    from learning.diffusion.schedule import LangevinStep
+    from learning.diffusion.se3 import coordinates_to_poses
+
+    w0 = torch.tensor([2.5, 0.0, 0.0], dtype=torch.float64)
+    x0 = torch.cat([torch.tensor([0.1, 0.0, -0.1], dtype=torch.float64), w0])
+    s = 0.1
+    t = torch.tensor(0.5, dtype=torch.float64)
+    scale = float(s / noise_std(t, SIGMA))
+
+    def energy(X, times):
+        return quadratic_energy(x0)(X, times) / scale**2
+
+    c = 4e-3 * s**2
+    steps = [LangevinStep("anneal", 0.5, c / 2, c**0.5)] * 1500
+
+    def gradient(X, step):
+        return energy_gradient(energy, X, torch.full((len(X),), step.phase, dtype=X.dtype))[1]
+
+    start = coordinates_to_poses(x0.expand(200, 6).clone())
+    spread = {}
+    for rotation in ("chart", "left"):
+        X = run_langevin(
+            start,
+            steps,
+            gradient,
+            translation_scale=1.0,
+            generator=torch.Generator().manual_seed(0),
+            rotation_update=rotation,
+        )
+        w = poses_to_coordinates(X)[:, 3:]
+        spread[rotation] = (w - w0).std(0) / s
+    # Chart: std s along every axis (measured 0.90-1.09 s, 200 chains); left: the two axes
+    # across the rotation's own come out about twice as wide (measured 2.1 s).
+    np.testing.assert_allclose(spread["chart"], 1.0, atol=0.12)
+    assert (spread["left"][1:] - 1.0).abs().max() > 0.25
+    # A small step moves the chart by the step exactly.
+    X = coordinates_to_poses(x0[None])
+    delta = torch.tensor([[0.0, 0.0, 0.0, 0.01, -0.02, 0.03]], dtype=torch.float64)
+    moved = langevin_update(X, delta, 1.0, "chart")
+    np.testing.assert_allclose(poses_to_coordinates(moved), x0[None] + delta, atol=1e-12)
+    with pytest.raises(ValueError, match="rotation update"):
+        langevin_update(X, delta, 1.0, "right")
+
+
 def test_energy_gradient_points_away_from_the_minimum():
     x = X0 + torch.tensor([0.05, -0.02, 0.01, 0.03, 0.0, -0.01], dtype=torch.float64)
     t = torch.full((1,), 0.2, dtype=torch.float64)

@@ -91,6 +91,8 @@ class SamplerConfig:
         energy_quantile: keep the grasps with energy below this quantile (1.0 keeps all).
         part_points: cloud points in a region given as one point (the released script: 100).
         regions: farthest-point-sampled regions of the dual-arm pairing.
+        rotation_update: "left" (released, R <- exp(dw) R) or "chart" (w <- w + dw in the
+            chart the loss perturbs; ``learning.diffusion.langevin.ROTATION_UPDATES``).
     """
 
     steps: int = 70
@@ -102,6 +104,16 @@ class SamplerConfig:
     energy_quantile: float = 1.0
     part_points: int = 100
     regions: int = 8
+    rotation_update: str = "left"
+
+    def __post_init__(self) -> None:
+        from learning.diffusion.langevin import ROTATION_UPDATES
+
+        if self.rotation_update not in ROTATION_UPDATES:
+            raise ValueError(
+                f"sampler.rotation_update is {self.rotation_update!r}; choose from "
+                f"{', '.join(ROTATION_UPDATES)}"
+            )
 
 
 @dataclass

@@ -5,7 +5,9 @@ schedule``: the released annealing schedule, and DAGDiff's guided one built on i
 diffusers' pipeline walks its scheduler's timesteps: each step moves the coordinates x =
 [k p, w] of every pose by delta = -step g + noise eps, with g the gradient the caller's
 ``gradient(X, step)`` returns (CGDF: dE/dx; DAGDiff: its guided potential's), translations
-added and rotations composed on the left (R <- exp(delta_w) R). Chains start with rotations
+added and rotations either composed on the left (R <- exp(delta_w) R, "left", released) or
+moved in the chart the loss perturbs (w <- w + delta_w with w = log R, "chart";
+``ROTATION_UPDATES``). Chains start with rotations
 uniform on SO(3) and translations N(centre, translation_std^2) (``initial_poses``); one
 generator seeds them and all the noise, so a seed gives the same samples.
 """
@@ -48,11 +50,27 @@ def energy_gradient(
     return energy.detach(), grad
 
 
+ROTATION_UPDATES = ("left", "chart")
+"""How a step moves a rotation. The denoising loss perturbs the axis-angle chart additively
+(x~ = x + std z with x = [k p, log R]) and differentiates the energy there, so its score is a
+gradient in that chart; "chart" moves w = log R by the step, the update that score describes.
+"left" (the released code) composes exp(dw) R, which moves the chart by J_l(w)^-1 dw, with
+J_l the left Jacobian of SO(3): for the rotation angles of most grasps (1-3 rad) that turns
+and shrinks both the drift and the noise, and the chains do not sample the trained density
+(the shipped CGDF: 28.1 % closing-and-clear singles on its training objects with "left", 38.7 %
+with "chart", same weights)."""
+
+
 def langevin_update(
-    X: torch.Tensor, delta: torch.Tensor, translation_scale: float = 1.0
+    X: torch.Tensor, delta: torch.Tensor, translation_scale: float = 1.0, rotation: str = "left"
 ) -> torch.Tensor:
     """Poses moved by (M, 6) steps [k dp, dw] in the coordinates [k p, w]: p + dp and
-    exp(dw) R (rotation on the left)."""
+    exp(dw) R ("left") or exp(log R + dw) ("chart", ``ROTATION_UPDATES``)."""
+    if rotation == "chart":
+        x = poses_to_coordinates(X, translation_scale)
+        return coordinates_to_poses(x + delta, translation_scale)
+    if rotation != "left":
+        raise ValueError(f"rotation update {rotation!r}; choose from {', '.join(ROTATION_UPDATES)}")
     out = X.clone()
     out[:, :3, 3] = X[:, :3, 3] + delta[:, :3] / translation_scale
     out[:, :3, :3] = so3_exp(delta[:, 3:]) @ X[:, :3, :3]
@@ -85,11 +103,12 @@ def run_langevin(
     *,
     translation_scale: float,
     generator: torch.Generator,
+    rotation_update: str = "left",
 ) -> torch.Tensor:
     """The poses X (..., 4, 4) after every step of ``schedule`` (module docstring).
 
     A step with no weight and no noise is skipped; noise is drawn from ``generator`` on the
-    CPU, only for noisy steps.
+    CPU, only for noisy steps. ``rotation_update``: one of ``ROTATION_UPDATES``.
     """
     shape = X.shape
     for step in schedule:
@@ -99,7 +118,9 @@ def run_langevin(
         if step.noise:
             eps = torch.randn(delta.shape, generator=generator, dtype=delta.dtype)
             delta = delta + step.noise * eps.to(delta.device)
-        moved = langevin_update(X.reshape(-1, 4, 4), delta.reshape(-1, 6), translation_scale)
+        moved = langevin_update(
+            X.reshape(-1, 4, 4), delta.reshape(-1, 6), translation_scale, rotation_update
+        )
         X = moved.reshape(shape).detach()
     return X
 
@@ -119,7 +140,8 @@ def langevin(
         energy_fn: (M, 4, 4) poses, (M,) times -> (M,) the network's energies (read through
             ``scaled_energy``: the sampler walks the energy the loss trained).
         n: number of samples. sampler: its schedule (``steps``, ``inner_steps``,
-            ``base_step``, ``translation_std``, ``fit_steps``, ``fit_step_size``).
+            ``base_step``, ``translation_std``, ``fit_steps``, ``fit_step_size``) and its
+            ``rotation_update``.
         centre: (3,) the initial translations' mean (the cloud mean), m.
         generator: CPU generator of the initial poses and the noise (same seed, same samples).
 
@@ -137,7 +159,12 @@ def langevin(
 
     X = initial_poses((n,), centre, sampler.translation_std, generator)
     X = run_langevin(
-        X, annealing(sampler, diffusion), gradient, translation_scale=k, generator=generator
+        X,
+        annealing(sampler, diffusion),
+        gradient,
+        translation_scale=k,
+        generator=generator,
+        rotation_update=sampler.rotation_update,
     )
     t = torch.full((n,), FINAL_PHASE, dtype=X.dtype, device=X.device)
     final_energy, _ = energy_gradient(energy, X, t, k)
