@@ -30,6 +30,7 @@ from learning.fit_gate import (
     train_snapshots,
     zero_score_loss,
 )
+from learning.training.checkpoints import read_checkpoint
 
 ANALYSIS = Path(__file__).resolve().parents[1] / "analysis"
 
@@ -123,3 +124,37 @@ def test_the_script_writes_the_records_and_keeps_the_pages_notes(tiny_run, tmp_p
     assert module.main(argv) == 0
     assert (out / "README.md").read_text().endswith("\n## Notes\n\nmeasured by hand\n")
     assert (out / "fit_gate.png").stat().st_size > 0
+
+
+def test_the_recipe_script_samples_trained_weights_under_another_sampler_only(tiny_run, tmp_path):
+    data_file, checkpoints = tiny_run
+    script = importlib.util.spec_from_file_location(
+        "recipe_ablations_script", ANALYSIS / "recipe_ablations.py"
+    )
+    module = importlib.util.module_from_spec(script)
+    script.loader.exec_module(module)
+    configs, runs, out = tmp_path / "configs", tmp_path / "runs", tmp_path / "page"
+    configs.mkdir()
+    (configs / "tiny.yaml").write_text("preset: tiny\n")
+    (configs / "tiny_chart.yaml").write_text("preset: tiny\nsampler: {rotation_update: chart}\n")
+    (configs / "tiny_wider.yaml").write_text("preset: tiny\ndata: {grasps_per_object: 16}\n")
+    (runs / "tiny" / "snapshots").mkdir(parents=True)
+    for path in checkpoints:
+        (runs / "tiny" / "snapshots" / path.name).write_bytes(path.read_bytes())
+    argv = ["--data", str(data_file), "--runs", str(runs), "--configs", str(configs)]
+    argv += ["--steps", "0", "400", "--n", "4", "--out", str(out), "--weights-of", "tiny"]
+    assert module.main(argv + ["--variants", "tiny_chart"]) == 0
+    record = json.loads((out / "tiny_chart.json").read_text())
+    assert record["weights_of"] == "tiny" and record["preset"] == "tiny"
+    assert record["changes"] == ["sampler.rotation_update: chart"]
+    assert [c["step"] for c in record["checkpoints"]] == [0, 400]
+    sampled = read_checkpoint(runs / "tiny_chart" / "sampler" / "step_400.pt")
+    assert sampled["config"]["sampler"]["rotation_update"] == "chart"
+    trained = read_checkpoint(checkpoints[1])
+    assert all(torch.equal(v, trained["model"][k]) for k, v in sampled["model"].items())
+    page = (out / "README.md").read_text().splitlines()
+    row = next(line for line in page if "`tiny_chart`" in line)
+    assert "weights of `tiny`" in row and "0 / 400" in row
+    # Trained differently: not the same weights under another sampler.
+    with pytest.raises(ValueError, match="beyond the sampler"):
+        module.main(argv + ["--variants", "tiny_wider"])

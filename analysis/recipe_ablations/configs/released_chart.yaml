@@ -1,0 +1,3 @@
+preset: small
+sampler:
+  rotation_update: chart
