@@ -626,3 +626,27 @@ def test_collision_guidance_leaves_a_pair_the_head_calls_clear_in_place(model_an
             last.bias.copy_(saved[1])
     assert moves["clear"][0] == 0 and moves["clear"][1] > 20
     assert moves["colliding"][0] > 20 and moves["colliding"][1] > 20
+
+
+def test_the_noise_parametrisation_divides_the_guided_energy_weight_by_std():
+    # DAGDiff's sampler reads the pair energy through its weight: under "noise" the energy is
+    # the network's over std(phase) (learning.diffusion.schedule.scaled_energy), so each step's
+    # w_E is the released one over std at that step's phase; the FC and collision weights stay.
+    from learning.diffusion.schedule import noise_std
+
+    config = preset_config("tiny")
+    released = guidance_schedule(config.sampler, config.diffusion)
+    noise = dataclasses.replace(config.diffusion, parametrisation="noise")
+    scaled = guidance_schedule(config.sampler, noise)
+    assert len(scaled) == len(released)
+    for a, b in zip(released, scaled, strict=True):
+        std = float(noise_std(torch.tensor(a.phase, dtype=torch.float64), config.diffusion.sigma))
+        assert b.energy_weight == pytest.approx(a.energy_weight / std, rel=1e-12)
+        assert (b.fc_weight, b.collision_weight, b.step, b.noise) == (
+            a.fc_weight,
+            a.collision_weight,
+            a.step,
+            a.noise,
+        )
+    with pytest.raises(ValueError, match="rotation_update"):
+        dataclasses.replace(config.sampler, rotation_update="sideways")

@@ -80,6 +80,8 @@ class DAGDiffSamplerConfig:
             "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
             "logit", the released -w_C logit p_free, pushes every grasp. A checkpoint's config
             stored without the field (written before it) reads "logit": it samples as it did.
+        rotation_update: "left" (released) or "chart", as CGDF's
+            (``learning.diffusion.langevin.ROTATION_UPDATES``).
     """
 
     steps: int = 200
@@ -92,6 +94,16 @@ class DAGDiffSamplerConfig:
     refine_scale: float = 5e-3
     energy_quantile: float = 1.0
     collision_term: str = "hinge"
+    rotation_update: str = "left"
+
+    def __post_init__(self) -> None:
+        from learning.diffusion.langevin import ROTATION_UPDATES
+
+        if self.rotation_update not in ROTATION_UPDATES:
+            raise ValueError(
+                f"sampler.rotation_update is {self.rotation_update!r}; choose from "
+                f"{', '.join(ROTATION_UPDATES)}"
+            )
 
 
 @dataclass

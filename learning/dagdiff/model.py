@@ -210,9 +210,11 @@ class DAGDiff(CGDF):
             ``pair_features`` puts a grasp.
     """
 
-    def __init__(self, config: DAGDiffModelConfig, query_points_G, grasp_centre_G=None):
+    def __init__(
+        self, config: DAGDiffModelConfig, query_points_G, grasp_centre_G=None, diffusion=None
+    ):
         left, right = (torch.as_tensor(np.asarray(q), dtype=torch.float32) for q in query_points_G)
-        super().__init__(config, left)
+        super().__init__(config, left, diffusion)
         if right.shape != left.shape:
             raise ValueError(
                 f"the right arm's query points have shape {tuple(right.shape)}, expected "
@@ -385,4 +387,5 @@ def build_dagdiff(config, grippers) -> DAGDiff:
         config.model,
         [gripper_query_points(g, count) for g in grippers],
         np.stack([g.closing_region_center_G for g in grippers]),
+        diffusion=config.diffusion,
     )

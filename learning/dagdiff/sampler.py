@@ -35,7 +35,13 @@ import torch
 
 from learning.dagdiff.config import DAGDiffSamplerConfig
 from learning.diffusion.langevin import energy_gradient, initial_poses, run_langevin
-from learning.diffusion.schedule import FINAL_PHASE, DiffusionConfig, LangevinStep, annealing
+from learning.diffusion.schedule import (
+    FINAL_PHASE,
+    DiffusionConfig,
+    LangevinStep,
+    annealing,
+    noise_std,
+)
 from learning.diffusion.se3 import nearest_rotation
 
 
@@ -48,9 +54,20 @@ def guidance_schedule(
 ) -> list[LangevinStep]:
     """Every update of one sampling run, in order (module docstring): the released annealing
     schedule (``learning.diffusion.schedule.annealing``) with w_FC = phase^2, then the
-    refinement steps."""
+    refinement steps. Under the "noise" parametrisation the energy is the network's divided by
+    std(phase) (``learning.diffusion.schedule.scaled_energy``): w_E carries the 1 / std."""
+
+    def energy_scale(phase: float) -> float:
+        if diffusion.parametrisation == "score":
+            return 1.0
+        return 1.0 / float(noise_std(torch.tensor(phase, dtype=torch.float64), diffusion.sigma))
+
     steps = [
-        dataclasses.replace(step, fc_weight=step.phase**2 if fc_guidance else 0.0)
+        dataclasses.replace(
+            step,
+            fc_weight=step.phase**2 if fc_guidance else 0.0,
+            energy_weight=step.energy_weight * energy_scale(step.phase),
+        )
         for step in annealing(sampler, diffusion)
     ]
     S = sampler.refine_steps
@@ -59,7 +76,13 @@ def guidance_schedule(
         collision = sampler.refine_scale * (1 - ramp) if collision_guidance else 0.0
         steps.append(
             LangevinStep(
-                "refine", FINAL_PHASE, 1.0, 0.0, sampler.refine_scale * ramp, 0.0, collision
+                "refine",
+                FINAL_PHASE,
+                1.0,
+                0.0,
+                sampler.refine_scale * ramp * energy_scale(FINAL_PHASE),
+                0.0,
+                collision,
             )
         )
     return steps
@@ -130,7 +153,14 @@ def sample_pairs(
     def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
         return guided_gradient(model, context, X, step, k, config.sampler.collision_term)
 
-    X = run_langevin(X, schedule, gradient, translation_scale=k, generator=generator)
+    X = run_langevin(
+        X,
+        schedule,
+        gradient,
+        translation_scale=k,
+        generator=generator,
+        rotation_update=config.sampler.rotation_update,
+    )
     with torch.no_grad():
         t = torch.full((1, n), FINAL_PHASE, dtype=dtype, device=device)
         energy = model.energy(context, X[None], t)[0]

@@ -285,6 +285,7 @@ def step_losses(model: DAGDiff, batch: dict, config: DAGDiffConfig):
         t=t,
         z=batch["z"],
         translation_scale=k,
+        parametrisation=config.diffusion.parametrisation,
     )
     sdf = sdf_loss(model.sdf(context, batch["sdf_points"]), batch["sdf"], weights.sdf_clip)
     total = weights.denoise_weight * denoise + weights.sdf_weight * sdf
