@@ -650,3 +650,18 @@ def test_the_noise_parametrisation_divides_the_guided_energy_weight_by_std():
         )
     with pytest.raises(ValueError, match="rotation_update"):
         dataclasses.replace(config.sampler, rotation_update="sideways")
+
+
+def test_other_grippers_at_generation_move_the_query_points_and_the_grasp_centres():
+    from learning.dagdiff.model import build_dagdiff
+
+    config = preset_config("tiny")
+    robotiq, panda = dg.load_gripper("robotiq_2f85"), dg.load_gripper("panda_hand")
+    model = build_dagdiff(config, [robotiq, robotiq])
+    model.set_grippers([panda, robotiq])
+    np.testing.assert_allclose(model.grasp_centre_G[0], panda.closing_region_center_G, atol=1e-7)
+    np.testing.assert_allclose(model.grasp_centre_G[1], robotiq.closing_region_center_G, atol=1e-7)
+    panda_points = gripper_query_points(panda, config.model.query_points)
+    np.testing.assert_allclose(model.query_points_arms[0], panda_points, atol=1e-7)
+    np.testing.assert_allclose(model.query_points_G, panda_points, atol=1e-7)
+    assert not np.allclose(panda.closing_region_center_G, robotiq.closing_region_center_G)

@@ -22,7 +22,6 @@ import numpy as np
 import torch
 
 import drake_grasp
-from learning.cgdf.model import gripper_query_points
 from learning.dagdiff.sampler import sample_pairs
 from learning.diffusion.langevin import energy_filter
 from learning.diffusion.schedule import FINAL_PHASE
@@ -128,8 +127,7 @@ def generate(
     if len(names) != 2:
         raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
     if grippers is not None:
-        specs = [drake_grasp.load_gripper(g) for g in names]
-        model.set_query_points([gripper_query_points(g, config.model.query_points) for g in specs])
+        model.set_grippers([drake_grasp.load_gripper(g) for g in names])
     trained = [bool(v) for v in model.heads_trained]
     fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
     collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)

@@ -261,13 +261,19 @@ class DAGDiff(CGDF):
             self.features.eval()
         return self
 
-    def set_query_points(self, query_points_G) -> None:
-        """Uses other grippers' ((Q, 3), (Q, 3)) query points (generation with --gripper)."""
+    def set_grippers(self, grippers) -> None:
+        """Samples for other (left, right) ``GripperSpec`` (generation with --gripper): their
+        query points and closing-region centres (the FC head's pair features read them)."""
         left, right = (
-            torch.as_tensor(np.asarray(q)).to(self.query_points_G) for q in query_points_G
+            torch.as_tensor(gripper_query_points(g, self.config.query_points)).to(
+                self.query_points_G
+            )
+            for g in grippers
         )
         self.query_points_G.copy_(left)
         self.query_points_arms.copy_(torch.stack([left, right]))
+        centres = np.stack([g.closing_region_center_G for g in grippers])
+        self.grasp_centre_G.copy_(torch.as_tensor(centres).to(self.grasp_centre_G))
 
     def grasp_descriptor(
         self, context, X_WG: torch.Tensor, t: torch.Tensor, arm: torch.Tensor | int
