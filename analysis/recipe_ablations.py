@@ -30,7 +30,7 @@ from pathlib import Path
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line, shown_path
-from drake_grasp.reporting.plot_helpers import rate_label
+from drake_grasp.reporting.plot_helpers import new_figure, rate_label, save_figure
 from learning.fit_gate import (
     MAX_PAIR_GCR,
     MIN_SHARE,
@@ -41,6 +41,7 @@ from learning.fit_gate import (
 )
 from learning.registry import learner_spec
 from learning.training.checkpoints import read_checkpoint, save_checkpoint
+from learning.training.loop import stored_config
 
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAM = "python analysis/recipe_ablations.py"
@@ -48,12 +49,12 @@ CONFIGS = ROOT / "analysis" / "recipe_ablations" / "configs"
 NOTES = "\n## Notes\n"
 
 
-def config_changes(learner: str, config_path: Path) -> list[str]:
-    """``section.field: value`` for every field where the variant differs from its preset (the
-    released values at that size)."""
+def config_changes(learner: str, config_path: Path, reference: Path | None = None) -> list[str]:
+    """``section.field: value`` for every field where the variant differs from ``reference``
+    (a variant's YAML; None: the variant's preset)."""
     spec = learner_spec(learner)
     variant = spec.load_config(str(config_path)).to_dict()
-    released = spec.load_config(variant["preset"]).to_dict()
+    released = spec.load_config(str(reference) if reference else variant["preset"]).to_dict()
 
     def flat(values: dict, prefix: str = "") -> dict:
         out = {}
@@ -83,7 +84,8 @@ def with_sampler(paths: list[Path], config_path: Path, learner: str, folder: Pat
     copies = []
     for path in paths:
         state = read_checkpoint(path)
-        trained = {k: v for k, v in state["config"].items() if k != "sampler"}
+        stored = stored_config(learner_spec(learner), state).to_dict()
+        trained = {k: v for k, v in stored.items() if k != "sampler"}
         wanted = {k: v for k, v in sampler.items() if k != "sampler"}
         if trained != wanted:
             raise ValueError(f"{config_path.name} differs from {path}'s config beyond the sampler")
@@ -128,7 +130,12 @@ def measure_variant(args, name: str, command) -> dict:
         "variant": name,
         "config": shown_path(config_path, ROOT),
         "weights_of": args.weights_of,
-        "changes": config_changes(args.learner, config_path),
+        "changes": config_changes(
+            args.learner,
+            config_path,
+            Path(args.configs) / f"{args.reference}.yaml" if args.reference else None,
+        ),
+        "reference": args.reference,
         "preset": learner_spec(args.learner).load_config(str(config_path)).preset,
         "train_wall_seconds": trained - started,
         "gate_wall_seconds": time.monotonic() - trained,
@@ -146,7 +153,9 @@ def _share(fit: dict, count: str, total: str) -> str:
 
 def ablation_table(records: list[dict]) -> str:
     """One row per variant: its changes, the last checkpoints' shares, loss, verdict."""
-    head = ["variant", "preset", "changes against the preset", "steps", "training min"]
+    references = {r.get("reference") or "its preset" for r in records}
+    against = ", ".join(f"`{r}`" if r != "its preset" else r for r in sorted(references))
+    head = ["variant", "preset", f"changes against {against}", "steps", "training min"]
     head += ["closing-and-clear singles, last checkpoints", "pair GCR, last checkpoints"]
     head += ["lowest-energy quarter, last", "loss ratio 1e-3 <= t < 1e-2, last", "meets gate"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -175,9 +184,29 @@ def ablation_table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def plot(records: list[dict], path: Path) -> None:
+    """The gate's metric of every checkpoint against its training steps, one line a variant."""
+    fig = new_figure(7, 4)
+    axis = fig.subplots()
+    for k, record in enumerate(records):
+        fits = record["checkpoints"]
+        steps = [f["step"] for f in fits]
+        if record["kind"] == "dual-arm":
+            gcr = [f["pair_gcr"] for f in fits]
+            axis.plot(steps, gcr, "s--", color=f"C{k}", label=f"{record['variant']}: pair GCR")
+        share = [f["share"] for f in fits]
+        axis.plot(steps, share, "o-", color=f"C{k}", label=f"{record['variant']}: singles")
+    axis.axhline(MIN_SHARE, color="0.4", lw=0.8, ls=":", label="gate: singles at least")
+    axis.axhline(MAX_PAIR_GCR, color="0.4", lw=0.8, ls="-.", label="gate: pair GCR at most")
+    axis.set(xlabel="training steps", ylabel="share of samples", ylim=(0, 1))
+    axis.legend(fontsize=6)
+    save_figure(fig, path)
+
+
 def write_page(out: Path) -> None:
     records = [json.loads(p.read_text()) for p in sorted(out.glob("*.json"))]
     records.sort(key=lambda r: r.get("order", 0))
+    plot(records, out / "recipe_ablations.png")
     commands = sorted({r["command"]["text"] for r in records})
     learners = ", ".join(sorted({learner_spec(r["learner"]).display_name for r in records}))
     objects = ", ".join(records[0]["objects"])
@@ -196,6 +225,8 @@ with Wilson 95 % intervals; the loss ratio is the model's denoising loss over a 
 the band where the sampler ends (1: nothing of the score learnt there).
 
 {ablation_table(records)}
+
+![the gate's metric of every checkpoint against training steps](recipe_ablations.png)
 
 ## Commands
 
@@ -222,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--weights-of", help="a variant whose trained snapshots to sample")
     parser.add_argument("--configs", default=str(CONFIGS), help="folder of the variants' YAML")
+    parser.add_argument("--reference", help="the variant the changes are listed against")
     parser.add_argument("--out", required=True, help="folder, or a name under analysis/")
     args = parser.parse_args(argv)
     out = analysis_folder(args.out, ROOT)

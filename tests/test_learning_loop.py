@@ -314,3 +314,30 @@ def test_learning_rate_factor_is_a_half_cosine_then_flat():
     assert learning_rate_factor(config, 100) == pytest.approx(0.2)
     assert learning_rate_factor(config, 1000) == pytest.approx(0.2)
     assert learning_rate_factor(TrainConfig(), 10**6) == 1.0
+
+
+def test_a_checkpoint_older_than_a_field_reads_its_released_default_not_the_preset(tmp_path):
+    # The shipped CGDF was written before issue 25's recipe fields; small carries the recipe
+    # now, so filling the missing fields from the preset would sample it with another
+    # parametrisation, time input and rotation update than it was trained with.
+    from learning.cgdf.config import load_config
+
+    record = read_checkpoint(
+        Path(__file__).resolve().parents[1] / "learning/checkpoints/cgdf_small.pt"
+    )
+    assert "parametrisation" not in record["config"]["diffusion"]
+    assert record["config"]["preset"] == "small"
+    _, config, _ = load_checkpoint(
+        Path(__file__).resolve().parents[1] / "learning/checkpoints/cgdf_small.pt"
+    )
+    released = (
+        config.diffusion.parametrisation,
+        config.model.time_input,
+        config.sampler.rotation_update,
+    )
+    assert released == ("score", "t", "left")
+    assert (config.train.ema_decay, config.train.lr_decay_steps) == (0.0, 0)
+    # What was stored is kept; the preset of today is the recipe.
+    assert config.data.grasps_per_object == record["config"]["data"]["grasps_per_object"] == 32
+    recipe = load_config("small")
+    assert (recipe.diffusion.parametrisation, recipe.sampler.rotation_update) == ("noise", "chart")

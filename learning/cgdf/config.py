@@ -138,9 +138,13 @@ def _paper() -> CGDFConfig:
 
 
 def _small() -> CGDFConfig:
+    # The recipe that passes the fit gate (docs/design.md, "The CGDF recipe"): noise
+    # prediction, log-std time input, 128 grasps per object, cosine decay + EMA, the chart
+    # rotation update and the lowest-energy quarter (analysis/recipe_ablations).
     return CGDFConfig(
         preset="small",
-        data=DataConfig(num_points=1000, grasps_per_object=32, sdf_points_per_object=500),
+        data=DataConfig(num_points=1000, grasps_per_object=128, sdf_points_per_object=500),
+        diffusion=DiffusionConfig(parametrisation="noise"),
         model=ModelConfig(
             c_dim=16,
             hidden=32,
@@ -154,9 +158,18 @@ def _small() -> CGDFConfig:
             feature_skip=2,
             energy_width=128,
             dropout=0.1,
+            time_input="log_std",
         ),
-        sampler=SamplerConfig(steps=40, inner_steps=2, fit_steps=20),
-        train=TrainConfig(lr=5e-4, objects_per_batch=2, checkpoint_minutes=3.0),
+        sampler=SamplerConfig(
+            steps=40, inner_steps=2, fit_steps=20, energy_quantile=0.25, rotation_update="chart"
+        ),
+        train=TrainConfig(
+            lr=5e-4,
+            objects_per_batch=2,
+            checkpoint_minutes=3.0,
+            lr_decay_steps=2400,
+            ema_decay=0.999,
+        ),
     )
 
 

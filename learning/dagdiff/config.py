@@ -78,8 +78,9 @@ class DAGDiffSamplerConfig:
             ``ceil(n / quantile)`` chains are run for n pairs.
         collision_term: the refinement's collision term per grasp (``DAGDiff.potential``):
             "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
-            "logit", the released -w_C logit p_free, pushes every grasp. A checkpoint's config
-            stored without the field (written before it) reads "logit": it samples as it did.
+            "logit", the released -w_C logit p_free, pushes every grasp. The default is the
+            released "logit", so that a checkpoint stored without the field (written before
+            it) samples as it did; the presets choose "hinge".
         rotation_update: "left" (released) or "chart", as CGDF's
             (``learning.diffusion.langevin.ROTATION_UPDATES``).
     """
@@ -93,7 +94,7 @@ class DAGDiffSamplerConfig:
     refine_steps: int = 100
     refine_scale: float = 5e-3
     energy_quantile: float = 1.0
-    collision_term: str = "hinge"
+    collision_term: str = "logit"
     rotation_update: str = "left"
 
     def __post_init__(self) -> None:
@@ -202,11 +203,16 @@ def _cgdf_sizes(preset: str, **heads) -> DAGDiffModelConfig:
     """CGDF's encoder and feature-net sizes of a preset (``learning.cgdf.config``) with
     DAGDiff's heads; CGDF's single-grasp energy head (``energy_width``) is not DAGDiff's."""
     sizes = dataclasses.asdict(cgdf_preset(preset).model)
+    sizes.pop("time_input")  # a recipe choice, not a size: DAGDiff's own default
     return DAGDiffModelConfig(**sizes | {"energy_width": ModelConfig.energy_width}, **heads)
 
 
 def _paper() -> DAGDiffConfig:
-    return DAGDiffConfig(preset="paper", model=_cgdf_sizes("paper"))
+    return DAGDiffConfig(
+        preset="paper",
+        model=_cgdf_sizes("paper"),
+        sampler=DAGDiffSamplerConfig(collision_term="hinge"),
+    )
 
 
 def _small() -> DAGDiffConfig:
@@ -215,7 +221,9 @@ def _small() -> DAGDiffConfig:
         data=DataConfig(num_points=1000, sdf_points_per_object=500),
         model=_cgdf_sizes("small", head_widths=(128, 64, 32)),
         # The released 200 + 25 + 100 steps scaled by 0.3 (64 pairs in seconds on a CPU).
-        sampler=DAGDiffSamplerConfig(steps=60, fit_steps=8, refine_steps=30),
+        sampler=DAGDiffSamplerConfig(
+            steps=60, fit_steps=8, refine_steps=30, collision_term="hinge"
+        ),
         collision=CollisionNegativesConfig(perturbations=150, grasps_per_object=32),
         train=DAGDiffTrainConfig(objects_per_batch=2, pairs_per_object=32, checkpoint_minutes=3.0),
     )
@@ -226,7 +234,7 @@ def _tiny() -> DAGDiffConfig:
         preset="tiny",
         data=DataConfig(num_points=128, sdf_points_per_object=64, sdf_cache_points=2000),
         model=_cgdf_sizes("tiny", head_widths=(32, 16)),
-        sampler=DAGDiffSamplerConfig(steps=4, fit_steps=2, refine_steps=3),
+        sampler=DAGDiffSamplerConfig(steps=4, fit_steps=2, refine_steps=3, collision_term="hinge"),
         collision=CollisionNegativesConfig(perturbations=12, grasps_per_object=8),
         train=DAGDiffTrainConfig(
             lr=1e-3, objects_per_batch=2, pairs_per_object=8, checkpoint_minutes=1.0
@@ -283,12 +291,10 @@ RETIRED_FIELDS = {"collision": ("max_rotation_z", "max_rotation_y", "max_shift_y
 def config_from_dict(values: dict, *, where: str = "config") -> DAGDiffConfig:
     """A config from a mapping (``config_functions``'s), a checkpoint's stored config included:
     the ``RETIRED_FIELDS`` of an older one are dropped (a YAML file through ``load_config``
-    still refuses them as unknown), and a stored sampler without ``collision_term`` keeps the
-    released "logit" it was sampled with."""
+    still refuses them as unknown). Fields newer than a checkpoint take their dataclass
+    defaults, the released values (``learning.training.loop.stored_config``)."""
     values = dict(values)
     for section, names in RETIRED_FIELDS.items():
         if isinstance(values.get(section), dict):
             values[section] = {k: v for k, v in values[section].items() if k not in names}
-    if isinstance(values.get("sampler"), dict) and "collision_term" not in values["sampler"]:
-        values["sampler"] = values["sampler"] | {"collision_term": "logit"}
     return _config_from_dict(values, where=where)

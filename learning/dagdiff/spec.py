@@ -325,7 +325,7 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
     """
     if config.stage != "backbone":
         from learning.training.checkpoints import read_checkpoint
-        from learning.training.loop import checkpoint_learner
+        from learning.training.loop import checkpoint_learner, stored_config
 
         path = find_checkpoint(config.backbone)
         if path is None:
@@ -336,8 +336,8 @@ def prepare_model(model: DAGDiff, config: DAGDiffConfig) -> None:
                 f"--backbone {str(path)!r} is a {checkpoint_learner(state)} checkpoint; give a "
                 "drake-grasp train dagdiff run's checkpoint"
             )
-        # Through the config loader: fields newer than the checkpoint take their defaults.
-        if config_from_dict(state["config"]).model != config.model:
+        # Fields newer than the checkpoint take their defaults (``stored_config``).
+        if stored_config(DAGDIFF_SPEC, state).model != config.model:
             raise ValueError(
                 f"--backbone {str(path)!r} has other model sizes (preset "
                 f"{state['config']['preset']!r}); train the head with the backbone's --config"

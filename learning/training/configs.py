@@ -120,6 +120,27 @@ def update_dataclass(instance, values: dict, where: str):
     return dataclasses.replace(instance, **changes)
 
 
+def with_field_defaults(values: dict, config_type: type) -> dict:
+    """``values`` (a config's ``to_dict()``) with every field it lacks set to the dataclass
+    field's own default, recursively.
+
+    A checkpoint stores its whole config; a field it lacks was added after it was written, so
+    it trained and sampled with that field's default (the released value), not with what a
+    preset says today (``small`` carries issue 25's recipe).
+    """
+    defaults = config_type()
+    out = dict(values)
+    for f in dataclasses.fields(config_type):
+        default = getattr(defaults, f.name)
+        if f.name not in out:
+            out[f.name] = (
+                dataclasses.asdict(default) if dataclasses.is_dataclass(default) else default
+            )
+        elif dataclasses.is_dataclass(default) and isinstance(out[f.name], dict):
+            out[f.name] = with_field_defaults(out[f.name], type(default))
+    return out
+
+
 def config_from_mapping(values: dict, preset_config, *, where: str):
     """A config from a mapping: ``preset`` picks the base (``tiny`` if absent) through
     ``preset_config(name)``, the other keys override its fields (``update_dataclass``)."""

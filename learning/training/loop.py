@@ -54,7 +54,11 @@ from learning.training.checkpoints import (
     read_checkpoint,
     save_checkpoint,
 )
-from learning.training.configs import learning_rate_factor, update_dataclass
+from learning.training.configs import (
+    learning_rate_factor,
+    update_dataclass,
+    with_field_defaults,
+)
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CURVE_NAME = "loss_curve.png"
@@ -276,7 +280,7 @@ def train(
             out,
             _requested_config(spec, config, overrides)
             if state is None
-            else _stored_config(spec, state),
+            else stored_config(spec, state),
             state,
             seed=seed,
             threads=threads,
@@ -305,9 +309,14 @@ def _requested_config(spec: LearnerSpec, config, overrides: dict | None):
     return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
 
 
-def _stored_config(spec: LearnerSpec, state: dict):
-    """A checkpoint's config, as the learner loads it."""
-    return spec.load_config(spec.config_from_dict(state["config"]))
+def stored_config(spec: LearnerSpec, state: dict):
+    """A checkpoint's config, as the learner loads it: fields newer than the checkpoint take
+    their dataclass defaults (the released values), not today's preset's
+    (``learning.training.configs.with_field_defaults``)."""
+    config_type = type(spec.config_from_dict({"preset": state["config"].get("preset", "tiny")}))
+    values = with_field_defaults(state["config"], config_type)
+    values["preset"] = state["config"].get("preset", values.get("preset"))
+    return spec.load_config(spec.config_from_dict(values))
 
 
 def _resumable_state(checkpoint_path: Path, spec: LearnerSpec, config, overrides, seed: int):
@@ -330,7 +339,7 @@ def _resumable_state(checkpoint_path: Path, spec: LearnerSpec, config, overrides
             f"--resume: {checkpoint_path} is a {checkpoint_learner(state)} run; resume "
             f"it with drake-grasp train {checkpoint_learner(state)}"
         )
-    stored = _stored_config(spec, state)
+    stored = stored_config(spec, state)
     if (config is not None or overrides) and (
         _requested_config(spec, config, overrides).to_dict() != stored.to_dict()
     ):
@@ -715,7 +724,7 @@ def load_checkpoint(path: str | os.PathLike, *, device: str = "cpu", learner: st
             f"drake-grasp train {learner}"
         )
     spec = learner_spec(found)
-    cfg = spec.config_from_dict(state["config"])
+    cfg = stored_config(spec, state)
     model = spec.build_model(cfg, state)
     model.load_state_dict(model_weights(state))
     model.to(resolve_device(device)).eval()

@@ -3,6 +3,7 @@ data:
 preset: small
 sampler:
   energy_quantile: 0.25
+  rotation_update: chart
 train:
   ema_decay: 0.999
   lr_decay_steps: 2400

@@ -1,15 +1,13 @@
-data:
-  grasps_per_object: 128
+preset: small
 diffusion:
   parametrisation: noise
 model:
-  plane_half_extent: 0.6
-  plane_resolution: 64
   time_input: log_std
-preset: small
 sampler:
   energy_quantile: 0.25
   rotation_update: chart
 train:
+  lr: 5.0e-4
+  pairs_per_object: 64
   ema_decay: 0.999
-  lr_decay_steps: 2400
+  lr_decay_steps: 1400
