@@ -25,7 +25,10 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
+
+import numpy as np
 
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.files import write_text_atomic
@@ -42,6 +45,7 @@ from learning.fit_gate import (
 from learning.registry import learner_spec
 from learning.training.checkpoints import read_checkpoint, save_checkpoint
 from learning.training.loop import stored_config
+from learning.vcgs.posterior_fit import posterior_fit
 
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAM = "python analysis/recipe_ablations.py"
@@ -141,9 +145,43 @@ def measure_variant(args, name: str, command) -> dict:
         "gate_wall_seconds": time.monotonic() - trained,
         "command": {"text": command.text, "variables": command.variables_line()},
     }
+    if args.learner == "vcgs":
+        fits = posterior_fit(paths[-1], gate_objects(args.data))
+        record["posterior_fit"] = {"step": args.steps[-1], "objects": [asdict(f) for f in fits]}
     for row in record["checkpoints"]:
         row["checkpoint"] = Path(row["checkpoint"]).name
     return record
+
+
+def posterior_table(records: list[dict]) -> str:
+    """VCGS rows: its last checkpoint's training grasps encoded and decoded back
+    (``learning.vcgs.posterior_fit``), or "" where no record has them."""
+    rows = [r for r in records if r.get("posterior_fit")]
+    if not rows:
+        return ""
+    lines = [
+        "VCGS's own training grasps through its encoder and decoder (the last checkpoint's "
+        "posterior means, `learning.vcgs.posterior_fit`): whether the VAE can give back what it "
+        "was trained on, apart from its prior.",
+        "",
+        "| variant | step | posterior-mean decodes closing and clear | median translation "
+        "error, mm (per object) | KL per latent dimension, nats (mean of the objects) |",
+        "|---|---|---|---|---|",
+    ]
+    for record in rows:
+        fit = record["posterior_fit"]
+        objects = fit["objects"]
+        clear = rate_label(
+            sum(o["reconstructed_clear"] for o in objects), sum(o["grasps"] for o in objects)
+        )
+        errors = ", ".join(
+            f"{o['object']} {1000 * o['median_translation_error']:.0f}" for o in objects
+        )
+        kl = " / ".join(
+            f"{v:.2f}" for v in np.mean([o["kl_per_dimension"] for o in objects], axis=0)
+        )
+        lines.append(f"| `{record['variant']}` | {fit['step']} | {clear} | {errors} | {kl} |")
+    return "\n".join(lines) + "\n"
 
 
 def _share(fit: dict, count: str, total: str) -> str:
@@ -226,6 +264,7 @@ the band where the sampler ends (1: nothing of the score learnt there).
 
 {ablation_table(records)}
 
+{posterior_table(records)}
 ![the gate's metric of every checkpoint against training steps](recipe_ablations.png)
 
 ## Commands

@@ -186,3 +186,22 @@ def test_raw_flag_parses():
     assert build_parser(base).parse_args([*base, "--raw"]).raw is True
     with pytest.raises(SystemExit):
         build_parser(base).parse_args([*base, "--raw=1"])
+
+
+def test_cgdf_with_an_energy_quantile_runs_n_over_q_chains_and_keeps_the_n_lowest(tmp_path):
+    # As DAGDiff's pairs: n asked is n written, from ceil(n / q) chains (the shipped checkpoint
+    # under a copy of its config with q = 0.25 and a short schedule).
+    from learning.training.checkpoints import read_checkpoint, save_checkpoint
+
+    state = read_checkpoint(shipped_checkpoint("cgdf"))
+    state["config"]["sampler"] |= {"energy_quantile": 0.25, "steps": 4, "fit_steps": 2}
+    ckpt = save_checkpoint(tmp_path / "q.pt", state)
+    n, seed = 5, 2
+    result = generate_cgdf(ckpt, object="bar", n=n, seed=seed, raw=True)
+    model, config, _ = load_checkpoint(ckpt, learner="cgdf")
+    cloud = object_cloud(dg.load_object("bar"), config.data.num_points, seed)
+    X, energy = sample_grasps(model, cloud, 20, config=config, seed=seed)
+    lowest = np.sort(np.argsort(energy, kind="stable")[:n])
+    assert len(result.singles) == n
+    np.testing.assert_array_equal(result.singles, X[lowest])
+    np.testing.assert_array_equal(result.energy, energy[lowest])

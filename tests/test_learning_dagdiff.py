@@ -665,3 +665,84 @@ def test_other_grippers_at_generation_move_the_query_points_and_the_grasp_centre
     np.testing.assert_allclose(model.query_points_arms[0], panda_points, atol=1e-7)
     np.testing.assert_allclose(model.query_points_G, panda_points, atol=1e-7)
     assert not np.allclose(panda.closing_region_center_G, robotiq.closing_region_center_G)
+
+
+def test_the_fc_scale_multiplies_the_annealing_fc_weight_only():
+    config = preset_config("tiny")
+    released = guidance_schedule(config.sampler, config.diffusion)
+    halved = guidance_schedule(dataclasses.replace(config.sampler, fc_scale=0.5), config.diffusion)
+    for a, b in zip(released, halved, strict=True):
+        assert b.fc_weight == pytest.approx(0.5 * a.fc_weight, rel=1e-12)
+        assert (b.energy_weight, b.collision_weight, b.step) == (
+            a.energy_weight,
+            a.collision_weight,
+            a.step,
+        )
+    assert any(s.fc_weight > 0 for s in released)
+    off = guidance_schedule(dataclasses.replace(config.sampler, fc_scale=0.0), config.diffusion)
+    assert all(s.fc_weight == 0 for s in off)
+
+
+def test_the_summed_pair_energy_adds_each_grasps_own_term(model_and_context):
+    _, context, config, grippers = model_and_context
+    torch.manual_seed(0)
+    model_config = dataclasses.replace(config.model, pair_energy="sum")
+    model = build_dagdiff(dataclasses.replace(config, model=model_config), grippers)
+    model = model.double().eval()
+    X = torch.as_tensor(random_pairs(5, 7))[None]
+    t = torch.full((1, 5), 0.01, dtype=torch.float64)
+    descriptor = model.pair_descriptor(context, X, t)
+    left, right = descriptor.unflatten(-1, (2, -1)).unbind(-2)
+    expected = (
+        model.energy_head(descriptor)[..., 0]
+        + model.single_energy_head(left)[..., 0]
+        + model.single_energy_head(right)[..., 0]
+    )
+    torch.testing.assert_close(model.energy(context, X, t), expected)
+    # Swapping the pair's grasps changes only the joint term: the single terms are symmetric.
+    swapped = (
+        model.pair_energy(torch.cat([right, left], -1))
+        - model.energy_head(torch.cat([right, left], -1))[..., 0]
+    )
+    torch.testing.assert_close(swapped, expected - model.energy_head(descriptor)[..., 0])
+    # The single head is part of the backbone a head stage freezes.
+    frozen = {id(p) for p in model.backbone_parameters()}
+    assert all(id(p) in frozen for p in model.single_energy_head.parameters())
+    # The released model has no single term; an unknown choice is refused.
+    assert build_dagdiff(config, grippers).single_energy_head is None
+    with pytest.raises(ValueError, match="pair_energy"):
+        dataclasses.replace(config.model, pair_energy="product")
+
+
+def test_denoising_pairs_of_their_own_draw_are_passing_pairs_in_the_draws_frame(data):
+    base = preset_config("tiny")
+    config = dataclasses.replace(
+        base, train=dataclasses.replace(base.train, denoise_pairs_per_object=24)
+    )
+    dataset = make_dataset(data, config)
+    batch = draw_step(dataset, config, 0, 0, [0, 1])
+    K = config.train.pairs_per_object
+    assert batch["pairs"].shape[1] == K and batch["denoise_pairs"].shape[1] == 24
+    assert batch["t"].shape == (2, 24) and batch["z"].shape == (2, 24, 2, 6)
+
+    def relative(X):  # X_L^-1 X_R: the same in every frame of the draw's augmentation
+        X = torch.as_tensor(X, dtype=torch.float64)
+        return torch.linalg.inv(X[..., 0, :, :]) @ X[..., 1, :, :]
+
+    for b in range(2):
+        # Slot j of step 0 draws its object first (learning.data.transforms.slot_batch).
+        index = np.random.default_rng([0, 0, b]).integers(len(dataset.pairs))
+        obj = dataset.pairs.objects[index]
+        passing = relative(obj.pairs[obj.labels.astype(bool)])
+        drawn = relative(batch["denoise_pairs"][b])
+        distance = (drawn[:, None] - passing[None]).abs().flatten(2).amax(-1)
+        # Every denoised pair is one of the object's passing pairs (float32 frame round trip).
+        assert (distance.amin(1) < 1e-4).all()
+        # More distinct pairs than the resampled passing half of the K-pair FC draw can hold.
+        distinct = torch.unique(distance.argmin(1)).numel()
+        assert distinct > int((batch["fc_labels"][b] > 0.5).sum())
+    assert np.isfinite(
+        step_losses(
+            build_dagdiff(config, [dg.load_gripper(g) for g in dataset.grippers]), batch, config
+        )[1].item()
+    )

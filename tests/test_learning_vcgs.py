@@ -235,3 +235,23 @@ def test_command_line_trains_and_generates_region_pairs(data, tmp_path, capsys):
     assert farthest.pairs is not None and len(farthest.pairs) <= 6
     with h5py.File(tmp_path / "f.h5") as f:
         assert json.loads(f["meta/config"][()])["pairs"] == "farthest_regions"
+
+
+def test_the_posterior_fit_gives_back_training_grasps_better_once_trained(data, trained, tmp_path):
+    from learning.fit_gate import gate_objects
+    from learning.vcgs.posterior_fit import posterior_fit
+
+    objects = gate_objects(data)
+    start = learning.train(
+        data, out=tmp_path / "one_step", learner="vcgs", config="tiny", steps=1, progress=False
+    )
+    before = posterior_fit(start.checkpoint, objects, grasps=16)
+    after = posterior_fit(trained.checkpoint, objects, grasps=16)
+    latent = preset_config("tiny").model.latent_dim
+    for fit in before + after:
+        assert fit.grasps == 16 and 0 <= fit.reconstructed_clear <= fit.grasps
+        assert len(fit.kl_per_dimension) == latent and min(fit.kl_per_dimension) >= 0
+    # 600 steps on the bar: the decodes land nearer their own grasps (m) than at the start.
+    error = [np.mean([f.median_translation_error for f in fits]) for fits in (before, after)]
+    assert error[1] < 0.7 * error[0]
+    assert [f.object for f in after] == [o.name for o in objects]

@@ -20,8 +20,11 @@ object and recomputes TG from the file alone.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
+
+import numpy as np
 
 from drake_grasp.evaluation.metrics import TG_THRESHOLD_M
 from learning.cgdf.config import check_learner
@@ -61,8 +64,10 @@ def generate(
         request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
             n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
             progress, overwrite.
-            n: grasps to sample (with ``pairs``: pairs wanted; 2 n singles are sampled for
-            them); grippers: both must be the checkpoint's gripper; chunk: Langevin chains.
+            n: grasps wanted (with ``pairs``: pairs wanted; 2 n singles are sampled for
+            them); with ``sampler.energy_quantile`` q < 1, ceil(n / q) chains run and the n
+            lowest-energy of those at or below the quantile are kept, as DAGDiff's pairs;
+            grippers: both must be the checkpoint's gripper; chunk: Langevin chains.
 
     Raises:
         ValueError: not exactly one of object, mesh and points (naming them); a cloud, a
@@ -82,21 +87,28 @@ def generate(
         model, config, cloud = loaded.model, loaded.config, loaded.source.cloud
         guided = bool(parts) and region_mode == "guided"
 
+        # As DAGDiff's: ceil(count / quantile) chains, so that the filter leaves count.
+        quantile = config.sampler.energy_quantile
+        chains = count if quantile >= 1.0 else math.ceil(count / quantile)
+
         def sample_part(part, part_seed: int, progress):
             X, energy = sample_grasps(
                 model,
                 cloud,
-                count,
+                chains,
                 config=config,
                 seed=part_seed,
                 part=part if guided else None,
                 chunk=request.chunk,
                 progress=progress,
             )
-            keep = energy_filter(energy, config.sampler.energy_quantile)
+            keep = energy_filter(energy, quantile)
             if part is not None and not guided:
                 keep &= on_region(X, part, gripper.tcp_offset, TG_THRESHOLD_M)
-            return X[keep], energy[keep], count
+            kept = np.flatnonzero(keep)
+            # In sample order, as before the filter left more than count.
+            kept = np.sort(kept[np.argsort(energy[kept], kind="stable")[:count]])
+            return X[kept], energy[kept], chains
 
         meta = {
             "sampler": dict(vars(config.sampler)),
@@ -104,7 +116,7 @@ def generate(
             "part_guided": guided,
             "region_filter": bool(parts) and not guided,
         }
-        return PartSampler(sample_part, count, meta)
+        return PartSampler(sample_part, chains, meta)
 
     return generate_single_arm(
         ckpt, learner, request, target_region=target_region, pairs=pairs, sampler=sampler

@@ -47,6 +47,7 @@ from learning.training.configs import (
 STAGES = ("backbone", "fc", "collision")
 FC_STAGES = ("joint", "after")
 COLLISION_TERMS = ("hinge", "logit")
+PAIR_ENERGIES = ("joint", "sum")
 
 
 @dataclass
@@ -57,9 +58,19 @@ class DAGDiffModelConfig(ModelConfig):
         head_widths: hidden widths of the pair energy, force-closure and collision heads (each
             bias-free Linear + LayerNorm + ELU; released: 512, 256, 128, 64). The pair heads
             read 2 Q feature_out inputs (420 released), the collision head Q feature_out (210).
+        pair_energy: "joint" (released): one MLP over both grasps' descriptors; "sum": each
+            grasp's energy by one single-grasp head (Q feature_out inputs, shared by the arms,
+            as CGDF's) plus the joint MLP's, E = e(left) + e(right) + h(left, right).
     """
 
     head_widths: tuple[int, ...] = (512, 256, 128, 64)
+    pair_energy: str = "joint"
+
+    def __post_init__(self) -> None:
+        if self.pair_energy not in PAIR_ENERGIES:
+            raise ValueError(
+                f"model.pair_energy is {self.pair_energy!r}; choose from {', '.join(PAIR_ENERGIES)}"
+            )
 
 
 @dataclass
@@ -83,6 +94,9 @@ class DAGDiffSamplerConfig:
             it) samples as it did; the presets choose "hinge".
         rotation_update: "left" (released) or "chart", as CGDF's
             (``learning.diffusion.langevin.ROTATION_UPDATES``).
+        fc_scale: w_FC = fc_scale phase^2 during annealing (released 1). The released head
+            output a constant, so its weight was never exercised; a trained head's gradient
+            is that of a classifier of clean pairs at every phase (``FC_MAX_T``).
     """
 
     steps: int = 200
@@ -96,6 +110,7 @@ class DAGDiffSamplerConfig:
     energy_quantile: float = 1.0
     collision_term: str = "logit"
     rotation_update: str = "left"
+    fc_scale: float = 1.0
 
     def __post_init__(self) -> None:
         from learning.diffusion.langevin import ROTATION_UPDATES
@@ -146,6 +161,10 @@ class DAGDiffTrainConfig(TrainConfig):
             pairs only (resampled to ``pairs_per_object``), so its minima are force-closure
             pairs; the FC head still sees both classes. False: on every pair, as released (an
             energy that fits them reproduces the data's pass rate, about 50 %).
+        denoise_pairs_per_object: 0: the denoising loss reads the FC draw's passing pairs
+            resampled (with ``fc_balance`` 0.5, about 28 distinct pairs of 64); K > 0: K pairs
+            drawn for it apart from the FC draw, from the object's passing pairs (every pair
+            without ``denoise_passing_only``), in the same frame: up to K distinct pairs.
         fc_weight: weight of the force-closure BCE (released 1/5). collision_weight: of the
             collision BCE (1/5). denoise_weight (1/10) and sdf_weight (5) as ``TrainConfig``.
     """
@@ -157,6 +176,7 @@ class DAGDiffTrainConfig(TrainConfig):
     pairs_per_object: int = 64
     fc_balance: float | None = 0.5
     denoise_passing_only: bool = True
+    denoise_pairs_per_object: int = 0
     fc_weight: float = 0.2
     collision_weight: float = 0.2
 

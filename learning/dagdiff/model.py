@@ -4,7 +4,8 @@ The model is CGDF's (``learning.cgdf.model``: the encoder, the time-conditioned 
 channel) with three heads on its query-point descriptors:
 
 * pair energy E(X_left, X_right, t): both grasps' descriptors (2 x 30 x 7 = 420 released)
-  through a bias-free Linear + LayerNorm + ELU MLP (420 -> 512 -> 256 -> 128 -> 64 -> 1);
+  through a bias-free Linear + LayerNorm + ELU MLP (420 -> 512 -> 256 -> 128 -> 64 -> 1); with
+  ``model.pair_energy`` "sum" plus each grasp's own term by a shared single-grasp head;
 * force closure: a classifier of nearly clean pairs (``ForceClosureHead``): the descriptor read
   at a low noise level (t <= ``FC_MAX_T``) beside explicit geometric features of the pair and the
   cloud (``pair_features``), each input standardised by statistics kept in the checkpoint, through
@@ -229,6 +230,10 @@ class DAGDiff(CGDF):
         grasp_width = config.query_points * config.feature_out
         # Replaces CGDF's single-grasp energy head: the energy is the pair's.
         self.energy_head = mlp_head(2 * grasp_width, config.head_widths)
+        # "sum": the single grasps' terms learn each grasp's marginal as CGDF's head does.
+        self.single_energy_head = (
+            mlp_head(grasp_width, config.head_widths) if config.pair_energy == "sum" else None
+        )
         self.fc_head = ForceClosureHead(2 * grasp_width, config.head_widths)
         self.collision_head = mlp_head(grasp_width, config.head_widths)
 
@@ -306,9 +311,17 @@ class DAGDiff(CGDF):
             B, K, -1
         )
 
+    def pair_energy(self, descriptor: torch.Tensor) -> torch.Tensor:
+        """(B, K) energies of (B, K, 2 Q F) pair descriptors (``config.pair_energy``)."""
+        value = self.energy_head(descriptor)[..., 0]
+        if self.single_energy_head is not None:
+            grasps = descriptor.unflatten(-1, (2, -1))
+            value = value + self.single_energy_head(grasps)[..., 0].sum(-1)
+        return value
+
     def energy(self, context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, K) energies of (B, K, 2, 4, 4) pairs at times (B, K) (low: a good pair)."""
-        return self.energy_head(self.pair_descriptor(context, X_WG, t))[..., 0]
+        return self.pair_energy(self.pair_descriptor(context, X_WG, t))
 
     def fc_inputs(self, context, X_WG: torch.Tensor, t: torch.Tensor):
         """(descriptor (B, K, 2 Q F) at min(t, ``FC_MAX_T``), features (B, K, 27)) of
@@ -364,7 +377,7 @@ class DAGDiff(CGDF):
         descriptor = self.pair_descriptor(context, X_WG, t)
         value = torch.zeros(descriptor.shape[:2], dtype=descriptor.dtype, device=descriptor.device)
         if energy_weight:
-            value = value + energy_weight * self.energy_head(descriptor)[..., 0]
+            value = value + energy_weight * self.pair_energy(descriptor)
         if fc_weight:
             fc_t = t.clamp(max=FC_MAX_T)
             fc_descriptor = (
@@ -381,8 +394,9 @@ class DAGDiff(CGDF):
 
     def backbone_parameters(self):
         """The parameters the head stages freeze: encoder, feature net and energy head."""
-        for module in (self.encoder, self.features, self.energy_head):
-            yield from module.parameters()
+        for module in (self.encoder, self.features, self.energy_head, self.single_energy_head):
+            if module is not None:
+                yield from module.parameters()
 
 
 def build_dagdiff(config, grippers) -> DAGDiff:

@@ -15,7 +15,8 @@ is the released code's (``paper``: T = 200 annealing steps of 1 inner step, T_fi
 S = 100 refinement steps), not the thesis text's 250 steps with the last 50 for collision:
 
 * annealing step i of T: phase = (T - i) / T + 1e-3, c = base_step std(phase)^2 / std(1e-3)^2,
-  step = c / 2, noise = sqrt(c) / 2, w_E = 1, w_FC = phase^2, w_C = 0;
+  step = c / 2, noise = sqrt(c) / 2, w_E = 1, w_FC = phase^2 (times ``sampler.fc_scale``),
+  w_C = 0;
 * T_fit noise-free steps at the final phase: step = fit_step_size / 2, w_E = 1, w_FC = 1e-6;
 * refinement step s of S, noise-free at the final phase: step = 1, w_E = scale (s/S)^2,
   w_C = scale (1 - (s/S)^2) (scale 5e-3), w_FC = 0: collision guidance takes over from the
@@ -65,7 +66,7 @@ def guidance_schedule(
     steps = [
         dataclasses.replace(
             step,
-            fc_weight=step.phase**2 if fc_guidance else 0.0,
+            fc_weight=sampler.fc_scale * step.phase**2 if fc_guidance else 0.0,
             energy_weight=step.energy_weight * energy_scale(step.phase),
         )
         for step in annealing(sampler, diffusion)

@@ -3,7 +3,9 @@
 Backbone stage: per object K pairs from ``learning.data.pairs``, passing and failing alike
 (``train.fc_balance`` of them passing); the denoising loss reads the passing ones only (K of
 them, drawn again with replacement; ``train.denoise_passing_only``, False: every pair, as
-released), noised in the 12-d pair coordinates with one time t per pair; total =
+released), or, with ``train.denoise_pairs_per_object`` J > 0, J pairs of its own drawn from the
+object's passing pairs in the same frame (the resampled half of K holds about 28 distinct
+pairs of 64), noised in the 12-d pair coordinates with one time t per pair; total =
 denoise_weight L1(dE/dx~, z/std) + sdf_weight SDF L1 + fc_weight BCE(FC head, the pair's
 label). The FC head is a classifier of nearly clean pairs: it reads the draw's pairs noised
 again at their own t_fc ~ U(t_min, ``FC_MAX_T``) (std <= 4 mm, 1.8 degrees), so its label is
@@ -29,7 +31,7 @@ feature net in eval mode, no gradient through them):
 Every draw of step k, slot j comes from ``np.random.default_rng([seed, k, j])``. One noise
 schedule serves training and sampling (``DiffusionConfig.sigma`` = 0.5): the released DAGDiff
 trains with 0.25 but samples with 0.5, a mismatch not copied here. The released MultiStepLR
-decay is not applied (the shared loop keeps Adam's rate constant).
+decay is not applied (the loop's own ``train.lr_decay_steps`` half cosine is).
 """
 
 from __future__ import annotations
@@ -210,25 +212,33 @@ def draw_step(dataset: DAGDiffDataset, config: DAGDiffConfig, seed: int, step: i
     def draw(index: int, rng: np.random.Generator) -> dict:
         if config.stage == "collision":
             return _collision_item(dataset, index, config, rng)
+        train = config.train
         item = dataset.pairs.draw(
             index,
             rng,
-            pairs=config.train.pairs_per_object,
-            balance=config.train.fc_balance,
+            pairs=train.pairs_per_object,
+            balance=train.fc_balance,
             balance_on="labels" if config.labels == "ours" else "da2_labels",
+            extra_pairs=train.denoise_pairs_per_object,
+            extra_balance=1.0 if train.denoise_passing_only else None,
         )
         labels = item.pop("labels"), item.pop("da2_labels")
         item["fc_labels"] = labels[0] if config.labels == "ours" else labels[1]
         K = item["pairs"].shape[0]
-        item |= diffusion_noise(rng, (K,), (2, 6), config.diffusion.t_min)
+        # The denoising loss's noise, one per pair it reads.
+        J = train.denoise_pairs_per_object or K
+        item |= diffusion_noise(rng, (J,), (2, 6), config.diffusion.t_min)
         # The FC head's own low noise (drawn last: the other draws are the released ones).
         fc = diffusion_noise(rng, (K,), (2, 6), 0.0)
         t_min = config.diffusion.t_min
         item |= {"fc_t": t_min + (FC_MAX_T - t_min) * fc["t"], "fc_z": fc["z"]}
         item["denoise_pairs"] = item["pairs"]
         passing = np.flatnonzero(item["fc_labels"].numpy() > 0.5)
-        # A draw without a passing pair (an object whose file has none) keeps them all.
-        if config.train.denoise_passing_only and len(passing):
+        if train.denoise_pairs_per_object:
+            # Its own draw, passing pairs where the object has any (``PairDataset.draw``).
+            item["denoise_pairs"] = item.pop("extra_pairs")
+        elif train.denoise_passing_only and len(passing):
+            # A draw without a passing pair (an object whose file has none) keeps them all.
             item["denoise_pairs"] = item["pairs"][passing[rng.integers(0, len(passing), K)]]
         return item
 

@@ -228,6 +228,8 @@ class PairDataset(torch.utils.data.Dataset):
         balance: float | None = 0.5,
         balance_on: str = "labels",
         singles: int = 0,
+        extra_pairs: int = 0,
+        extra_balance: float | None = 1.0,
     ) -> dict[str, torch.Tensor]:
         """One object's example (float32 tensors, metres, cloud mean at the origin, augmented).
 
@@ -238,10 +240,14 @@ class PairDataset(torch.utils.data.Dataset):
                 its share to the other); None: uniform over all pairs.
             balance_on: "labels" (ours) or "da2_labels".
             singles: G, single grasps drawn (with replacement; 0: none).
+            extra_pairs: J, pairs drawn apart from the K (with replacement; 0: none), a share
+                ``extra_balance`` of them passing ``balance_on`` (1.0: passing only, where the
+                object has any; None: uniform).
 
         Returns:
             cloud (P, 3), pairs (K, 2, 4, 4) X_OG, labels (K,), da2_labels (K,), sdf_points
-            (S, 3), sdf (S,), and singles (G, 4, 4) when asked.
+            (S, 3), sdf (S,), and singles (G, 4, 4) and extra_pairs (J, 2, 4, 4) when asked,
+            all in the draw's one frame.
         """
         obj, config = self.objects[index], self.config
         if balance_on not in ("labels", "da2_labels"):
@@ -265,6 +271,9 @@ class PairDataset(torch.utils.data.Dataset):
                 raise ValueError(f"{obj.path}: no single grasps (singles/transforms) to draw")
             drawn = obj.singles[rng.integers(0, len(obj.singles), singles)]
             item["singles"] = frame.poses(drawn)
+        if extra_pairs:
+            extra = balanced_indices(getattr(obj, balance_on), extra_pairs, extra_balance, rng)
+            item["extra_pairs"] = frame.poses(obj.pairs[extra])
         return {key: torch.as_tensor(value, dtype=torch.float32) for key, value in item.items()}
 
 

@@ -1,0 +1,14 @@
+preset: small
+diffusion:
+  parametrisation: noise
+model:
+  time_input: log_std
+sampler:
+  fc_scale: 0.0
+  energy_quantile: 0.25
+  rotation_update: chart
+train:
+  lr: 5.0e-4
+  pairs_per_object: 64
+  ema_decay: 0.999
+  lr_decay_steps: 2600

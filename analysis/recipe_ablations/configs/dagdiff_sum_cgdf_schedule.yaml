@@ -1,0 +1,18 @@
+preset: small
+diffusion:
+  parametrisation: noise
+model:
+  pair_energy: sum
+  time_input: log_std
+sampler:
+  steps: 40
+  inner_steps: 2
+  fit_steps: 20
+  refine_steps: 0
+  energy_quantile: 0.25
+  rotation_update: chart
+train:
+  lr: 5.0e-4
+  pairs_per_object: 64
+  ema_decay: 0.999
+  lr_decay_steps: 2600
