@@ -248,7 +248,9 @@ def write_page(out: Path) -> None:
     commands = sorted({r["command"]["text"] for r in records})
     learners = ", ".join(sorted({learner_spec(r["learner"]).display_name for r in records}))
     objects = ", ".join(records[0]["objects"])
-    n, seed = records[0]["samples_per_object"], records[0]["sample_seed"]
+    counts = sorted({r["samples_per_object"] for r in records})
+    n = " or ".join(str(c) for c in counts) + (" (each row's `--n`)" if len(counts) > 1 else "")
+    seed = records[0]["sample_seed"]
     rule = (
         f">= {100 * MIN_SHARE:.0f} % closing-and-clear singles (DAGDiff: pair GCR <= "
         f"{100 * MAX_PAIR_GCR:.0f} %) on each of the last {WINDOW} checkpoints"
