@@ -1,16 +1,16 @@
-"""Where DAGDiff's energy puts its minima: the sampler's last steps started on training pairs.
+"""DAGDiff's sampler started on its own training pairs: where its last steps take them.
 
-A sampler whose energy has its minima at the training pairs leaves them there: started on a
-data pair at a low noise level, the last annealing steps and the noise-free steps at the final
-phase should move it by about the noise they add. For each ``--ckpt`` and each seed-0 training
-object of ``--data``, ``--pairs`` force-closure pairs that the scene's exact query finds clear
-(of the object and of each other) run the tail of the checkpoint's own guided schedule
-(``learning.dagdiff.sampler.guidance_schedule``, the guidance ``generate`` would use) from
-each ``--tails`` phase on: 1e-3 is the final phase alone (the fit and refinement steps,
-noise-free), 0.1 adds the last annealing steps with their noise. Reported per checkpoint and
-tail: how far the pairs move (closing-region centre, the larger of the two arms, mm; rotation,
-degrees) and how many the same query then finds colliding. The sampler's seed is fixed, so a
-rerun gives the same numbers.
+An energy that fits its training pairs keeps a clear data pair clear through the sampler's last
+steps. It may still move it along the surface to a neighbouring grasp, so the collisions after
+the tail are the measure; the distance moved is reported beside them. For each ``--ckpt`` and
+each seed-0 training object of ``--data``, ``--pairs`` force-closure pairs that the scene's
+exact query finds clear (of the object and of each other) run the tail of the checkpoint's own
+guided schedule (``learning.dagdiff.sampler.guidance_schedule``, the guidance ``generate``
+would use) from each ``--tails`` phase on: 1e-3 is the final phase alone (the fit and
+refinement steps, noise-free), 0.1 adds the last annealing steps with their noise. Reported per
+checkpoint and tail: how far the pairs move (closing-region centre, the larger of the two arms,
+mm; rotation, degrees) and how many the same query then finds colliding. The sampler's seed is
+fixed, so a rerun gives the same numbers.
 
     .venv/bin/python analysis/dagdiff_drift.py --data $DATA \\
         --ckpt $RUNS/dagdiff_sum/snapshots/step_3000.pt --out $OUT/drift.json
@@ -84,7 +84,7 @@ def tail_row(model, config, objects, max_phase: float, seed: int) -> dict:
         with torch.no_grad():
             context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
 
-        def gradient(P: torch.Tensor, step) -> torch.Tensor:
+        def gradient(P: torch.Tensor, step, context=context) -> torch.Tensor:
             return guided_gradient(model, context, P, step, k, config.sampler.collision_term)
 
         Y = run_langevin(
