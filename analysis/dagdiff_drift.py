@@ -30,26 +30,12 @@ import drake_grasp
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
+from learning.dagdiff.pair_motion import pair_colliding, pair_displacement
 from learning.dagdiff.sampler import guidance_schedule, guided_gradient
 from learning.data.pairs import PairDataset
 from learning.diffusion.langevin import run_langevin
 from learning.diffusion.se3 import nearest_rotation
 from learning.training.loop import load_checkpoint
-
-
-def colliding(scene, X_WG: np.ndarray) -> np.ndarray:
-    """(M,) either gripper in the object, or the two in each other (GCR's test)."""
-    contacts = scene.contacts(X_WG)
-    return contacts.object_collision.any(1) | contacts.gripper_collision
-
-
-def moved(X: np.ndarray, Y: np.ndarray, centre_G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(mm of the closing-region centre, degrees) per pair, the larger of its two arms."""
-    c0 = np.einsum("kaij,aj->kai", X[..., :3, :3], centre_G) + X[..., :3, 3]
-    c1 = np.einsum("kaij,aj->kai", Y[..., :3, :3], centre_G) + Y[..., :3, 3]
-    R = np.einsum("kaji,kajl->kail", X[..., :3, :3], Y[..., :3, :3])
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1, 1)
-    return 1000 * np.linalg.norm(c1 - c0, axis=-1).max(1), np.degrees(np.arccos(cos)).max(1)
 
 
 def starts(data, config, pairs: int, seed: int):
@@ -61,7 +47,7 @@ def starts(data, config, pairs: int, seed: int):
         rng = np.random.default_rng([seed, index])
         passing = np.flatnonzero(obj.labels)
         tried = obj.pairs[rng.choice(passing, min(len(passing), 4 * pairs), replace=False)]
-        clear = tried[~colliding(scene, tried)][:pairs]
+        clear = tried[~pair_colliding(scene, tried)][:pairs]
         cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
         out.append((obj.name, scene, cloud, clear))
     return out
@@ -97,10 +83,10 @@ def tail_row(model, config, objects, max_phase: float, seed: int) -> dict:
         ).double()
         Y[..., :3, :3] = nearest_rotation(Y[..., :3, :3])
         Y = Y.numpy()
-        a, b = moved(X, Y, centre_G)
+        a, b = pair_displacement(X, Y, centre_G)
         mm.append(a)
         degrees.append(b)
-        hits += int(colliding(scene, Y).sum())
+        hits += int(pair_colliding(scene, Y).sum())
         total += len(X)
     mm, degrees = np.concatenate(mm), np.concatenate(degrees)
     return {

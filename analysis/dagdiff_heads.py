@@ -37,6 +37,7 @@ import torch
 
 from drake_grasp.evaluation.statistics import roc_auc
 from learning.dagdiff.model import PAIR_FEATURES, pair_features
+from learning.dagdiff.pair_motion import pair_colliding, pair_displacement
 from learning.dagdiff.sampler import guidance_schedule, guided_gradient
 from learning.dagdiff.spec import compute_collision_samples, perturbed_grasps
 from learning.data.pairs import PairDataset
@@ -224,22 +225,6 @@ def collision_guidance_only(model, context, X: torch.Tensor, config, potential: 
     return run_langevin(X, steps, gradient, translation_scale=k, generator=torch.Generator())
 
 
-def colliding(scene, X_WG: np.ndarray) -> np.ndarray:
-    """(M,) whether the scene's exact query finds either gripper in the object or the two
-    grippers in each other."""
-    c = scene.contacts(X_WG)
-    return c.object_collision.any(1) | c.gripper_collision
-
-
-def displacement(X: np.ndarray, Y: np.ndarray, centre_G: np.ndarray):
-    """(mm of the closing-region centre, degrees) per pair, the larger of its two arms."""
-    c = np.einsum("kaij,aj->kai", X[..., :3, :3], centre_G) + X[..., :3, 3]
-    c2 = np.einsum("kaij,aj->kai", Y[..., :3, :3], centre_G) + Y[..., :3, 3]
-    R = np.einsum("kaji,kajl->kail", X[..., :3, :3], Y[..., :3, :3])
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1, 1)
-    return 1000 * np.linalg.norm(c2 - c, axis=-1).max(1), np.degrees(np.arccos(cos)).max(1)
-
-
 def guidance_starts(data, config, pairs: int, seed: int):
     """Per seed-0 training object: (name, scene, cloud, clear data pairs, colliding pairs).
 
@@ -258,14 +243,14 @@ def guidance_starts(data, config, pairs: int, seed: int):
         scene = GraspScene(load_source(obj.path).obj, grippers=obj.gripper_names)
         rng = np.random.default_rng([seed, index])
         tried = obj.pairs[rng.choice(len(obj.pairs), 8 * pairs, replace=False)]
-        clear = tried[~colliding(scene, tried)]
+        clear = tried[~pair_colliding(scene, tried)]
         cloud = obj.surface[rng.choice(len(obj.surface), config.data.num_points, replace=False)]
         hit = clear[pairs:].copy()
         for arm in (0, 1):
             centre = load_gripper(obj.gripper_names[arm]).closing_region_center_G
             rows = np.arange(arm, len(hit), 2)
             hit[rows, arm] = perturbed_grasps(hit[rows, arm], config.collision, rng, centre)
-        hit = hit[colliding(scene, hit)][:pairs]
+        hit = hit[pair_colliding(scene, hit)][:pairs]
         starts.append((obj.name, scene, cloud, clear[:pairs], hit))
     return starts
 
@@ -282,10 +267,10 @@ def guidance_rows(model, config, starts, potential: str, centre_G: np.ndarray) -
                 context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
             X_t = torch.as_tensor(X, dtype=torch.float32)
             Y = collision_guidance_only(model, context, X_t, config, potential).double().numpy()
-            mm, degrees = displacement(X, Y, centre_G)
+            mm, degrees = pair_displacement(X, Y, centre_G)
             moved_mm.append(mm)
             turned.append(degrees)
-            hits += int(colliding(scene, Y).sum())
+            hits += int(pair_colliding(scene, Y).sum())
         mm, degrees = np.concatenate(moved_mm), np.concatenate(turned)
         row[kind] = {
             "pairs": int(len(mm)),
