@@ -29,6 +29,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+import torch
+import yaml
 
 from drake_grasp.evaluation.report import json_text
 from drake_grasp.files import write_text_atomic
@@ -98,6 +100,16 @@ def with_sampler(paths: list[Path], config_path: Path, learner: str, folder: Pat
     return copies
 
 
+def with_backbone(config_path: Path, backbone: Path, folder: Path) -> Path:
+    """A copy of a head stage's variant config (``stage: fc`` or ``collision``) that names its
+    frozen backbone checkpoint, in ``folder``: the committed YAML cannot hold a scratch path."""
+    values = yaml.safe_load(config_path.read_text()) | {"backbone": str(backbone)}
+    folder.mkdir(parents=True, exist_ok=True)
+    resolved = folder / "variant.yaml"
+    write_text_atomic(resolved, yaml.safe_dump(values, sort_keys=False))
+    return resolved
+
+
 def measure_variant(args, name: str, command) -> dict:
     """Trains (unless its snapshots exist) and gates one variant; its record."""
     config_path = Path(args.configs) / f"{name}.yaml"
@@ -105,6 +117,13 @@ def measure_variant(args, name: str, command) -> dict:
         raise FileNotFoundError(f"variant {name!r}: no config {config_path}")
     run = Path(args.runs) / (args.weights_of or name)
     paths = snapshot_paths(run, args.steps)
+    backbone = None
+    if args.backbone_of:
+        backbone_name, _, backbone_step = args.backbone_of.partition(":")
+        backbone = snapshot_paths(Path(args.runs) / backbone_name, [int(backbone_step)])[0]
+        if not backbone.is_file():
+            raise FileNotFoundError(f"--backbone-of {args.backbone_of}: no snapshot {backbone}")
+        config_path = with_backbone(config_path, backbone, Path(args.runs) / name)
     started = time.monotonic()
     if args.weights_of:
         paths = with_sampler(paths, config_path, args.learner, Path(args.runs) / name / "sampler")
@@ -132,13 +151,19 @@ def measure_variant(args, name: str, command) -> dict:
     gate = fit_gate(args.learner, paths, gate_objects(args.data), n=args.n, progress=say)
     record = gate.to_dict() | {
         "variant": name,
-        "config": shown_path(config_path, ROOT),
+        "config": shown_path(Path(args.configs) / f"{name}.yaml", ROOT),
         "weights_of": args.weights_of,
-        "changes": config_changes(
-            args.learner,
-            config_path,
-            Path(args.configs) / f"{args.reference}.yaml" if args.reference else None,
-        ),
+        "backbone_of": args.backbone_of,
+        # A head stage's backbone is a scratch path: "backbone_of" names it.
+        "changes": [
+            change
+            for change in config_changes(
+                args.learner,
+                config_path,
+                Path(args.configs) / f"{args.reference}.yaml" if args.reference else None,
+            )
+            if not change.startswith("backbone:")
+        ],
         "reference": args.reference,
         "preset": learner_spec(args.learner).load_config(str(config_path)).preset,
         "train_wall_seconds": trained - started,
@@ -207,6 +232,7 @@ def ablation_table(records: list[dict]) -> str:
             record["preset"],
             "<br>".join(
                 ([f"weights of `{record['weights_of']}`"] if record.get("weights_of") else [])
+                + ([f"backbone `{record['backbone_of']}`"] if record.get("backbone_of") else [])
                 + record["changes"]
             )
             or "(none: the released recipe)",
@@ -293,10 +319,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=256, help="samples per object and checkpoint")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--weights-of", help="a variant whose trained snapshots to sample")
+    parser.add_argument(
+        "--backbone-of",
+        help="VARIANT:STEP, a head stage's frozen backbone: that variant's snapshot at STEP",
+    )
     parser.add_argument("--configs", default=str(CONFIGS), help="folder of the variants' YAML")
     parser.add_argument("--reference", help="the variant the changes are listed against")
     parser.add_argument("--out", required=True, help="folder, or a name under analysis/")
     args = parser.parse_args(argv)
+    # The gate samples in float32, whose sums depend on the thread count: sampling a run's
+    # snapshots again (--weights-of, or snapshots already in --runs) must use --threads as
+    # its training did, or a few pairs of 256 come out otherwise.
+    torch.set_num_threads(args.threads)
     out = analysis_folder(args.out, ROOT)
     out.mkdir(parents=True, exist_ok=True)
     command = command_line(

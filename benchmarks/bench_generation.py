@@ -14,10 +14,10 @@ thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a s
 are noisy: compare the two methods within one run (the ratio).
 
 ``--checked``: generation checked by Drake (issue 25 item 3; goal 64 pairs in < 20 s on this
-CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` on each ``--objects``
-library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint, cloud, scene,
-sampling, check, ranking; no file), checked and ``raw`` interleaved in one run: here the weights
-set the time, through the share of pairs that pass. The check's own seconds (every
+CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` (or ``--ckpt``) on each
+``--objects`` library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint,
+cloud, scene, sampling, check, ranking; no file), checked and ``raw`` interleaved in one run:
+here the weights set the time, through the share of pairs that pass. The check's own seconds (every
 ``DrakeCheck.pairs`` call) are timed apart.
 
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
@@ -104,8 +104,9 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
     }
 
 
-def bench_checked(object_name: str, *, pairs: int, repeats: int) -> dict:
-    """Median seconds of ``pairs`` checked and raw shipped-DAGDiff pairs on one object."""
+def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> dict:
+    """Median seconds of ``pairs`` checked and raw DAGDiff pairs on one object (``ckpt``:
+    the checkpoint, None the shipped one)."""
     from learning.dagdiff.generate import generate
     from learning.generation.checked import DrakeCheck
 
@@ -126,7 +127,7 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int) -> dict:
             for method in ("raw", "checked"):
                 check_seconds.append(0.0)
                 started = time.perf_counter()
-                result = generate(None, object=object_name, n=pairs, raw=method == "raw")
+                result = generate(ckpt, object=object_name, n=pairs, raw=method == "raw")
                 times[method].append(time.perf_counter() - started)
                 if method == "checked":
                     checked = result
@@ -135,6 +136,7 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int) -> dict:
     check = checked.check
     return {
         "object": object_name,
+        "checkpoint": str(ckpt) if ckpt else "shipped",
         "pairs_asked": pairs,
         "raw_seconds": float(np.median(times["raw"])),
         "checked_seconds": float(np.median(times["checked"])),
@@ -162,11 +164,15 @@ def main() -> None:
     parser.add_argument("--json", help="also write the figures to this JSON file")
     parser.add_argument("--checked", action="store_true", help="time checked generation")
     parser.add_argument("--objects", nargs="+", default=["bar"], help="--checked's objects")
+    parser.add_argument("--ckpt", help="--checked's DAGDiff checkpoint (default: the shipped)")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.checked:
-        rows = [bench_checked(o, pairs=args.pairs, repeats=args.repeats) for o in args.objects]
+        rows = [
+            bench_checked(o, pairs=args.pairs, repeats=args.repeats, ckpt=args.ckpt)
+            for o in args.objects
+        ]
         for row in rows:
             print(
                 f"{row['object']:8s} (medians of {args.repeats}) checked {row['checked_pairs']} "

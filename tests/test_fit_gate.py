@@ -158,3 +158,23 @@ def test_the_recipe_script_samples_trained_weights_under_another_sampler_only(ti
     # Trained differently: not the same weights under another sampler.
     with pytest.raises(ValueError, match="beyond the sampler"):
         module.main(argv + ["--variants", "tiny_wider"])
+
+
+def test_a_tiny_dagdiff_trained_on_one_object_learns_the_score_the_untrained_one_lacks(
+    bar_learning_data, tmp_path
+):
+    # The same direction at DAGDiff's tiny size (its backbone stage, the FC head in its own
+    # stage as in the small preset): the pair energy's loss at large t falls below a zero
+    # score's, and the pairs are scored as pairs.
+    files = [bar_learning_data / "bar_s0.h5"]
+    config = tmp_path / "tiny.yaml"
+    config.write_text("preset: tiny\nfc_stage: after\n")
+    checkpoints = train_snapshots(
+        files, tmp_path / "run", (0, 400), learner="dagdiff", config=str(config), threads=1
+    )
+    gate = fit_gate("dagdiff", checkpoints, gate_objects(files), n=8, loss_batches=8)
+    untrained, trained = gate.checkpoints
+    assert gate.kind == "dual-arm" and untrained.pairs == trained.pairs == 8
+    assert [b.zero for b in untrained.bands] == [b.zero for b in trained.bands]
+    assert untrained.bands[-1].ratio == pytest.approx(1.0, abs=0.01)
+    assert trained.bands[-1].ratio < 0.95

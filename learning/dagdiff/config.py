@@ -18,12 +18,16 @@ Training runs in stages, each its own run folder and checkpoint:
   after the backbone converges).
 
 A head stage's checkpoint holds the whole model (the backbone's weights and its own head), so the
-last stage's checkpoint is the one to generate with::
+last stage's checkpoint is the one to generate with. The ``small`` preset trains the FC head
+afterwards (the recipe that passes the fit gate, docs/design.md)::
 
     drake-grasp train dagdiff --data D --config small --out runs/backbone
-    drake-grasp train dagdiff --data D --config small --stage collision \
+    drake-grasp train dagdiff --data D --config small --stage fc \
         --backbone runs/backbone/checkpoint.pt --out runs/dagdiff
     drake-grasp generate dagdiff --ckpt runs/dagdiff/checkpoint.pt --object bar --n 64 --out g.h5
+
+(``--stage collision --backbone runs/dagdiff/checkpoint.pt`` adds the collision head on top; on
+the fit gate it changed nothing.)
 
 The "without collision head" ablation samples the same checkpoint with
 ``--no-collision-guidance``.
@@ -94,6 +98,14 @@ class DAGDiffSamplerConfig:
             it) samples as it did; the presets choose "hinge".
         rotation_update: "left" (released) or "chart", as CGDF's
             (``learning.diffusion.langevin.ROTATION_UPDATES``).
+        separation_step: m, how far each update moves two overlapping grippers apart along
+            their shortest way out (``learning.dagdiff.arm_separation``; 0: not at all, as
+            released, where only the pair energy keeps the arms apart).
+        select_clearance: m, or None (released: no such ranking): the energy filter ranks the
+            pairs the model calls colliding after the others: its own SDF below this at a
+            gripper's box surfaces, or the two grippers' boxes in each other
+            (``learning.dagdiff.predicted_collisions``). It chooses among the chains, so it
+            acts with an ``energy_quantile`` below 1.
         fc_scale: w_FC = fc_scale phase^2 during annealing (released 1). The released head
             output a constant, so its weight was never exercised; a trained head's gradient
             is that of a classifier of clean pairs at every phase (``FC_MAX_T``).
@@ -111,6 +123,8 @@ class DAGDiffSamplerConfig:
     collision_term: str = "logit"
     rotation_update: str = "left"
     fc_scale: float = 1.0
+    separation_step: float = 0.0
+    select_clearance: float | None = None
 
     def __post_init__(self) -> None:
         from learning.diffusion.langevin import ROTATION_UPDATES
@@ -236,16 +250,40 @@ def _paper() -> DAGDiffConfig:
 
 
 def _small() -> DAGDiffConfig:
+    # The recipe that passes the fit gate (docs/design.md, "DAGDiff: where the recipe departs";
+    # analysis/recipe_ablations, row dagdiff_fc_after): CGDF's noise prediction, log-std time
+    # input, chart update, lowest-energy quarter, cosine decay and EMA; the summed pair energy
+    # denoising 64 passing pairs of their own draw; the FC head in its own stage; the pairs the
+    # model calls colliding (its SDF within 5 mm of a gripper, the grippers in each other)
+    # ranked last.
     return DAGDiffConfig(
         preset="small",
         data=DataConfig(num_points=1000, sdf_points_per_object=500),
-        model=_cgdf_sizes("small", head_widths=(128, 64, 32)),
+        model=_cgdf_sizes(
+            "small", head_widths=(128, 64, 32), pair_energy="sum", time_input="log_std"
+        ),
+        diffusion=DiffusionConfig(parametrisation="noise"),
         # The released 200 + 25 + 100 steps scaled by 0.3 (64 pairs in seconds on a CPU).
         sampler=DAGDiffSamplerConfig(
-            steps=60, fit_steps=8, refine_steps=30, collision_term="hinge"
+            steps=60,
+            fit_steps=8,
+            refine_steps=30,
+            collision_term="hinge",
+            energy_quantile=0.25,
+            rotation_update="chart",
+            select_clearance=0.005,
         ),
         collision=CollisionNegativesConfig(perturbations=150, grasps_per_object=32),
-        train=DAGDiffTrainConfig(objects_per_batch=2, pairs_per_object=32, checkpoint_minutes=3.0),
+        train=DAGDiffTrainConfig(
+            lr=5e-4,
+            objects_per_batch=2,
+            pairs_per_object=64,
+            denoise_pairs_per_object=64,
+            checkpoint_minutes=3.0,
+            lr_decay_steps=2600,
+            ema_decay=0.999,
+        ),
+        fc_stage="after",
     )
 
 

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 import drake_grasp
+from learning.dagdiff.predicted_collisions import predicted_colliding
 from learning.dagdiff.sampler import sample_pairs
 from learning.diffusion.langevin import energy_filter
 from learning.diffusion.schedule import FINAL_PHASE
@@ -98,7 +99,8 @@ def generate(
             progress, overwrite, raw.
             n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run (the raw path;
             checked: rounds of ``START_FACTOR`` times that and more, up to ``MAX_FACTOR``), the
-            energy filter keeps those at or below the quantile and the n lowest-energy of them
+            energy filter keeps those at or below the quantile (``sampler.select_clearance``: the
+            pairs the model calls colliding ranked last) and the n lowest-energy of them
             (checked: the n best that pass Drake's query) are written. grippers: (left, right)
             names, None: the checkpoint's; other grippers move their own query points (the
             model's features are the trained ones). seed: of the cloud draw and the first
@@ -126,8 +128,9 @@ def generate(
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
         raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
+    specs = [drake_grasp.load_gripper(g) for g in names]
     if grippers is not None:
-        model.set_grippers([drake_grasp.load_gripper(g) for g in names])
+        model.set_grippers(specs)
     trained = [bool(v) for v in model.heads_trained]
     fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
     collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
@@ -145,10 +148,14 @@ def generate(
             seed=draw_seed,
             fc=fc,
             collision=collision,
+            grippers=specs,
             chunk=chunk,
             progress=request.progress,
         )
-        keep = energy_filter(energy, quantile)
+        demoted = None
+        if config.sampler.select_clearance is not None:
+            demoted = predicted_colliding(model, cloud, X, specs, config.sampler.select_clearance)
+        keep = energy_filter(energy, quantile, demoted)
         return X[keep], energy[keep]
 
     meta = checkpoint_meta("dagdiff", ckpt, state, seed=seed, n=n) | {
@@ -218,6 +225,7 @@ def _sample(
     seed: int,
     fc: bool,
     collision: bool,
+    grippers,
     chunk: int,
     progress: bool,
 ):
@@ -235,6 +243,7 @@ def _sample(
                 seed=seed if index == 0 else derived_seed(seed, 0, index),
                 fc_guidance=fc,
                 collision_guidance=collision,
+                grippers=grippers,
             )
             X_chunks.append(X)
             energy_chunks.append(energy)

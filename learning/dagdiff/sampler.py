@@ -3,14 +3,17 @@
 A pair is diffused in the 12-d coordinates x = [k p_left, w_left, k p_right, w_right]
 (``learning.diffusion.se3``; one noise level for both grasps). Every step moves x by
 
-    delta = -step g + noise eps,   g = w_E dE/dx - w_FC dlogit(p_fc)/dx + w_C dC/dx
+    delta = -step g + noise eps,   g = w_E dE/dx - w_FC dlogit(p_fc)/dx + w_C dC/dx + w_S dS/dx
 
 (translations added, rotations composed on the left, as CGDF's ``langevin_update``), where
 C = sum over the pair's two grasps of max(0, -logit(p_free)): a grasp moves while the collision
 head calls it colliding and stays where the head calls it clear. The released code's
 -logit(p_free) pushed every grasp, clear ones too (``sampler.collision_term`` "logit", what
 checkpoints written before the field sample with; ``DAGDiff.potential``). The FC head reads
-each pair at min(phase, 1e-3), the noise level it was trained at (``FC_MAX_T``). The schedule
+each pair at min(phase, 1e-3), the noise level it was trained at (``FC_MAX_T``). S is the two
+open grippers' overlap (``learning.dagdiff.arm_separation``, zero for arms apart), with w_S =
+``sampler.separation_step`` k^2 / step at every update: each update moves overlapping arms that
+far apart (m) along their shortest way out, whatever its step (not released: 0). The schedule
 is the released code's (``paper``: T = 200 annealing steps of 1 inner step, T_fit = 25, then
 S = 100 refinement steps), not the thesis text's 250 steps with the last 50 for collision:
 
@@ -34,6 +37,7 @@ import dataclasses
 import numpy as np
 import torch
 
+from learning.dagdiff.arm_separation import ArmSeparation
 from learning.dagdiff.config import DAGDiffSamplerConfig
 from learning.diffusion.langevin import energy_gradient, initial_poses, run_langevin
 from learning.diffusion.schedule import (
@@ -86,7 +90,15 @@ def guidance_schedule(
                 collision,
             )
         )
-    return steps
+    # The separation's gradient is a unit vector in p, 1/k in x = k p: w_S k^-2 step = the
+    # distance moved.
+    k2 = diffusion.translation_scale**2
+    return [
+        dataclasses.replace(step, separation_weight=sampler.separation_step * k2 / step.step)
+        if sampler.separation_step and step.step
+        else step
+        for step in steps
+    ]
 
 
 def guided_gradient(
@@ -96,13 +108,15 @@ def guided_gradient(
     step: LangevinStep,
     translation_scale: float,
     collision_term: str = "hinge",
+    separation: ArmSeparation | None = None,
 ):
     """g (M, 2, 6) of (M, 2, 4, 4) pairs at one step, in the coordinates [k p, w] per arm
-    (``collision_term``: ``DAGDiffSamplerConfig``'s)."""
+    (``collision_term``: ``DAGDiffSamplerConfig``'s; ``separation``: the arms' boxes, read
+    where the step has a separation weight)."""
     t = torch.full((len(X),), step.phase, dtype=X.dtype, device=X.device)
 
     def potential(pairs: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
-        return model.potential(
+        value = model.potential(
             context,
             pairs[None],
             times[None],
@@ -111,6 +125,9 @@ def guided_gradient(
             collision_weight=step.collision_weight,
             collision_term=collision_term,
         )[0]
+        if separation is not None and step.separation_weight:
+            value = value + step.separation_weight * separation.potential(pairs)
+        return value
 
     _, grad = energy_gradient(potential, X, t, translation_scale)
     return grad
@@ -125,6 +142,7 @@ def sample_pairs(
     seed: int,
     fc_guidance: bool = True,
     collision_guidance: bool = True,
+    grippers=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """n pairs on a cloud by the guided schedule.
 
@@ -132,10 +150,20 @@ def sample_pairs(
         model: a ``DAGDiff`` in eval mode. cloud: (P, 3) in W, m. config: its ``DAGDiffConfig``.
         seed: of the initial pairs and the noise.
         fc_guidance, collision_guidance: use the FC head's / the collision head's gradient.
+        grippers: (left, right) ``GripperSpec`` whose boxes the separation keeps apart; needed
+            where ``config.sampler.separation_step`` is not 0.
 
     Returns:
         (X_WG (n, 2, 4, 4) float64 with exact rotations, energy (n,) at the final phase).
+
+    Raises:
+        ValueError: a separation step without the grippers.
     """
+    if config.sampler.separation_step and grippers is None:
+        raise ValueError(
+            "sampler.separation_step keeps the two grippers apart: pass their GripperSpec"
+        )
+    separation = ArmSeparation(grippers) if config.sampler.separation_step else None
     device = next(model.parameters()).device
     dtype = next(model.parameters()).dtype
     cloud_t = torch.as_tensor(np.asarray(cloud), dtype=dtype, device=device)[None]
@@ -152,7 +180,9 @@ def sample_pairs(
     )
 
     def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
-        return guided_gradient(model, context, X, step, k, config.sampler.collision_term)
+        return guided_gradient(
+            model, context, X, step, k, config.sampler.collision_term, separation
+        )
 
     X = run_langevin(
         X,

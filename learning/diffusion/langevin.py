@@ -112,7 +112,8 @@ def run_langevin(
     """
     shape = X.shape
     for step in schedule:
-        if not (step.energy_weight or step.fc_weight or step.collision_weight or step.noise):
+        weights = (step.energy_weight, step.fc_weight, step.collision_weight)
+        if not (any(weights) or step.separation_weight or step.noise):
             continue
         delta = -step.step * gradient(X, step)
         if step.noise:
@@ -171,9 +172,22 @@ def langevin(
     return X, final_energy
 
 
-def energy_filter(energy: np.ndarray, quantile: float) -> np.ndarray:
-    """(M,) bool: energies at or below the ``quantile`` of ``energy`` (1.0 keeps all)."""
+def energy_filter(
+    energy: np.ndarray, quantile: float, demoted: np.ndarray | None = None
+) -> np.ndarray:
+    """(M,) bool: energies at or below the ``quantile`` of ``energy`` (1.0 keeps all).
+
+    ``demoted``: (M,) bool, samples ranked after every other whatever their energy (the pairs
+    DAGDiff's model calls colliding): as many are kept, the lowest-energy first of the others,
+    then of the demoted (a quantile of 1.0 keeps all, demoted too).
+    """
     energy = np.asarray(energy)
     if quantile >= 1.0 or len(energy) == 0:
         return np.ones(len(energy), bool)
-    return energy <= np.quantile(energy, quantile)
+    kept = energy <= np.quantile(energy, quantile)
+    if demoted is None:
+        return kept
+    order = np.lexsort((energy, np.asarray(demoted, bool)))
+    keep = np.zeros(len(energy), bool)
+    keep[order[: kept.sum()]] = True
+    return keep

@@ -94,8 +94,8 @@ class LangevinStep:
         stage: "anneal", "fit" or (DAGDiff) "refine". phase: the diffusion time the energy and
             the heads are evaluated at.
         step: multiplier of -g. noise: std of the added N(0, I) noise (0: noise-free).
-        energy_weight, fc_weight, collision_weight: w_E, w_FC, w_C of DAGDiff's guided g
-            (CGDF's g is the energy's gradient: w_E = 1, the others 0).
+        energy_weight, fc_weight, collision_weight, separation_weight: w_E, w_FC, w_C, w_S of
+            DAGDiff's guided g (CGDF's g is the energy's gradient: w_E = 1, the others 0).
     """
 
     stage: str
@@ -105,6 +105,7 @@ class LangevinStep:
     energy_weight: float = 1.0
     fc_weight: float = 0.0
     collision_weight: float = 0.0
+    separation_weight: float = 0.0
 
 
 def annealing(sampler, diffusion: DiffusionConfig) -> list[LangevinStep]:

@@ -1,14 +1,20 @@
+# The released values of the fields the small preset has changed since are stated, so that
+# this file means what it meant when its row was measured.
 preset: small
-diffusion:
-  parametrisation: noise
+fc_stage: joint
 model:
   time_input: log_std
+  pair_energy: joint
+diffusion:
+  parametrisation: noise
 sampler:
   fc_scale: 0.0
   energy_quantile: 0.25
   rotation_update: chart
+  select_clearance: null
 train:
-  lr: 5.0e-4
+  lr: 0.0005
   pairs_per_object: 64
   ema_decay: 0.999
   lr_decay_steps: 2600
+  denoise_pairs_per_object: 0
