@@ -245,6 +245,16 @@ INTERRUPTING_SPEC = dataclasses.replace(TOY_SPEC, step_losses=_interrupting_loss
 def test_sigint_inside_a_step_saves_that_whole_step_and_the_run_resumes_exactly(
     toy, monkeypatch, tmp_path
 ):
+    # Python's own handler, as at a terminal: a shell that starts pytest in the background
+    # hands it SIGINT ignored, where the loop rightly leaves SIGINT alone.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _sigint_inside_a_step(toy, monkeypatch, tmp_path)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
+
+
+def _sigint_inside_a_step(toy, monkeypatch, tmp_path) -> None:
     full = train("unused", out=tmp_path / "full", learner=toy, steps=20, progress=False)
     _interrupting_losses.calls = 0
     monkeypatch.setitem(SPEC_PATHS, "toy", f"{__name__}:INTERRUPTING_SPEC")
