@@ -88,8 +88,8 @@ def main(argv=None) -> int:
                 context = model.encode(torch.as_tensor(result.cloud, dtype=dtype)[None])
                 X = torch.as_tensor(result.pairs, dtype=dtype)[None]
                 t = torch.full(X.shape[:2], FINAL_PHASE, dtype=dtype)
-                descriptor = model.pair_descriptor(context, X, t).unflatten(-1, (2, -1))
-                called = (model.collision_head(descriptor)[0, ..., 0] < 0).numpy()
+                logits = [model.collision_logit(context, X[:, :, arm], t, arm)[0] for arm in (0, 1)]
+                called = (torch.stack(logits, -1) < 0).numpy()
             head = {
                 "collision_head_flags_of_grasps_in_object": int((called & in_object).sum()),
                 "collision_head_flags_of_grasps_clear_of_it": int((called & ~in_object).sum()),
