@@ -96,7 +96,7 @@ def sampling_ablation(names: list[str], singles: int) -> None:
     )
 
 
-STAGES = ("load", "sampling", "pairing", "labelling", "exact", "qualities", "writing")
+STAGES = ("load", "sampling", "pairing", "patches", "labelling", "exact", "qualities", "writing")
 
 
 def print_results(mode: str, results, wall: float, workers: int) -> None:

@@ -60,6 +60,7 @@ __all__ = [
     "CacheLookup",
     "array_digest",
     "grid_digest",
+    "preset_key",
     "significant_digest",
     "source_digests",
     "cached_record",
@@ -241,7 +242,7 @@ def source_digests(source: Any) -> dict[str, str]:
     Returns:
         "grasps" (pairs or single grasps and their X_WG on ``POSE_STEP``), "object" (the row's
         name), "mesh" and "mass_properties" (``object_digests`` of the object as loaded),
-        "grippers" (``gripper_digest``) and "preset".
+        "grippers" (``gripper_digest``) and "preset" (``preset_key``).
     """
     kind = "pairs" if source.data.dual_arm else "singles"
     return {
@@ -249,8 +250,17 @@ def source_digests(source: Any) -> dict[str, str]:
         "object": str(source.name),
         **object_digests(source.obj),
         "grippers": gripper_digest(source.gripper_names),
-        "preset": str(source.preset),
+        "preset": preset_key(source.preset),
     }
+
+
+def preset_key(preset: str) -> str:
+    """A preset's name, with ":object_tilt" where its label adds the object's tilt on the pads
+    (`physical` since issue 23: its FCE differs from the point-contact label's of the same
+    name, so records measured before do not hit)."""
+    from drake_grasp.stability import get_preset
+
+    return f"{preset}:object_tilt" if get_preset(preset).object_tilt else str(preset)
 
 
 def gripper_digest(names: tuple[str, str] | list[str]) -> str:

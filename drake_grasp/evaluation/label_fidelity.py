@@ -24,7 +24,8 @@ from drake_grasp.evaluation.contact_models import ContactModel, model_stable, pa
 from drake_grasp.evaluation.sources import EvaluationSource
 from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
-from drake_grasp.simulation import LiftConfig, LiftResult, LiftSimulator, simulate_lift
+from drake_grasp.simulation import LiftResult, LiftSimulator, simulate_lift
+from drake_grasp.stability.object_tilt import STEP_PEAK
 from drake_grasp.stability.presets import resolve_physics
 
 QUANTITIES = ("point_to_pressure", "centroid", "area_ratio", "at_rest")
@@ -106,21 +107,13 @@ def com_distance(source: EvaluationSource, X_WG: np.ndarray, tcp_offsets) -> np.
 
 
 def tolerated_rotation(
-    source: EvaluationSource, X_WG: np.ndarray, scene: GraspScene, step_peak: float = 2.0
+    X_WG: np.ndarray, scene: GraspScene, step_peak: float = STEP_PEAK
 ) -> np.ndarray:
     """(N,) the object's static rotation relative to the grippers that the default lift
-    tolerates, rad: min(rotation_tolerance, translation_tolerance / d) (turning the object by
-    theta about the line between the grasp centres moves its centre of mass, d from that line,
-    by theta d), over `step_peak`, the peak over the static deflection of a lightly damped
-    elastic support under the step load the lift applies when it removes the weight-cancelling
-    force (2 undamped; the pads' Hunt-Crossley dissipation damps the tilt by about 1 % of
-    critical)."""
-    tolerance = LiftConfig()
-    distance = com_distance(source, X_WG, [g.tcp_offset for g in scene.grippers])
-    theta = np.minimum(
-        tolerance.rotation_tolerance, tolerance.translation_tolerance / np.maximum(distance, 1e-9)
-    )
-    return theta / step_peak
+    tolerates, rad, over `step_peak` (the label's, ``GraspScene.tolerated_rotation``, has
+    ``object_tilt.STEP_PEAK``: the peak over the static deflection of a lightly damped elastic
+    support under the step load the lift applies)."""
+    return scene.tolerated_rotation(X_WG) * (STEP_PEAK / step_peak)
 
 
 def model_labels(
@@ -138,7 +131,7 @@ def model_labels(
     scene = GraspScene(source.obj, source.gripper_names)
     c = scene.contacts(X_WG)
     physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
-    patches = pair_patches(scene, X_WG, tolerated_rotation(source, X_WG, scene, step_peak))
+    patches = pair_patches(scene, X_WG, tolerated_rotation(X_WG, scene, step_peak))
     return {
         f"{prefix}, {model.name}": model_stable(c.points, c.normals, physics, model, patches)
         for model in models

@@ -39,6 +39,7 @@ from drake_grasp.evaluation.cache_keys import (
     gripper_digest,
     lift_physics_key,
     object_digests,
+    preset_key,
     read_cached,
     significant_digest,
     value_digest,
@@ -286,7 +287,8 @@ def measurement_key(source: EvaluationSource, config: MeasurementConfig) -> dict
         "labels": value_digest(
             {
                 "labels": array_digest(np.asarray(data.labels, bool)),
-                "preset": source.preset,
+                # The label code's model too: the pairings' FCE is computed under it.
+                "preset": preset_key(source.preset),
                 "qualities_lifted": {
                     q: significant_digest(v, bits=QUALITY_BITS) for q, v in read.items()
                 },

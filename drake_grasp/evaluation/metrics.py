@@ -6,7 +6,8 @@ grasps (a data set, a learner's samples) are scored by the same rules:
 * FCE (force-closure evaluation): the pair's four contacts are found by closing each gripper's
   fingers on the object (``GraspScene.contacts``); a pair passes when both grippers close on the
   object, neither gripper intersects the object, the grippers do not intersect each other, and
-  the contacts are in force closure (``force_closure``, the given preset). Over all pairs.
+  the contacts are in force closure (``force_closure``, the given preset; under `physical` with
+  the object's tilt on the pads, ``GraspScene.object_tilt``, as the build labels). Over all pairs.
 * GCR (grasp collision rate, lower is better): a gripper intersects the object, or the two
   grippers intersect each other, at the grasp poses (fingers open).
 * GSR (grasp success rate): ``simulate_lift`` holds the object (default ``LiftConfig``). Pairs
@@ -37,7 +38,7 @@ import numpy as np
 from drake_grasp.evaluation.statistics import wilson_interval
 from drake_grasp.poses import ROTATION_TOLERANCE, grasp_centers
 from drake_grasp.scene import GraspScene
-from drake_grasp.stability import force_closure
+from drake_grasp.stability import force_closure, resolve_physics
 
 METRICS = ("fce", "gcr", "gsr", "tg")
 TG_THRESHOLD_M = 0.06  # thesis 3.5.3: "6 cm in our setup"
@@ -256,7 +257,7 @@ def _score_pairs(
         if "gcr" in metrics:
             rates["gcr"] = Rate(int(out.collision.sum()), n)
         if "fce" in metrics:
-            _force_closure_evaluation(out, contacts, scene, preset)
+            _force_closure_evaluation(out, contacts, scene, preset, X_WG)
             rates["fce"] = Rate(int(out.fce.sum()), n)
     if "gsr" in metrics:
         _grasp_success(out, scene, X_WG, lift_config, workers, seed, executor)
@@ -272,7 +273,9 @@ def _score_pairs(
     return out, rates
 
 
-def _force_closure_evaluation(out: PairOutcomes, contacts, scene: GraspScene, preset: str) -> None:
+def _force_closure_evaluation(
+    out: PairOutcomes, contacts, scene: GraspScene, preset: str, X_WG: np.ndarray
+) -> None:
     n = len(out.index)
     reason = np.full(n, "pass", dtype=object)
     empty = ~contacts.found.all(axis=1)
@@ -283,13 +286,15 @@ def _force_closure_evaluation(out: PairOutcomes, contacts, scene: GraspScene, pr
     out.residual = np.full(n, np.nan)
     candidates = np.flatnonzero(reason == "pass")
     if len(candidates):
+        physics = resolve_physics(scene.obj, preset, grippers=scene.grippers)
         fc = force_closure(
             contacts.points[candidates],
             contacts.normals[candidates],
             scene.obj,
-            preset=preset,
-            grippers=scene.grippers,
+            physics=physics,
             exact_residuals=False,
+            # The label of the build: the object's tilt on the pads where the preset has it.
+            tilt=scene.object_tilt(X_WG[candidates]) if physics.object_tilt else None,
         )
         out.fce[candidates] = fc.stable
         out.residual[candidates] = fc.residual

@@ -28,7 +28,7 @@ from drake_grasp.grippers import load_gripper
 from drake_grasp.objects import load_object
 from drake_grasp.pairing import candidate_pairs
 from drake_grasp.pipeline.jobs import BuildConfig, ObjectJob
-from drake_grasp.pipeline.labelling import grip_capacity, label_pairs
+from drake_grasp.pipeline.labelling import grip_capacity, label_pairs, singles_tilt
 from drake_grasp.sampling import sample_single_grasps
 from drake_grasp.scene import GraspScene
 from drake_grasp.stability import ContactPhysics, resolve_physics
@@ -47,7 +47,8 @@ class ObjectResult:
         num_pairs: candidate pairs labelled. num_passing: passing among them.
         num_saved: pairs written. method_counts: solver path -> pairs.
         seconds: wall time of the job; timings: stage -> seconds ("load", "sampling",
-            "pairing", "labelling" of all candidates, "exact" solve of the kept pairs,
+            "pairing", "patches" (the singles' patches for the object tilt), "labelling" of all
+            candidates, "exact" solve of the kept pairs,
             "qualities" of the kept pairs, "writing").
         warnings: what the build of this object warns about (e.g. the mass warning).
     """
@@ -174,6 +175,8 @@ def _build(
         left.X_WG, right.X_WG, grippers, same_set=same_set, config=config.pairing
     )
     t = _tick(timings, "pairing", t)
+    tilt = singles_tilt(scene, left, right) if physics.object_tilt else None
+    t = _tick(timings, "patches", t)
     labelled = label_pairs(
         left,
         right,
@@ -185,6 +188,7 @@ def _build(
         seed=seeds[2],
         progress=progress,
         timings=timings,
+        tilt=tilt,
     )
     t = time.perf_counter()
     point_cloud, _ = trimesh.sample.sample_surface(

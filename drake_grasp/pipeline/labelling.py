@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_grasp.poses import grasp_centers
 from drake_grasp.protocols import PhysicalObject
 from drake_grasp.stability import (
     ContactPhysics,
@@ -47,6 +48,7 @@ from drake_grasp.stability import (
     resolve_physics,
     robust_margin,
 )
+from drake_grasp.stability.object_tilt import FingerTilt, ObjectTilt, tolerated_rotation
 
 ALL_METRICS = ("q_volume", "min_singular", "ferrari_canny", "robust_margin")
 # Computed only when listed in LabelConfig.metrics (`drake-grasp build --labels da2`): DA2's
@@ -212,6 +214,35 @@ def _keep_smallest(buffer: dict | None, rows: dict, keys: np.ndarray, limit: int
     return {k: v[order] for k, v in rows.items()}
 
 
+@dataclass(frozen=True)
+class SinglesTilt:
+    """The left and right singles' patches and grasp centres, for the pairs' object tilt.
+
+    Attributes:
+        fingers: (left, right) :class:`~drake_grasp.stability.object_tilt.FingerTilt` of the
+            singles (``GraspScene.finger_tilt``).
+        p_WT: (left, right) the singles' grasp centres in W, (M, 3) each, m.
+    """
+
+    fingers: tuple[FingerTilt, FingerTilt]
+    p_WT: tuple[np.ndarray, np.ndarray]
+
+    def of_pairs(self, index: np.ndarray, physics: ContactPhysics) -> ObjectTilt:
+        """The object tilt of pairs [left single, right single] (K, 2)."""
+        p_WT = np.stack([self.p_WT[0][index[:, 0]], self.p_WT[1][index[:, 1]]], axis=1)
+        rotation = tolerated_rotation(p_WT, physics.p_WCm)
+        return ObjectTilt.of_pairs(*self.fingers, index, rotation)
+
+
+def singles_tilt(scene, left, right) -> SinglesTilt:
+    """The :class:`SinglesTilt` of the left and right ``SingleGrasps`` in `scene`."""
+    fingers = scene.finger_tilt(left.X_WG, arm=0)
+    other = fingers if right is left else scene.finger_tilt(right.X_WG, arm=1)
+    offsets = [g.tcp_offset for g in scene.grippers]
+    p_WT = (grasp_centers(left.X_WG, offsets[0]), grasp_centers(right.X_WG, offsets[1]))
+    return SinglesTilt((fingers, other), p_WT)
+
+
 def _solve(
     p_WC: np.ndarray,
     n_WC: np.ndarray,
@@ -220,6 +251,7 @@ def _solve(
     config: LabelConfig,
     *,
     exact_residuals: bool,
+    tilt: ObjectTilt | None = None,
 ) -> dict[str, np.ndarray]:
     """The force-closure fields of one chunk of pairs as row arrays."""
     fc = force_closure(
@@ -230,6 +262,7 @@ def _solve(
         method=config.method,
         chunk_size=config.chunk_size,
         exact_residuals=exact_residuals,
+        tilt=tilt,
     )
     return {
         "forces": fc.forces,
@@ -253,6 +286,7 @@ def label_pairs(
     seed: int = 0,
     progress: Callable[[int], None] | None = None,
     timings: dict[str, float] | None = None,
+    tilt: SinglesTilt | None = None,
 ) -> LabelledPairs:
     """Labels all candidate pairs and returns the ones a data set keeps, with their qualities.
 
@@ -268,6 +302,9 @@ def label_pairs(
         progress: optional callable(num_pairs_done) called after each chunk.
         timings: optional dict to which the seconds of the stages are added: "labelling" (all
             candidates), "exact" (the kept pairs' exact solve), "qualities".
+        tilt: the singles' patches (:func:`singles_tilt`): under a preset with
+            ``object_tilt`` (`physical`) the label adds the object's tilt on the pads; None
+            labels point contacts.
 
     Returns:
         The kept pairs (sorted by pair index) and the counts over all labelled pairs.
@@ -299,7 +336,8 @@ def label_pairs(
         chunk = index[s : s + config.chunk_size]
         p_WC, n_WC = pair_contacts(left, right, chunk)
         rows = {"index": chunk, "p_WC": p_WC, "n_WC": n_WC}
-        rows |= _solve(p_WC, n_WC, obj, physics, config, exact_residuals=exact_all)
+        chunk_tilt = None if tilt is None else tilt.of_pairs(chunk, physics)
+        rows |= _solve(p_WC, n_WC, obj, physics, config, exact_residuals=exact_all, tilt=chunk_tilt)
         num_passing += int(rows["stable"].sum())
         methods.update(rows["method"].tolist())
         for label, limit in ((True, config.max_passing), (False, max_failed)):
@@ -320,7 +358,10 @@ def label_pairs(
     kept = _merge_sorted([passing, failed])
     start = _tick(timings, "labelling", start)
     if not exact_all and len(kept["index"]):
-        exact = _solve(kept["p_WC"], kept["n_WC"], obj, physics, config, exact_residuals=True)
+        kept_tilt = None if tilt is None else tilt.of_pairs(kept["index"], physics)
+        exact = _solve(
+            kept["p_WC"], kept["n_WC"], obj, physics, config, exact_residuals=True, tilt=kept_tilt
+        )
         changed = np.flatnonzero(exact["stable"] != kept["stable"])
         if changed.size:
             pair = kept["index"][changed[0]].tolist()

@@ -45,7 +45,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_grasp.grippers import GripperSpec, load_gripper
 from drake_grasp.objects import GraspObject
-from drake_grasp.poses import validate_poses
+from drake_grasp.poses import grasp_centers, validate_poses
 from drake_grasp.scene.contacts import (
     ContactPatch,
     Contacts,
@@ -53,6 +53,7 @@ from drake_grasp.scene.contacts import (
     PadPress,
     closing_contact_patches,
 )
+from drake_grasp.scene.patch_moments import patch_moments
 from drake_grasp.scene.scene_builder import (
     ARM_NAMES,
     GripperInstance,
@@ -60,6 +61,7 @@ from drake_grasp.scene.scene_builder import (
     add_object,
     collision_geometry_ids_by_name,
 )
+from drake_grasp.stability.object_tilt import FingerTilt, ObjectTilt, tolerated_rotation
 
 CLOSING_REGION_NAME = "closing_region"
 # A gripper that takes no part in a single-arm query is parked this far from the origin (m).
@@ -268,18 +270,72 @@ class GraspScene:
             ``contacts(X_WG)`` wherever Drake's query finds the surface in the closing region.
         """
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))[0]
-        patches: list[ContactPatch | None] = []
-        for arm, spec in enumerate(self.grippers):
-            found = closing_contact_patches(
-                self._object_surface,
-                X_WG[arm],
-                region_center_G=spec.closing_region_center_G,
-                region_size=spec.closing_region_size,
-                press=None if self.config.contact_band is not None else self._pad_presses[arm],
-                contact_band=self.config.contact_band,
-            )
-            patches.extend([None, None] if found is None else found[0])
-        return patches
+        return [patch for arm in range(2) for patch in self._arm_patches(X_WG[arm], arm)]
+
+    def _arm_patches(self, X_WG: np.ndarray, arm: int) -> list[ContactPatch | None]:
+        """Gripper ``arm``'s finger 1 and finger 2 patches at the validated pose X_WG (4, 4)."""
+        spec = self.grippers[arm]
+        found = closing_contact_patches(
+            self._object_surface,
+            X_WG,
+            region_center_G=spec.closing_region_center_G,
+            region_size=spec.closing_region_size,
+            press=None if self.config.contact_band is not None else self._pad_presses[arm],
+            contact_band=self.config.contact_band,
+        )
+        return [None, None] if found is None else list(found[0])
+
+    def finger_tilt(self, X_WG: np.ndarray, *, arm: int = 0) -> FingerTilt:
+        """What the object's tilt on the pads reads of one gripper's two patches, per pose.
+
+        Args:
+            X_WG: (M, 4, 4) or (4, 4) poses of gripper ``arm``'s frame G in W.
+            arm: 0 for the left gripper, 1 for the right one.
+
+        Returns:
+            The patches' axes, tilt stiffness (the pad's E / H times the patch's second moment
+            of area, N m / rad) and extents (:mod:`drake_grasp.stability.object_tilt`); all
+            zero for a finger without a patch. A patch does not depend on the other gripper, so
+            these are those of any pair holding the pose in that arm.
+        """
+        if arm not in (0, 1):
+            raise ValueError(f"arm must be 0 (left) or 1 (right), got {arm!r}")
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
+        m = len(X_WG)
+        out = FingerTilt(np.zeros((m, 2, 2, 3)), np.zeros((m, 2, 2)), np.zeros((m, 2, 2, 2)))
+        stiffness = [press.stiffness for press in self._pad_presses[arm]]
+        for i in range(m):
+            for finger, patch in enumerate(self._arm_patches(X_WG[i], arm)):
+                moments = patch_moments(patch)
+                out.u_W[i, finger] = moments.u_W
+                # The moment about u_j resists a turn about u_j: the second moment across it.
+                out.stiffness[i, finger] = stiffness[finger] * moments.second_moment[::-1]
+                out.extent[i, finger] = moments.extent
+        return out
+
+    def object_tilt(self, X_WG: np.ndarray) -> ObjectTilt:
+        """The object's tilt on the pads of dual-arm pairs, for ``force_closure(..., tilt=)``.
+
+        Args:
+            X_WG: (N, 2, 4, 4) or (2, 4, 4) poses of the left and right gripper frames in W.
+
+        Returns:
+            Each pair's four patches and the rotation the lift tolerates, from the grasp
+            centres and the object's centre of mass
+            (:func:`drake_grasp.stability.object_tilt.tolerated_rotation`).
+        """
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
+        left = self.finger_tilt(X_WG[:, 0], arm=0)
+        right = self.finger_tilt(X_WG[:, 1], arm=1)
+        index = np.repeat(np.arange(len(X_WG))[:, None], 2, axis=1)
+        return ObjectTilt.of_pairs(left, right, index, self.tolerated_rotation(X_WG))
+
+    def tolerated_rotation(self, X_WG: np.ndarray) -> np.ndarray:
+        """(N,) the rotation of the object on the pads the lift tolerates for pairs X_WG
+        (N, 2, 4, 4), rad (:func:`drake_grasp.stability.object_tilt.tolerated_rotation`)."""
+        offsets = np.array([g.tcp_offset for g in self.grippers])
+        p_WT = grasp_centers(np.asarray(X_WG, float), offsets)
+        return tolerated_rotation(p_WT, np.asarray(self.obj.com, float))
 
     def _query(self, X_WG_left: np.ndarray, X_WG_right: np.ndarray) -> tuple[list[_ArmQuery], bool]:
         poses = (X_WG_left, X_WG_right)

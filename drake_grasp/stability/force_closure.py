@@ -59,6 +59,7 @@ import numpy as np
 
 from drake_grasp.protocols import PhysicalObject
 from drake_grasp.stability.batched_solver import solve_force_closure_batched
+from drake_grasp.stability.certificates import residual_lower_bound
 from drake_grasp.stability.grasp_matrix import (
     RANK_RTOL,
     contact_frames,
@@ -66,6 +67,7 @@ from drake_grasp.stability.grasp_matrix import (
     grasp_matrix_rank,
     validate_contacts,
 )
+from drake_grasp.stability.object_tilt import ObjectTilt
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset, resolve_physics
 from drake_grasp.stability.socp_mathematicalprogram import SOLVERS, ForceClosureProgram
 
@@ -79,6 +81,8 @@ __all__ = [
 ]
 
 METHODS = ("batched", "mathematicalprogram")
+# Stage 2 of the object tilt solves the point contacts to this gap, for their dual direction.
+TILT_GAP_ATOL = 1e-7
 PARALLEL_MIN_PAIRS = 8192  # below this, starting worker processes costs more than it saves
 STATUSES = ("stable", "unstable", "rank_deficient", "solver_failed")
 
@@ -100,7 +104,9 @@ class ForceClosureResult:
             normals (they may pull).
         status: (N,) one of "stable", "unstable", "rank_deficient", "solver_failed".
         method: (N,) which path answered: "batched" (certified by the batched solver),
-            "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation).
+            "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation);
+            with the object's tilt, "tilt_batched" (unstable by the point contacts' dual bound
+            beyond the tilt's torque) or "tilt_program" (the SOCP with the tilt).
         physics: The resolved physical parameters (mu, f_max and what it bounds, mass, g,
             threshold, moment point, normal convention) the pairs were tested with.
     """
@@ -268,6 +274,7 @@ def force_closure(
     chunk_size: int = 65536,
     workers: int = 1,
     exact_residuals: bool = True,
+    tilt: ObjectTilt | None = None,
 ) -> ForceClosureResult:
     """Tests dual-arm pairs for force closure under gravity (DG16M, thesis section 4.3.1).
 
@@ -301,6 +308,11 @@ def force_closure(
             1e-7 N + 1e-6 r for batched unstable pairs). False: labels only, about 4.5x faster
             on the batched path; an unstable pair's residual is then an upper bound above the
             threshold (see the module docstring). Labels are certified either way.
+        tilt: (N pairs) the pressed patches' tilt (``GraspScene.object_tilt``): under a preset
+            with ``object_tilt`` (`physical`) the contacts also carry the moments of the
+            object's tilt on the pads (:mod:`drake_grasp.stability.object_tilt`), the label of
+            the build and of ``evaluate``. Without it, or under another preset, the label is
+            that of point contacts (a pair stable with point contacts is stable with the tilt).
 
     Returns:
         The ForceClosureResult of the N pairs.
@@ -347,4 +359,90 @@ def force_closure(
     if not parts:
         parts = [_empty(0)]
     fields = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
+    if tilt is not None and physics.object_tilt:
+        if len(tilt) != n:
+            raise ValueError(f"tilt has {len(tilt)} pairs but p_WC has {n}")
+        _add_object_tilt(
+            fields,
+            p_WC,
+            n_WC,
+            physics,
+            tilt,
+            exact_residuals=bool(exact_residuals),
+            solver=solver,
+            solver_options=solver_options,
+        )
     return ForceClosureResult(physics=physics, **fields)
+
+
+def _add_object_tilt(
+    fields: dict[str, np.ndarray],
+    p_WC: np.ndarray,
+    n_WC: np.ndarray,
+    physics: ContactPhysics,
+    tilt: ObjectTilt,
+    *,
+    exact_residuals: bool,
+    solver: str = "clarabel",
+    solver_options: dict | None = None,
+) -> None:
+    """Relabels the pairs unstable with point contacts with the object's tilt, in place (the
+    three stages of :mod:`drake_grasp.stability.object_tilt`). With ``exact_residuals`` every
+    such pair is solved with the tilt, for its optimal residual."""
+    todo = np.flatnonzero(~fields["stable"] & (fields["rank"] == 6))
+    if not todo.size:
+        return
+    R_WC = contact_frames(n_WC[todo])
+    G = grasp_matrix_from_frames(p_WC[todo], R_WC, physics.p_WCm)
+    solve = np.ones(todo.size, bool)
+    if not exact_residuals:
+        # Stage 2: unstable beyond the torque the tilt can add along the point contacts' own
+        # dual direction y (the residual's direction at their optimum): phi(y) is a certified
+        # lower bound on the point residual for any y, and the tilt lowers it by at most
+        # theta_max ||M y_tau||.
+        batched = solve_force_closure_batched(
+            G,
+            physics.w_ext,
+            mu=physics.mu,
+            f_max=physics.f_max,
+            threshold=physics.threshold,
+            force_bound=physics.force_bound,
+            gap_atol=TILT_GAP_ATOL,
+        )
+        f_C = batched.f_C.reshape(-1, 12)
+        y = np.einsum("nab,nb->na", G, f_C) + physics.w_ext
+        y = np.nan_to_num(y)
+        y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
+        lower = residual_lower_bound(
+            G, physics.w_ext, y, physics.mu, physics.f_max, force_bound=physics.force_bound
+        )
+        tilted = tilt.take(todo)
+        reach = tilted.rotation * np.linalg.norm(
+            np.einsum("nab,nb->na", tilted.torque_map(), y[:, 3:]), axis=1
+        )
+        unstable = lower - reach > physics.threshold
+        solve[unstable] = False
+        fields["method"][todo[unstable]] = "tilt_batched"
+    rows = np.flatnonzero(solve)
+    if not rows.size:
+        return
+    program = ForceClosureProgram(
+        mu=physics.mu,
+        f_max=physics.f_max,
+        w_ext=physics.w_ext,
+        solver=solver,
+        solver_options=solver_options,
+        force_bound=physics.force_bound,
+        object_tilt=True,
+    )
+    solution = program.solve_batch(G[rows], tilt.take(todo[rows]))
+    residual, f_C, success = solution.residual, solution.f_C, solution.success
+    pairs = todo[rows]
+    stable = success & (residual <= physics.threshold)
+    fields["residual"][pairs] = residual
+    fields["stable"][pairs] = stable
+    fields["method"][pairs] = "tilt_program"
+    fields["forces"][pairs] = np.einsum("nkij,nkj->nki", R_WC[rows], f_C)
+    fields["status"][pairs] = np.where(
+        stable, "stable", np.where(success, "unstable", "solver_failed")
+    )

@@ -98,6 +98,10 @@ class StabilityPreset:
             DG16M pipeline, which passes outward face normals to its optimiser.
         moment_point: "com": moments about ``obj.com``; "mesh_centroid": about
             ``obj.mesh.centroid`` (trimesh's area-weighted surface centroid, as released).
+        object_tilt: the contacts also carry the moments of the object's tilt on the pressed
+            pads (:mod:`drake_grasp.stability.object_tilt`), where the caller gives the patches
+            (``force_closure(..., tilt=)``; the build and ``evaluate`` always do). Resolved to False
+            unless ``force_bound="normal"`` (the jaw whose pads press with the grip force).
     """
 
     name: str = "physical"
@@ -109,6 +113,7 @@ class StabilityPreset:
     force_bound: str = "normal"
     normals: str = "inward"
     moment_point: str = "com"
+    object_tilt: bool = True
 
     def __post_init__(self) -> None:
         if self.f_max is not None:
@@ -116,7 +121,13 @@ class StabilityPreset:
 
 
 DG16M = StabilityPreset(
-    name="dg16m", mu=0.4, f_max=[60.0], mass=6.0, gravity=10.0, force_bound="norm"
+    name="dg16m",
+    mu=0.4,
+    f_max=[60.0],
+    mass=6.0,
+    gravity=10.0,
+    force_bound="norm",
+    object_tilt=False,
 )
 DG16M_RELEASED = dataclasses.replace(
     DG16M, name="dg16m_released", normals="outward", moment_point="mesh_centroid"
@@ -162,6 +173,8 @@ class ContactPhysics:
         force_bound: "normal" (f_n <= f_max) or "norm" (||f|| <= f_max).
         normals: "inward" (normals used as given) or "outward" (negated before the solve).
         moment_point: "com" or "mesh_centroid": what p_WCm is.
+        object_tilt: whether the label adds the object's tilt on the pads where the patches
+            are given (:mod:`drake_grasp.stability.object_tilt`).
     """
 
     preset: str
@@ -174,6 +187,7 @@ class ContactPhysics:
     force_bound: str = "normal"
     normals: str = "inward"
     moment_point: str = "com"
+    object_tilt: bool = False
 
     @property
     def w_ext(self) -> np.ndarray:
@@ -201,6 +215,7 @@ class ContactPhysics:
             "threshold": self.threshold,
             "normals": self.normals,
             "moment_point": self.moment_point,
+            "object_tilt": self.object_tilt,
             "p_WCm": [float(v) for v in self.p_WCm],
         }
 
@@ -364,6 +379,8 @@ def resolve_physics(
         force_bound=force_bound,
         normals=normals,
         moment_point=moment_point,
+        # The tilt is that of pads pressing with the grip force.
+        object_tilt=bool(preset.object_tilt) and force_bound == "normal",
     )
 
 

@@ -82,6 +82,10 @@ class ForceClosureProgram:
             chosen solver (e.g. {"tol_gap_abs": 1e-10} for Clarabel, {"eps_abs": 1e-9} for SCS).
         retry: Whether a failed solve is retried with the RETRIES configurations.
         force_bound: "norm" (||f_i|| <= f_max_i, the default) or "normal" (f_i,n <= f_max_i).
+        object_tilt: add the object's rotation theta on the pads and its patch moments
+            (:mod:`drake_grasp.stability.object_tilt`; ``force_bound="normal"`` only): the
+            wrench becomes G f_C + [0; M theta], ||theta|| <= the pair's rotation, each patch
+            moment K_ij (u_ij . theta) within the normal force times the patch's reach.
     """
 
     def __init__(
@@ -94,6 +98,7 @@ class ForceClosureProgram:
         solver_options: dict[str, float | int] | None = None,
         retry: bool = True,
         force_bound: str = "norm",
+        object_tilt: bool = False,
     ) -> None:
         if solver not in SOLVERS:
             raise ValueError(f"solver={solver!r} is not supported; choose one of {SOLVERS}")
@@ -126,14 +131,35 @@ class ForceClosureProgram:
                 prog.AddBoundingBoxConstraint(-np.inf, self.f_max[i], f_i[2])
             else:
                 prog.AddLorentzConeConstraint(bound, np.array([self.f_max[i], 0.0, 0.0, 0.0]), f_i)
-        self._A = np.zeros((7, 13))
+        residual_variables = [self._t, self._f]
+        if object_tilt:
+            if self.force_bound != "normal":
+                raise ValueError("object_tilt needs force_bound='normal' (pads pressing with F)")
+            # The object's rotation theta on the pads (stability.object_tilt): its ball and the
+            # pressure centres' limits +-K u . theta <= reach f_n, updated per pair.
+            self._theta = prog.NewContinuousVariables(3, "theta")
+            self._ball_A = np.vstack([np.zeros((1, 3)), np.eye(3)])
+            self._ball = prog.AddLorentzConeConstraint(
+                self._ball_A, np.zeros(4), self._theta
+            ).evaluator()
+            self._limits_A = np.zeros((16, 15))
+            self._limits = prog.AddLinearConstraint(
+                self._limits_A,
+                np.full(16, -np.inf),
+                np.zeros(16),
+                np.concatenate([self._f, self._theta]),
+            ).evaluator()
+            residual_variables.append(self._theta)
+        size = 13 + 3 * object_tilt
+        self._A = np.zeros((7, size))
         self._A[0, 0] = 1.0
         self._b = np.concatenate([[0.0], self.w_ext])
         self._residual_cone = prog.AddLorentzConeConstraint(
-            self._A, self._b, np.concatenate([self._t, self._f])
+            self._A, self._b, np.concatenate(residual_variables)
         ).evaluator()
         prog.AddLinearCost(np.array([1.0]), 0.0, self._t)
         self._prog = prog
+        self.object_tilt = bool(object_tilt)
 
     def solve(self, G: np.ndarray) -> tuple[np.ndarray, bool, str]:
         """Solves one pair, retrying failed solves with the fallback configurations.
@@ -145,7 +171,7 @@ class ForceClosureProgram:
             (f_C (4, 3) forces as returned by the solver, success, solver status string; after a
             retry the statuses of all attempts joined by " > ").
         """
-        self._A[1:, 1:] = G
+        self._A[1:, 1:13] = G
         self._residual_cone.UpdateCoefficients(self._A, self._b)
         statuses = []
         for solver, options in self._attempts:
@@ -154,36 +180,88 @@ class ForceClosureProgram:
             status = getattr(details, "status", None)
             statuses.append(str(status if status is not None else details.scs_status))
             f_C = result.GetSolution(self._f).reshape(4, 3)
+            if self.object_tilt:
+                self._last_theta = result.GetSolution(self._theta)
             if result.is_success() and np.all(np.isfinite(f_C)):
                 return f_C, True, " > ".join(statuses)
         return f_C, False, " > ".join(statuses)
 
-    def solve_batch(self, G: np.ndarray) -> ProgramSolution:
+    def _set_tilt(self, torque_map: np.ndarray, moments: np.ndarray, reach: np.ndarray, rotation):
+        """Updates the tilt's coefficients for one pair (see :meth:`solve_batch`)."""
+        self._A[4:, 13:] = torque_map
+        self._ball.UpdateCoefficients(self._ball_A, np.array([rotation, 0.0, 0.0, 0.0]))
+        A = self._limits_A
+        A[:] = 0.0
+        for i in range(4):
+            for j in range(2):
+                # The moment about u_j, K_ij u_ij . theta, moves the pressure centre across
+                # u_j: along +u_{3-j} for +m_1, along -u_1 for +m_2 (u_1 x n = -u_2,
+                # u_2 x n = u_1).
+                side = (1, 0) if j == 0 else (0, 1)
+                other = 1 - j
+                for row, sign in ((0, 1.0), (1, -1.0)):
+                    r = 4 * i + 2 * j + row
+                    A[r, 12:] = sign * moments[i, j]
+                    A[r, 3 * i + 2] = -reach[i, other, side[row]]
+        self._limits.UpdateCoefficients(A, np.full(16, -np.inf), np.zeros(16))
+
+    def solve_batch(self, G: np.ndarray, tilt=None) -> ProgramSolution:
         """Solves each pair in turn, reusing the program.
 
         Args:
             G: (N, 6, 12) grasp matrices.
+            tilt: the N pairs' ``ObjectTilt``, for a program made with ``object_tilt``.
 
         Returns:
-            The ProgramSolution for the N pairs.
+            The ProgramSolution for the N pairs. With the tilt, the residual is that of the
+            projected forces and of theta scaled into its ball and the pressure centres' limits
+            at those forces (exactly admissible).
         """
         G = np.asarray(G, dtype=float)
         n = G.shape[0]
+        if self.object_tilt != (tilt is not None):
+            raise ValueError("pass tilt= exactly when the program was made with object_tilt")
         f_C = np.full((n, 4, 3), np.nan)
+        torque = np.zeros((n, 6))
         success = np.zeros(n, dtype=bool)
         solver_status = np.empty(n, dtype=object)
+        if tilt is not None:
+            maps = tilt.torque_map()
+            # Row j of moments[k, i]: K_ij u_ij, the moment about u_ij per rotation.
+            moments = tilt.stiffness[..., None] * tilt.u_W
         for k in range(n):
+            if tilt is not None:
+                self._set_tilt(maps[k], moments[k], tilt.extent[k], float(tilt.rotation[k]))
             f_k, ok, status = self.solve(G[k])
             solver_status[k] = status
             if ok:
                 f_C[k] = self._set.project(f_k, self.mu, self.f_max)
                 success[k] = True
+                if tilt is not None:
+                    theta = self._admissible_theta(k, tilt, moments[k], f_C[k])
+                    torque[k, 3:] = maps[k] @ theta
         residual = np.linalg.norm(
-            np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + self.w_ext, axis=-1
+            np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + torque + self.w_ext, axis=-1
         )
         return ProgramSolution(
             residual=residual, f_C=f_C, success=success, solver_status=solver_status.astype(str)
         )
+
+    def _admissible_theta(self, k: int, tilt, moments: np.ndarray, f_C: np.ndarray) -> np.ndarray:
+        """The solver's theta of pair k scaled into its ball and, at the projected forces f_C,
+        into every pressure centre's limit (theta = 0 is admissible, so scaling down is)."""
+        theta = np.asarray(self._last_theta, float)
+        norm = np.linalg.norm(theta)
+        scale = min(1.0, float(tilt.rotation[k]) / norm) if norm > 0.0 else 1.0
+        m = moments @ theta  # (4, 2)
+        for i in range(4):
+            for j in range(2):
+                side = (1, 0) if j == 0 else (0, 1)
+                limit = tilt.extent[k, i, 1 - j, side[0] if m[i, j] > 0 else side[1]]
+                need = abs(m[i, j])
+                if need > 0.0:
+                    scale = min(scale, max(limit * f_C[i, 2], 0.0) / need)
+        return scale * theta
 
 
 def _configure(name: str, options: dict[str, float | int]) -> tuple[object, SolverOptions]:

@@ -1,0 +1,142 @@
+"""The object's tilt on the pressed pads: the moments the `physical` label adds to its point forces.
+
+A finger's contact is the resultant of the pressure its compliant pad presses over a patch
+(:mod:`drake_grasp.scene.contacts`). When the object turns on the pads by a small rotation
+theta (a 3-vector in W, rad) relative to the two grippers, which the dual-arm mounts hold
+rigidly to each other, each patch's pressure centre moves and the patch transmits moments about
+its principal tangent axes u_1, u_2 (:mod:`drake_grasp.scene.patch_moments`):
+
+    m_j = K_j (u_j . theta),   K_j = (E / H) I_j' (the pad's tilt stiffness, N m / rad),
+
+each bounded by the normal force times the patch's reach from the contact point along -+u_j
+(the centre of pressure stays on the patch). All four patches turn with the same theta, so the
+moments add the torque M theta to the point forces' wrench, M = sum_ij K_ij u_ij u_ij^T, with
+||theta|| at most the rotation the lift tolerates (:func:`tolerated_rotation`).
+
+The label with the tilt is certified in three stages (``force_closure(..., tilt=)``):
+
+1. a pair stable with point contacts is stable with the tilt (theta = 0 is admissible);
+2. a pair whose point-contact residual is proven larger than the threshold plus the torque the
+   tilt can add along the residual's direction is unstable with the tilt too: for any unit
+   direction y, phi(y) (``certificates.residual_lower_bound``) bounds the point residual from
+   below, and the tilt lowers y . wrench by at most theta_max ||M y_tau||; y is the point
+   optimum's residual direction (the batched solver, exact residuals);
+3. the pairs in between are solved with the tilt by the MathematicalProgram reference
+   (``ForceClosureProgram(object_tilt=True)``, Clarabel), whose residual is that of exactly
+   admissible forces and rotation.
+
+``drake_grasp.evaluation.contact_models`` writes the same model independently (explicit moment
+variables per patch), the reference of the tests.
+
+Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-23, "what the pressed patch
+transmits"): on the 20-object experiment this label agrees with the lift on 88.2 % of 660
+lifted pairs against 83.3 % for point contacts, and 91.3 % of its stable pairs hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "ROTATION_TOLERANCE",
+    "STEP_PEAK",
+    "TRANSLATION_TOLERANCE",
+    "FingerTilt",
+    "ObjectTilt",
+    "tolerated_rotation",
+]
+
+ROTATION_TOLERANCE = 0.1
+"""The lift's rotation tolerance, rad (``LiftConfig.rotation_tolerance``; a test checks)."""
+TRANSLATION_TOLERANCE = 0.01
+"""The lift's translation tolerance, m (``LiftConfig.translation_tolerance``)."""
+STEP_PEAK = 2.0
+"""The peak over the static deflection of a lightly damped elastic support under a step load: the
+lift removes its weight-cancelling force at once, and the pads' Hunt-Crossley dissipation damps
+the tilt by about 1 % of critical (benchmarks/RESULTS.md, 2026-12-23)."""
+
+
+@dataclass(frozen=True)
+class FingerTilt:
+    """The two fingers' patches of M single-gripper poses, as the tilt reads them.
+
+    Attributes:
+        u_W: (M, 2, 2, 3) each finger's principal tangent axes u_1, u_2 in W (finger 1, 2).
+        stiffness: (M, 2, 2) the moment about u_j per radian of rotation about u_j, N m / rad.
+        extent: (M, 2, 2, 2) each patch's reach from its contact point along -u_j, +u_j, m.
+    """
+
+    u_W: np.ndarray
+    stiffness: np.ndarray
+    extent: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.u_W)
+
+
+@dataclass(frozen=True)
+class ObjectTilt:
+    """What the tilt of the object on the pads adds to N pairs' point contacts.
+
+    Attributes:
+        u_W: (N, 4, 2, 3) the four patches' principal tangent axes in W, contacts ordered
+            [left finger 1, left finger 2, right finger 1, right finger 2].
+        stiffness: (N, 4, 2) tilt stiffness about each axis, N m / rad.
+        extent: (N, 4, 2, 2) each patch's reach from its contact along -u_j, +u_j, m.
+        rotation: (N,) the largest rotation of the object on the pads, rad.
+    """
+
+    u_W: np.ndarray
+    stiffness: np.ndarray
+    extent: np.ndarray
+    rotation: np.ndarray
+
+    @staticmethod
+    def of_pairs(
+        left: FingerTilt, right: FingerTilt, index: np.ndarray, rotation: np.ndarray
+    ) -> ObjectTilt:
+        """The tilt of pairs [left pose index[:, 0], right pose index[:, 1]]."""
+        a, b = np.asarray(index[:, 0], int), np.asarray(index[:, 1], int)
+        return ObjectTilt(
+            u_W=np.concatenate([left.u_W[a], right.u_W[b]], axis=1),
+            stiffness=np.concatenate([left.stiffness[a], right.stiffness[b]], axis=1),
+            extent=np.concatenate([left.extent[a], right.extent[b]], axis=1),
+            rotation=np.asarray(rotation, float),
+        )
+
+    def __len__(self) -> int:
+        return len(self.rotation)
+
+    def take(self, index: np.ndarray) -> ObjectTilt:
+        """The pairs selected by an index or mask."""
+        return ObjectTilt(
+            self.u_W[index], self.stiffness[index], self.extent[index], self.rotation[index]
+        )
+
+    def torque_map(self) -> np.ndarray:
+        """(N, 3, 3) M = sum_ij K_ij u_ij u_ij^T, the torque on the object per rotation, N m/rad."""
+        return np.einsum("nkj,nkja,nkjb->nab", self.stiffness, self.u_W, self.u_W)
+
+    def torque_bound(self) -> np.ndarray:
+        """(N,) the largest torque the tilt can add, ||M||_2 times the rotation, N m."""
+        return self.rotation * np.linalg.norm(self.torque_map(), ord=2, axis=(1, 2))
+
+
+def tolerated_rotation(p_WT: np.ndarray, p_WCm: np.ndarray) -> np.ndarray:
+    """(N,) the object's static rotation on the pads that the lift tolerates, rad.
+
+    min(ROTATION_TOLERANCE, TRANSLATION_TOLERANCE / d) / STEP_PEAK: turning the object by theta
+    about the line between the grasp centres moves its centre of mass, d from that line, by
+    theta d; the step load's transient peaks at STEP_PEAK times the static rotation.
+
+    Args:
+        p_WT: (N, 2, 3) the two grasp centres in W, m.
+        p_WCm: (3,) the centre of mass in W, m.
+    """
+    a, d = p_WT[:, 0], p_WT[:, 1] - p_WT[:, 0]
+    s = np.clip(((p_WCm - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
+    distance = np.linalg.norm(a + s[:, None] * d - p_WCm, axis=1)
+    theta = np.minimum(ROTATION_TOLERANCE, TRANSLATION_TOLERANCE / np.maximum(distance, 1e-9))
+    return theta / STEP_PEAK

@@ -1,0 +1,147 @@
+"""The `physical` label with the object's tilt on the pressed pads (issue 23).
+
+The certified three-stage label (``force_closure(..., tilt=)``) against an independent
+MathematicalProgram formulation of the same model (``evaluation.contact_models``, explicit moment
+variables per patch), hand-worked torque maps and tolerated rotations, and the lift's tolerances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import drake_grasp as dg
+from drake_grasp.evaluation.contact_models import ContactModel, model_stable, pair_patches
+from drake_grasp.pipeline.jobs import default_build_scene_config
+from drake_grasp.sampling import SamplingConfig, sample_single_grasps
+from drake_grasp.scene import GraspScene
+from drake_grasp.simulation import LiftConfig
+from drake_grasp.stability import force_closure, resolve_physics
+from drake_grasp.stability.object_tilt import (
+    ROTATION_TOLERANCE,
+    TRANSLATION_TOLERANCE,
+    ObjectTilt,
+    tolerated_rotation,
+)
+
+
+@pytest.fixture(scope="module")
+def bucket_pairs():
+    """Random pairs of bucket singles with both grippers closing on the object, no collision."""
+    obj = dg.load_object("bucket", seed=0)
+    sampling = GraspScene(obj, ("panda_hand", "panda_hand"), config=default_build_scene_config())
+    singles = sample_single_grasps(sampling, arm=0, config=SamplingConfig(num_grasps=60), seed=3)
+    scene = GraspScene(obj, ("panda_hand", "panda_hand"))
+    rng = np.random.default_rng(0)
+    index = rng.integers(0, len(singles), size=(400, 2))
+    X_WG = np.stack([singles.X_WG[index[:, 0]], singles.X_WG[index[:, 1]]], axis=1)
+    contacts = scene.contacts(X_WG)
+    ok = contacts.found.all(1) & ~contacts.object_collision.any(1) & ~contacts.gripper_collision
+    X_WG = X_WG[ok][:160]
+    return scene, X_WG, scene.contacts(X_WG)
+
+
+def test_the_lift_tolerances_are_the_labels():
+    config = LiftConfig()
+    assert config.rotation_tolerance == ROTATION_TOLERANCE
+    assert config.translation_tolerance == TRANSLATION_TOLERANCE
+
+
+def test_the_tolerated_rotation_is_the_translation_tolerance_over_the_com_distance_halved():
+    # Grasp centres at x = -+0.1; centres of mass 0.2 m and 0.05 m off that line, and on it.
+    p_WT = np.array([[[-0.1, 0.0, 0.0], [0.1, 0.0, 0.0]]] * 3)
+    for com, expected in (([0, 0.2, 0], 0.05 / 2), ([0, 0, 0.05], 0.1 / 2), ([0, 0, 0], 0.05)):
+        assert tolerated_rotation(p_WT[:1], np.array(com, float))[0] == pytest.approx(expected)
+    # Beyond an end of the segment the distance is to that end: 0.1 m from (0.1, 0, 0).
+    assert tolerated_rotation(p_WT[:1], np.array([0.2, 0.0, 0.0]))[0] == pytest.approx(0.05)
+
+
+def test_the_torque_map_adds_each_axis_stiffness_along_its_axis():
+    u_W = np.zeros((1, 4, 2, 3))
+    u_W[0, :, 0] = [1.0, 0.0, 0.0]
+    u_W[0, :, 1] = [0.0, 1.0, 0.0]
+    stiffness = np.zeros((1, 4, 2))
+    stiffness[0, 0] = [2.0, 3.0]  # N m / rad, one patch
+    stiffness[0, 2] = [1.0, 0.0]
+    tilt = ObjectTilt(u_W, stiffness, np.zeros((1, 4, 2, 2)), np.array([0.1]))
+    np.testing.assert_allclose(tilt.torque_map()[0], np.diag([3.0, 3.0, 0.0]))
+    # ||M||_2 theta = 3 N m / rad x 0.1 rad.
+    assert tilt.torque_bound()[0] == pytest.approx(0.3)
+
+
+def test_the_label_with_the_tilt_is_the_independent_programs(bucket_pairs):
+    scene, X_WG, contacts = bucket_pairs
+    physics = resolve_physics(scene.obj, "physical", grippers=scene.grippers)
+    assert physics.object_tilt
+    tilt = scene.object_tilt(X_WG)
+    point = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics)
+    labels = force_closure(
+        contacts.points,
+        contacts.normals,
+        scene.obj,
+        physics=physics,
+        tilt=tilt,
+        exact_residuals=False,
+    )
+    exact = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics, tilt=tilt)
+    reference = model_stable(
+        contacts.points,
+        contacts.normals,
+        physics,
+        ContactModel(tilt="object"),
+        pair_patches(scene, X_WG, scene.tolerated_rotation(X_WG)),
+    )
+    np.testing.assert_array_equal(labels.stable, reference)
+    np.testing.assert_array_equal(exact.stable, reference)
+    # The tilt only adds: every point-stable pair stays stable, and here some more hold.
+    assert np.all(labels.stable[point.stable])
+    gained = labels.stable & ~point.stable
+    assert gained.sum() >= 3, gained.sum()
+    # Each stage answered some pairs; exact residuals are optimal, so never above the labels'.
+    assert {"batched", "tilt_batched", "tilt_program"} <= set(labels.method)
+    unstable = ~exact.stable
+    assert np.all(exact.residual[unstable] <= labels.residual[unstable] + 1e-6)
+    assert np.all(exact.residual[unstable] <= point.residual[unstable] + 1e-6)
+    # The stable pairs' forces balance the weight with an admissible rotation; without the
+    # rotation (the forces alone) the gained pairs do not.
+    assert np.all(exact.residual[exact.stable] <= physics.threshold)
+
+
+def test_without_the_pads_stiffness_the_tilt_adds_nothing(bucket_pairs):
+    scene, X_WG, contacts = bucket_pairs
+    physics = resolve_physics(scene.obj, "physical", grippers=scene.grippers)
+    tilt = scene.object_tilt(X_WG)
+    point = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics)
+    stiff = ObjectTilt(tilt.u_W, tilt.stiffness * 0.0, tilt.extent, tilt.rotation)
+    none = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics, tilt=stiff)
+    np.testing.assert_array_equal(none.stable, point.stable)
+    # Ten times stiffer pads (a unit slip in N m / rad would be 1000x) hold more pairs.
+    stiffer = ObjectTilt(tilt.u_W, tilt.stiffness * 10.0, tilt.extent, tilt.rotation)
+    more = force_closure(
+        contacts.points, contacts.normals, scene.obj, physics=physics, tilt=stiffer
+    )
+    base = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics, tilt=tilt)
+    assert np.all(more.stable[base.stable])
+    assert more.stable.sum() > base.stable.sum()
+
+
+def test_the_dg16m_presets_keep_point_contacts(bucket_pairs):
+    scene, X_WG, contacts = bucket_pairs
+    tilt = scene.object_tilt(X_WG)
+    for preset in ("dg16m", "dg16m_released"):
+        physics = resolve_physics(scene.obj, preset)
+        assert not physics.object_tilt
+        with_tilt = force_closure(
+            contacts.points, contacts.normals, scene.obj, physics=physics, tilt=tilt
+        )
+        without = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics)
+        np.testing.assert_array_equal(with_tilt.stable, without.stable)
+
+
+def test_a_tilt_of_another_length_is_refused(bucket_pairs):
+    scene, X_WG, contacts = bucket_pairs
+    tilt = scene.object_tilt(X_WG[:3])
+    with pytest.raises(ValueError, match="tilt has 3 pairs"):
+        force_closure(
+            contacts.points, contacts.normals, scene.obj, tilt=tilt, grippers=scene.grippers
+        )
