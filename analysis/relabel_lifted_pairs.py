@@ -29,6 +29,12 @@ of mass's distance from the line between the grasp centres, divided by ``--step-
 lift removes the weight-cancelling force at once, and a lightly damped elastic support under a
 step load peaks at twice its static deflection).
 
+With ``--loads LIFT_YAML`` (the protocol the pairs were lifted under, e.g.
+``analysis/lift_protocol_disturbed.yaml``) every ``--models`` label is also computed under the
+loads that protocol puts on the object (``label_fidelity.protocol_loads``: the weight, the
+weight with the lift's speed-up, and each disturbance pulse at its peak in the lift's own seeded
+direction), model "MODEL, protocol loads": stable when it balances each of them.
+
 With ``--closed-pose`` the contacts are also computed at the grippers' poses relative to the
 object at the end of the simulated closing (``LiftSimulator.closed_contacts``; the closing
 pushes the free object), model "pressed at closed pose": what the label would say if it knew
@@ -37,7 +43,7 @@ closing's.
 
 Usage: PYTHONPATH=. python analysis/relabel_lifted_pairs.py LIFT_OUT [--protocol default]
            [--bands 1e-4 1e-3] [--squeeze finger gripper_sum] [--half-a NAME ...] [--json F]
-           [--closed-pose] [--models axial_equal+torsion finger+tilt ...]
+           [--closed-pose] [--models axial_equal+torsion finger+tilt ...] [--loads LIFT_YAML]
 """
 
 from __future__ import annotations
@@ -56,7 +62,9 @@ from drake_grasp.evaluation.label_fidelity import (
     com_distance,
     model_labels,
     model_name,
+    protocol_loads,
 )
+from drake_grasp.evaluation.measurements import resolve_lift_config
 from drake_grasp.evaluation.sources import load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.scene import GraspScene, SceneConfig
@@ -102,6 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--step-peak", type=float, default=2.0, help="peak over static tilt under the step load"
     )
+    parser.add_argument(
+        "--loads",
+        type=Path,
+        default=None,
+        help="LiftConfig YAML of the protocol: --models also under its loads",
+    )
     args = parser.parse_args(argv)
     records_dir = args.lift_out / args.protocol / "objects"
     records = sorted(records_dir.glob("*.json"))
@@ -134,6 +148,17 @@ def main(argv: list[str] | None = None) -> int:
                 labels[name] = stable
         if args.models:
             labels.update(model_labels(source, X_WG, args.models, args.step_peak, "pressed"))
+        if args.models and args.loads is not None:
+            # The lifted kept pairs are the first episodes of the file's lift batch.
+            loads = protocol_loads(
+                resolve_lift_config(args.loads),
+                physics.mass,
+                physics.gravity,
+                record["key"]["seed"],
+                np.arange(len(index)),
+            )
+            loaded = model_labels(source, X_WG, args.models, args.step_peak, "pressed", loads=loads)
+            labels.update({f"{name}, protocol loads": v for name, v in loaded.items()})
         if args.closed_pose:
             X_OG = closed_poses(source, X_WG)
             c = GraspScene(source.obj, source.gripper_names).contacts(X_OG)

@@ -55,11 +55,20 @@ def test_requeried_contacts_and_labels_equal_the_stored_ones(rock_file):
     assert len(data) >= 100 and 0 < data.labels.sum() < len(data)
     obj = dg.load_object(mesh_path)
     grippers = tuple(dg.load_gripper(name) for name in config.grippers)
-    c = dg.GraspScene(obj, grippers=grippers).contacts(data.X_WG)
+    scene = dg.GraspScene(obj, grippers=grippers)
+    c = scene.contacts(data.X_WG)
     assert c.graspable.all()
     np.testing.assert_allclose(c.points, data.contact_points, rtol=0.0, atol=1e-9)
     np.testing.assert_allclose(c.normals, data.contact_normals, rtol=0.0, atol=1e-9)
-    fc = dg.force_closure(c.points, c.normals, obj, preset=config.labels.preset, grippers=grippers)
+    # The label of record (`physical`) has the object's tilt on the pressed pads.
+    fc = dg.force_closure(
+        c.points,
+        c.normals,
+        obj,
+        preset=config.labels.preset,
+        grippers=grippers,
+        tilt=scene.object_tilt(data.X_WG),
+    )
     np.testing.assert_array_equal(fc.stable, data.labels)
 
 

@@ -135,14 +135,19 @@ def test_cgdf_classifier_learns_a_separable_labelling_on_a_frozen_backbone(data)
     optimiser = torch.optim.Adam(spec.trainable_parameters(model, config), lr=config.train.lr)
     model.train()
     assert not model.backbone.training  # its dropout stays off
-    # Accuracy on bar_s0 / bar_s1 after 150 steps 0.89 / 0.87, 300: 0.95 / 0.87, 375: 0.97 /
-    # 0.93, 450: 0.97 / 0.93 (the pairs of this data set, measured).
-    for step in range(400):
+    # At a constant rate the accuracy on bar_s0 swings between 0.88 and 0.97 from one 50 steps
+    # to the next (batches of 16 pairs); decayed linearly to a tenth over 600 steps, bar_s0 /
+    # bar_s1 read 0.96 / 1.00 at 500 and 550 steps and 0.93 / 0.99 at 600 (the pairs of this
+    # data set with the tilt label's kept pairs, measured 2026-12-24).
+    steps = 600
+    schedule = torch.optim.lr_scheduler.LinearLR(optimiser, 1.0, 0.1, steps)
+    for step in range(steps):
         batch = draw_step(dataset, config, 0, step, np.arange(2))
         loss = step_losses(model, batch, config)[0]
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
+        schedule.step()
     model.eval()
     for obj in dataset.objects:
         assert accuracy_on_all_pairs(model, obj, obj.labels, config.data.num_points) >= 0.9

@@ -119,5 +119,10 @@ def test_a_file_sampled_again_from_the_shipped_checkpoint_reads_its_committed_re
         # (seen in a venv made on 2026-12-23: numpy 2.4.6, scipy 1.17.1, trimesh 5.2.5, torch
         # 2.13.0; the same at aa08afd, before this change), so the record cannot be read.
         pytest.skip("the shipped CGDF samples other poses here than when the record was keyed")
-    assert found.hit, found.reason
-    assert found.record["rates"]["fce"]["count"] == 4 and found.record["pairs"] == 18
+    # The record was scored under the point-contact `physical` label; the label of record now
+    # adds the object's tilt on the pads (issue 23), so it must miss on the label's model and on
+    # nothing else (the poses, regions and seed still match), until the held-out tables are
+    # scored again (issue 25, item 4).
+    assert not found.hit and found.reason == "preset changed", found.reason
+    committed = json.loads(record.read_text())
+    assert committed["rates"]["fce"]["count"] == 4 and committed["pairs"] == 18

@@ -4,7 +4,7 @@ Hand-derived cases: a square and a rectangle under uniform pressure (torsion arm
 extents), then force closure with soft-finger torsion (the capacity in closed form), with the
 pressure centre moving over the patch (one side only: a sign error flips the answer), and with
 the squeeze along the closing axis fixed at 2F (a wedge steeper than the friction angle is
-squeezed out).
+squeezed out), and under a lift protocol's loads (friction's limit in the tangent plane).
 """
 
 from __future__ import annotations
@@ -20,8 +20,11 @@ from drake_grasp.evaluation.contact_models import (
     model_capacity,
     model_stable,
 )
+from drake_grasp.evaluation.label_fidelity import protocol_loads
 from drake_grasp.scene.contacts import ContactPatch
 from drake_grasp.scene.patch_moments import patch_moments
+from drake_grasp.simulation import LiftConfig
+from drake_grasp.simulation.lift_protocol import DisturbanceConfig, ShakeConfig
 from drake_grasp.stability.presets import resolve_physics
 
 F, MU, G = 70.0, 0.4, 9.81
@@ -212,3 +215,47 @@ def test_a_fixed_squeeze_pushes_a_wedge_out_when_it_is_steeper_than_the_friction
     bounded = model_stable(p_WC[None], n_WC[None], physics, ContactModel("axial_sum"), patches)
     assert fixed[0] == held
     assert bounded[0]
+
+
+def _loads_of(lift, mass, episodes=(0,)):
+    return protocol_loads(lift, mass, G, 0, np.asarray(episodes))
+
+
+def test_a_protocols_loads_are_the_weight_the_speed_up_and_each_pulse_at_its_peak():
+    """Four point contacts on one line, the centre of mass on it: friction carries at most
+    4 mu F = 112 N in the contacts' tangent plane. 90 N of weight holds, and with the default
+    speed-up (0.5 m/s^2: 94.6 N) too; the 0.5 g speed-up of the disturbed protocol (135 N) does
+    not. A pulse of half the weight sideways (|(45, 90)| = 100.6 N) holds, downward (135 N) not:
+    a sign error in the weight or the pulse swaps them."""
+    p_WC, n_WC, _ = _collinear_pair()
+    mass = 90.0 / G
+    physics = _physics(mass, [0.0, 0.0, 0.0])
+    model = ContactModel()
+
+    def held(lift):
+        loads = _loads_of(lift, mass)
+        return bool(model_stable(p_WC, n_WC, physics, model, loads=loads)[0])
+
+    default = LiftConfig()
+    loads = _loads_of(default, mass, episodes=(0, 1, 2))
+    assert loads.shape == (3, 2, 6)
+    np.testing.assert_allclose(loads[:, 0], [physics.w_ext] * 3)
+    np.testing.assert_allclose(loads[0, 1, 2], -mass * (G + default.lift_acceleration))
+    assert held(default)
+    assert not held(LiftConfig(lift_acceleration=4.905, lift_speed=0.5))
+    for direction, expected in (([0.0, 1.0, 0.0], True), ([0.0, 0.0, -1.0], False)):
+        pulse = DisturbanceConfig(force_fraction=0.5, pulses=2, force_direction=direction)
+        lift = LiftConfig(disturbance=pulse)
+        pulses = _loads_of(lift, mass)[0, 2:] - physics.w_ext
+        np.testing.assert_allclose(pulses[:, :3], [np.multiply(45.0, direction)] * 2)
+        assert held(lift) == expected
+    # Random pulses: each of its own seeded direction, of the configured magnitudes.
+    twisting = DisturbanceConfig(force_fraction=0.5, torque_fraction=0.5, lever_arm=0.1, pulses=4)
+    pulses = _loads_of(LiftConfig(disturbance=twisting), mass, (0, 7))[:, 2:] - physics.w_ext
+    np.testing.assert_allclose(np.linalg.norm(pulses[..., :3], axis=-1), 45.0)
+    np.testing.assert_allclose(np.linalg.norm(pulses[..., 3:], axis=-1), 4.5)
+    assert not np.allclose(pulses[0], pulses[1])
+    with pytest.raises(ValueError, match="shake"):
+        _loads_of(LiftConfig(shake=ShakeConfig()), mass)
+    with pytest.raises(ValueError, match="loads must be"):
+        model_stable(p_WC, n_WC, physics, model, loads=np.zeros((1, 6)))

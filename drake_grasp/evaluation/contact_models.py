@@ -212,6 +212,8 @@ def model_stable(
     physics: ContactPhysics,
     model: ContactModel,
     patches: PairPatches | None = None,
+    *,
+    loads: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N,) the `physical` label under a contact model, by a MathematicalProgram SOCP.
 
@@ -227,19 +229,30 @@ def model_stable(
         model: the variant.
         patches: the patches' axes and moment limits; needed unless the model is squeeze-only
             and "finger" or "normal_sum".
+        loads: (N, L, 6) wrenches on the object about ``physics.p_WCm`` ([force (N); moment
+            (N m)] in W), each to be balanced on its own (other forces and tilt for each):
+            stable when every one is. None: the weight alone, ``physics.w_ext``.
     """
     R_WC = contact_frames(n_WC)
     G = grasp_matrix_from_frames(p_WC, R_WC, physics.p_WCm)
+    if loads is None:
+        loads = np.broadcast_to(physics.w_ext, (len(G), 1, 6))
+    loads = np.asarray(loads, float)
+    if loads.ndim != 3 or loads.shape[0] != len(G) or loads.shape[2] != 6:
+        raise ValueError(f"loads must be (N={len(G)}, L, 6) wrenches, got {loads.shape}")
     stable = np.zeros(len(G), bool)
     solver = ClarabelSolver()
     for k in range(len(G)):
-        prog = MathematicalProgram()
-        wrench = _contact_wrench(prog, G[k], R_WC[k], n_WC[k], physics, model, patches, k)
-        t = prog.NewContinuousVariables(1, "t")[0]
-        prog.AddLorentzConeConstraint(np.concatenate([[t], wrench + physics.w_ext]))
-        prog.AddLinearCost(t)
-        result = solver.Solve(prog)
-        stable[k] = result.is_success() and result.GetSolution(t) <= physics.threshold
+        for w_ext in loads[k]:
+            prog = MathematicalProgram()
+            wrench = _contact_wrench(prog, G[k], R_WC[k], n_WC[k], physics, model, patches, k)
+            t = prog.NewContinuousVariables(1, "t")[0]
+            prog.AddLorentzConeConstraint(np.concatenate([[t], wrench + w_ext]))
+            prog.AddLinearCost(t)
+            result = solver.Solve(prog)
+            stable[k] = result.is_success() and result.GetSolution(t) <= physics.threshold
+            if not stable[k]:
+                break
     return stable
 
 

@@ -11,7 +11,8 @@ Measurements behind ``analysis/contact_patches_vs_simulation.py`` and
   closing (the closing pushes the free object), for labels computed where the closing leaves it;
 * :func:`model_labels`: the label of lifted pairs under variants of its contact model
   (:mod:`drake_grasp.evaluation.contact_models`), the tilt limited to the rotation the lift
-  tolerates (:func:`tolerated_rotation`);
+  tolerates (:func:`tolerated_rotation`), under the weight or under every load a lift protocol
+  puts on the object (:func:`protocol_loads`);
 * :func:`perturbed_lift`: the lift again with each gripper's pose moved slightly, for the
   agreement the lift has with itself (a ceiling for any label read from the poses).
 """
@@ -24,7 +25,8 @@ from drake_grasp.evaluation.contact_models import ContactModel, model_stable, pa
 from drake_grasp.evaluation.sources import EvaluationSource
 from drake_grasp.poses import grasp_centers
 from drake_grasp.scene import GraspScene, SceneConfig
-from drake_grasp.simulation import LiftResult, LiftSimulator, simulate_lift
+from drake_grasp.simulation import LiftConfig, LiftResult, LiftSimulator, simulate_lift
+from drake_grasp.simulation.simulate_lift import disturbance_directions
 from drake_grasp.stability.object_tilt import STEP_PEAK
 from drake_grasp.stability.presets import resolve_physics
 
@@ -116,16 +118,59 @@ def tolerated_rotation(
     return scene.tolerated_rotation(X_WG) * (STEP_PEAK / step_peak)
 
 
+def protocol_loads(
+    lift: LiftConfig, mass: float, gravity: float, seed: int, episodes: np.ndarray
+) -> np.ndarray:
+    """(K, L, 6) the wrenches a lift protocol puts on the object of K episodes, about its centre
+    of mass, [force (N); moment (N m)] in W, each a quasi-static load the grasp must balance:
+
+    * the weight, m g along -z (the hold);
+    * the weight and the inertia of the lift's speed-up, m (g + a) along -z (``lift_acceleration``
+      a; the slow-down lightens the load);
+    * with a ``disturbance``, the weight and each pulse at its peak: a force
+      ``force_fraction`` m g along the episode's seeded direction and a torque
+      ``torque_fraction`` m g ``lever_arm`` about its seeded axis (the simulation's own
+      ``disturbance_directions`` of ``(seed, episode)``).
+
+    Args:
+        lift: the protocol; a shake is not a quasi-static load and is refused.
+        mass: kg, the lifted load (the object's own mass: ``LoadConfig`` mode "object").
+        gravity: m/s^2.
+        seed: the lift's seed (the measurements' ``seed``).
+        episodes: (K,) the pairs' indices in the lifted batch.
+    """
+    if lift.shake is not None:
+        raise ValueError("protocol_loads: a shake is not a quasi-static load (no label models it)")
+    if lift.load.mode != "object":
+        raise ValueError(f"protocol_loads: LoadConfig mode {lift.load.mode!r} is not modelled")
+    weight = mass * gravity
+    down = np.array([0.0, 0.0, -1.0])
+    loads = [np.concatenate([weight * down, np.zeros(3)])]
+    loads.append(np.concatenate([mass * (gravity + lift.lift_acceleration) * down, np.zeros(3)]))
+    out = np.tile(np.stack(loads), (len(episodes), 1, 1))
+    disturbance = lift.disturbance
+    if disturbance is None:
+        return out
+    directions = disturbance_directions(disturbance, seed, np.asarray(episodes))  # (K, P, 2, 3)
+    force = disturbance.force_fraction * weight * directions[:, :, 0]
+    torque = disturbance.torque_fraction * weight * disturbance.lever_arm * directions[:, :, 1]
+    pulses = np.concatenate([force, torque], axis=-1) + loads[0]
+    return np.concatenate([out, pulses], axis=1)
+
+
 def model_labels(
     source: EvaluationSource,
     X_WG: np.ndarray,
     models: list[ContactModel],
     step_peak: float,
     prefix: str,
+    *,
+    loads: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """{"PREFIX, MODEL NAME": (N,) label} of the pairs X_WG (poses relative to the object at
     rest) under each contact model on pressed-patch contacts, the tilt limited to
-    :func:`tolerated_rotation`."""
+    :func:`tolerated_rotation`; with ``loads`` ((N, L, 6), :func:`protocol_loads`) a pair is
+    stable when it balances each of them, otherwise the weight."""
     if not len(X_WG):
         return {f"{prefix}, {model.name}": np.zeros(0, bool) for model in models}
     scene = GraspScene(source.obj, source.gripper_names)
@@ -133,7 +178,9 @@ def model_labels(
     physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
     patches = pair_patches(scene, X_WG, tolerated_rotation(X_WG, scene, step_peak))
     return {
-        f"{prefix}, {model.name}": model_stable(c.points, c.normals, physics, model, patches)
+        f"{prefix}, {model.name}": model_stable(
+            c.points, c.normals, physics, model, patches, loads=loads
+        )
         for model in models
     }
 
