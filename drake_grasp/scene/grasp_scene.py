@@ -274,8 +274,14 @@ class GraspScene:
 
     def _arm_patches(self, X_WG: np.ndarray, arm: int) -> list[ContactPatch | None]:
         """Gripper ``arm``'s finger 1 and finger 2 patches at the validated pose X_WG (4, 4)."""
+        found = self._closing_patches(X_WG, arm)
+        return [None, None] if found is None else list(found[0])
+
+    def _closing_patches(self, X_WG: np.ndarray, arm: int):
+        """``closing_contact_patches`` of gripper ``arm`` at X_WG (4, 4): its fingers' pressed
+        patches (the band's, under ``contact_band``) and the width between them, or None."""
         spec = self.grippers[arm]
-        found = closing_contact_patches(
+        return closing_contact_patches(
             self._object_surface,
             X_WG,
             region_center_G=spec.closing_region_center_G,
@@ -283,7 +289,6 @@ class GraspScene:
             press=None if self.config.contact_band is not None else self._pad_presses[arm],
             contact_band=self.config.contact_band,
         )
-        return [None, None] if found is None else list(found[0])
 
     def finger_tilt(self, X_WG: np.ndarray, *, arm: int = 0) -> FingerTilt:
         """What the object's tilt on the pads reads of one gripper's two patches, per pose.
@@ -396,15 +401,7 @@ class GraspScene:
         return False
 
     def _closing_contact(self, surface, X_WG: np.ndarray, arm: int) -> ClosingContact:
-        spec = self.grippers[arm]
-        found = closing_contact_patches(
-            self._object_surface,
-            X_WG,
-            region_center_G=spec.closing_region_center_G,
-            region_size=spec.closing_region_size,
-            press=None if self.config.contact_band is not None else self._pad_presses[arm],
-            contact_band=self.config.contact_band,
-        )
+        found = self._closing_patches(X_WG, arm)
         if found is None:
             # Drake's surface touches the region but no area of the mesh lies inside it (a
             # face flush with the region's boundary): the first-touch vertices of Drake's

@@ -141,9 +141,14 @@ def _empty(n: int) -> dict[str, np.ndarray]:
 
 
 def _solve_with_program(
-    G: np.ndarray, physics: ContactPhysics, solver: str, solver_options: dict | None
+    G: np.ndarray,
+    physics: ContactPhysics,
+    solver: str,
+    solver_options: dict | None,
+    tilt: ObjectTilt | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Returns (residual, f_C, success, stable) of the MathematicalProgram path."""
+    """Returns (residual, f_C, success, stable) of the MathematicalProgram path (with the
+    object's tilt where ``tilt`` is given)."""
     program = ForceClosureProgram(
         mu=physics.mu,
         f_max=physics.f_max,
@@ -151,8 +156,9 @@ def _solve_with_program(
         solver=solver,
         solver_options=solver_options,
         force_bound=physics.force_bound,
+        object_tilt=tilt is not None,
     )
-    solution = program.solve_batch(G)
+    solution = program.solve_batch(G, tilt)
     stable = solution.success & (solution.residual <= physics.threshold)
     return solution.residual, solution.f_C, solution.success, stable
 
@@ -426,19 +432,10 @@ def _add_object_tilt(
     rows = np.flatnonzero(solve)
     if not rows.size:
         return
-    program = ForceClosureProgram(
-        mu=physics.mu,
-        f_max=physics.f_max,
-        w_ext=physics.w_ext,
-        solver=solver,
-        solver_options=solver_options,
-        force_bound=physics.force_bound,
-        object_tilt=True,
-    )
-    solution = program.solve_batch(G[rows], tilt.take(todo[rows]))
-    residual, f_C, success = solution.residual, solution.f_C, solution.success
     pairs = todo[rows]
-    stable = success & (residual <= physics.threshold)
+    residual, f_C, success, stable = _solve_with_program(
+        G[rows], physics, solver, solver_options, tilt.take(pairs)
+    )
     fields["residual"][pairs] = residual
     fields["stable"][pairs] = stable
     fields["method"][pairs] = "tilt_program"

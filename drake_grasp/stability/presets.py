@@ -5,13 +5,13 @@ what it bounds, the object's mass, gravity, the residual threshold and the conta
 Three presets ship with the package (docs/design.md, "Physics presets"); all three use the friction
 cone ||f_t|| <= mu f_n and call a pair stable at a residual of at most 1e-5 N:
 
-================ ================ ============================== ============ ===== ===========
-preset           mu               force bound per contact        mass         g     contacts
-================ ================ ============================== ============ ===== ===========
-`physical`       ``obj.friction`` f_n <= F, the arm's grip force ``obj.mass`` 9.81  inward, com
-`dg16m`          0.4              ||f|| <= 60 N                  6 kg         10    inward, com
-`dg16m_released` 0.4              ||f|| <= 60 N                  6 kg         10    released
-================ ================ ============================== ============ ===== ===========
+================ ================ ============================== ============ ===== =========== ====
+preset           mu               force bound per contact        mass         g     contacts    tilt
+================ ================ ============================== ============ ===== =========== ====
+`physical`       ``obj.friction`` f_n <= F, the arm's grip force ``obj.mass`` 9.81  inward, com yes
+`dg16m`          0.4              ||f|| <= 60 N                  6 kg         10    inward, com no
+`dg16m_released` 0.4              ||f|| <= 60 N                  6 kg         10    released    no
+================ ================ ============================== ============ ===== =========== ====
 
 * `physical` (the default) is the gripper it names: a parallel jaw squeezes with its grip force
   F along the normal and friction adds up to mu F, so the normal component is bounded
@@ -19,7 +19,10 @@ preset           mu               force bound per contact        mass         g 
   F mu / sqrt(1 + mu^2) of friction, 7 % less at mu 0.4. The bound is per finger: the lift
   simulation's mimic-coupled fingers push with 2F in total, F each unless a load shifts
   squeeze from one finger to the other; the sum bound f_n1 + f_n2 <= 2F was measured against
-  the lift and not taken (docs/design.md, "Physics presets").
+  the lift and not taken (docs/design.md, "Physics presets"). Where the caller gives the
+  pressed patches (the build and ``evaluate`` always do), each pair's contacts also carry the
+  moments of the object's small rotation on the compliant pads
+  (:mod:`drake_grasp.stability.object_tilt`), which is what holds most vertical pinches.
 * `dg16m` is the released DG16M optimiser's physics (mu 0.4, 60 N on the norm of each contact
   force, ``force_bound="norm"``, 6 kg, g = 10) with physical contacts: inward normals, moments
   about the centre of mass. Its 60 N are never replaced by the grippers' force.
