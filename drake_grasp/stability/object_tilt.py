@@ -28,9 +28,10 @@ The label with the tilt is certified in three stages (``force_closure(..., tilt=
 ``drake_grasp.evaluation.contact_models`` writes the same model independently (explicit moment
 variables per patch), the reference of the tests.
 
-Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-23, "what the pressed patch
-transmits"): on the 20-object experiment this label agrees with the lift on 88.2 % of 660
-lifted pairs against 83.3 % for point contacts, and 91.3 % of its stable pairs hold.
+Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-24): on the 20-object
+experiment rebuilt with this label, it agrees with the default lift on 83.2 % of 660 lifted kept
+pairs against 81.1 % for point contacts at the same patches, and 86.9 % of its stable pairs hold
+(90.5 %). It makes the build's labelling 9-10x slower, the build 2x.
 """
 
 from __future__ import annotations
