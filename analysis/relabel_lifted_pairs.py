@@ -122,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     if not records:
         print(f"{records_dir}: no measurements (run analysis/lift_experiment.py)", file=sys.stderr)
         return 2
+    lift = None if args.loads is None else resolve_lift_config(args.loads)
     names = [json.loads(r.read_text())["name"] for r in records]
     half_a = set(args.half_a) if args.half_a is not None else set(names[::2])
     models: list[float | None] = [None, *args.bands]
@@ -147,18 +148,14 @@ def main(argv: list[str] | None = None) -> int:
                     stable = gripper_sum_stable(c.points, c.normals, physics)
                 labels[name] = stable
         if args.models:
-            labels.update(model_labels(source, X_WG, args.models, args.step_peak, "pressed"))
-        if args.models and args.loads is not None:
             # The lifted kept pairs are the first episodes of the file's lift batch.
-            loads = protocol_loads(
-                resolve_lift_config(args.loads),
-                physics.mass,
-                physics.gravity,
-                record["key"]["seed"],
-                np.arange(len(index)),
+            loads = None
+            if lift is not None:
+                seed, episodes = record["key"]["seed"], np.arange(len(index))
+                loads = protocol_loads(lift, physics.mass, physics.gravity, seed, episodes)
+            labels.update(
+                model_labels(source, X_WG, args.models, args.step_peak, "pressed", loads=loads)
             )
-            loaded = model_labels(source, X_WG, args.models, args.step_peak, "pressed", loads=loads)
-            labels.update({f"{name}, protocol loads": v for name, v in loaded.items()})
         if args.closed_pose:
             X_OG = closed_poses(source, X_WG)
             c = GraspScene(source.obj, source.gripper_names).contacts(X_OG)

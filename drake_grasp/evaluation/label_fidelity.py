@@ -169,20 +169,25 @@ def model_labels(
 ) -> dict[str, np.ndarray]:
     """{"PREFIX, MODEL NAME": (N,) label} of the pairs X_WG (poses relative to the object at
     rest) under each contact model on pressed-patch contacts, the tilt limited to
-    :func:`tolerated_rotation`; with ``loads`` ((N, L, 6), :func:`protocol_loads`) a pair is
-    stable when it balances each of them, otherwise the weight."""
+    :func:`tolerated_rotation`, the pair stable when it balances the weight; with ``loads``
+    ((N, L, 6), :func:`protocol_loads`) also "PREFIX, MODEL NAME, protocol loads", stable when
+    it balances each of them (the same contacts and patches)."""
+    names = [model.name for model in models]
+    if loads is not None:
+        names += [f"{name}, protocol loads" for name in names]
     if not len(X_WG):
-        return {f"{prefix}, {model.name}": np.zeros(0, bool) for model in models}
+        return {f"{prefix}, {name}": np.zeros(0, bool) for name in names}
     scene = GraspScene(source.obj, source.gripper_names)
     c = scene.contacts(X_WG)
     physics = resolve_physics(source.obj, source.preset, grippers=scene.grippers)
     patches = pair_patches(scene, X_WG, tolerated_rotation(X_WG, scene, step_peak))
-    return {
-        f"{prefix}, {model.name}": model_stable(
-            c.points, c.normals, physics, model, patches, loads=loads
-        )
-        for model in models
-    }
+    labels = [model_stable(c.points, c.normals, physics, model, patches) for model in models]
+    if loads is not None:
+        labels += [
+            model_stable(c.points, c.normals, physics, model, patches, loads=loads)
+            for model in models
+        ]
+    return {f"{prefix}, {name}": label for name, label in zip(names, labels, strict=True)}
 
 
 def perturbed_poses(
