@@ -50,7 +50,7 @@ import time
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
-from drake_grasp.evaluation.held_out import held_out_files, write_baselines, write_rows
+from drake_grasp.evaluation.held_out import SPLITS, held_out_files, write_baselines, write_rows
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
@@ -67,6 +67,12 @@ LEARNER_METHODS = (
     "cgdf_regions",
     "cgdf_guided",
     "cgdf_unguided",
+    "vcgs_farthest_checked",
+    "vcgs_regions_checked",
+    "se3dif_farthest_checked",
+    "se3dif_regions_checked",
+    "cgdf_farthest_checked",
+    "cgdf_regions_checked",
 )
 CHAMFER_METHODS = ("cgdf_chamfer", "se3dif_chamfer")
 METHODS = BASELINES + LEARNER_METHODS + CHAMFER_METHODS
@@ -86,6 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--splits", nargs="+", choices=SPLITS, default=list(SPLITS), help="held-out splits"
+    )
+    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
     args = parser.parse_args(argv)
     import torch
 
@@ -120,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     records: dict[tuple[str, str], list[dict]] = {}
     wanted = set(args.methods)
     with lift_pool(args.workers) as pool:
-        for k, (split, data_file) in enumerate(held_out_files(args.data)):
+        for k, (split, data_file) in enumerate(held_out_files(args.data, args.splits, args.only)):
             data = read_grasp_file(data_file)
             regions = held_out_regions(data, config, args.seed)
             files = {}

@@ -153,13 +153,16 @@ def fc_section(data, fc_ckpts: list[Path], pairs: int, seed: int) -> dict:
     rows["geometric features, logistic regression"] = {
         s: split_row([fit(f) for f in features[s]], draws[s]) for s in draws
     }
-    rows["shipped (released head: noisy pairs, descriptor alone)"] = {
-        s: split_row([released_fc_scores(SHIPPED, shipped, d) for d in draws[s]], draws[s])
-        for s in draws
-    }
+    if "fc_head.0.weight" in read_checkpoint(SHIPPED)["model"]:
+        # Until issue 25's item 4 the shipped checkpoint held the released head.
+        rows["shipped (released head: noisy pairs, descriptor alone)"] = {
+            s: split_row([released_fc_scores(SHIPPED, shipped, d) for d in draws[s]], draws[s])
+            for s in draws
+        }
     for path in fc_ckpts:
         model, _, state = load_checkpoint(path, learner="dagdiff")
-        name = f"{path.parent.name} ({state['step']} steps, {state['train_seconds'] / 60:.1f} min)"
+        minutes = state["train_seconds"] / 60
+        name = f"{path.parent.name}/{path.name} ({state['step']} steps, {minutes:.1f} min)"
         rows[name] = {
             s: split_row([fc_scores(model, d) for d in draws[s]], draws[s]) for s in draws
         }
@@ -364,10 +367,12 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     results = {"fc": fc_section(args.data, args.fc, args.pairs, args.seed)}
     print_fc(results["fc"])
-    results["guidance"] = guidance_section(
-        args.data, args.collision, args.guidance_pairs, args.seed
-    )
-    print_guidance(results["guidance"])
+    if args.collision:
+        # Beside the shipped checkpoint's own head: since issue 25's item 4 it trains none.
+        results["guidance"] = guidance_section(
+            args.data, args.collision, args.guidance_pairs, args.seed
+        )
+        print_guidance(results["guidance"])
     (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     return 0
 

@@ -7,7 +7,8 @@ files root, same evaluation cache layout, same pairs per object), so the curve's
 be the table's row. Writes ``OUT/learning_curve_dagdiff.png`` and ``.json``.
 
 Usage: python analysis/dagdiff_learning_curve.py --data DATA_ROOT --ckpt CKPT [CKPT ...]
-       [--out dual_arm_held_out] [--split held_out_instances] [--pairs 20] [--workers 2]
+       [--out dual_arm_held_out] [--split held_out_instances] [--only GLOB] [--pairs 20]
+       [--workers 2]
 """
 
 from __future__ import annotations
@@ -46,9 +47,7 @@ def curve_point(ckpt: Path, args, pool, out: Path, shown: str) -> dict:
     method = f"dagdiff_{file_digest(ckpt)[:12]}"
     _, cgdf_config, _ = learning.load_checkpoint(shipped_checkpoint("cgdf"))
     records = []
-    for split, data_file in held_out_files(args.data):
-        if split != args.split:
-            continue
+    for _, data_file in held_out_files(args.data, [args.split], args.only):
         data = read_grasp_file(data_file)
         regions = held_out_regions(data, cgdf_config, args.seed)
         path = write_dagdiff(
@@ -96,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ckpt", required=True, nargs="+", type=Path, help="DAGDiff checkpoints")
     parser.add_argument("--out", default="dual_arm_held_out", help="folder under analysis/")
     parser.add_argument("--split", default="held_out_instances")
+    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
     parser.add_argument("--files", type=Path, help="grasp files' folder (default: DATA/cgdf_eval)")
     parser.add_argument("--pairs", type=int, default=20, help="pairs per object")
     parser.add_argument("--workers", type=int, default=2)

@@ -9,18 +9,19 @@ the code behind ``drake-grasp evaluate``), so the rows that script already evalu
 from its cache. Tables 5.1 and 5.2 are built by ``reporting.tables`` and embedded in
 ``OUT/README.md`` (``drake_grasp.reporting.held_out_pages``). Methods:
 
-* ``dagdiff``: DAGDiff pairs (force-closure guidance, then the collision refinement), the
-  quantile energy filter of its config; Table 5.2's variants ``dagdiff_no_fc`` (a backbone
-  trained without the FC head, sampled without FC guidance), ``dagdiff_no_collision`` (the full
-  model sampled without the collision refinement's guidance) and ``dagdiff_fc_after`` (the FC
-  head trained afterwards on the frozen no-FC backbone);
-* ``cgdf_farthest``, ``vcgs_farthest``: single-arm learners paired by the farthest-region rule;
+* ``dagdiff``: DAGDiff pairs as sampled (force-closure guidance, the energy filter of its
+  config), ``dagdiff_checked`` the same checkpoint through ``generate``'s Drake check (pairs
+  the scene's query calls closing and clear, ranked by the FC head); Table 5.2's variants
+  ``dagdiff_no_fc`` and ``dagdiff_no_fc_checked``: the backbone the FC stage trained on
+  (``--dagdiff-no-fc-ckpt``, no FC head), sampled without FC guidance;
+* ``cgdf_farthest``, ``vcgs_farthest``: single-arm learners paired by the farthest-region rule,
+  and their ``_checked`` methods through the Drake check;
 * ``antipodal_random``, ``antipodal_farthest``: the pipeline's antipodal singles paired at
   random and farthest apart; ``fc_selected``: the pipeline's force-closure passing pairs of the
   object's own file (an oracle: the labels are the criterion FCE measures).
 
 Usage: python analysis/dual_arm_held_out.py --data DATA_ROOT --out NAME --dagdiff-ckpt CKPT
-       [--dagdiff-no-fc-ckpt CKPT] [--dagdiff-fc-after-ckpt CKPT] [--vcgs-ckpt CKPT]
+       [--dagdiff-no-fc-ckpt CKPT] [--vcgs-ckpt CKPT]
        [--pairs 20] [--methods ...] [--workers 2] [--seed 0]
 """
 
@@ -32,7 +33,7 @@ import time
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
-from drake_grasp.evaluation.held_out import held_out_files, write_baselines, write_rows
+from drake_grasp.evaluation.held_out import SPLITS, held_out_files, write_baselines, write_rows
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
@@ -42,12 +43,18 @@ ROOT = Path(__file__).resolve().parent.parent
 METHODS = tuple(dict.fromkeys(m for _, m in TABLE_5_1 + TABLE_5_2))
 BASELINES = {"antipodal_random": "random", "antipodal_farthest": "farthest", "fc_selected": None}
 # Methods whose files and evaluations analysis/cgdf_held_out.py already made (same keys).
-SHARED_WITH_CGDF = ("cgdf_farthest", "vcgs_farthest", "antipodal_random", "antipodal_farthest")
+SHARED_WITH_CGDF = (
+    "cgdf_farthest",
+    "cgdf_farthest_checked",
+    "vcgs_farthest",
+    "vcgs_farthest_checked",
+    "antipodal_random",
+    "antipodal_farthest",
+)
 # What the paths outside the repository are (learning/checkpoints/README.md trains the runs).
 DESCRIBED = {
     "DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes",
-    "DAGDIFF_NO_FC_CKPT": "`RUN/nofc/checkpoint.pt` of learning/checkpoints/README.md",
-    "DAGDIFF_FC_AFTER_CKPT": "`RUN/late/checkpoint.pt` of learning/checkpoints/README.md",
+    "DAGDIFF_NO_FC_CKPT": "the backbone run's `checkpoint.pt` of learning/checkpoints/README.md",
 }
 
 
@@ -56,11 +63,13 @@ def dagdiff_runs(args) -> dict[str, tuple[Path, dict]]:
     runs = {}
     if args.dagdiff_ckpt:
         runs["dagdiff"] = (args.dagdiff_ckpt, {})
-        runs["dagdiff_no_collision"] = (args.dagdiff_ckpt, {"collision_guidance": False})
+        runs["dagdiff_checked"] = (args.dagdiff_ckpt, {"raw": False})
     if args.dagdiff_no_fc_ckpt:
         runs["dagdiff_no_fc"] = (args.dagdiff_no_fc_ckpt, {"fc_guidance": False})
-    if args.dagdiff_fc_after_ckpt:
-        runs["dagdiff_fc_after"] = (args.dagdiff_fc_after_ckpt, {})
+        runs["dagdiff_no_fc_checked"] = (
+            args.dagdiff_no_fc_ckpt,
+            {"fc_guidance": False, "raw": False},
+        )
     return runs
 
 
@@ -70,7 +79,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="dual_arm_held_out", help="folder under analysis/")
     parser.add_argument("--dagdiff-ckpt", type=Path, help="DAGDiff (full) checkpoint")
     parser.add_argument("--dagdiff-no-fc-ckpt", type=Path, help="DAGDiff trained without FC")
-    parser.add_argument("--dagdiff-fc-after-ckpt", type=Path, help="FC head trained afterwards")
     parser.add_argument("--vcgs-ckpt", type=Path, help="VCGS checkpoint")
     parser.add_argument("--cgdf-ckpt", type=Path, help="CGDF checkpoint (default: shipped)")
     parser.add_argument(
@@ -84,6 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--splits", nargs="+", choices=SPLITS, default=list(SPLITS), help="held-out splits"
+    )
+    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
     args = parser.parse_args(argv)
     import torch
 
@@ -113,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
     with lift_pool(args.workers) as pool:
-        for k, (split, data_file) in enumerate(held_out_files(args.data)):
+        for k, (split, data_file) in enumerate(held_out_files(args.data, args.splits, args.only)):
             data = read_grasp_file(data_file)
             # cgdf_held_out's regions key its cached evaluations (TG is not reported here).
             regions = held_out_regions(data, cgdf_config, args.seed)
@@ -154,8 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 records.setdefault((split, method), []).append(record)
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
-    checkpoints = [p for p in (args.dagdiff_ckpt, args.dagdiff_no_fc_ckpt) if p]
-    checkpoints += [p for p in (args.dagdiff_fc_after_ckpt, args.vcgs_ckpt, args.cgdf_ckpt) if p]
+    checkpoints = [args.dagdiff_ckpt, args.dagdiff_no_fc_ckpt, args.vcgs_ckpt, args.cgdf_ckpt]
+    checkpoints = [p for p in checkpoints if p]
     minutes = (time.monotonic() - start) / 60
     text = dual_arm_page(
         records,

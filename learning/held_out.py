@@ -54,6 +54,9 @@ __all__ = [
 
 # The single-arm learners' methods: learner and what is sampled (pairs by the farthest-region
 # rule, pairs on one target region per arm, single grasps with and without part guidance).
+# "_checked": the same request through ``generate``'s Drake check (``learning.generation.
+# checked``: oversampled, the singles the scene's query calls closing and clear kept); the
+# others write the learner's samples as they are.
 PAIR_METHODS = {
     "vcgs_farthest": ("vcgs", "pairs"),
     "vcgs_regions": ("vcgs", "region pairs"),
@@ -61,6 +64,12 @@ PAIR_METHODS = {
     "se3dif_regions": ("se3dif", "region pairs"),
     "cgdf_farthest": ("cgdf", "pairs"),
     "cgdf_regions": ("cgdf", "region pairs"),
+    "vcgs_farthest_checked": ("vcgs", "pairs, checked"),
+    "vcgs_regions_checked": ("vcgs", "region pairs, checked"),
+    "se3dif_farthest_checked": ("se3dif", "pairs, checked"),
+    "se3dif_regions_checked": ("se3dif", "region pairs, checked"),
+    "cgdf_farthest_checked": ("cgdf", "pairs, checked"),
+    "cgdf_regions_checked": ("cgdf", "region pairs, checked"),
 }
 SINGLE_METHODS = {"cgdf_guided": ("cgdf", "region singles"), "cgdf_unguided": ("cgdf", "singles")}
 # Version of the Chamfer records' keys; bumped when the reconstruction, its metric or the key
@@ -179,6 +188,9 @@ def write_generated(
         targets = [TargetRegion(points=points) for points in regions]
         options["region pairs"] = {"n": pairs, "pairs": True, "target_region": targets}
         options["region singles"] = {"n": singles, "target_region": targets[0]}
+    for what in list(options):
+        options[what] = options[what] | {"raw": True}
+        options[f"{what}, checked"] = options[what] | {"raw": False}
     out = {}
     for method, (learner, what) in (PAIR_METHODS | SINGLE_METHODS).items():
         if method not in methods or learner not in checkpoints:
@@ -193,7 +205,6 @@ def write_generated(
                 object_seed=data.object_seed,
                 seed=seed,
                 out=path,
-                raw=True,
                 **options[what],
             )
         out[method] = path
@@ -206,7 +217,8 @@ def write_dagdiff(
     """DAGDiff's pairs of a held-out object at ``path`` (kept when sampled from ``ckpt``).
 
     ``options``: of DAGDiff's generation (``learner_spec("dagdiff").generate``:
-    ``fc_guidance``, ``collision_guidance``).
+    ``fc_guidance``, ``collision_guidance``; ``raw``: False for the pairs checked by Drake,
+    default True).
     """
     from learning.registry import learner_spec
 
@@ -218,8 +230,7 @@ def write_dagdiff(
             object_seed=data.object_seed,
             seed=seed,
             out=path,
-            raw=True,
-            **dict(options or {}),
+            **({"raw": True} | dict(options or {})),
         )
     return path
 
@@ -296,10 +307,19 @@ def budget_line(ckpt: Path) -> str:
 
     _, config, record = learning.load_checkpoint(ckpt)
     spec = learner_spec(checkpoint_learner(record))
-    return (
+    line = (
         f"{spec.display_name} `{config.preset}` checkpoint `{ckpt.name}` "
         f"(sha256 {file_digest(ckpt)[:12]}): {_trained(spec, config, record)}"
     )
+    backbone = record.get("backbone_record") or {}
+    if getattr(config, "stage", "backbone") != "backbone" and "step" in backbone:
+        # A head stage's own steps are the small part of its budget.
+        minutes = float(backbone.get("train_seconds", float("nan"))) / 60
+        line += (
+            f"; its {config.stage} stage on a frozen backbone of {int(backbone['step'])} steps, "
+            f"{minutes:.1f} min"
+        )
+    return line
 
 
 def classifier_budget_line(ckpt: Path, shown: str | os.PathLike) -> str:

@@ -3,13 +3,17 @@
 The shipped ``small`` checkpoints on the bar (where their samples pass often enough to keep the
 file quick): every checked single closes on the object with its gripper clear of it, every
 checked pair passes what FCE asks before its force-closure program, as the evaluator itself
-finds on the written file; ``raw`` is the sampler's output as before; a bare cloud says that
-nothing was checked; the cap's shortfall is said.
+finds on the written file; a bare cloud says that nothing was checked. The DAGDiff checkpoint
+shipped until issue 25's item 4 (``tests/fixtures``, the released recipe: every chain kept,
+about 1 pair in 40 passing on the bucket): ``raw`` is the sampler's output as before, and the
+cap's shortfall is said; the same for the older CGDF's raw pairs.
 """
 
 from __future__ import annotations
 
 import json
+import math
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -33,6 +37,8 @@ from learning.registry import shipped_checkpoint
 from learning.training.loop import load_checkpoint
 
 torch.set_num_threads(1)
+OLDER_DAGDIFF = Path(__file__).resolve().parent / "fixtures" / "dagdiff_small_2026_12_16.pt"
+OLDER_CGDF = OLDER_DAGDIFF.with_name("cgdf_small_2026_12_16.pt")
 
 
 def meta_of(path) -> dict:
@@ -50,9 +56,13 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     meta = meta_of(out)
     counts = meta["check"]["counts"]["pairs"]
     assert meta["checked"] is True and counts["passed"] >= 6
-    assert counts["sampled"] == meta["sampled"] >= 4 * 6  # the first round's factor at least
+    # Chains drawn, in units of the raw path's ceil(n / q): the first round's factor at least;
+    # the pairs the energy filter keeps of them reach the check.
+    _, config, _ = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
+    base = math.ceil(6 / config.sampler.energy_quantile)
+    assert meta["sampled"] >= 4 * base and 0 < counts["sampled"] <= meta["sampled"]
     assert counts["passed"] <= min(counts["closing"], counts["object_clear"])
-    assert meta["check"]["factor"] == meta["sampled"] / 6
+    assert meta["check"]["factor"] == meta["sampled"] / base
     if meta["check"]["ranked_by"] == "energy":
         assert np.all(np.diff(result.energy) >= 0)
 
@@ -111,8 +121,9 @@ def test_raw_is_the_sampler_output_as_before(tmp_path):
     n, seed = 5, 3
     out = tmp_path / "raw.h5"
     argv = ["generate", "dagdiff", "--object", "bar", "--n", str(n), "--sample-seed", str(seed)]
+    argv += ["--ckpt", str(OLDER_DAGDIFF)]
     assert main([*argv, "--raw", "--threads", "1", "--no-progress", "--out", str(out)]) == 0
-    model, config, _ = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
+    model, config, _ = load_checkpoint(OLDER_DAGDIFF, learner="dagdiff")
     cloud = object_cloud(dg.load_object("bar"), config.data.num_points, seed)
     trained = [bool(v) for v in model.heads_trained]
     X, energy = sample_pairs(
@@ -129,8 +140,8 @@ def test_raw_is_the_sampler_output_as_before(tmp_path):
         np.testing.assert_array_equal(f["grasps/grasps"][()], X[order])
     assert meta_of(out)["checked"] is False
 
-    raw = generate_cgdf(None, object="bar", n=n, pairs=True, seed=seed, raw=True)
-    model, config, _ = load_checkpoint(shipped_checkpoint("cgdf"), learner="cgdf")
+    raw = generate_cgdf(OLDER_CGDF, object="bar", n=n, pairs=True, seed=seed, raw=True)
+    model, config, _ = load_checkpoint(OLDER_CGDF, learner="cgdf")
     cloud = object_cloud(dg.load_object("bar"), config.data.num_points, seed)
     singles, energy = sample_grasps(model, cloud, 2 * n, config=config, seed=seed)
     gripper = dg.load_gripper("panda_hand")
@@ -155,11 +166,12 @@ def test_a_bare_cloud_says_that_nothing_was_checked(tmp_path, capsys):
 
 
 def test_the_cap_says_the_shortfall(tmp_path, capsys, monkeypatch):
-    # At the cap of 1x the raw path's samples, 8 DAGDiff pairs on the bucket (about 1 in 40
-    # passes) cannot all pass.
+    # At the cap of 1x the raw path's samples, 8 pairs of the older DAGDiff on the bucket
+    # (about 1 in 40 passes) cannot all pass.
     monkeypatch.setattr(checked, "MAX_FACTOR", 1.0)
     out = tmp_path / "b.h5"
     argv = ["generate", "dagdiff", "--object", "bucket", "--n", "8", "--threads", "1"]
+    argv += ["--ckpt", str(OLDER_DAGDIFF)]
     assert main([*argv, "--no-progress", "--out", str(out)]) == 0
     err = capsys.readouterr().err
     meta = meta_of(out)

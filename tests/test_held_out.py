@@ -53,12 +53,13 @@ def record(obj: str, counts: dict[str, tuple[int, int] | None], pairs: int = 20)
 def committed_records(rows: Path, evaluations: list[Path], extra=()) -> dict:
     """(split, method) -> the committed records of the split's objects, in the scripts' order
     (the held-out data set files sorted by name: the stems CGDF-farthest's row lists)."""
+    splits = [s for s in SPLITS if (rows / s).is_dir()]
     stems = {
         s: json.loads((CGDF / "rows" / s / "cgdf_farthest.json").read_text())["objects"]
-        for s in SPLITS
+        for s in splits
     }
     records = {}
-    for split in SPLITS:
+    for split in splits:
         for method in [p.stem for p in sorted((rows / split).glob("*.json"))] + list(extra):
             folder = next(e / method for e in evaluations if (e / method).is_dir())
             records[split, method] = [
@@ -81,26 +82,28 @@ def test_cgdf_rows_and_table_3_1_from_the_committed_records_are_byte_identical(t
     )
     rows = write_rows(records, tmp_path / "rows")
     page = cgdf_page(records, rows, tmp_path, budget="B", command="C", asked=20, root=ROOT)
-    assert assert_same_files(tmp_path, CGDF, "rows/*/*.json") == 20
-    assert assert_same_files(tmp_path, CGDF, "table_3_1_*") == 4
+    # Issue 25's item 4: the held-out instances of seed 100 (12 objects), one split.
+    assert assert_same_files(tmp_path, CGDF, "rows/*/*.json") == 7
+    assert assert_same_files(tmp_path, CGDF, "table_3_1_*") == 2
     # The page embeds each table as built, not a second copy of its own.
-    for split in SPLITS:
-        assert (tmp_path / f"table_3_1_{split}.md").read_text() in page
-    # Table 3.2 and the formed pairs, as the script wrote them before the move.
-    assert "| w/o PD | SE (%) ↑ | 75.1 (1154/1536) | 21.0 (322/1536) (filter) | 3.6x |" in page
-    assert "CGDF 446/480 and 480/480" in page and "antipodal random 200/200;" in page
-    assert "| w/o Conv | CD (mm) ↓ | 14.9 | 43.8 | 2.9x (mean over the 4 objects" in page
+    assert (tmp_path / "table_3_1_held_out_instances.md").read_text() in page
+    # Table 3.2 and the formed pairs, as the script wrote them.
+    assert "| w/o PD | SE (%) ↑ | 88.9 (683/768) | 26.0 (200/768) (filter) | 3.4x |" in page
+    assert "CGDF 168/240 and 240/240" in page and "antipodal random 240/240;" in page
+    assert "CGDF, checked by Drake 200/240" in page
+    assert "| w/o Conv | CD (mm) ↓ | 7.3 | 39.8 | 5.4x (mean over the 2 objects" in page
 
 
 def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identical(tmp_path):
     records = committed_records(DUAL_ARM / "rows", [DUAL_ARM / "evaluations", CGDF / "evaluations"])
     rows = write_rows(records, tmp_path / "rows")
     page = dual_arm_page(records, rows, tmp_path, budgets=["B"], command="C", asked=20, root=ROOT)
-    assert assert_same_files(tmp_path, DUAL_ARM, "rows/*/*.json") == 18
-    assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 8
+    assert assert_same_files(tmp_path, DUAL_ARM, "rows/*/*.json") == 9
+    assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 4
     for path in tmp_path.glob("table_5_*.md"):
         assert path.read_text() in page
-    assert "DAGDiff 480/480; CGDF-farthest 446/480" in page
+    assert "DAGDiff 240/240; DAGDiff, checked by Drake 223/240; CGDF-farthest 168/240" in page
+    assert "w/o FC head, checked by Drake 225/240" in page
 
 
 def test_committed_pages_embed_the_committed_tables():
@@ -375,3 +378,16 @@ def test_label_disagreement_table_is_the_committed_pages():
     assert text in page and text.endswith(
         "The labels disagree on 11723 of 24000 candidate pairs (48.8%)."
     )
+
+
+def test_held_out_files_keep_the_splits_and_names_asked_in_the_splits_order(tmp_path):
+    for split in SPLITS:
+        (tmp_path / split).mkdir()
+        for stem in ("bar_s100", "bar_s101", "chair_s0"):
+            (tmp_path / split / f"{stem}.h5").touch()
+    every = held_out_files(tmp_path)
+    assert [s for s, _ in every] == [SPLITS[0]] * 3 + [SPLITS[1]] * 3
+    one = held_out_files(tmp_path, splits=[SPLITS[1], SPLITS[0]], pattern="*_s100.h5")
+    assert [(s, p.name) for s, p in one] == [(s, "bar_s100.h5") for s in SPLITS]
+    with pytest.raises(ValueError, match="unknown held-out splits"):
+        held_out_files(tmp_path, splits=["train"])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -304,6 +305,18 @@ def test_train_stages_and_generate_through_the_command_line(data, tmp_path, caps
     backbone = train("tiny", tmp_path / "backbone")
     late = train(after, tmp_path / "fc_after_backbone")
     fc = train(after, tmp_path / "fc", "--stage", "fc", "--backbone", str(late))
+    # A YAML file that names the head stage takes its backbone from --backbone: the file and
+    # the flags are checked as one config, not the file alone.
+    fc_stage = tmp_path / "fc_stage.yaml"
+    fc_stage.write_text("preset: tiny\nfc_stage: after\nstage: fc\n")
+    assert read_checkpoint(train(fc_stage, tmp_path / "fc2", "--backbone", str(late)))["step"] == 2
+    # ... and a flag cannot make a config the learner refuses: the FC stage on a run whose FC
+    # head trained jointly.
+    capsys.readouterr()
+    argv = ["train", "dagdiff", *base, "--steps", "2", "--out", str(tmp_path / "bad")]
+    argv[argv.index("--config") + 1] = "tiny"
+    assert main(argv + ["--stage", "fc", "--backbone", str(backbone)]) == 2
+    assert "fc_stage: after" in capsys.readouterr().err
     collision = train(
         "tiny", tmp_path / "collision", "--stage", "collision", "--backbone", str(backbone)
     )
@@ -500,7 +513,9 @@ def test_the_fc_head_learns_a_geometric_class_from_clean_pairs(model_and_context
 
 
 def test_an_older_checkpoint_loads_with_its_fc_head_marked_untrained(tmp_path):
-    model, config, state = load_checkpoint(learning.registry.CHECKPOINTS / "dagdiff_small.pt")
+    # The checkpoint shipped until issue 25's item 4 (the released recipe), kept as a fixture.
+    older = Path(__file__).resolve().parent / "fixtures" / "dagdiff_small_2026_12_16.pt"
+    model, config, state = load_checkpoint(older)
     assert "fc_head.feature_scale.mean" not in state["model"]  # written before the new head
     assert model.heads_trained.tolist() == [False, True]  # its FC head is dropped, not used
     # Its collision guidance is the released term it was sampled with.
@@ -516,11 +531,11 @@ def test_an_older_checkpoint_loads_with_its_fc_head_marked_untrained(tmp_path):
             assert torch.equal(model.state_dict()[key], value), key
     from learning.dagdiff.generate import generate
 
-    result = generate(None, object="bar", n=2)
+    result = generate(older, object="bar", n=2)
     assert result.pairs.shape == (2, 2, 4, 4) and not result.fc_guidance
     assert result.collision_guidance
     with pytest.raises(ValueError, match="no trained force-closure head"):
-        generate(None, object="bar", n=2, fc_guidance=True)
+        generate(older, object="bar", n=2, fc_guidance=True)
 
 
 def test_the_fc_stage_reads_pairs_at_low_noise(data):

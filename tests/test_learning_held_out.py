@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
+import h5py
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -27,7 +28,7 @@ EVALUATIONS = Path(__file__).resolve().parent.parent / "analysis" / "cgdf_held_o
 
 
 @pytest.mark.parametrize(
-    ("stem", "category", "seed"), [("bar_s100", "bar", 100), ("chair_s0", "chair", 0)]
+    ("stem", "category", "seed"), [("bar_s100", "bar", 100), ("tray_s100", "tray", 100)]
 )
 def test_regions_are_the_ones_the_committed_evaluations_are_keyed_by(stem, category, seed):
     _, config, _ = learning.load_checkpoint(shipped_checkpoint("cgdf"))
@@ -44,7 +45,15 @@ def test_regions_are_the_ones_the_committed_evaluations_are_keyed_by(stem, categ
 def test_budget_line_reads_the_checkpoint_record():
     line = budget_line(shipped_checkpoint("cgdf"))
     assert line.startswith("CGDF `small` checkpoint `cgdf_small.pt` (sha256 ")
-    assert "8000 steps of 2 objects x 32 grasps" in line and "(120 files)" in line
+    assert "10000 steps of 2 objects x 128 grasps" in line and "(120 files)" in line
+    # A head stage's line also gives the backbone it was trained on (most of the budget).
+    record = read_checkpoint(shipped_checkpoint("dagdiff"))["backbone_record"]
+    line = budget_line(shipped_checkpoint("dagdiff"))
+    assert "2000 steps of 2 objects x 64 pairs" in line
+    assert line.endswith(
+        f"its fc stage on a frozen backbone of {record['step']} steps, "
+        f"{record['train_seconds'] / 60:.1f} min"
+    )
 
 
 def test_region_methods_need_regions(tmp_path):
@@ -78,14 +87,16 @@ def test_checkpoint_digest_reads_weights_and_config_not_the_files_bytes(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("method", "learner"), [("cgdf_chamfer", "cgdf"), ("se3dif_chamfer", "se3dif")]
+    ("method", "learner", "count"),
+    # SE(3)-DiF's 34 records were measured from its checkpoint before issue 24 re-saved it
+    # (other bytes, the same tensors); CGDF's 12 from the checkpoint of issue 25's item 4 on
+    # the held-out instances of seed 100.
+    [("cgdf_chamfer", "cgdf", 12), ("se3dif_chamfer", "se3dif", 34)],
 )
-def test_the_committed_chamfer_records_are_hits_for_the_shipped_checkpoints(method, learner):
-    # They were measured from the checkpoints before issue 24 re-saved them (other bytes, the
-    # same tensors): analysis/migrate_measurement_keys.py held-out matched them tensor for tensor.
+def test_the_committed_chamfer_records_are_hits_for_the_shipped_checkpoints(method, learner, count):
     key = chamfer_key(shipped_checkpoint(learner), seed=0)
     records = sorted((EVALUATIONS / method).glob("*.json"))
-    assert len(records) == 34
+    assert len(records) == count
     assert all(read_cached(path, key).hit for path in records)
 
 
@@ -117,12 +128,10 @@ def test_a_file_sampled_again_from_the_shipped_checkpoint_reads_its_committed_re
         # Every other part of the key matched (a miss names each part that changed): this
         # environment's libraries sample other poses from the same checkpoint and cloud seed
         # (seen in a venv made on 2026-12-23: numpy 2.4.6, scipy 1.17.1, trimesh 5.2.5, torch
-        # 2.13.0; the same at aa08afd, before this change), so the record cannot be read.
+        # 2.13.0), so the record cannot be read.
         pytest.skip("the shipped CGDF samples other poses here than when the record was keyed")
-    # The record was scored under the point-contact `physical` label; the label of record now
-    # adds the object's tilt on the pads (issue 23), so it must miss on the label's model and on
-    # nothing else (the poses, regions and seed still match), until the held-out tables are
-    # scored again (issue 25, item 4).
-    assert not found.hit and found.reason == "preset changed", found.reason
-    committed = json.loads(record.read_text())
-    assert committed["rates"]["fce"]["count"] == 4 and committed["pairs"] == 18
+    # The record was scored from the shipped checkpoint under the label of record (issue 23's
+    # object tilt included), so the file sampled again here reads it back.
+    assert found.hit, found.reason
+    with h5py.File(files["cgdf_farthest"], "r") as f:
+        assert found.record["pairs"] == len(f["grasps/grasps"])

@@ -327,18 +327,19 @@ def test_learning_rate_factor_is_a_half_cosine_then_flat():
 
 
 def test_a_checkpoint_older_than_a_field_reads_its_released_default_not_the_preset(tmp_path):
-    # The shipped CGDF was written before issue 25's recipe fields; small carries the recipe
+    # The CGDF shipped until issue 25's item 4 (a fixture now) was written before the recipe's
+    # fields; small carries the recipe
     # now, so filling the missing fields from the preset would sample it with another
     # parametrisation, time input and rotation update than it was trained with.
     from learning.cgdf.config import load_config
 
     record = read_checkpoint(
-        Path(__file__).resolve().parents[1] / "learning/checkpoints/cgdf_small.pt"
+        Path(__file__).resolve().parent / "fixtures" / "cgdf_small_2026_12_16.pt"
     )
     assert "parametrisation" not in record["config"]["diffusion"]
     assert record["config"]["preset"] == "small"
     _, config, _ = load_checkpoint(
-        Path(__file__).resolve().parents[1] / "learning/checkpoints/cgdf_small.pt"
+        Path(__file__).resolve().parent / "fixtures" / "cgdf_small_2026_12_16.pt"
     )
     released = (
         config.diffusion.parametrisation,

@@ -419,8 +419,9 @@ def test_the_shipped_pair_learner_checkpoints_generate_without_a_ckpt(learner, t
     assert record["learner"] == learner and record["config"]["preset"] == "small"
     assert "optimizer" not in record  # released: weights only
     if learner == "dagdiff":
-        # The collision stage ships; its record names the backbone run it was trained on.
-        assert record["config"]["stage"] == "collision"
+        # The FC stage ships (the recipe trains no collision head); its record names the
+        # backbone run it was trained on.
+        assert record["config"]["stage"] == "fc"
         assert record["backbone_record"]["learner"] == "dagdiff"
         assert record["backbone_record"]["step"] > 0
     out = tmp_path / f"{learner}.h5"

@@ -65,8 +65,6 @@ def test_the_torque_map_adds_each_axis_stiffness_along_its_axis():
     stiffness[0, 2] = [1.0, 0.0]
     tilt = ObjectTilt(u_W, stiffness, np.zeros((1, 4, 2, 2)), np.array([0.1]))
     np.testing.assert_allclose(tilt.torque_map()[0], np.diag([3.0, 3.0, 0.0]))
-    # ||M||_2 theta = 3 N m / rad x 0.1 rad.
-    assert tilt.torque_bound()[0] == pytest.approx(0.3)
 
 
 def test_the_label_with_the_tilt_is_the_independent_programs(bucket_pairs):

@@ -81,21 +81,28 @@ BASELINE_METHODS = {
 }
 
 
-def held_out_files(data_root: str | os.PathLike) -> list[tuple[str, Path]]:
-    """(split, data set file) of every held-out object under ``data_root``, split by split,
-    files in name order.
+def held_out_files(
+    data_root: str | os.PathLike, splits: Sequence[str] = SPLITS, pattern: str = "*.h5"
+) -> list[tuple[str, Path]]:
+    """(split, data set file) of every held-out object under ``data_root``, split by split
+    (``splits``, of ``SPLITS``, in that order), files in name order; ``pattern``: the file
+    names kept (a glob, e.g. ``*_s100.h5`` for one seed of each category).
 
     Raises:
         FileNotFoundError: a split's folder is missing (naming the script that builds it).
+        ValueError: a split that is not one of ``SPLITS``.
     """
+    unknown = sorted(set(splits) - set(SPLITS))
+    if unknown:
+        raise ValueError(f"unknown held-out splits {unknown}; choose from {', '.join(SPLITS)}")
     found = []
-    for split in SPLITS:
+    for split in (s for s in SPLITS if s in splits):
         folder = Path(data_root) / split
         if not folder.is_dir():
             raise FileNotFoundError(
                 f"no folder {folder}: build it with analysis/build_learning_dataset.py"
             )
-        found += [(split, path) for path in sorted(folder.glob("*.h5"))]
+        found += [(split, path) for path in sorted(folder.glob(pattern))]
     return found
 
 

@@ -37,27 +37,37 @@ __all__ = [
 ]
 
 # Table 3.1's rows: label, unconstrained method, constrained method (None: no such setting).
+# Each learner twice (issue 25): its raw samples, and ``generate``'s output checked by Drake.
 TABLE_3_1 = (
     ("antipodal random", "antipodal_random", None),
     ("antipodal farthest", "antipodal_farthest", None),
     ("VCGS", "vcgs_farthest", "vcgs_regions"),
+    ("VCGS, checked by Drake", "vcgs_farthest_checked", "vcgs_regions_checked"),
     ("SE(3)-DiF", "se3dif_farthest", "se3dif_regions"),
+    ("SE(3)-DiF, checked by Drake", "se3dif_farthest_checked", "se3dif_regions_checked"),
     ("CGDF", "cgdf_farthest", "cgdf_regions"),
+    ("CGDF, checked by Drake", "cgdf_farthest_checked", "cgdf_regions_checked"),
 )
 # Tables 5.1 and 5.2: label, method.
 TABLE_5_1 = (
     ("DAGDiff", "dagdiff"),
+    ("DAGDiff, checked by Drake", "dagdiff_checked"),
     ("CGDF-farthest", "cgdf_farthest"),
+    ("CGDF-farthest, checked by Drake", "cgdf_farthest_checked"),
     ("VCGS-farthest", "vcgs_farthest"),
+    ("VCGS-farthest, checked by Drake", "vcgs_farthest_checked"),
     ("antipodal random", "antipodal_random"),
     ("antipodal farthest", "antipodal_farthest"),
     ("force-closure selected (oracle)", "fc_selected"),
 )
+# The recipe trains the FC head after the backbone, on it frozen, and no collision head
+# (docs/design.md, "The DAGDiff recipe"): "w/o FC head" is that backbone, sampled without FC
+# guidance; checked by Drake, the FC head is also what ranks the kept pairs.
 TABLE_5_2 = (
     ("DAGDiff (full)", "dagdiff"),
     ("w/o FC head", "dagdiff_no_fc"),
-    ("w/o collision head", "dagdiff_no_collision"),
-    ("FC head trained afterwards", "dagdiff_fc_after"),
+    ("DAGDiff (full), checked by Drake", "dagdiff_checked"),
+    ("w/o FC head, checked by Drake", "dagdiff_no_fc_checked"),
 )
 
 Records = Mapping[tuple[str, str], Sequence[Mapping]]

@@ -308,8 +308,8 @@ def table_5_2(rows: Mapping[str, EvaluationInput]) -> Table:
         rows,
         ("fce", "gsr", "gcr"),
         title="Table 5.2",
-        caption="Ablation study: DAGDiff without the force-closure head, without the collision "
-        "head, and with a force-closure head trained post hoc.",
+        caption="Ablation study: DAGDiff with and without its force-closure head, its raw "
+        "pairs and those checked by Drake.",
         row_header="Variant",
         label="tab:ablation",
     )

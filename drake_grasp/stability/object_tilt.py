@@ -120,10 +120,6 @@ class ObjectTilt:
         """(N, 3, 3) M = sum_ij K_ij u_ij u_ij^T, the torque on the object per rotation, N m/rad."""
         return np.einsum("nkj,nkja,nkjb->nab", self.stiffness, self.u_W, self.u_W)
 
-    def torque_bound(self) -> np.ndarray:
-        """(N,) the largest torque the tilt can add, ||M||_2 times the rotation, N m."""
-        return self.rotation * np.linalg.norm(self.torque_map(), ord=2, axis=(1, 2))
-
 
 def tolerated_rotation(p_WT: np.ndarray, p_WCm: np.ndarray) -> np.ndarray:
     """(N,) the object's static rotation on the pads that the lift tolerates, rad.

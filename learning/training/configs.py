@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,8 +176,22 @@ def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_conf
     text = str(name_or_path)
     if text in presets:
         return preset_config(text)
+    return from_dict(yaml_values(text, presets), where=text)
+
+
+YAML_SUFFIXES = (".yaml", ".yml")
+
+
+def yaml_values(path: str | os.PathLike, presets=()) -> dict:
+    """The mapping of a YAML config file (``preset:`` and overrides), not yet a config.
+
+    Raises:
+        ValueError: not a .yaml file (naming ``presets``, the other choices), not YAML, or not
+            a mapping. FileNotFoundError: no such file.
+    """
+    text = str(path)
     path = Path(text)
-    if path.suffix.lower() not in (".yaml", ".yml"):
+    if path.suffix.lower() not in YAML_SUFFIXES:
         raise ValueError(f"--config {text!r}: expected one of {', '.join(presets)} or a .yaml file")
     if not path.is_file():
         raise FileNotFoundError(f"config file {text!r} does not exist")
@@ -187,7 +202,7 @@ def load_preset_or_yaml(name_or_path, *, config_type: type, presets, preset_conf
         raise ValueError(f"config file {text!r} is not YAML: {detail}") from None
     if not isinstance(values, dict):
         raise ValueError(f"config file {text!r}: expected a mapping at the top level")
-    return from_dict(values, where=text)
+    return values
 
 
 class ConfigFunctions(NamedTuple):

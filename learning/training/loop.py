@@ -55,9 +55,11 @@ from learning.training.checkpoints import (
     save_checkpoint,
 )
 from learning.training.configs import (
+    YAML_SUFFIXES,
     learning_rate_factor,
     update_dataclass,
     with_field_defaults,
+    yaml_values,
 )
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -304,9 +306,25 @@ def train(
 
 
 def _requested_config(spec: LearnerSpec, config, overrides: dict | None):
-    """The config a fresh run asks for: ``config`` loaded by the learner, ``overrides`` on top."""
-    cfg = spec.load_config(config)
-    return update_dataclass(cfg, overrides, "overrides") if overrides else cfg
+    """The config a fresh run asks for: ``config`` loaded by the learner, ``overrides`` on top,
+    checked as one, so that a YAML file naming a head stage can take its backbone from
+    ``--backbone`` and an override cannot make a config the learner refuses."""
+    if not overrides:
+        return spec.load_config(config)
+    if isinstance(config, (str, os.PathLike)) and Path(config).suffix.lower() in YAML_SUFFIXES:
+        return spec.config_from_dict(_merged(yaml_values(config), overrides))
+    return spec.load_config(update_dataclass(spec.load_config(config), overrides, "overrides"))
+
+
+def _merged(values: dict, overrides: dict) -> dict:
+    """``values`` with ``overrides`` on top, nested mappings merged key by key."""
+    out = dict(values)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merged(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def stored_config(spec: LearnerSpec, state: dict):
