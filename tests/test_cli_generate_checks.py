@@ -8,6 +8,7 @@ before any sampling, the sampler is replaced by one that fails the test if it is
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -249,7 +250,8 @@ def test_the_command_says_when_it_made_fewer_pairs(tmp_path, capsys, monkeypatch
     argv = [*GENERATE, "--object", "bar", "--n", "3", "--pairs", "--raw", "--out", str(out)]
     assert main(argv) == 0
     err = capsys.readouterr().err
-    assert "drake-grasp: generate: only 1 of 3 pairs: the 6 grasps kept of 6 sampled" in err
+    # The shipped recipe keeps the lowest-energy quarter: 6 singles kept of 24 chains.
+    assert "drake-grasp: generate: only 1 of 3 pairs: the 6 grasps kept of 24 sampled" in err
     meta = meta_of(out)
     assert (meta["pairs_asked"], meta["pairs_made"]) == (3, 1)
     assert "1 pairs ->" in err
@@ -259,7 +261,9 @@ def test_the_command_says_when_it_made_fewer_pairs(tmp_path, capsys, monkeypatch
 
 
 def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
-    chunked = generate(None, object="bar", n=7, chunk=3, progress=True, raw=True)
+    # The CGDF shipped until issue 25's item 4 keeps every chain, so n grasps are n chains.
+    older = Path(__file__).resolve().parent / "fixtures" / "cgdf_small_2026_12_16.pt"
+    chunked = generate(older, object="bar", n=7, chunk=3, progress=True, raw=True)
     err = capsys.readouterr().err
     assert "7 grasps to sample, 3 at a time (3 chunks)" in err
     assert "the first 3 grasps took" in err and "for the other 4" in err
@@ -271,7 +275,7 @@ def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
     )
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-9)
     # One generator runs through the chunks: the first chunk is the batch of its size alone.
-    first = generate(None, object="bar", n=3, raw=True)
+    first = generate(older, object="bar", n=3, raw=True)
     np.testing.assert_array_equal(X[:3], first.singles)
     assert not np.allclose(X[3:6], first.singles)
     assert "chunks" not in capsys.readouterr().err  # one chunk: nothing said
