@@ -58,18 +58,10 @@ __all__ = [
 # checked``: oversampled, the singles the scene's query calls closing and clear kept); the
 # others write the learner's samples as they are.
 PAIR_METHODS = {
-    "vcgs_farthest": ("vcgs", "pairs"),
-    "vcgs_regions": ("vcgs", "region pairs"),
-    "se3dif_farthest": ("se3dif", "pairs"),
-    "se3dif_regions": ("se3dif", "region pairs"),
-    "cgdf_farthest": ("cgdf", "pairs"),
-    "cgdf_regions": ("cgdf", "region pairs"),
-    "vcgs_farthest_checked": ("vcgs", "pairs, checked"),
-    "vcgs_regions_checked": ("vcgs", "region pairs, checked"),
-    "se3dif_farthest_checked": ("se3dif", "pairs, checked"),
-    "se3dif_regions_checked": ("se3dif", "region pairs, checked"),
-    "cgdf_farthest_checked": ("cgdf", "pairs, checked"),
-    "cgdf_regions_checked": ("cgdf", "region pairs, checked"),
+    f"{learner}_{pairing}{suffix}": (learner, what + checked)
+    for learner in ("vcgs", "se3dif", "cgdf")
+    for pairing, what in (("farthest", "pairs"), ("regions", "region pairs"))
+    for suffix, checked in (("", ""), ("_checked", ", checked"))
 }
 SINGLE_METHODS = {"cgdf_guided": ("cgdf", "region singles"), "cgdf_unguided": ("cgdf", "singles")}
 # Version of the Chamfer records' keys; bumped when the reconstruction, its metric or the key
