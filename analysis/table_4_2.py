@@ -19,6 +19,7 @@ hash, the metrics and the seed, so a rerun reads them back. ``OUT/README.md`` ge
 
 Usage: python analysis/table_4_2.py --data DATA_ROOT --ckpt CKPT [CKPT ...] --out NAME
        [--k 10] [--workers 2] [--seed 0] [--splits held_out_instances held_out_categories]
+       [--only GLOB]
 """
 
 from __future__ import annotations
@@ -61,9 +62,9 @@ DESCRIBED |= {
 
 
 def ranked_files(
-    ckpt: Path, folder: Path, out: Path, *, k: int, seed: int, candidates: int | None, dataset
+    ckpt: Path, folder: list[Path], out: Path, *, k: int, seed: int, candidates: int | None, dataset
 ) -> list[Path]:
-    """The top-K files of a checkpoint on a folder: reused where an earlier run wrote them
+    """The top-K files of a checkpoint on a split's files: reused where an earlier run wrote them
     with the same checkpoint, K and seed; ranked (``learning.generation.ranking.rank_folder``)
     otherwise."""
     from learning.generation.ranking import rank_folder
@@ -141,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         "same subset for every row",
     )
     parser.add_argument("--splits", nargs="+", default=list(SPLITS))
+    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
     parser.add_argument("--workers", type=int, default=2, help="lift simulation processes")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -162,7 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     sections = []
     with lift_pool(args.workers) as pool:
         for split in args.splits:
-            folder = args.data / split
+            # The split's files (``--only``: those the glob keeps), as a list of paths.
+            folder = sorted((args.data / split).glob(args.only))
+            if not folder:
+                raise FileNotFoundError(f"no {args.only} file in {args.data / split}")
             datasets = {}  # one PairDataset per data config (the SDF cache key)
             files: dict[str, list[Path]] = {}
             for ckpt, learner, _, labels in rows:

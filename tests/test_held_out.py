@@ -118,7 +118,9 @@ def test_table_4_2_from_the_committed_records_is_the_committed_pages_table():
     page = (TABLE_4_2 / "README.md").read_text()
     names = {"pointnetgpd": "Dual-PointNetGPD", "cgdf-classifier": "CGDF-Classifier"}
     columns = {"ours": "our labels (SOCP)", "da2": "DA2 labels"}
-    for split in SPLITS:
+    splits = [s for s in SPLITS if (TABLE_4_2 / "evaluations" / s).is_dir()]
+    assert splits
+    for split in splits:
         by_model: dict[str, dict] = {}
         for folder in sorted((TABLE_4_2 / "evaluations" / split).iterdir()):
             records = [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))]
@@ -368,15 +370,15 @@ def test_label_disagreement_table_is_the_committed_pages():
     from drake_grasp.reporting.tables import label_disagreement_markdown
 
     page = (TABLE_4_2 / "README.md").read_text()
-    # The held-out instances' counts on the committed page, as label arrays.
-    both_pass, ours_only, da2_only, both_fail = 11785, 218, 11505, 492
+    # The counts on the committed page (the held-out instances of seed 100), as label arrays.
+    both_pass, ours_only, da2_only, both_fail = 5866, 72, 5825, 237
     ours = np.repeat([True, True, False, False], [both_pass, ours_only, da2_only, both_fail])
     da2 = np.repeat([True, False, True, False], [both_pass, ours_only, da2_only, both_fail])
     counts = label_disagreement(ours, da2)
-    assert counts["n"] == 24000 and counts["ours_fail_da2_pass"] == da2_only
+    assert counts["n"] == 12000 and counts["ours_fail_da2_pass"] == da2_only
     text = label_disagreement_markdown(counts)
     assert text in page and text.endswith(
-        "The labels disagree on 11723 of 24000 candidate pairs (48.8%)."
+        "The labels disagree on 5897 of 12000 candidate pairs (49.1%)."
     )
 
 
