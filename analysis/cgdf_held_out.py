@@ -50,7 +50,12 @@ import time
 from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
-from drake_grasp.evaluation.held_out import SPLITS, held_out_files, write_baselines, write_rows
+from drake_grasp.evaluation.held_out import (
+    add_selection_arguments,
+    held_out_files,
+    write_baselines,
+    write_rows,
+)
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
@@ -92,10 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--splits", nargs="+", choices=SPLITS, default=list(SPLITS), help="held-out splits"
-    )
-    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
+    add_selection_arguments(parser)
     args = parser.parse_args(argv)
     import torch
 

@@ -2,7 +2,8 @@
 
 The evaluator scores a single-arm file by GCR (and TG) only; issue 25's goal for CGDF is the
 share of its raw singles whose gripper closes on the object with the open gripper clear of it,
-the fit gate's test (``GraspScene.single_contacts``: found and not ``object_collision``). This
+the test ``generate``'s Drake check keeps singles by (``learning.generation.checked.DrakeCheck.
+singles``: ``GraspScene.single_contacts`` found and not ``object_collision``). This
 reads the single-grasp files ``analysis/cgdf_held_out.py`` wrote for Table 3.2 (``cgdf_unguided``:
 sampled on the whole object; ``cgdf_guided``: part-guided on the first target region), as they
 are, and prints the share per method and per object.
@@ -18,7 +19,7 @@ from pathlib import Path
 import h5py
 
 from drake_grasp.evaluation.sources import load_source
-from drake_grasp.scene import GraspScene
+from learning.generation.checked import DrakeCheck
 
 METHODS = ("cgdf_unguided", "cgdf_guided")
 
@@ -28,8 +29,7 @@ def closing_and_clear(path: Path) -> tuple[int, int]:
     source = load_source(path)
     with h5py.File(path) as f:
         X_WG = f["singles/transforms"][()]
-    contacts = GraspScene(source.obj, source.gripper_names).single_contacts(X_WG, arm=0)
-    good = contacts.found[:, 0] & ~contacts.object_collision[:, 0]
+    good = DrakeCheck.of(source.obj, source.gripper_names).singles(X_WG, arm=0)
     return int(good.sum()), len(X_WG)
 
 

@@ -143,7 +143,7 @@ def split_row(scores: list[np.ndarray], draws: list[ObjectDraw]) -> dict:
 
 def fc_section(data, fc_ckpts: list[Path], pairs: int, seed: int) -> dict:
     """AUC rows of the FC heads and the features' logistic regression, train and held-out."""
-    shipped, config, _ = load_checkpoint(SHIPPED, learner="dagdiff")
+    shipped, config, shipped_record = load_checkpoint(SHIPPED, learner="dagdiff")
     draws = {s: object_draws(data, config, s, pairs, seed) for s in ("train", "held_out")}
     rows = {}
     features = {s: [features_of(shipped, d) for d in draws[s]] for s in draws}
@@ -153,7 +153,7 @@ def fc_section(data, fc_ckpts: list[Path], pairs: int, seed: int) -> dict:
     rows["geometric features, logistic regression"] = {
         s: split_row([fit(f) for f in features[s]], draws[s]) for s in draws
     }
-    if "fc_head.0.weight" in read_checkpoint(SHIPPED)["model"]:
+    if "fc_head.0.weight" in shipped_record["model"]:
         # Until issue 25's item 4 the shipped checkpoint held the released head.
         rows["shipped (released head: noisy pairs, descriptor alone)"] = {
             s: split_row([released_fc_scores(SHIPPED, shipped, d) for d in draws[s]], draws[s])

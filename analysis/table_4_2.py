@@ -36,8 +36,9 @@ import numpy as np
 from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.evaluation.held_out import (
     EVALUATION_VERSION,
-    SPLITS,
+    add_selection_arguments,
     evaluation_record,
+    held_out_files,
     label_disagreement,
     pairs_digest,
     pooled,
@@ -141,8 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         help="score a seeded subset of this many stored pairs per object (default: all), the "
         "same subset for every row",
     )
-    parser.add_argument("--splits", nargs="+", default=list(SPLITS))
-    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
+    add_selection_arguments(parser)
     parser.add_argument("--workers", type=int, default=2, help="lift simulation processes")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -164,8 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     sections = []
     with lift_pool(args.workers) as pool:
         for split in args.splits:
-            # The split's files (``--only``: those the glob keeps), as a list of paths.
-            folder = sorted((args.data / split).glob(args.only))
+            folder = [path for _, path in held_out_files(args.data, [split], args.only)]
             if not folder:
                 raise FileNotFoundError(f"no {args.only} file in {args.data / split}")
             datasets = {}  # one PairDataset per data config (the SDF cache key)

@@ -54,6 +54,7 @@ from drake_grasp.simulation import LiftConfig
 __all__ = [
     "EVALUATION_VERSION",
     "SPLITS",
+    "add_selection_arguments",
     "evaluation_key",
     "evaluation_record",
     "held_out_files",
@@ -79,6 +80,15 @@ BASELINE_METHODS = {
     "farthest": "antipodal_farthest",
     "fc_selected": "fc_selected",
 }
+
+
+def add_selection_arguments(parser) -> None:
+    """The held-out scripts' ``--splits`` (of ``SPLITS``) and ``--only GLOB`` (file names kept),
+    the arguments of ``held_out_files``."""
+    parser.add_argument(
+        "--splits", nargs="+", choices=SPLITS, default=list(SPLITS), help="held-out splits"
+    )
+    parser.add_argument("--only", default="*.h5", help="held-out file names kept (a glob)")
 
 
 def held_out_files(
