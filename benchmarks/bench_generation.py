@@ -17,8 +17,8 @@ are noisy: compare the two methods within one run (the ratio).
 CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` (or ``--ckpt``) on each
 ``--objects`` library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint,
 cloud, scene, sampling, check, ranking; no file), checked and ``raw`` interleaved in one run:
-here the weights set the time, through the share of pairs that pass. The check's own seconds (every
-``DrakeCheck.pairs`` call) are timed apart.
+here the weights set the time, through the share of pairs that pass. The check's own seconds
+(every ``DrakeCheck.centred_pairs`` and ``DrakeCheck.pairs`` call) are timed apart.
 
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
        [--device cpu|cuda|auto] [--threads N] [--repeats 3] [--json OUT]
@@ -111,17 +111,21 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
     from learning.generation.checked import DrakeCheck
 
     check_seconds: list[float] = []
-    query = DrakeCheck.pairs
+    queries = {"pairs": DrakeCheck.pairs, "centred_pairs": DrakeCheck.centred_pairs}
 
-    def timed_query(self, X_WG):
-        started = time.perf_counter()
-        try:
-            return query(self, X_WG)
-        finally:
-            check_seconds[-1] += time.perf_counter() - started
+    def timed(query):
+        def timed_query(self, X_WG):
+            started = time.perf_counter()
+            try:
+                return query(self, X_WG)
+            finally:
+                check_seconds[-1] += time.perf_counter() - started
+
+        return timed_query
 
     times: dict[str, list[float]] = {"raw": [], "checked": []}
-    DrakeCheck.pairs = timed_query
+    for name, query in queries.items():
+        setattr(DrakeCheck, name, timed(query))
     try:
         for _ in range(repeats):
             for method in ("raw", "checked"):
@@ -132,7 +136,8 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
                 if method == "checked":
                     checked = result
     finally:
-        DrakeCheck.pairs = query
+        for name, query in queries.items():
+            setattr(DrakeCheck, name, query)
     check = checked.check
     return {
         "object": object_name,

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
+from conftest import fingertip_pose
 
 import drake_grasp as dg
 import learning.generation.checked as checked
@@ -46,6 +47,13 @@ def meta_of(path) -> dict:
         return json.loads(f["meta/config"][()])
 
 
+def mid_plane_offsets(contacts: dg.Contacts, X_WG: np.ndarray, arm: int) -> np.ndarray:
+    """(N,) m, gripper ``arm``'s contacts' midpoint along its x_G from its centre (the Franka
+    hand's pads are symmetric about x_G = 0)."""
+    p_WM = 0.5 * (contacts.points[:, 2 * arm] + contacts.points[:, 2 * arm + 1])
+    return np.einsum("ni,ni->n", p_WM - X_WG[:, arm, :3, 3], X_WG[:, arm, :3, 0])
+
+
 def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     out = tmp_path / "d.h5"
     result = generate_dagdiff(None, object="bar", n=6, seed=1, out=out)
@@ -56,6 +64,11 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     meta = meta_of(out)
     counts = meta["check"]["counts"]["pairs"]
     assert meta["checked"] is True and counts["passed"] >= 6
+    # Each gripper was centred on its contacts before the check, and is written so.
+    scene = dg.GraspScene(dg.load_object("bar"), ("panda_hand", "panda_hand"))
+    contacts = scene.contacts(result.pairs)
+    for arm in (0, 1):
+        np.testing.assert_allclose(mid_plane_offsets(contacts, result.pairs, arm), 0, atol=1e-6)
     # Chains drawn, in units of the raw path's ceil(n / q): the first round's factor at least;
     # the pairs the energy filter keeps of them reach the check.
     _, config, _ = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
@@ -110,9 +123,48 @@ def test_checked_cgdf_singles_and_pairs_pass_the_evaluators_own_query(tmp_path):
     scene = dg.GraspScene(dg.load_object("bar"), ("panda_hand", "panda_hand"))
     with h5py.File(singles_file) as f:
         written = f["singles/transforms"][()]
-    assert scene.single_contacts(written, arm=0).found[:, 0].all()
+    contacts = scene.single_contacts(written, arm=0)
+    assert contacts.found[:, 0].all()
+    # One move: where it brings other surface between the pads the contacts move with it (one
+    # single here, by 0.6 mm), against offsets of up to 29 mm before.
+    offsets = mid_plane_offsets(contacts, written[:, None], 0)
+    assert np.abs(offsets).max() < 1e-3 and np.median(np.abs(offsets)) < 1e-6
     counts = meta_of(singles_file)["check"]["counts"]["grasps"]
     assert counts["passed"] >= 5 and counts["sampled"] >= 4 * 5
+
+
+def test_the_check_keeps_contacts_inside_the_fingertips(box_object):
+    # Two Franka hands grasp the box's 0.06 m thickness at either end, each pad reaching
+    # `reach` onto the box past its end face: the contact is the centre of the pad's face patch,
+    # reach / 2 inside the pad's fingertip edge.
+    obj, X_WB = box_object
+    R_WB, p_WB = X_WB[:3, :3], X_WB[:3, 3]
+    panda = dg.load_gripper("panda_hand")
+    tip_beyond_tcp = (
+        panda.closing_region_center_G[2] + 0.5 * panda.closing_region_size[2] - panda.tcp_offset
+    )
+
+    def pair(reach: float) -> np.ndarray:
+        overhang = tip_beyond_tcp - reach  # fingertip centre outside the end face
+        return np.stack(
+            [
+                fingertip_pose(
+                    panda,
+                    R_WB @ [side * (0.15 + overhang), 0, 0] + p_WB,
+                    -side * R_WB[:, 0],
+                    R_WB[:, 2],
+                )
+                for side in (1.0, -1.0)
+            ]
+        )
+
+    poses = np.stack([pair(2 * checked.TIP_MARGIN - 1e-3), pair(2 * checked.TIP_MARGIN + 1e-3)])
+    evaluators = checked.DrakeCheck.of(obj, (panda, panda))
+    strict = checked.DrakeCheck.of(obj, (panda, panda), tip_margin=checked.TIP_MARGIN)
+    assert evaluators.pairs(poses).tolist() == [True, True]
+    assert strict.pairs(poses).tolist() == [False, True]
+    assert strict.pairs_counts.inside_tips == 1 and strict.pairs_counts.closing == 2
+    assert strict.singles(poses[:, 0], arm=0).tolist() == [False, True]
 
 
 def test_raw_is_the_sampler_output_as_before(tmp_path):

@@ -60,6 +60,30 @@ def test_cylinder_width_matches_diameter(cylinder_object, grippers):
     np.testing.assert_allclose(c.normals[0, :, 0], [-1, 1, -1, 1], atol=1e-3)
 
 
+def test_centred_moves_each_gripper_onto_the_mid_plane_of_its_contacts(
+    box_scene, box_object, grippers
+):
+    # Centred by hand: the box's faces z_B = +-0.03 are parallel to the pads, so the contacts'
+    # midpoint is on z_B = 0 and each gripper's centre must end there, having moved along its
+    # own x_G only (a sign error would double the offsets instead).
+    X_WG, R_WB, p_WB = _box_pair(box_object, grippers, depth_inside=0.02)
+    off_centre = X_WG.copy()
+    for arm, offset in ((0, 0.008), (1, -0.006)):
+        off_centre[arm, :3, 3] += offset * off_centre[arm, :3, 0]
+    assert box_scene.contacts(off_centre).graspable.all()
+    centred = box_scene.centred(off_centre)
+    assert centred.shape == (1, 2, 4, 4)
+    np.testing.assert_allclose(centred[0], X_WG, atol=1e-6)
+    # A gripper that closes on nothing stays where it is; the other is still centred.
+    off_centre[1, :3, 3] += 0.5 * R_WB[:, 1]
+    centred = box_scene.centred(off_centre)[0]
+    np.testing.assert_allclose(centred[1], off_centre[1], atol=1e-12)
+    np.testing.assert_allclose(centred[0], X_WG[0], atol=1e-6)
+    # One gripper alone: the same move.
+    single = box_scene.centred_singles(off_centre[0], arm=0)
+    np.testing.assert_allclose(single, X_WG[None, 0], atol=1e-6)
+
+
 def test_palm_collision_when_pushed_too_deep(box_scene, box_object, grippers):
     X_WG, _, _ = _box_pair(box_object, grippers, depth_inside=0.08)
     c = box_scene.contacts(X_WG)

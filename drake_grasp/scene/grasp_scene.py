@@ -252,6 +252,51 @@ class GraspScene:
         pairs[:, arm] = X_WG
         return self._contacts_of_valid_poses(pairs)
 
+    def centred(self, X_WG: np.ndarray) -> np.ndarray:
+        """Dual-arm pairs with each gripper moved so that its two fingers touch together.
+
+        Why: the fingers of a parallel jaw are coupled (the simulated grippers' mimic joint), so
+        they close symmetrically about the pads' mid-plane. A gripper whose contacts lie off that
+        plane touches with one finger first, and that finger must push the object by the offset
+        before the other arrives: the contacts found at the pose, which the label and the check
+        read, are not where the object ends up, and on thin walls and rims the other gripper's
+        pads lose the object as it moves (the lift's ``empty_grasp``; benchmarks/RESULTS.md,
+        "Centring"). Each gripper that closes on the object is translated along its closing
+        axis x_G by the signed distance from the mid-plane to the midpoint of its two contacts;
+        its rotation, and a gripper that does not close, are left as they are. It is one move:
+        where it brings other surface between the pads, the contacts there move with it (by
+        tenths of a millimetre in the tests), and it can change what collides: query the result.
+
+        Args:
+            X_WG: (N, 2, 4, 4) or (2, 4, 4) poses of the left and right gripper frames G in W.
+
+        Returns:
+            (N, 2, 4, 4) the centred poses.
+        """
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
+        return self._centred_on(X_WG, self._contacts_of_valid_poses(X_WG), arms=(0, 1))
+
+    def centred_singles(self, X_WG: np.ndarray, *, arm: int = 0) -> np.ndarray:
+        """``centred`` for single grasps (M, 4, 4) or (4, 4) of gripper ``arm``, the other parked
+        (``single_contacts``); returns (M, 4, 4)."""
+        X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
+        contacts = self.single_contacts(X_WG, arm=arm)
+        pairs = np.repeat(self._parked_poses()[None], len(X_WG), axis=0)
+        pairs[:, arm] = X_WG
+        return self._centred_on(pairs, contacts, arms=(arm,))[:, arm]
+
+    def _centred_on(self, X_WG: np.ndarray, contacts: Contacts, *, arms) -> np.ndarray:
+        X_WG = X_WG.copy()
+        for arm in arms:
+            found = contacts.found[:, arm]
+            x_W = X_WG[found, arm, :3, 0]
+            p_WM = 0.5 * (contacts.points[found, 2 * arm] + contacts.points[found, 2 * arm + 1])
+            # The pads' mid-plane is x_G = c_x (0 for a symmetric gripper).
+            c_x = self.grippers[arm].closing_region_center_G[0]
+            offset = np.einsum("ni,ni->n", p_WM - X_WG[found, arm, :3, 3], x_W) - c_x
+            X_WG[found, arm, :3, 3] += offset[:, None] * x_W
+        return X_WG
+
     @property
     def pad_presses(self) -> list[tuple[PadPress, PadPress]]:
         """How each arm's finger 1 and finger 2 pads press (grip force, modulus, thickness)."""

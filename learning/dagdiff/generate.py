@@ -259,7 +259,8 @@ def _checked(
     """The pairs Drake's query passes, best first, in rounds (``learning.generation.checked``).
 
     Each round draws ``next_round`` chains (``draw(count, seed)``: sampled and energy
-    filtered) and keeps the pairs ``check.pairs`` passes, until n are kept or the cap; they are
+    filtered), centres each gripper on its contacts (``check.centred_pairs``) and keeps the
+    pairs ``check.pairs`` passes, until n are kept or the cap; they are
     ranked by the FC head's logit at the final phase where it was trained (highest first), else
     by energy (lowest first).
 
@@ -270,6 +271,7 @@ def _checked(
     sampled = rounds = kept = 0
     while size := next_round(base, n, sampled, kept):
         X, energy = draw(size, round_seed(seed, rounds))
+        X = check.centred_pairs(X)
         ok = check.pairs(X)
         X_kept.append(X[ok])
         energy_kept.append(energy[ok])

@@ -150,10 +150,11 @@ def checked_single_arm_result(
 ) -> GenerationResult:
     """A single-arm generator's result checked by Drake (``learning.generation.checked``).
 
-    Rounds of samples on every part, ``next_round`` of the raw path's ``count`` per part at a
-    time, keep the singles ``check.singles`` passes; with ``pairs`` they are paired as the raw
-    path pairs them (``pair_singles``) and the pairs ``check.pairs`` passes are kept (the
-    pairing's gripper test is not the evaluator's). The rounds stop once n singles (lowest
+    Rounds of samples on every part (``next_round`` of the raw path's ``count`` per part at a
+    time) are centred on their contacts (``check.centred_singles``), and the singles
+    ``check.singles`` passes are kept; with ``pairs`` they are paired as the raw path pairs
+    them (``pair_singles``) and the pairs ``check.pairs`` passes are kept (the pairing's
+    gripper test is not the evaluator's). The rounds stop once n singles (lowest
     energy first) or n pairs are kept, or at the cap (the result's ``shortfall`` says so).
 
     Args:
@@ -179,6 +180,7 @@ def checked_single_arm_result(
         finally:
             bar.close()
         for index, (X, energy) in enumerate(zip(X_parts, energy_parts, strict=True)):
+            X = check.centred_singles(X)
             ok = check.singles(X)
             passed_X[index].append(X[ok])
             passed_energy[index].append(energy[ok])
