@@ -88,10 +88,10 @@ def test_cgdf_rows_and_table_3_1_from_the_committed_records_are_byte_identical(t
     # The page embeds each table as built, not a second copy of its own.
     assert (tmp_path / "table_3_1_held_out_instances.md").read_text() in page
     # Table 3.2 and the formed pairs, as the script wrote them.
-    assert "| w/o PD | SE (%) ↑ | 88.9 (683/768) | 26.0 (200/768) (filter) | 3.4x |" in page
-    assert "CGDF 168/240 and 240/240" in page and "antipodal random 240/240;" in page
-    assert "CGDF, checked by Drake 200/240" in page
-    assert "| w/o Conv | CD (mm) ↓ | 7.3 | 39.8 | 5.4x (mean over the 2 objects" in page
+    assert "| w/o PD | SE (%) ↑ | 91.3 (701/768) | 27.6 (212/768) (filter) | 3.3x |" in page
+    assert "CGDF 152/240 and 240/240" in page and "antipodal random 240/240;" in page
+    assert "CGDF, checked by Drake 204/240" in page
+    assert "| w/o Conv | CD (mm) ↓ | 7.1 | 39.8 | 5.6x (mean over the 2 objects" in page
 
 
 def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identical(tmp_path):
@@ -102,8 +102,8 @@ def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identica
     assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 4
     for path in tmp_path.glob("table_5_*.md"):
         assert path.read_text() in page
-    assert "DAGDiff 240/240; DAGDiff, checked by Drake 217/240; CGDF-farthest 168/240" in page
-    assert "w/o FC head, checked by Drake 224/240" in page
+    assert "DAGDiff 240/240; DAGDiff, checked by Drake 204/240; CGDF-farthest 152/240" in page
+    assert "w/o FC head, checked by Drake 220/240" in page
 
 
 def test_committed_pages_embed_the_committed_tables():

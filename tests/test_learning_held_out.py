@@ -44,8 +44,9 @@ def test_regions_are_the_ones_the_committed_evaluations_are_keyed_by(stem, categ
 
 def test_budget_line_reads_the_checkpoint_record():
     line = budget_line(shipped_checkpoint("cgdf"))
+    steps = read_checkpoint(shipped_checkpoint("cgdf"))["step"]
     assert line.startswith("CGDF `small` checkpoint `cgdf_small.pt` (sha256 ")
-    assert "10000 steps of 2 objects x 128 grasps" in line and "(120 files)" in line
+    assert f"{steps} steps of 2 objects x 128 grasps" in line and "(120 files)" in line
     # A head stage's line also gives the backbone it was trained on (most of the budget).
     record = read_checkpoint(shipped_checkpoint("dagdiff"))["backbone_record"]
     line = budget_line(shipped_checkpoint("dagdiff"))
