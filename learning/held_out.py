@@ -137,13 +137,21 @@ def held_out_regions(data, config, seed: int) -> list[np.ndarray]:
 
 
 def generated_by(path: Path, ckpt: Path) -> bool:
-    """Whether a generated-grasps file exists and was sampled from this checkpoint's bytes
-    (a file left by an earlier checkpoint is sampled again, not evaluated)."""
+    """Whether a generated-grasps file exists and was sampled from this checkpoint's bytes and,
+    if checked, by today's check (a file left by an earlier checkpoint or an earlier check,
+    such as one before centring, is sampled again, not evaluated)."""
+    from learning.generation.checked import check_settings
+
     if not path.exists():
         return False
     with h5py.File(path, "r") as f:
         config = json.loads(f["meta/config"][()])
-    return config.get("checkpoint_sha256") == file_digest(ckpt)
+    if config.get("checkpoint_sha256") != file_digest(ckpt):
+        return False
+    if not config.get("checked"):
+        return True
+    stored = config.get("check", {})
+    return all(stored.get(key) == value for key, value in check_settings().items())
 
 
 def write_generated(

@@ -18,6 +18,7 @@ from learning.held_out import (  # noqa: E402
     budget_line,
     chamfer_key,
     checkpoint_digest,
+    generated_by,
     held_out_regions,
     write_generated,
 )
@@ -55,6 +56,24 @@ def test_budget_line_reads_the_checkpoint_record():
         f"its fc stage on a frozen backbone of {record['step']} steps, "
         f"{record['train_seconds'] / 60:.1f} min"
     )
+
+
+def test_a_file_of_another_check_or_checkpoint_is_sampled_again(tmp_path):
+    from learning.cgdf.generate import generate
+
+    checked, raw = tmp_path / "checked.h5", tmp_path / "raw.h5"
+    ckpt = shipped_checkpoint("cgdf")
+    generate(ckpt, object="bar", n=2, seed=0, out=checked)
+    generate(ckpt, object="bar", n=2, seed=0, out=raw, raw=True)
+    assert generated_by(checked, ckpt) and generated_by(raw, ckpt)
+    assert not generated_by(checked, shipped_checkpoint("se3dif"))
+    # A checked file written before centring (its record has no "centred") is stale.
+    with h5py.File(checked, "r+") as f:
+        config = json.loads(f["meta/config"][()])
+        del config["check"]["centred"], f["meta/config"]
+        f["meta/config"] = json.dumps(config)
+    assert not generated_by(checked, ckpt)
+    assert not generated_by(tmp_path / "missing.h5", ckpt)
 
 
 def test_region_methods_need_regions(tmp_path):

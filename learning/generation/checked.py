@@ -230,6 +230,19 @@ def round_seed(seed: int, index: int) -> int:
     return int(seed) if index == 0 else derived_seed(seed, 1, index)
 
 
+def check_settings(tip_margin: float = TIP_MARGIN) -> dict:
+    """What decides which samples a checked run keeps, as ``meta/config``'s "check" records it:
+    a file whose record differs was written by another check (``learning.held_out.generated_by``
+    samples it again)."""
+    return {
+        "query": "drake_grasp.scene.GraspScene.contacts (the evaluator's)",
+        "centred": "drake_grasp.scene.GraspScene.centred (each gripper on its contacts)",
+        "tip_margin": tip_margin,
+        "start_factor": START_FACTOR,
+        "max_factor": MAX_FACTOR,
+    }
+
+
 def check_meta(check: DrakeCheck, *, base: int, sampled: int, rounds: int, ranked_by: str) -> dict:
     """``meta/config``'s fields of a checked run: checked, the counts, the factor and rounds.
 
@@ -242,14 +255,10 @@ def check_meta(check: DrakeCheck, *, base: int, sampled: int, rounds: int, ranke
     }
     return {
         "checked": True,
-        "check": {
-            "query": "drake_grasp.scene.GraspScene.contacts (the evaluator's)",
-            "centred": "drake_grasp.scene.GraspScene.centred (each gripper on its contacts)",
-            "tip_margin": check.tip_margin,
+        "check": check_settings(check.tip_margin)
+        | {
             "counts": counts,
             "factor": sampled / base if base else 0.0,
-            "start_factor": START_FACTOR,
-            "max_factor": MAX_FACTOR,
             "rounds": int(rounds),
             "ranked_by": ranked_by,
         },
