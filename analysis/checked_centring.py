@@ -27,23 +27,12 @@ from drake_grasp.evaluation import evaluate_pairs, load_source
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder
 from drake_grasp.scene import GraspScene
+from drake_grasp.scene.grasp_scene import mid_plane_offsets
 from learning.generation.checked import tip_depths
 
 ROOT = Path(__file__).resolve().parents[1]
 
 TIP_MARGINS_M = (0.0, 0.5e-3, 1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3)
-
-
-def mid_plane_offsets(scene: GraspScene, X_WG: np.ndarray) -> np.ndarray:
-    """(N, 2) m: each gripper's contacts' midpoint along its x_G from its pads' mid-plane."""
-    contacts = scene.contacts(X_WG)
-    offsets = np.full((len(X_WG), 2), np.nan)
-    for arm in (0, 1):
-        p_WM = 0.5 * (contacts.points[:, 2 * arm] + contacts.points[:, 2 * arm + 1])
-        c_x = scene.grippers[arm].closing_region_center_G[0]
-        offsets[:, arm] = np.einsum("ni,ni->n", p_WM - X_WG[:, arm, :3, 3], X_WG[:, arm, :3, 0])
-        offsets[:, arm] -= c_x
-    return offsets
 
 
 def study(path: Path) -> dict:
@@ -52,10 +41,14 @@ def study(path: Path) -> dict:
     with h5py.File(path) as f:
         X_WG = f["grasps/grasps"][()]
     scene = GraspScene(source.obj, tuple(source.gripper_names))
-    centred = scene.centred(X_WG)
+    before, centred = scene.contacts(X_WG), scene.centred(X_WG)
     contacts = scene.contacts(centred)
+    arms = [(arm, scene.grippers[arm], slice(2 * arm, 2 * arm + 2)) for arm in (0, 1)]
     depths = np.concatenate(
-        [tip_depths(scene.grippers[arm], contacts, centred, arm) for arm in (0, 1)], axis=1
+        [tip_depths(g, centred[:, arm], contacts.points[:, k]) for arm, g, k in arms], axis=1
+    )
+    offsets = np.stack(
+        [mid_plane_offsets(g, X_WG[:, arm], before.points[:, k]) for arm, g, k in arms], axis=1
     )
     as_written, lifted = (
         evaluate_pairs(scene, X, metrics=("gsr",), workers=1)[0].gsr_reason for X in (X_WG, centred)
@@ -65,7 +58,7 @@ def study(path: Path) -> dict:
         "object": path.stem,
         "as_written": as_written.tolist(),
         "centred": lifted.tolist(),
-        "offset_mm": np.round(1e3 * mid_plane_offsets(scene, X_WG), 2).tolist(),
+        "offset_mm": np.round(1e3 * offsets, 2).tolist(),
         "tip_depth_mm": np.round(1e3 * np.nanmin(depths, axis=1), 2).tolist(),
     }
 

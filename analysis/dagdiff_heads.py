@@ -20,9 +20,12 @@ trained on the released negatives, and each ``--collision`` run's) with each col
 (``POTENTIALS``: the released -logit p_free, -log p_free, the sampler's max(0, -logit p_free)).
 Beside them, each head's AUC on near-surface perturbations of the held-out objects' grasps.
 
-    .venv/bin/python analysis/dagdiff_heads.py --data /work/exp/dd_heads/data \
+    .venv/bin/python analysis/dagdiff_heads.py --data DATA \
         --fc runs/fc/checkpoint.pt --collision runs/collision/checkpoint.pt \
         --out analysis/dagdiff_heads
+
+(``DATA``: the folder of data set files that ``analysis/dagdiff_heads/README.md``, "Data",
+describes.)
 """
 
 from __future__ import annotations

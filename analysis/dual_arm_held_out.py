@@ -59,8 +59,8 @@ SHARED_WITH_CGDF = (
 # What the paths outside the repository are (learning/checkpoints/README.md trains the runs).
 DESCRIBED = {
     "DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes",
-    "DAGDIFF_NO_FC_CKPT": "the backbone's 8,000-step snapshot, `RUN/backbone_step_8000.pt` of "
-    "learning/checkpoints/README.md",
+    "DAGDIFF_NO_FC_CKPT": "the backbone the shipped FC stage trained on, "
+    "`RUN/backbone/checkpoint.pt` of learning/checkpoints/README.md",
 }
 
 

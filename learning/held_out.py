@@ -55,8 +55,8 @@ __all__ = [
 # The single-arm learners' methods: learner and what is sampled (pairs by the farthest-region
 # rule, pairs on one target region per arm, single grasps with and without part guidance).
 # "_checked": the same request through ``generate``'s Drake check (``learning.generation.
-# checked``: oversampled, the singles the scene's query calls closing and clear kept); the
-# others write the learner's samples as they are.
+# checked``: oversampled, centred on their contacts, the singles the scene's query calls
+# closing and clear kept); the others write the learner's samples as they are.
 PAIR_METHODS = {
     f"{learner}_{pairing}{suffix}": (learner, what + checked)
     for learner in ("vcgs", "se3dif", "cgdf")

@@ -274,28 +274,27 @@ class GraspScene:
             (N, 2, 4, 4) the centred poses.
         """
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
-        return self._centred_on(X_WG, self._contacts_of_valid_poses(X_WG), arms=(0, 1))
+        contacts = self._contacts_of_valid_poses(X_WG)
+        centred = X_WG.copy()
+        for arm in (0, 1):
+            centred[:, arm] = self._centred_gripper(X_WG[:, arm], contacts, arm)
+        return centred
 
     def centred_singles(self, X_WG: np.ndarray, *, arm: int = 0) -> np.ndarray:
         """``centred`` for single grasps (M, 4, 4) or (4, 4) of gripper ``arm``, the other parked
         (``single_contacts``); returns (M, 4, 4)."""
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
-        contacts = self.single_contacts(X_WG, arm=arm)
-        pairs = np.repeat(self._parked_poses()[None], len(X_WG), axis=0)
-        pairs[:, arm] = X_WG
-        return self._centred_on(pairs, contacts, arms=(arm,))[:, arm]
+        return self._centred_gripper(X_WG, self.single_contacts(X_WG, arm=arm), arm)
 
-    def _centred_on(self, X_WG: np.ndarray, contacts: Contacts, *, arms) -> np.ndarray:
-        X_WG = X_WG.copy()
-        for arm in arms:
-            found = contacts.found[:, arm]
-            x_W = X_WG[found, arm, :3, 0]
-            p_WM = 0.5 * (contacts.points[found, 2 * arm] + contacts.points[found, 2 * arm + 1])
-            # The pads' mid-plane is x_G = c_x (0 for a symmetric gripper).
-            c_x = self.grippers[arm].closing_region_center_G[0]
-            offset = np.einsum("ni,ni->n", p_WM - X_WG[found, arm, :3, 3], x_W) - c_x
-            X_WG[found, arm, :3, 3] += offset[:, None] * x_W
-        return X_WG
+    def _centred_gripper(self, X_WG: np.ndarray, contacts: Contacts, arm: int) -> np.ndarray:
+        """Poses X_WG (N, 4, 4) of gripper ``arm`` moved along x_G by ``mid_plane_offsets``
+        where ``contacts`` found the object; the others as they are."""
+        found = contacts.found[:, arm]
+        points = contacts.points[found, 2 * arm : 2 * arm + 2]
+        offset = mid_plane_offsets(self.grippers[arm], X_WG[found], points)
+        centred = X_WG.copy()
+        centred[found, :3, 3] += offset[:, None] * X_WG[found, :3, 0]
+        return centred
 
     @property
     def pad_presses(self) -> list[tuple[PadPress, PadPress]]:
@@ -579,3 +578,17 @@ def _store(results: Contacts, i: int, arm: int, query: _ArmQuery) -> None:
         results.points[i, 2 * arm : 2 * arm + 2] = query.closing.p_WC
         results.normals[i, 2 * arm : 2 * arm + 2] = query.closing.n_WC
         results.widths[i, arm] = query.closing.width
+
+
+def mid_plane_offsets(gripper: GripperSpec, X_WG: np.ndarray, p_WC: np.ndarray) -> np.ndarray:
+    """(N,) m: how far the midpoint of each grasp's two contacts lies from the gripper's pads'
+    mid-plane, along its closing axis x_G (positive towards finger 1).
+
+    Args:
+        gripper: the gripper (its closing region's centre in G gives the mid-plane, x_G = 0 for
+            a symmetric one).
+        X_WG: (N, 4, 4) poses of its frame G in W. p_WC: (N, 2, 3) its two contacts in W, m.
+    """
+    p_WM = 0.5 * (p_WC[:, 0] + p_WC[:, 1])
+    along_x = np.einsum("ni,ni->n", p_WM - X_WG[:, :3, 3], X_WG[:, :3, 0])
+    return along_x - gripper.closing_region_center_G[0]

@@ -131,9 +131,10 @@ class DrakeCheck:
         return cls(GraspScene(obj, tuple(grippers)), tip_margin)
 
     def _inside_tips(self, contacts: Contacts, X_WG: np.ndarray, arm: int) -> np.ndarray:
-        """(N,) whether both contacts of gripper ``arm`` in pairs X_WG (N, 2, 4, 4) lie
+        """(N,) whether both contacts of gripper ``arm`` at its poses X_WG (N, 4, 4) lie
         ``tip_margin`` or more inside its pads' fingertip edge (False where not found)."""
-        depth = tip_depths(self.scene.grippers[arm], contacts, X_WG, arm)
+        points = contacts.points[:, 2 * arm : 2 * arm + 2]
+        depth = tip_depths(self.scene.grippers[arm], X_WG, points)
         with np.errstate(invalid="ignore"):
             return np.all(depth >= self.tip_margin, axis=1)
 
@@ -167,9 +168,7 @@ class DrakeCheck:
             contacts = self.scene.single_contacts(X_WG[valid], arm=arm)
             closing[valid] = contacts.found[:, arm]
             clear[valid] = ~contacts.object_collision[:, arm]
-            pairs = np.zeros((int(valid.sum()), 2, 4, 4))
-            pairs[:, arm] = X_WG[valid]
-            inside[valid] = self._inside_tips(contacts, pairs, arm)
+            inside[valid] = self._inside_tips(contacts, X_WG[valid], arm)
         passed = closing & clear & inside
         self.singles_counts.add(valid, closing, clear, inside, passed)
         return passed
@@ -189,21 +188,21 @@ class DrakeCheck:
             closing[valid] = contacts.found.all(axis=1)
             clear[valid] = ~contacts.object_collision.any(axis=1)
             apart[valid] = ~contacts.gripper_collision
-            inside[valid] = self._inside_tips(contacts, X_WG[valid], 0) & self._inside_tips(
-                contacts, X_WG[valid], 1
+            inside[valid] = self._inside_tips(contacts, X_WG[valid, 0], 0) & self._inside_tips(
+                contacts, X_WG[valid, 1], 1
             )
             passed[valid] = contacts.graspable & inside[valid]
         self.pairs_counts.add(valid, closing, clear, inside, passed, apart)
         return passed
 
 
-def tip_depths(gripper: GripperSpec, contacts: Contacts, X_WG: np.ndarray, arm: int) -> np.ndarray:
-    """(N, 2) m: how far each contact of gripper ``arm`` lies inside its pads' fingertip edge,
-    along the approach axis z_G, in pairs X_WG (N, 2, 4, 4) with their ``contacts``; NaN where
-    the gripper closes on nothing (its pads end at the closing region's far face)."""
+def tip_depths(gripper: GripperSpec, X_WG: np.ndarray, p_WC: np.ndarray) -> np.ndarray:
+    """(N, 2) m: how far each of a gripper's two contacts p_WC (N, 2, 3) lies inside its pads'
+    fingertip edge along the approach axis z_G, at its poses X_WG (N, 4, 4); NaN where a contact
+    is NaN (the gripper closes on nothing). The pads end at the closing region's far face."""
     z_tip = gripper.closing_region_center_G[2] + 0.5 * gripper.closing_region_size[2]
-    p_WC = contacts.points[:, 2 * arm : 2 * arm + 2] - X_WG[:, arm, None, :3, 3]
-    return z_tip - np.einsum("nki,ni->nk", p_WC, X_WG[:, arm, :3, 2])
+    p_GC_W = p_WC - X_WG[:, None, :3, 3]
+    return z_tip - np.einsum("nki,ni->nk", p_GC_W, X_WG[:, :3, 2])
 
 
 def next_round(base: int, n: int, sampled: int, kept: int) -> int:
