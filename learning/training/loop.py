@@ -37,6 +37,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -177,16 +178,34 @@ class _Process(NamedTuple):
     device: torch.device
 
 
-def _distributed(device: torch.device) -> _Process:
-    """This process under torchrun; (0, 1, device) otherwise."""
+@contextlib.contextmanager
+def _distributed(device: torch.device) -> Iterator[_Process]:
+    """This process under torchrun, its process group torn down on the way out; (0, 1, device)
+    otherwise.
+
+    A process that exits with its gloo group still standing aborts about one time in six
+    ("terminate called without an active exception": the group's threads are never joined),
+    and torchrun then fails the run after its checkpoint was written. The ranks meet at a
+    barrier first, so that none leaves while rank 0 still writes the checkpoint.
+    """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world == 1:
-        return _Process(0, 1, device)
-    if not torch.distributed.is_initialized():
+        yield _Process(0, 1, device)
+        return
+    started_here = not torch.distributed.is_initialized()
+    if started_here:
         torch.distributed.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cuda":
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-    return _Process(torch.distributed.get_rank(), world, device)
+    finished = False
+    try:
+        yield _Process(torch.distributed.get_rank(), world, device)
+        finished = True
+    finally:
+        if started_here:
+            if finished:
+                torch.distributed.barrier()
+            torch.distributed.destroy_process_group()
 
 
 def train(
@@ -250,9 +269,9 @@ def train(
     started = time.monotonic()
     out = Path(out)
     checkpoint_path = out / CHECKPOINT_NAME
-    process = _distributed(resolve_device(device))
     total_steps = steps if steps is not None else (None if minutes is not None else 1000)
     with contextlib.ExitStack() as held:
+        process = held.enter_context(_distributed(resolve_device(device)))
         if process.rank == 0:  # the one writer of the folder
             writable_folder(out, flag="--out")
             held.enter_context(folder_lock(out, what=f"drake-grasp train {learner}"))
