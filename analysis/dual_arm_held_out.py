@@ -60,7 +60,8 @@ SHARED_WITH_CGDF = (
 DESCRIBED = {
     "DATA": "the folder `python analysis/build_learning_dataset.py --out DATA` writes",
     "DAGDIFF_NO_FC_CKPT": "the backbone the shipped FC stage trained on, "
-    "`RUN/backbone/checkpoint.pt` of learning/checkpoints/README.md",
+    "`RUN/backbone/checkpoint.pt` of learning/checkpoints/README.md, re-released with the "
+    "shipped file's sampler fields (its `sampler_set_at_release`)",
 }
 
 

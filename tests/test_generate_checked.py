@@ -69,10 +69,12 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     contacts = scene.contacts(result.pairs)
     for arm in (0, 1):
         np.testing.assert_allclose(mid_plane_offsets(contacts, result.pairs, arm), 0, atol=1e-6)
-    # Chains drawn, in units of the raw path's ceil(n / q): the first round's factor at least;
-    # the pairs the energy filter keeps of them reach the check.
+    # Chains drawn, in units of ceil(n / q) at the checked path's own quantile (the shipped
+    # sampler's raw quantile is stricter): the first round's factor at least; the pairs the
+    # energy filter keeps of them reach the check.
     _, config, _ = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
-    base = math.ceil(6 / config.sampler.energy_quantile)
+    assert config.sampler.checked_energy_quantile > config.sampler.energy_quantile
+    base = math.ceil(6 / config.sampler.checked_energy_quantile)
     assert meta["sampled"] >= 4 * base and 0 < counts["sampled"] <= meta["sampled"]
     assert counts["passed"] <= min(counts["closing"], counts["object_clear"])
     assert meta["check"]["factor"] == meta["sampled"] / base
@@ -269,3 +271,22 @@ def test_cgdf_with_an_energy_quantile_runs_n_over_q_chains_and_keeps_the_n_lowes
     assert len(result.singles) == n
     np.testing.assert_array_equal(result.singles, X[lowest])
     np.testing.assert_array_equal(result.energy, energy[lowest])
+
+
+def test_dagdiff_raw_and_checked_paths_filter_at_their_own_quantiles(tmp_path):
+    # The shipped checkpoint under a copy of its config with a short schedule, raw q = 0.25 and
+    # checked q = 0.5: raw runs ceil(4 / 0.25) = 16 chains; checked, START_FACTOR x
+    # ceil(4 / 0.5) = 32 in its first round, its factor in units of 8.
+    from learning.training.checkpoints import read_checkpoint, save_checkpoint
+
+    state = read_checkpoint(shipped_checkpoint("dagdiff"))
+    short = {"steps": 3, "fit_steps": 1, "refine_steps": 2}
+    state["config"]["sampler"] |= short | {"energy_quantile": 0.25, "checked_quantile": 0.5}
+    ckpt = save_checkpoint(tmp_path / "q.pt", state)
+    raw = generate_dagdiff(ckpt, object="bar", n=4, seed=0, raw=True, out=tmp_path / "r.h5")
+    assert len(raw.pairs) == 4 and meta_of(tmp_path / "r.h5")["sampled"] == 16
+    generate_dagdiff(ckpt, object="bar", n=4, seed=0, out=tmp_path / "c.h5")
+    meta = meta_of(tmp_path / "c.h5")
+    assert meta["sampled"] >= checked.START_FACTOR * 8
+    assert meta["check"]["factor"] == meta["sampled"] / 8
+    assert meta["sampler"]["checked_quantile"] == 0.5

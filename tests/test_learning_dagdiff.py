@@ -665,6 +665,13 @@ def test_the_noise_parametrisation_divides_the_guided_energy_weight_by_std():
         )
     with pytest.raises(ValueError, match="rotation_update"):
         dataclasses.replace(config.sampler, rotation_update="sideways")
+    for name, value in (("energy_quantile", 0.0), ("checked_quantile", 1.5)):
+        with pytest.raises(ValueError, match=name):
+            dataclasses.replace(config.sampler, **{name: value})
+    # The checked path filters at the raw path's quantile unless it names its own.
+    assert dataclasses.replace(config.sampler, energy_quantile=0.2).checked_energy_quantile == 0.2
+    own = dataclasses.replace(config.sampler, energy_quantile=0.2, checked_quantile=0.4)
+    assert own.checked_energy_quantile == 0.4
 
 
 def test_other_grippers_at_generation_move_the_query_points_and_the_grasp_centres():

@@ -346,6 +346,28 @@ def test_torchrun_with_two_gloo_processes_gives_the_one_process_loss_curve(data,
     np.testing.assert_allclose(np.array(two["losses"]), one.losses, rtol=1e-5)
 
 
+def test_a_release_sets_sampler_fields_records_them_and_refuses_unknown_ones(trained, tmp_path):
+    from learning.training.loop import release_checkpoint
+
+    first = release_checkpoint(trained.checkpoint, tmp_path / "a.pt", command="drake-grasp x")
+    again = release_checkpoint(first, tmp_path / "b.pt", sampler={"energy_quantile": 0.5})
+    record = read_checkpoint(again)
+    assert (
+        record["released_from"] == trained.checkpoint.name and record["command"] == "drake-grasp x"
+    )
+    assert record["sampler_set_at_release"] == {"energy_quantile": 0.5}
+    _, config, _ = load_checkpoint(again, learner="cgdf")
+    assert config.sampler.energy_quantile == 0.5
+    np.testing.assert_array_equal(
+        record["model"]["energy_head.0.bias"], read_checkpoint(first)["model"]["energy_head.0.bias"]
+    )
+    with pytest.raises(ValueError, match="no field energy_quantil"):
+        release_checkpoint(first, tmp_path / "c.pt", sampler={"energy_quantil": 0.5})
+    with pytest.raises(ValueError, match="rotation_update"):
+        release_checkpoint(first, tmp_path / "c.pt", sampler={"rotation_update": "sideways"})
+    assert not (tmp_path / "c.pt").exists()
+
+
 def test_generate_from_a_bare_cloud_is_scored_with_a_mesh(trained, tmp_path, capsys):
     obj = dg.load_object("bar", seed=0)
     export_object(obj, tmp_path / "bar.obj")

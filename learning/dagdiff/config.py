@@ -91,6 +91,11 @@ class DAGDiffSamplerConfig:
             (released 100). refine_scale: w_E = scale (s/S)^2, w_C = scale (1 - (s/S)^2).
         energy_quantile: pairs are kept at or below this quantile of their energy (1.0: all);
             ``ceil(n / quantile)`` chains are run for n pairs.
+        checked_quantile: the same for generation checked by Drake (None: ``energy_quantile``),
+            whose first round runs ``START_FACTOR`` x ``ceil(n / checked_quantile)`` chains
+            (``learning.generation.checked``). The check removes every pair that collides,
+            which is what a raw path's stricter quantile buys at twice the chains per quantile
+            halved; the checked path needs enough survivors for its FC head to rank.
         collision_term: the refinement's collision term per grasp (``DAGDiff.potential``):
             "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
             "logit", the released -w_C logit p_free, pushes every grasp. The default is the
@@ -120,6 +125,7 @@ class DAGDiffSamplerConfig:
     refine_steps: int = 100
     refine_scale: float = 5e-3
     energy_quantile: float = 1.0
+    checked_quantile: float | None = None
     collision_term: str = "logit"
     rotation_update: str = "left"
     fc_scale: float = 1.0
@@ -134,6 +140,15 @@ class DAGDiffSamplerConfig:
                 f"sampler.rotation_update is {self.rotation_update!r}; choose from "
                 f"{', '.join(ROTATION_UPDATES)}"
             )
+        for name in ("energy_quantile", "checked_quantile"):
+            value = getattr(self, name)
+            if value is not None and not 0.0 < value <= 1.0:
+                raise ValueError(f"sampler.{name} is {value}; a quantile in (0, 1]")
+
+    @property
+    def checked_energy_quantile(self) -> float:
+        """The energy filter's quantile in generation checked by Drake."""
+        return self.energy_quantile if self.checked_quantile is None else self.checked_quantile
 
 
 @dataclass
@@ -269,7 +284,8 @@ def _small() -> DAGDiffConfig:
             fit_steps=8,
             refine_steps=30,
             collision_term="hinge",
-            energy_quantile=0.25,
+            energy_quantile=0.125,
+            checked_quantile=0.25,
             rotation_update="chart",
             select_clearance=0.005,
         ),

@@ -98,8 +98,9 @@ def generate(
             n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
             progress, overwrite, raw.
             n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run (the raw path;
-            checked: rounds of ``START_FACTOR`` times that and more, up to ``MAX_FACTOR``), the
-            energy filter keeps those at or below the quantile (``sampler.select_clearance``: the
+            checked: rounds of ``START_FACTOR`` times ``ceil(n / sampler.checked_quantile)``
+            and more, up to ``MAX_FACTOR``), the energy filter keeps those at or below the
+            quantile (``sampler.select_clearance``: the
             pairs the model calls colliding ranked last) and the n lowest-energy of them
             (checked: the n best that pass Drake's query) are written. grippers: (left, right)
             names, None: the checkpoint's; other grippers move their own query points (the
@@ -135,12 +136,14 @@ def generate(
     fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
     collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
     cloud = source.cloud
-    quantile = config.sampler.energy_quantile
+    check, note = drake_check(request.raw, source, names)
+    sampler = config.sampler
+    quantile = sampler.energy_quantile if check is None else sampler.checked_energy_quantile
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
 
     def draw(count: int, draw_seed: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` chains, the energy filter's survivors (X (K, 2, 4, 4), energy (K,))."""
-        X, energy = _sample(
+        X, energy = sample_chains(
             model,
             cloud,
             count,
@@ -167,7 +170,6 @@ def generate(
         "chunk": int(chunk),
         "pairs_asked": int(n),
     }
-    check, note = drake_check(request.raw, source, names)
     if check is None:
         X, energy = draw(chains, seed)
         sampled, meta = chains, meta | unchecked_meta(note)
@@ -216,7 +218,7 @@ def generate(
     return result
 
 
-def _sample(
+def sample_chains(
     model,
     cloud,
     chains: int,

@@ -702,20 +702,33 @@ def backbone_lineage(backbone: str) -> dict | None:
 
 
 def release_checkpoint(
-    path: str | os.PathLike, out: str | os.PathLike, *, command: str = ""
+    path: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    command: str = "",
+    sampler: dict | None = None,
 ) -> Path:
     """Writes a checkpoint's weights-only copy to ship: no optimiser state, so it cannot resume.
 
     Args:
-        path: a ``drake-grasp train`` checkpoint. out: the released file (written atomically).
+        path: a ``drake-grasp train`` checkpoint, or a released one (re-released: its
+            ``released_from`` and ``command`` are kept unless ``command`` is given).
+        out: the released file (written atomically).
         command: the training command line, stored for the record.
+        sampler: config ``sampler`` fields to set in the released record: how the weights are
+            sampled, chosen after training (on training objects), not how they were trained.
+            Recorded as ``sampler_set_at_release`` (merged over an earlier release's).
 
     Returns:
         ``out``. Its record keeps the config, the loss history, the step count, the data set
         hash and files, the training seconds and machine, how its backbone was trained
         (``backbone_record``, for head stages), and adds ``released_from`` and ``command``.
+
+    Raises:
+        ValueError: a ``sampler`` field the learner's sampler config does not have or refuses.
     """
     state = read_checkpoint(Path(path))
+    released_before = "optimizer" not in state and "released_from" in state
     state.pop("optimizer", None)
     # Shipped weights are the ones generation reads; without the optimiser there is no resume.
     state["model"] = model_weights(state)
@@ -724,8 +737,20 @@ def release_checkpoint(
         # Records written before the field: the backbone is read where the config names it.
         state["backbone_record"] = backbone_lineage(state["config"].get("backbone", ""))
     state["losses"] = np.asarray(state["losses"], np.float32)
-    state["released_from"] = Path(path).name
-    state["command"] = command
+    if not released_before:
+        state["released_from"] = Path(path).name
+    if command or not released_before:
+        state["command"] = command
+    if sampler:
+        known = state["config"].get("sampler", {})
+        spec = learner_spec(checkpoint_learner(state))
+        defaults = spec.config_from_dict({**state["config"]}).sampler
+        unknown = sorted(set(sampler) - set(vars(defaults)) - set(known))
+        if unknown:
+            raise ValueError(f"sampler has no field {', '.join(unknown)}")
+        state["config"] = {**state["config"], "sampler": {**known, **sampler}}
+        spec.config_from_dict(state["config"])  # a value the sampler refuses is said here
+        state["sampler_set_at_release"] = {**state.get("sampler_set_at_release", {}), **sampler}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out, state)
