@@ -36,7 +36,7 @@ from drake_grasp.evaluation import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from learning.dagdiff.arm_separation import ArmSeparation
-from learning.dagdiff.generate import sample_chains
+from learning.dagdiff.generate import default_guidance, sample_chains
 from learning.dagdiff.predicted_collisions import predicted_clearance
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import MAX_PAIR_GCR, gate_objects
@@ -47,10 +47,10 @@ from learning.training.loop import load_checkpoint
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def draw_chains(ckpt: Path, obj, chains: int, seed: int) -> dict:
+def draw_chains(loaded, obj, chains: int, seed: int) -> dict:
     """Every chain's energy, the model's least clearance (m), the boxes' overlap and whether the
-    scene calls the pair colliding."""
-    model, config, state = load_checkpoint(ckpt, learner="dagdiff")
+    scene calls the pair colliding (``loaded``: ``load_checkpoint``'s model, config, record)."""
+    model, config, state = loaded
     grippers = [drake_grasp.load_gripper(g) for g in state["grippers"]]
     grasp_object = drake_grasp.load_object(obj.category, seed=obj.object_seed)
     cloud = generation_object(
@@ -59,15 +59,15 @@ def draw_chains(ckpt: Path, obj, chains: int, seed: int) -> dict:
         num_points=config.data.num_points,
         seed=seed,
     ).cloud
-    trained = [bool(v) for v in model.heads_trained]
+    fc, collision = default_guidance(model, config)
     X, energy = sample_chains(
         model,
         cloud,
         chains,
         config=config,
         seed=seed,
-        fc=trained[0] and config.fc_head,
-        collision=trained[1] and config.collision_head,
+        fc=fc,
+        collision=collision,
         grippers=grippers,
         chunk=DEFAULT_CHUNK,
         progress=False,
@@ -78,7 +78,6 @@ def draw_chains(ckpt: Path, obj, chains: int, seed: int) -> dict:
         "clearance": predicted_clearance(model, cloud, X, grippers).min(1),
         "overlap": ArmSeparation(grippers).colliding(torch.as_tensor(X)).numpy(),
         "colliding": contacts.object_collision.any(axis=1) | contacts.gripper_collision,
-        "object_collision": contacts.object_collision.any(axis=1),
     }
 
 
@@ -113,8 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     objects = gate_objects(args.data)
     drawn = {}
     for ckpt in args.ckpt:
+        loaded = load_checkpoint(ckpt, learner="dagdiff")
         for obj in objects:
-            drawn[ckpt, obj.name] = draw_chains(ckpt, obj, chains_needed, args.seed)
+            drawn[ckpt, obj.name] = draw_chains(loaded, obj, chains_needed, args.seed)
             print(f"{ckpt.name} {obj.name}: {chains_needed} chains", file=sys.stderr, flush=True)
     rules = [(q, None) for q in args.quantiles]
     rules += [(q, c / 1000) for q in args.quantiles for c in args.clearances]

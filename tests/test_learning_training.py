@@ -361,7 +361,7 @@ def test_a_release_sets_sampler_fields_records_them_and_refuses_unknown_ones(tra
     np.testing.assert_array_equal(
         record["model"]["energy_head.0.bias"], read_checkpoint(first)["model"]["energy_head.0.bias"]
     )
-    with pytest.raises(ValueError, match="no field energy_quantil"):
+    with pytest.raises(ValueError, match="unknown field 'energy_quantil'"):
         release_checkpoint(first, tmp_path / "c.pt", sampler={"energy_quantil": 0.5})
     with pytest.raises(ValueError, match="rotation_update"):
         release_checkpoint(first, tmp_path / "c.pt", sampler={"rotation_update": "sideways"})

@@ -93,9 +93,9 @@ class DAGDiffSamplerConfig:
             ``ceil(n / quantile)`` chains are run for n pairs.
         checked_quantile: the same for generation checked by Drake (None: ``energy_quantile``),
             whose first round runs ``START_FACTOR`` x ``ceil(n / checked_quantile)`` chains
-            (``learning.generation.checked``). The check removes every pair that collides,
-            which is what a raw path's stricter quantile buys at twice the chains per quantile
-            halved; the checked path needs enough survivors for its FC head to rank.
+            (``learning.generation.checked``). The check itself removes every pair that
+            collides, which is what a stricter raw quantile is for (each halving doubles the
+            chains); the checked path needs enough survivors for its FC head to rank.
         collision_term: the refinement's collision term per grasp (``DAGDiff.potential``):
             "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
             "logit", the released -w_C logit p_free, pushes every grasp. The default is the

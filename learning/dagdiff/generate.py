@@ -69,9 +69,16 @@ class PairGenerationResult:
     check: dict | None = None
 
 
-def _guidance(asked: bool | None, trained: bool, enabled: bool, name: str, ckpt) -> bool:
+def default_guidance(model, config) -> tuple[bool, bool]:
+    """(FC, collision) guidance when none is asked: each head where the checkpoint trained it
+    and its config enables it."""
+    trained = [bool(v) for v in model.heads_trained]
+    return trained[0] and config.fc_head, trained[1] and config.collision_head
+
+
+def _guidance(asked: bool | None, trained: bool, default: bool, name: str, ckpt) -> bool:
     if asked is None:
-        return trained and enabled
+        return default
     if asked and not trained:
         raise ValueError(
             f"checkpoint {str(ckpt)!r} has no trained {name} head; train its stage "
@@ -133,12 +140,14 @@ def generate(
     if grippers is not None:
         model.set_grippers(specs)
     trained = [bool(v) for v in model.heads_trained]
-    fc = _guidance(fc_guidance, trained[0], config.fc_head, "force-closure", ckpt)
-    collision = _guidance(collision_guidance, trained[1], config.collision_head, "collision", ckpt)
+    fc_default, collision_default = default_guidance(model, config)
+    fc = _guidance(fc_guidance, trained[0], fc_default, "force-closure", ckpt)
+    collision = _guidance(collision_guidance, trained[1], collision_default, "collision", ckpt)
     cloud = source.cloud
     check, note = drake_check(request.raw, source, names)
-    sampler = config.sampler
-    quantile = sampler.energy_quantile if check is None else sampler.checked_energy_quantile
+    quantile = (
+        config.sampler.energy_quantile if check is None else config.sampler.checked_energy_quantile
+    )
     chains = n if quantile >= 1.0 else math.ceil(n / quantile)
 
     def draw(count: int, draw_seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -725,10 +725,11 @@ def release_checkpoint(
         (``backbone_record``, for head stages), and adds ``released_from`` and ``command``.
 
     Raises:
-        ValueError: a ``sampler`` field the learner's sampler config does not have or refuses.
+        ValueError: a ``sampler`` field the learner's sampler config does not have, or a value
+            it refuses (the config loader's message).
     """
     state = read_checkpoint(Path(path))
-    released_before = "optimizer" not in state and "released_from" in state
+    released_before = "released_from" in state
     state.pop("optimizer", None)
     # Shipped weights are the ones generation reads; without the optimiser there is no resume.
     state["model"] = model_weights(state)
@@ -742,14 +743,10 @@ def release_checkpoint(
     if command or not released_before:
         state["command"] = command
     if sampler:
-        known = state["config"].get("sampler", {})
-        spec = learner_spec(checkpoint_learner(state))
-        defaults = spec.config_from_dict({**state["config"]}).sampler
-        unknown = sorted(set(sampler) - set(vars(defaults)) - set(known))
-        if unknown:
-            raise ValueError(f"sampler has no field {', '.join(unknown)}")
-        state["config"] = {**state["config"], "sampler": {**known, **sampler}}
-        spec.config_from_dict(state["config"])  # a value the sampler refuses is said here
+        stored = state["config"].get("sampler", {})
+        state["config"] = {**state["config"], "sampler": {**stored, **sampler}}
+        # The config loader refuses an unknown field or a value the sampler rejects, naming it.
+        learner_spec(checkpoint_learner(state)).config_from_dict(state["config"])
         state["sampler_set_at_release"] = {**state.get("sampler_set_at_release", {}), **sampler}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
