@@ -18,7 +18,12 @@ from drake_grasp.pairing import grippers_collide
 from drake_grasp.poses import grasp_centers
 from learning.cgdf.config import SamplerConfig
 from learning.cgdf.sampler import max_energy
-from learning.diffusion.langevin import energy_filter, energy_gradient, langevin
+from learning.diffusion.langevin import (
+    energy_filter,
+    energy_gradient,
+    frozen_parameters,
+    langevin,
+)
 from learning.diffusion.losses import denoising_loss, sdf_loss
 from learning.diffusion.schedule import DiffusionConfig, noise_std
 from learning.diffusion.se3 import poses_to_coordinates
@@ -235,6 +240,28 @@ def test_langevin_is_deterministic_for_a_seed():
     c, _ = _run(quadratic_energy(X0), n=8, seed=4, fit_steps=0)
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
+
+
+def test_frozen_parameters_give_the_same_pose_gradient_and_restore_every_flag():
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(16, 8), torch.nn.Tanh(), torch.nn.Linear(8, 1))
+    net[2].bias.requires_grad_(False)  # a flag the caller set stays as it was
+
+    def energy(X, t):
+        return net(X.reshape(len(X), 16))[:, 0] * (1 + t)
+
+    X, t = _pose(torch.randn(5, 6) * 0.3), torch.full((5,), 0.1)
+    _, expected = energy_gradient(energy, X, t, 8.0)
+    flags = [p.requires_grad for p in net.parameters()]
+    with frozen_parameters(net):
+        assert not any(p.requires_grad for p in net.parameters())
+        _, grad = energy_gradient(energy, X, t, 8.0)
+    torch.testing.assert_close(grad, expected, rtol=0, atol=0)
+    assert all(p.grad is None for p in net.parameters())
+    assert [p.requires_grad for p in net.parameters()] == flags
+    with pytest.raises(RuntimeError, match="inside"), frozen_parameters(net):
+        raise RuntimeError("inside")
+    assert [p.requires_grad for p in net.parameters()] == flags
 
 
 def test_part_guidance_follows_the_larger_energy_and_reaches_the_part():

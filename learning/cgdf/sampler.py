@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from learning.diffusion.langevin import EnergyFn, langevin
+from learning.diffusion.langevin import EnergyFn, frozen_parameters, langevin
 from learning.diffusion.se3 import nearest_rotation
 from learning.generation.chunks import DEFAULT_CHUNK, chunk_sizes
 
@@ -73,14 +73,15 @@ def sample_grasps(
         [torch.zeros(0, dtype=torch.float64)],
     )
     for size in chunk_sizes(n, chunk):
-        X, energy = langevin(
-            energy_fn,
-            size,
-            sampler=config.sampler,
-            diffusion=config.diffusion,
-            centre=centre,
-            generator=generator,
-        )
+        with frozen_parameters(model):
+            X, energy = langevin(
+                energy_fn,
+                size,
+                sampler=config.sampler,
+                diffusion=config.diffusion,
+                centre=centre,
+                generator=generator,
+            )
         X_chunks.append(X.cpu().double())
         energy_chunks.append(energy.detach().cpu().double())
         if progress is not None:

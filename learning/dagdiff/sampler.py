@@ -39,7 +39,12 @@ import torch
 
 from learning.dagdiff.arm_separation import ArmSeparation
 from learning.dagdiff.config import DAGDiffSamplerConfig
-from learning.diffusion.langevin import energy_gradient, initial_poses, run_langevin
+from learning.diffusion.langevin import (
+    energy_gradient,
+    frozen_parameters,
+    initial_poses,
+    run_langevin,
+)
 from learning.diffusion.schedule import (
     FINAL_PHASE,
     DiffusionConfig,
@@ -184,14 +189,15 @@ def sample_pairs(
             model, context, X, step, k, config.sampler.collision_term, separation
         )
 
-    X = run_langevin(
-        X,
-        schedule,
-        gradient,
-        translation_scale=k,
-        generator=generator,
-        rotation_update=config.sampler.rotation_update,
-    )
+    with frozen_parameters(model):
+        X = run_langevin(
+            X,
+            schedule,
+            gradient,
+            translation_scale=k,
+            generator=generator,
+            rotation_update=config.sampler.rotation_update,
+        )
     with torch.no_grad():
         t = torch.full((1, n), FINAL_PHASE, dtype=dtype, device=device)
         energy = model.energy(context, X[None], t)[0]

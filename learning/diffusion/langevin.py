@@ -15,7 +15,8 @@ generator seeds them and all the noise, so a seed gives the same samples.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -48,6 +49,25 @@ def energy_gradient(
         energy = energy_fn(coordinates_to_poses(x, translation_scale), t)
         (grad,) = torch.autograd.grad(energy.sum(), x)
     return energy.detach(), grad
+
+
+@contextmanager
+def frozen_parameters(model: torch.nn.Module) -> Iterator[torch.nn.Module]:
+    """The model with its parameters out of autograd while it samples, as they were after.
+
+    The chains differentiate the energy in the poses only; with the parameters still requiring
+    gradients autograd records every weight's path as well (DAGDiff: 5-10 % of a sampling run,
+    the same samples bit for bit).
+    """
+    parameters = list(model.parameters())
+    flags = [p.requires_grad for p in parameters]
+    try:
+        for p in parameters:
+            p.requires_grad_(False)
+        yield model
+    finally:
+        for p, flag in zip(parameters, flags, strict=True):
+            p.requires_grad_(flag)
 
 
 ROTATION_UPDATES = ("left", "chart")
