@@ -9,6 +9,8 @@ from conftest import fingertip_pose
 
 import drake_grasp as dg
 from drake_grasp.sampling import antipodal_candidate_poses
+from drake_grasp.scene import grasp_scene
+from drake_grasp.scene.grasp_scene import mid_plane_offsets
 
 
 @pytest.fixture(scope="module")
@@ -82,6 +84,54 @@ def test_centred_moves_each_gripper_onto_the_mid_plane_of_its_contacts(
     # One gripper alone: the same move.
     single = box_scene.centred_singles(off_centre[0], arm=0)
     np.testing.assert_allclose(single, X_WG[None, 0], atol=1e-6)
+
+
+# A pair the shipped DAGDiff sampled on the bar (seed 0): its first centring move brings other
+# surface between the left pads, whose contacts then lie 8 mm off the mid-plane again.
+BAR_PAIR_TWO_MOVES = [
+    [
+        [-0.010987919275327773, 0.9915530764743029, 0.12923529767189562, 0.13331927359104156],
+        [-0.4952375332634437, -0.11767504030663452, 0.8607510502671325, -0.10070455074310303],
+        [0.8686881208334425, -0.05454430697310747, 0.4923473035365228, -0.006462302058935165],
+        [0.0, 0.0, 0.0, 1.0],
+    ],
+    [
+        [-0.14611540618800226, -0.9881334003574472, 0.04735684926749034, 0.3474969267845154],
+        [-0.8175917290773689, 0.14757116187722813, 0.5565667226186655, -0.06948555260896683],
+        [-0.5569506734162306, 0.042604404469887114, -0.8294521156166714, 0.10756843537092209],
+        [0.0, 0.0, 0.0, 1.0],
+    ],
+]
+
+
+def test_centred_repeats_the_move_until_the_contacts_are_on_the_mid_plane(monkeypatch):
+    scene = dg.GraspScene(dg.load_object("bar"), ("panda_hand", "panda_hand"))
+    X_WG = np.array(BAR_PAIR_TWO_MOVES)[None]
+
+    def worst_offset(X):
+        c = scene.contacts(X)
+        assert c.found.all()
+        return max(
+            np.abs(
+                mid_plane_offsets(scene.grippers[a], X[:, a], c.points[:, 2 * a : 2 * a + 2])
+            ).max()
+            for a in (0, 1)
+        )
+
+    monkeypatch.setattr(grasp_scene, "CENTRING_MOVES", 1)
+    assert worst_offset(scene.centred(X_WG)) > 1e-3
+    monkeypatch.undo()
+    centred = scene.centred(X_WG)
+    assert worst_offset(centred) < 1e-6
+    # Along each gripper's own closing axis only: the rotations are untouched.
+    np.testing.assert_allclose(centred[..., :3, :3], X_WG[..., :3, :3], atol=1e-12)
+    along_x = np.einsum("nai,nai->na", centred[..., :3, 3] - X_WG[..., :3, 3], X_WG[..., :3, 0])
+    np.testing.assert_allclose(
+        np.linalg.norm(centred[..., :3, 3] - X_WG[..., :3, 3], axis=-1), np.abs(along_x), atol=1e-12
+    )
+    single = scene.centred_singles(X_WG[:, 0], arm=0)
+    c = scene.single_contacts(single, arm=0)
+    assert abs(mid_plane_offsets(scene.grippers[0], single, c.points[:, :2])[0]) < 1e-6
 
 
 def test_palm_collision_when_pushed_too_deep(box_scene, box_object, grippers):

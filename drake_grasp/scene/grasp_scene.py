@@ -66,6 +66,10 @@ from drake_grasp.stability.object_tilt import FingerTilt, ObjectTilt, tolerated_
 CLOSING_REGION_NAME = "closing_region"
 # A gripper that takes no part in a single-arm query is parked this far from the origin (m).
 PARKING_DISTANCE = 1.0e3
+# ``GraspScene.centred`` moves a gripper at most this many times, each on the contacts the last
+# move left, and stops for a pose that moved by at most ``CENTRING_STILL`` (m).
+CENTRING_MOVES = 3
+CENTRING_STILL = 1e-6
 
 
 def default_plant_config() -> MultibodyPlantConfig:
@@ -263,9 +267,11 @@ class GraspScene:
         pads lose the object as it moves (the lift's ``empty_grasp``; benchmarks/RESULTS.md,
         "Centring"). Each gripper that closes on the object is translated along its closing
         axis x_G by the signed distance from the mid-plane to the midpoint of its two contacts;
-        its rotation, and a gripper that does not close, are left as they are. It is one move:
-        where it brings other surface between the pads, the contacts there move with it (by
-        tenths of a millimetre in the tests), and it can change what collides: query the result.
+        its rotation, and a gripper that does not close, are left as they are. Where a move
+        brings other surface between the pads the contacts move with it, so the move is repeated
+        on the contacts found there (``CENTRING_MOVES``; one move left 4 % of a learner's checked
+        pairs 1-14 mm off centre, a second brought every one within 0.1 mm). It can change what
+        collides: query the result.
 
         Args:
             X_WG: (N, 2, 4, 4) or (2, 4, 4) poses of the left and right gripper frames G in W.
@@ -274,17 +280,23 @@ class GraspScene:
             (N, 2, 4, 4) the centred poses.
         """
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(2, 4, 4))
-        contacts = self._contacts_of_valid_poses(X_WG)
-        centred = X_WG.copy()
-        for arm in (0, 1):
-            centred[:, arm] = self._centred_gripper(X_WG[:, arm], contacts, arm)
-        return centred
+
+        def move(X: np.ndarray) -> np.ndarray:
+            contacts = self._contacts_of_valid_poses(X)
+            moved = X.copy()
+            for arm in (0, 1):
+                moved[:, arm] = self._centred_gripper(X[:, arm], contacts, arm)
+            return moved
+
+        return _repeated_moves(move, X_WG)
 
     def centred_singles(self, X_WG: np.ndarray, *, arm: int = 0) -> np.ndarray:
         """``centred`` for single grasps (M, 4, 4) or (4, 4) of gripper ``arm``, the other parked
         (``single_contacts``); returns (M, 4, 4)."""
         X_WG = validate_poses(X_WG, "X_WG", trailing_shape=(4, 4))
-        return self._centred_gripper(X_WG, self.single_contacts(X_WG, arm=arm), arm)
+        return _repeated_moves(
+            lambda X: self._centred_gripper(X, self.single_contacts(X, arm=arm), arm), X_WG
+        )
 
     def _centred_gripper(self, X_WG: np.ndarray, contacts: Contacts, arm: int) -> np.ndarray:
         """Poses X_WG (N, 4, 4) of gripper ``arm`` moved along x_G by ``mid_plane_offsets``
@@ -578,6 +590,21 @@ def _store(results: Contacts, i: int, arm: int, query: _ArmQuery) -> None:
         results.points[i, 2 * arm : 2 * arm + 2] = query.closing.p_WC
         results.normals[i, 2 * arm : 2 * arm + 2] = query.closing.n_WC
         results.widths[i, arm] = query.closing.width
+
+
+def _repeated_moves(move, X_WG: np.ndarray) -> np.ndarray:
+    """X_WG (N, ...) after up to ``CENTRING_MOVES`` calls of ``move`` (poses -> moved poses),
+    each on the poses the last one moved by more than ``CENTRING_STILL``."""
+    X_WG = X_WG.copy()
+    moving = np.arange(len(X_WG))
+    for _ in range(CENTRING_MOVES):
+        if not len(moving):
+            break
+        moved = move(X_WG[moving])
+        shift = np.abs(moved - X_WG[moving]).reshape(len(moving), -1).max(1)
+        X_WG[moving] = moved
+        moving = moving[shift > CENTRING_STILL]
+    return X_WG
 
 
 def mid_plane_offsets(gripper: GripperSpec, X_WG: np.ndarray, p_WC: np.ndarray) -> np.ndarray:
