@@ -5,6 +5,10 @@ one library object's cloud (``--object``, ``data.num_points`` surface points) in
 
 - DAGDiff: ``--pairs`` pairs by the preset's whole guided schedule (T annealing steps x inner
   steps, T_fit fit steps, S refinement steps with FC and collision guidance);
+- DAGDiff again with the weights left in autograd (the sampler before
+  ``learning.diffusion.langevin.frozen_parameters``; the same samples): the reference of
+  that change;
+- DAGDiff without FC guidance (collision guidance alone; ``--no-fc-guidance``);
 - CGDF-farthest: 2 x ``--pairs`` single grasps by CGDF's Langevin schedule, then the
   farthest-region pairing (``learning.generation.pairs.farthest_region_pairs``, its
   gripper-collision checks included); pairs/s counts the pairs it returns.
@@ -29,8 +33,10 @@ Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
+from unittest import mock
 
 import numpy as np
 import torch
@@ -72,9 +78,25 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
         )
         return paired
 
-    times: dict[str, list[float]] = {"dagdiff": [], "cgdf": []}
+    def run_dagdiff_no_fc_guidance():
+        X, _ = sample_pairs(dagdiff, cloud, pairs, config=dagdiff_config, seed=0, fc_guidance=False)
+        return X
+
+    def run_dagdiff_weights_tracked():
+        # The reference: the sampler before ``frozen_parameters``, autograd recording the
+        # weights' paths too (the same samples).
+        with mock.patch("learning.dagdiff.sampler.frozen_parameters", contextlib.nullcontext):
+            return run_dagdiff()
+
+    runs = (
+        ("dagdiff", run_dagdiff),
+        ("dagdiff_weights_tracked", run_dagdiff_weights_tracked),
+        ("dagdiff_no_fc_guidance", run_dagdiff_no_fc_guidance),
+        ("cgdf", run_cgdf),
+    )
+    times: dict[str, list[float]] = {method: [] for method, _ in runs}
     for _ in range(repeats):
-        for method, run in (("dagdiff", run_dagdiff), ("cgdf", run_cgdf)):
+        for method, run in runs:
             _sync(device)
             started = time.perf_counter()
             result = run()
@@ -82,7 +104,7 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
             times[method].append(time.perf_counter() - started)
             if method == "dagdiff":
                 X = result
-            else:
+            elif method == "cgdf":
                 paired = result
     dagdiff_seconds = float(np.median(times["dagdiff"]))
     cgdf_seconds = float(np.median(times["cgdf"]))
@@ -92,6 +114,8 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
         "dagdiff_pairs": len(X),
         "dagdiff_seconds": dagdiff_seconds,
         "dagdiff_pairs_per_s": len(X) / dagdiff_seconds,
+        "dagdiff_weights_tracked_seconds": float(np.median(times["dagdiff_weights_tracked"])),
+        "dagdiff_no_fc_guidance_seconds": float(np.median(times["dagdiff_no_fc_guidance"])),
         "dagdiff_steps": dagdiff_config.sampler.steps * dagdiff_config.sampler.inner_steps
         + dagdiff_config.sampler.fit_steps
         + dagdiff_config.sampler.refine_steps,
@@ -100,6 +124,7 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
         "cgdf_farthest_pairs_per_s": len(paired) / cgdf_seconds,
         "repeats": repeats,
         "dagdiff_seconds_all": times["dagdiff"],
+        "dagdiff_weights_tracked_seconds_all": times["dagdiff_weights_tracked"],
         "cgdf_farthest_seconds_all": times["cgdf"],
     }
 
@@ -207,7 +232,11 @@ def main() -> None:
             f"({row['dagdiff_pairs_per_s']:.1f} pairs/s, {row['dagdiff_steps']} steps); "
             f"CGDF-farthest {row['cgdf_farthest_pairs']} pairs in "
             f"{row['cgdf_farthest_seconds']:.2f} s ({row['cgdf_farthest_pairs_per_s']:.1f} "
-            f"pairs/s); ratio DAGDiff / CGDF-farthest {ratio:.2f}"
+            f"pairs/s); ratio DAGDiff / CGDF-farthest {ratio:.2f}; DAGDiff with the "
+            f"weights in autograd {row['dagdiff_weights_tracked_seconds']:.2f} s (frozen / "
+            f"tracked {row['dagdiff_seconds'] / row['dagdiff_weights_tracked_seconds']:.3f}); "
+            f"without FC guidance {row['dagdiff_no_fc_guidance_seconds']:.2f} s (/ guided "
+            f"{row['dagdiff_no_fc_guidance_seconds'] / row['dagdiff_seconds']:.3f})"
         )
     if args.json:
         with open(args.json, "w") as handle:
