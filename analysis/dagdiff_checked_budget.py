@@ -42,12 +42,11 @@ from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.evaluation.metrics import evaluate_pairs
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
-from learning.dagdiff.generate import _fc_logits, default_guidance, sample_chains
+from learning.dagdiff.generate import _fc_logits, library_object_chains
 from learning.dagdiff.predicted_collisions import predicted_colliding
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import gate_objects
 from learning.generation.checked import drake_check, next_round
-from learning.generation.chunks import DEFAULT_CHUNK
 from learning.generation.objects import generation_object
 from learning.registry import shipped_checkpoint
 from learning.training.loop import load_checkpoint
@@ -62,32 +61,15 @@ NOTES = "\n## Notes\n"
 def draw(ckpt: Path, loaded, obj, guidance: str, chains: int, seed: int, cache) -> dict:
     """The chains' poses X_WG (C, 2, 4, 4), energies and the model's collision demotion, read
     from ``cache`` where this checkpoint, guidance, object, seed and count were drawn before."""
-    model, config, state = loaded
+    model, config, _ = loaded
     key = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
     name = f"{key}_{obj.name}_seed{seed}_{chains}" + ("" if guidance == "fc" else "_no_fc")
     path = None if cache is None else cache / f"{name}.npz"
     if path is not None and path.exists():
         with np.load(path) as stored:
-            return {name: stored[name] for name in ("X", "energy", "demoted")}
-    grippers = [drake_grasp.load_gripper(g) for g in state["grippers"]]
-    cloud = generation_object(
-        object=obj.category,
-        object_seed=obj.object_seed,
-        num_points=config.data.num_points,
-        seed=seed,
-    ).cloud
-    fc, collision = default_guidance(model, config)
-    X, energy = sample_chains(
-        model,
-        cloud,
-        chains,
-        config=config,
-        seed=seed,
-        fc=fc and guidance == "fc",
-        collision=collision,
-        grippers=grippers,
-        chunk=DEFAULT_CHUNK,
-        progress=False,
+            return {field: stored[field] for field in ("X", "energy", "demoted")}
+    cloud, X, energy, grippers = library_object_chains(
+        loaded, obj.category, obj.object_seed, chains, seed, fc_guidance=guidance == "fc"
     )
     demoted = predicted_colliding(model, cloud, X, grippers, config.sampler.select_clearance)
     drawn = {"X": X, "energy": energy, "demoted": demoted}

@@ -36,12 +36,10 @@ from drake_grasp.evaluation import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from learning.dagdiff.arm_separation import ArmSeparation
-from learning.dagdiff.generate import default_guidance, sample_chains
+from learning.dagdiff.generate import library_object_chains
 from learning.dagdiff.predicted_collisions import predicted_clearance
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import MAX_PAIR_GCR, gate_objects
-from learning.generation.chunks import DEFAULT_CHUNK
-from learning.generation.objects import generation_object
 from learning.training.loop import load_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,27 +48,10 @@ ROOT = Path(__file__).resolve().parent.parent
 def draw_chains(loaded, obj, chains: int, seed: int) -> dict:
     """Every chain's energy, the model's least clearance (m), the boxes' overlap and whether the
     scene calls the pair colliding (``loaded``: ``load_checkpoint``'s model, config, record)."""
-    model, config, state = loaded
-    grippers = [drake_grasp.load_gripper(g) for g in state["grippers"]]
+    model = loaded[0]
     grasp_object = drake_grasp.load_object(obj.category, seed=obj.object_seed)
-    cloud = generation_object(
-        object=obj.category,
-        object_seed=obj.object_seed,
-        num_points=config.data.num_points,
-        seed=seed,
-    ).cloud
-    fc, collision = default_guidance(model, config)
-    X, energy = sample_chains(
-        model,
-        cloud,
-        chains,
-        config=config,
-        seed=seed,
-        fc=fc,
-        collision=collision,
-        grippers=grippers,
-        chunk=DEFAULT_CHUNK,
-        progress=False,
+    cloud, X, energy, grippers = library_object_chains(
+        loaded, obj.category, obj.object_seed, chains, seed
     )
     contacts = drake_grasp.GraspScene(grasp_object, grippers=tuple(grippers)).contacts(X)
     return {

@@ -36,8 +36,13 @@ from learning.generation.checked import (
     shortfall_line,
     unchecked_meta,
 )
-from learning.generation.chunks import SamplingProgress, chunk_sizes, derived_seed
-from learning.generation.objects import GenerationRequest, load_generator
+from learning.generation.chunks import (
+    DEFAULT_CHUNK,
+    SamplingProgress,
+    chunk_sizes,
+    derived_seed,
+)
+from learning.generation.objects import GenerationRequest, generation_object, load_generator
 from learning.generation.output import checkpoint_meta, write_generation
 
 
@@ -225,6 +230,40 @@ def generate(
             out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy
         )
     return result
+
+
+def library_object_chains(
+    loaded, category: str, object_seed: int, chains: int, seed: int, *, fc_guidance: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """``chains`` chains on a library object as ``generate`` draws them (its cloud for
+    ``seed``, chunks of ``DEFAULT_CHUNK``, the checkpoint's default guidance; ``fc_guidance``
+    False: without the FC head's), for the analyses that replay its selection.
+
+    Args:
+        loaded: ``load_checkpoint``'s (model, config, record) of a DAGDiff checkpoint.
+
+    Returns:
+        (cloud (P, 3), X_WG (chains, 2, 4, 4), energy (chains,), the (left, right) specs).
+    """
+    model, config, state = loaded
+    grippers = [drake_grasp.load_gripper(g) for g in state["grippers"]]
+    cloud = generation_object(
+        object=category, object_seed=object_seed, num_points=config.data.num_points, seed=seed
+    ).cloud
+    fc, collision = default_guidance(model, config)
+    X, energy = sample_chains(
+        model,
+        cloud,
+        chains,
+        config=config,
+        seed=seed,
+        fc=fc and fc_guidance,
+        collision=collision,
+        grippers=grippers,
+        chunk=DEFAULT_CHUNK,
+        progress=False,
+    )
+    return cloud, X, energy, grippers
 
 
 def sample_chains(
