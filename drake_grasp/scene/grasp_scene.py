@@ -270,7 +270,7 @@ class GraspScene:
         its rotation, and a gripper that does not close, are left as they are. Where a move
         brings other surface between the pads the contacts move with it, so the move is repeated
         on the contacts found there (``CENTRING_MOVES``; one move left 4 % of a learner's checked
-        pairs 1-14 mm off centre, a second brought every one within 0.1 mm). It can change what
+        pairs 1-14 mm off centre, a second brought every one within 1 um). It can change what
         collides: query the result.
 
         Args:

@@ -56,7 +56,7 @@ def frozen_parameters(model: torch.nn.Module) -> Iterator[torch.nn.Module]:
     """The model with its parameters out of autograd while it samples, as they were after.
 
     The chains differentiate the energy in the poses only; with the parameters still requiring
-    gradients autograd records every weight's path as well (DAGDiff: 5-10 % of a sampling run,
+    gradients autograd records every weight's path as well (DAGDiff: about 6 % of a sampling run,
     the same samples bit for bit).
     """
     parameters = list(model.parameters())
