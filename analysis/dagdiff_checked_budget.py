@@ -18,6 +18,11 @@ passes with the evaluator's force-closure program and lifts it (FCE and GSR,
 * generate's own rounds (``next_round`` from ``ceil(n / q)``, the next chains of the draw for a
   later round, up to the draw's end): the chains run and the FCE and GSR of the n written.
 
+On the FC-guided draws it also replays the raw path (``generate --raw``: no centring, no
+check): its own rule, the n lowest-energy survivors of ceil(n / q) chains, against the FC head
+ranking the survivors of as many or twice the chains (``RAW_RULES``), each scored as the
+held-out tables score raw files (FCE, GSR, GCR).
+
 Only training objects: whatever is chosen here is what the held-out tables then use.
 
     python analysis/dagdiff_checked_budget.py --data $DATA --out dagdiff_checked_budget \\
@@ -55,6 +60,14 @@ ROOT = Path(__file__).resolve().parent.parent
 RANKINGS = ("fc_head", "energy", "drawn")
 QUANTILES = (0.125, 0.25, 0.5, 1.0)
 GUIDANCE = ("fc", "collision")
+# The raw path's rules replayed (chains, energy quantile, ranking of the survivors); the first is
+# ``generate --raw``'s own (the shipped sampler: ceil(n / 0.125) chains, the n lowest-energy).
+RAW_RULES = (
+    (512, 0.125, "energy"),
+    (512, 0.25, "fc_head"),
+    (1024, 0.125, "fc_head"),
+    (1024, 0.25, "fc_head"),
+)
 NOTES = "\n## Notes\n"
 
 
@@ -153,6 +166,42 @@ def rounds(chains: dict, n: int, quantile: float) -> list[int]:
     return counts(chains, top) + [sampled]
 
 
+def raw_rules(loaded, obj, drawn: dict, seed: int, n: int, pool, workers: int) -> dict:
+    """Each ``RAW_RULES`` rule's n pairs of the raw path (uncentred, unchecked) from the first
+    chains of the draw, scored as the held-out tables score raw files: [FC pairs, held pairs,
+    colliding pairs, pairs written] per rule."""
+    model, config, state = loaded
+    source = generation_object(
+        object=obj.category,
+        object_seed=obj.object_seed,
+        num_points=config.data.num_points,
+        seed=seed,
+    )
+    X = drawn["X"]
+    logit = _fc_logits(model, source.cloud, X)
+    chosen = {}
+    for chains, quantile, ranking in RAW_RULES:
+        index = np.arange(min(chains, len(X)))
+        index = index[energy_filter(drawn["energy"][index], quantile, drawn["demoted"][index])]
+        score = drawn["energy"][index] if ranking == "energy" else -logit[index]
+        chosen[chains, quantile, ranking] = index[np.argsort(score, kind="stable")][:n]
+    union = np.unique(np.concatenate(list(chosen.values())))
+    scene = drake_grasp.GraspScene(source.obj, tuple(state["grippers"]))
+    outcomes, _ = evaluate_pairs(
+        scene, X[union], metrics=("fce", "gcr", "gsr"), seed=seed, workers=workers, executor=pool
+    )
+    at = np.searchsorted(union, np.arange(len(X)))
+    return {
+        rule: [
+            int(outcomes.fce[at[top]].sum()),
+            int(outcomes.gsr[at[top]].sum()),
+            int(outcomes.collision[at[top]].sum()),
+            len(top),
+        ]
+        for rule, top in chosen.items()
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", required=True, type=Path, help="the gate objects' folder")
@@ -174,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     loaded = load_checkpoint(ckpt, learner="dagdiff")
     objects = gate_objects(args.data)
-    pools, sampling_seconds = {}, {}
+    pools, sampling_seconds, raw = {}, {}, {}
     with lift_pool(args.workers) as pool:
         for guidance in args.guidance:
             for obj in objects:
@@ -183,6 +232,10 @@ def main(argv: list[str] | None = None) -> int:
                 sampling_seconds[guidance, obj.name] = time.monotonic() - began
                 chains = checked(loaded, obj, drawn, args.seed, pool, args.workers)
                 pools[guidance, obj.name] = chains
+                if guidance == "fc":
+                    raw[obj.name] = raw_rules(
+                        loaded, obj, drawn, args.seed, args.n[0], pool, args.workers
+                    )
                 print(
                     f"{guidance} {obj.name}: {int(chains['passed'].sum())} of {args.chains} "
                     f"pass the check, {int(chains['fce'].sum())} of them force closure, "
@@ -245,6 +298,16 @@ def main(argv: list[str] | None = None) -> int:
         "wall_seconds": time.monotonic() - started,
         "one_round": single,
         "generate_rounds": generate_rows,
+        "raw_n": args.n[0],
+        "raw_rules": [
+            {
+                "chains": chains,
+                "quantile": quantile,
+                "ranking": ranking,
+                "objects": {name: raw[name][chains, quantile, ranking] for name in raw},
+            }
+            for chains, quantile, ranking in RAW_RULES
+        ],
     }
     write_text_atomic(out / "dagdiff_checked_budget.json", json_text(result))
     page = out / "README.md"
@@ -359,6 +422,29 @@ def readme(result: dict, args) -> str:
                     f"| {row['quantile']:g} | {_total(objs, 3)} | {_cell(objs)} | {chains} |"
                 )
             lines.append("")
+    if result.get("raw_rules"):
+        lines += [
+            f"## The raw path, n = {result['raw_n']}: its selection replayed",
+            "",
+            "`generate --raw` writes the n lowest-energy of the first ceil(n / q) chains' "
+            "survivors (q = 0.125, the first row); the other rows rank the survivors by the FC "
+            "head instead. Pairs as sampled (no centring, no check), scored as the held-out "
+            "tables score raw files; the FC-guided draws. Per object: FC / held / colliding / "
+            "written.",
+            "",
+            "| chains | q | ranked by | FCE | GSR | GCR | per object |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for row in result["raw_rules"]:
+            objs = row["objects"]
+            fc, held, hit, total = (_total(objs, c) for c in range(4))
+            per = ", ".join("/".join(str(v) for v in counts) for counts in objs.values())
+            lines.append(
+                f"| {row['chains']} | {row['quantile']:g} | {row['ranking']} | "
+                f"{fc / max(total, 1):.1%} | {held / max(total, 1):.1%} | "
+                f"{hit / max(total, 1):.1%} | {per} |"
+            )
+        lines.append("")
     return "\n".join(lines)
 
 
