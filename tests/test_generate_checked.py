@@ -64,6 +64,8 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     meta = meta_of(out)
     counts = meta["check"]["counts"]["pairs"]
     assert meta["checked"] is True and counts["passed"] >= 6
+    # The samples depend on the thread count as well as the seed: the file says which.
+    assert meta["torch_threads"] == torch.get_num_threads() == 1
     # Each gripper was centred on its contacts before the check, and is written so.
     scene = dg.GraspScene(dg.load_object("bar"), ("panda_hand", "panda_hand"))
     contacts = scene.contacts(result.pairs)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from drake_grasp.dataset.generated import GeneratedGrasps, write_generated_file
 from drake_grasp.evaluation.cache_keys import file_digest
@@ -48,7 +49,9 @@ class GenerationResult:
 
 def checkpoint_meta(generator: str, ckpt: Path, state: dict, *, seed: int, n: int) -> dict:
     """The ``meta/config`` fields every generated file has: generator, checkpoint (path,
-    sha256, steps), data set hash, seed and n."""
+    sha256, steps), data set hash, seed, n and the torch CPU threads it sampled with (a seed
+    gives the same samples at the same thread count only: another count sums in another order,
+    and the Langevin chains amplify the last bits; benchmarks/RESULTS.md, 2026-12-24 evening)."""
     return {
         "generator": generator,
         "checkpoint": str(ckpt),
@@ -57,6 +60,7 @@ def checkpoint_meta(generator: str, ckpt: Path, state: dict, *, seed: int, n: in
         "dataset_hash": state["dataset_hash"],
         "seed": int(seed),
         "n": int(n),
+        "torch_threads": torch.get_num_threads(),
     }
 
 
