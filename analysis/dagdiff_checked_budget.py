@@ -41,13 +41,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import drake_grasp
 from drake_grasp.evaluation import json_text
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.evaluation.metrics import evaluate_pairs
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
-from learning.dagdiff.generate import _fc_logits, library_object_chains
+from learning.dagdiff.generate import _fc_logits, object_chains
 from learning.dagdiff.predicted_collisions import predicted_colliding
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import gate_objects
@@ -71,20 +70,18 @@ RAW_RULES = (
 NOTES = "\n## Notes\n"
 
 
-def draw(ckpt: Path, loaded, obj, guidance: str, chains: int, seed: int, cache) -> dict:
-    """The chains' poses X_WG (C, 2, 4, 4), energies and the model's collision demotion, read
-    from ``cache`` where this checkpoint, guidance, object, seed and count were drawn before."""
+def draw(key: str, loaded, source, guidance: str, chains: int, seed: int, cache) -> dict:
+    """The chains' poses X_WG (C, 2, 4, 4), energies and the model's collision demotion on
+    ``source`` (a ``GenerationObject``), read from ``cache`` where this checkpoint (``key``,
+    its sha256's start), guidance, object, seed and count were drawn before."""
     model, config, _ = loaded
-    key = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
-    name = f"{key}_{obj.name}_seed{seed}_{chains}" + ("" if guidance == "fc" else "_no_fc")
+    name = f"{key}_{source.name}_seed{seed}_{chains}" + ("" if guidance == "fc" else "_no_fc")
     path = None if cache is None else cache / f"{name}.npz"
     if path is not None and path.exists():
         with np.load(path) as stored:
             return {field: stored[field] for field in ("X", "energy", "demoted")}
-    cloud, X, energy, grippers = library_object_chains(
-        loaded, obj.category, obj.object_seed, chains, seed, fc_guidance=guidance == "fc"
-    )
-    demoted = predicted_colliding(model, cloud, X, grippers, config.sampler.select_clearance)
+    X, energy, grippers = object_chains(loaded, source, chains, seed, fc_guidance=guidance == "fc")
+    demoted = predicted_colliding(model, source.cloud, X, grippers, config.sampler.select_clearance)
     drawn = {"X": X, "energy": energy, "demoted": demoted}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -94,25 +91,15 @@ def draw(ckpt: Path, loaded, obj, guidance: str, chains: int, seed: int, cache) 
     return drawn
 
 
-def checked(loaded, obj, drawn: dict, seed: int, pool, workers: int) -> dict:
-    """Every chain centred and checked as ``generate`` does; its FC logit; the FCE label and
-    the lift of each that passes."""
-    model, config, state = loaded
-    names = tuple(state["grippers"])
-    source = generation_object(
-        object=obj.category,
-        object_seed=obj.object_seed,
-        num_points=config.data.num_points,
-        seed=seed,
-    )
-    check, _ = drake_check(False, source, names)
+def checked(loaded, source, check, drawn: dict, seed: int, pool, workers: int) -> dict:
+    """Every chain centred and checked as ``generate`` does (``check``: its ``DrakeCheck`` of
+    ``source``); its FC logit; the FCE label and the lift of each that passes."""
     X = check.centred_pairs(drawn["X"])
     passed = check.pairs(X)
     fce, gsr = np.zeros(len(X), bool), np.zeros(len(X), bool)
     if passed.any():
-        scene = drake_grasp.GraspScene(source.obj, names)
         outcomes, _ = evaluate_pairs(
-            scene,
+            check.scene,
             X[passed],
             metrics=("fce", "gsr"),
             seed=seed,
@@ -122,7 +109,7 @@ def checked(loaded, obj, drawn: dict, seed: int, pool, workers: int) -> dict:
         fce[passed], gsr[passed] = outcomes.fce, outcomes.gsr
     return drawn | {
         "passed": passed,
-        "logit": _fc_logits(model, source.cloud, X),
+        "logit": _fc_logits(loaded[0], source.cloud, X),
         "fce": fce,
         "gsr": gsr,
     }
@@ -166,27 +153,18 @@ def rounds(chains: dict, n: int, quantile: float) -> list[int]:
     return counts(chains, top) + [sampled]
 
 
-def raw_rules(loaded, obj, drawn: dict, seed: int, n: int, pool, workers: int) -> dict:
+def raw_rules(loaded, source, scene, drawn: dict, seed: int, n: int, pool, workers) -> dict:
     """Each ``RAW_RULES`` rule's n pairs of the raw path (uncentred, unchecked) from the first
-    chains of the draw, scored as the held-out tables score raw files: [FC pairs, held pairs,
-    colliding pairs, pairs written] per rule."""
-    model, config, state = loaded
-    source = generation_object(
-        object=obj.category,
-        object_seed=obj.object_seed,
-        num_points=config.data.num_points,
-        seed=seed,
-    )
+    chains of the draw, scored on ``scene`` as the held-out tables score raw files: [FC pairs,
+    held pairs, colliding pairs, pairs written] per rule."""
     X = drawn["X"]
-    logit = _fc_logits(model, source.cloud, X)
+    raw = drawn | {"logit": _fc_logits(loaded[0], source.cloud, X)}
     chosen = {}
     for chains, quantile, ranking in RAW_RULES:
         index = np.arange(min(chains, len(X)))
-        index = index[energy_filter(drawn["energy"][index], quantile, drawn["demoted"][index])]
-        score = drawn["energy"][index] if ranking == "energy" else -logit[index]
-        chosen[chains, quantile, ranking] = index[np.argsort(score, kind="stable")][:n]
+        index = index[energy_filter(raw["energy"][index], quantile, raw["demoted"][index])]
+        chosen[chains, quantile, ranking] = ranked(raw, index, ranking)[:n]
     union = np.unique(np.concatenate(list(chosen.values())))
-    scene = drake_grasp.GraspScene(source.obj, tuple(state["grippers"]))
     outcomes, _ = evaluate_pairs(
         scene, X[union], metrics=("fce", "gcr", "gsr"), seed=seed, workers=workers, executor=pool
     )
@@ -223,18 +201,27 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     loaded = load_checkpoint(ckpt, learner="dagdiff")
     objects = gate_objects(args.data)
+    key = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
+    config, names = loaded[1], tuple(loaded[2]["grippers"])
     pools, sampling_seconds, raw = {}, {}, {}
     with lift_pool(args.workers) as pool:
-        for guidance in args.guidance:
-            for obj in objects:
+        for obj in objects:
+            source = generation_object(
+                object=obj.category,
+                object_seed=obj.object_seed,
+                num_points=config.data.num_points,
+                seed=args.seed,
+            )
+            check, _ = drake_check(False, source, names)
+            for guidance in args.guidance:
                 began = time.monotonic()
-                drawn = draw(ckpt, loaded, obj, guidance, args.chains, args.seed, args.cache)
+                drawn = draw(key, loaded, source, guidance, args.chains, args.seed, args.cache)
                 sampling_seconds[guidance, obj.name] = time.monotonic() - began
-                chains = checked(loaded, obj, drawn, args.seed, pool, args.workers)
+                chains = checked(loaded, source, check, drawn, args.seed, pool, args.workers)
                 pools[guidance, obj.name] = chains
                 if guidance == "fc":
                     raw[obj.name] = raw_rules(
-                        loaded, obj, drawn, args.seed, args.n[0], pool, args.workers
+                        loaded, source, check.scene, drawn, args.seed, args.n[0], pool, args.workers
                     )
                 print(
                     f"{guidance} {obj.name}: {int(chains['passed'].sum())} of {args.chains} "
@@ -273,7 +260,6 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.n
         for q in QUANTILES
     ]
-    config = loaded[1]
     result = {
         "command": {"text": command.text, "variables": command.variables_line()},
         "checkpoint": ckpt.name,

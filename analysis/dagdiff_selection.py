@@ -36,10 +36,11 @@ from drake_grasp.evaluation import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from learning.dagdiff.arm_separation import ArmSeparation
-from learning.dagdiff.generate import library_object_chains
+from learning.dagdiff.generate import object_chains
 from learning.dagdiff.predicted_collisions import predicted_clearance
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import MAX_PAIR_GCR, gate_objects
+from learning.generation.objects import generation_object
 from learning.training.loop import load_checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,12 +49,16 @@ ROOT = Path(__file__).resolve().parent.parent
 def draw_chains(loaded, obj, chains: int, seed: int) -> dict:
     """Every chain's energy, the model's least clearance (m), the boxes' overlap and whether the
     scene calls the pair colliding (``loaded``: ``load_checkpoint``'s model, config, record)."""
-    model = loaded[0]
-    grasp_object = drake_grasp.load_object(obj.category, seed=obj.object_seed)
-    cloud, X, energy, grippers = library_object_chains(
-        loaded, obj.category, obj.object_seed, chains, seed
+    model, config, _ = loaded
+    source = generation_object(
+        object=obj.category,
+        object_seed=obj.object_seed,
+        num_points=config.data.num_points,
+        seed=seed,
     )
-    contacts = drake_grasp.GraspScene(grasp_object, grippers=tuple(grippers)).contacts(X)
+    cloud = source.cloud
+    X, energy, grippers = object_chains(loaded, source, chains, seed)
+    contacts = drake_grasp.GraspScene(source.obj, grippers=tuple(grippers)).contacts(X)
     return {
         "energy": energy,
         "clearance": predicted_clearance(model, cloud, X, grippers).min(1),

@@ -42,7 +42,7 @@ from learning.generation.chunks import (
     chunk_sizes,
     derived_seed,
 )
-from learning.generation.objects import GenerationRequest, generation_object, load_generator
+from learning.generation.objects import GenerationRequest, load_generator
 from learning.generation.output import checkpoint_meta, write_generation
 
 
@@ -232,28 +232,27 @@ def generate(
     return result
 
 
-def library_object_chains(
-    loaded, category: str, object_seed: int, chains: int, seed: int, *, fc_guidance: bool = True
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
-    """``chains`` chains on a library object as ``generate`` draws them (its cloud for
-    ``seed``, chunks of ``DEFAULT_CHUNK``, the checkpoint's default guidance; ``fc_guidance``
-    False: without the FC head's), for the analyses that replay its selection.
+def object_chains(
+    loaded, source, chains: int, seed: int, *, fc_guidance: bool = True
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """``chains`` chains on ``source``'s cloud as ``generate`` draws them (chunks of
+    ``DEFAULT_CHUNK``, the checkpoint's default guidance; ``fc_guidance`` False: without the
+    FC head's), for the analyses that replay its selection.
 
     Args:
         loaded: ``load_checkpoint``'s (model, config, record) of a DAGDiff checkpoint.
+        source: the ``GenerationObject`` (``generation_object``, the config's
+            ``data.num_points`` drawn with ``seed``, as ``generate`` builds it).
 
     Returns:
-        (cloud (P, 3), X_WG (chains, 2, 4, 4), energy (chains,), the (left, right) specs).
+        (X_WG (chains, 2, 4, 4), energy (chains,), the (left, right) gripper specs).
     """
     model, config, state = loaded
     grippers = [drake_grasp.load_gripper(g) for g in state["grippers"]]
-    cloud = generation_object(
-        object=category, object_seed=object_seed, num_points=config.data.num_points, seed=seed
-    ).cloud
     fc, collision = default_guidance(model, config)
     X, energy = sample_chains(
         model,
-        cloud,
+        source.cloud,
         chains,
         config=config,
         seed=seed,
@@ -263,7 +262,7 @@ def library_object_chains(
         chunk=DEFAULT_CHUNK,
         progress=False,
     )
-    return cloud, X, energy, grippers
+    return X, energy, grippers
 
 
 def sample_chains(
