@@ -8,6 +8,7 @@ checked before the work starts; 130 interrupted (Ctrl-C), after the finished par
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 from collections.abc import Sequence
@@ -118,8 +119,25 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Runs ``drake-grasp``; returns the exit status (see the module docstring)."""
-    argv = sys.argv[1:] if argv is None else list(argv)
+    """Runs ``drake-grasp``; returns the exit status (see the module docstring).
+
+    Under torchrun (WORLD_SIZE > 1, torch.distributed imported) the process ends here with
+    ``os._exit`` once its output is flushed: even with its gloo group destroyed, a rank
+    aborted at interpreter exit now and then ("terminate called without an active
+    exception", a gloo thread never joined), after its work was done and written, and torchrun
+    then failed the run.
+    """
+    status = _run(sys.argv[1:] if argv is None else list(argv))
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 and "torch.distributed" in sys.modules:
+        logging.shutdown()  # what the skipped exit handlers would have flushed
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
+
+
+def _run(argv: list[str]) -> int:
+    """``main``'s work: the command's exit status."""
     try:
         try:
             args = parse_args(argv)
