@@ -172,8 +172,8 @@ def write_page(out: Path) -> None:
     objects = ", ".join(records[0]["objects"])
     text = f"""# Fit gate: do the learners fit their own training objects? (issue 25, item 1)
 
-Each learner's own samples (its sampler as `generate` runs it, energy selection included where
-its config has one; no Drake check) on training objects ({objects};
+Each learner's own samples (its sampler as `generate --raw` runs it, energy selection included
+where its config has one, and DAGDiff's ranking by its FC head; no Drake check) on training objects ({objects};
 {records[0]["samples_per_object"]} samples per object and checkpoint, pairs for DAGDiff, sampler
 seed {records[0]["sample_seed"]}), judged by the object's geometry with the scene's exact query
 (`GraspScene.contacts`: the gripper closes on the object and the open gripper is clear of it;

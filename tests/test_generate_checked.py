@@ -275,20 +275,64 @@ def test_cgdf_with_an_energy_quantile_runs_n_over_q_chains_and_keeps_the_n_lowes
     np.testing.assert_array_equal(result.energy, energy[lowest])
 
 
-def test_dagdiff_raw_and_checked_paths_filter_at_their_own_quantiles(tmp_path):
-    # The shipped checkpoint under a copy of its config with a short schedule, raw q = 0.25 and
-    # checked q = 0.5: raw runs ceil(4 / 0.25) = 16 chains; checked, START_FACTOR x
-    # ceil(4 / 0.5) = 32 in its first round, its factor in units of 8.
+def short_dagdiff(path: Path, **sampler) -> Path:
+    """The shipped DAGDiff under a copy of its config with a short schedule and ``sampler``."""
     from learning.training.checkpoints import read_checkpoint, save_checkpoint
 
     state = read_checkpoint(shipped_checkpoint("dagdiff"))
-    short = {"steps": 3, "fit_steps": 1, "refine_steps": 2}
-    state["config"]["sampler"] |= short | {"energy_quantile": 0.25, "checked_quantile": 0.5}
-    ckpt = save_checkpoint(tmp_path / "q.pt", state)
+    state["config"]["sampler"] |= {"steps": 3, "fit_steps": 1, "refine_steps": 2} | sampler
+    return save_checkpoint(path, state)
+
+
+def test_dagdiff_raw_and_checked_paths_filter_at_their_own_quantiles(tmp_path):
+    # Raw q = 0.25 (one candidate a pair) and checked q = 0.5: raw runs ceil(4 / 0.25) = 16
+    # chains; checked, START_FACTOR x ceil(4 / 0.5) = 32 in its first round, its factor in
+    # units of 8.
+    ckpt = short_dagdiff(
+        tmp_path / "q.pt", energy_quantile=0.25, checked_quantile=0.5, raw_candidates=1.0
+    )
     raw = generate_dagdiff(ckpt, object="bar", n=4, seed=0, raw=True, out=tmp_path / "r.h5")
     assert len(raw.pairs) == 4 and meta_of(tmp_path / "r.h5")["sampled"] == 16
+    assert meta_of(tmp_path / "r.h5")["ranked_by"] == "fc_head"
     generate_dagdiff(ckpt, object="bar", n=4, seed=0, out=tmp_path / "c.h5")
     meta = meta_of(tmp_path / "c.h5")
     assert meta["sampled"] >= checked.START_FACTOR * 8
     assert meta["check"]["factor"] == meta["sampled"] / 8
     assert meta["sampler"]["checked_quantile"] == 0.5
+
+
+def test_dagdiff_raw_candidates_are_ranked_by_the_fc_head(tmp_path):
+    # No energy filter (q = 1) and 2 candidates a pair: 8 chains for 4 pairs, the 4 whose
+    # FC logit at the final phase is highest written, best first; the chains rebuilt here
+    # with the same seed and chunk.
+    from learning.dagdiff.generate import default_guidance, sample_chains
+    from learning.generation.chunks import DEFAULT_CHUNK
+
+    ckpt = short_dagdiff(tmp_path / "c2.pt", energy_quantile=1.0, raw_candidates=2.0)
+    result = generate_dagdiff(ckpt, object="bar", n=4, seed=5, raw=True, out=tmp_path / "r.h5")
+    assert meta_of(tmp_path / "r.h5")["sampled"] == 8 and len(result.pairs) == 4
+
+    model, config, _ = load_checkpoint(ckpt, learner="dagdiff")
+    cloud = object_cloud(dg.load_object("bar"), config.data.num_points, 5)
+    specs = [dg.load_gripper(g) for g in result.grippers]
+    fc, collision = default_guidance(model, config)
+    assert (fc, collision) == (result.fc_guidance, result.collision_guidance)
+    X, _ = sample_chains(
+        model,
+        cloud,
+        8,
+        config=config,
+        seed=5,
+        fc=fc,
+        collision=collision,
+        grippers=specs,
+        chunk=DEFAULT_CHUNK,
+        progress=False,
+    )
+    with torch.no_grad():
+        context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
+        t = torch.full((1, 8), FINAL_PHASE)
+        logits = model.fc_logit(context, torch.as_tensor(X, dtype=torch.float32)[None], t)[0]
+    best = np.argsort(-logits.numpy(), kind="stable")[:4]
+    assert len(set(best.tolist())) == 4 and logits.std() > 0
+    np.testing.assert_allclose(result.pairs, X[best], atol=1e-12)

@@ -665,7 +665,11 @@ def test_the_noise_parametrisation_divides_the_guided_energy_weight_by_std():
         )
     with pytest.raises(ValueError, match="rotation_update"):
         dataclasses.replace(config.sampler, rotation_update="sideways")
-    for name, value in (("energy_quantile", 0.0), ("checked_quantile", 1.5)):
+    for name, value in (
+        ("energy_quantile", 0.0),
+        ("checked_quantile", 1.5),
+        ("raw_candidates", 0.5),
+    ):
         with pytest.raises(ValueError, match=name):
             dataclasses.replace(config.sampler, **{name: value})
     # The checked path filters at the raw path's quantile unless it names its own.

@@ -23,9 +23,9 @@ stderr; with ``--pairs``, fewer pairs than asked are said on stderr and in the f
 With ``--object`` or ``--mesh`` the samples are checked by Drake: the learner oversamples in
 rounds and only the singles and pairs the evaluator's query calls closing and collision-free
 are written, the best n (``learning.generation.checked``; fewer at the cap are said on stderr
-and in the file's meta); ``--raw`` writes the samples as they are, and with ``--points`` alone
-nothing can be checked (said on stderr and in the meta). torch is imported only when the
-command runs.
+and in the file's meta); ``--raw`` writes them unchecked (after the learner's own selection),
+and with ``--points`` alone nothing can be checked (said on stderr and in the meta). torch is
+imported only when the command runs.
 """
 
 from __future__ import annotations
@@ -104,7 +104,8 @@ def register(subparsers) -> None:
     generate.add_argument(
         "--raw",
         action="store_true",
-        help="write the learner's samples as they are; default: with --object or --mesh, keep "
+        help="write the learner's samples unchecked, after its own selection (energy filter; "
+        "DAGDiff: FC-head ranking); default: with --object or --mesh, keep "
         "only those Drake's query (the evaluator's) calls closing and collision-free, "
         "oversampling in rounds (--points: nothing can be checked, said on stderr)",
     )

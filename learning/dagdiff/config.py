@@ -90,7 +90,12 @@ class DAGDiffSamplerConfig:
         refine_steps: S, noise-free refinement steps where collision guidance takes over
             (released 100). refine_scale: w_E = scale (s/S)^2, w_C = scale (1 - (s/S)^2).
         energy_quantile: pairs are kept at or below this quantile of their energy (1.0: all);
-            ``ceil(n / quantile)`` chains are run for n pairs.
+            ``ceil(raw_candidates n / quantile)`` chains are run for n pairs.
+        raw_candidates: the raw path's survivors of the energy filter per pair written, of
+            which the n best are written, ranked as the checked path ranks (the FC head's
+            logit where it was trained, else energy). 1 (released): the filter keeps the n
+            written. More gives the FC head pairs to choose from: the energy carries no
+            force-closure information of its own (``analysis/dagdiff_checked_budget``).
         checked_quantile: the same for generation checked by Drake (None: ``energy_quantile``),
             whose first round runs ``START_FACTOR`` x ``ceil(n / checked_quantile)`` chains
             (``learning.generation.checked``). The check itself removes every pair that
@@ -125,6 +130,7 @@ class DAGDiffSamplerConfig:
     refine_steps: int = 100
     refine_scale: float = 5e-3
     energy_quantile: float = 1.0
+    raw_candidates: float = 1.0
     checked_quantile: float | None = None
     collision_term: str = "logit"
     rotation_update: str = "left"
@@ -144,6 +150,10 @@ class DAGDiffSamplerConfig:
             value = getattr(self, name)
             if value is not None and not 0.0 < value <= 1.0:
                 raise ValueError(f"sampler.{name} is {value}; a quantile in (0, 1]")
+        if not self.raw_candidates >= 1.0:
+            raise ValueError(
+                f"sampler.raw_candidates is {self.raw_candidates}; at least 1 survivor per pair"
+            )
 
     @property
     def checked_energy_quantile(self) -> float:
@@ -270,7 +280,9 @@ def _small() -> DAGDiffConfig:
     # input, chart update, lowest-energy quarter, cosine decay and EMA; the summed pair energy
     # denoising 64 passing pairs of their own draw; the FC head in its own stage; the pairs the
     # model calls colliding (its SDF within 5 mm of a gripper, the grippers in each other)
-    # ranked last.
+    # ranked last; the raw path's lowest-energy eighth of twice the chains ranked by the FC
+    # head (analysis/dagdiff_checked_budget, the raw table: on the gate objects FCE / GSR
+    # 46.1 / 34.4 -> 59.4 / 40.2 %, pair GCR 4.3 % both).
     return DAGDiffConfig(
         preset="small",
         data=DataConfig(num_points=1000, sdf_points_per_object=500),
@@ -285,6 +297,7 @@ def _small() -> DAGDiffConfig:
             refine_steps=30,
             collision_term="hinge",
             energy_quantile=0.125,
+            raw_candidates=2.0,
             checked_quantile=0.25,
             rotation_update="chart",
             select_clearance=0.005,

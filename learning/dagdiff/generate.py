@@ -8,7 +8,8 @@ so ``drake-grasp evaluate FILE`` scores the pairs where they are. The file holds
 Where the object's mesh is known (and ``raw`` is not asked) the pairs are checked by Drake
 (``learning.generation.checked``): rounds of chains until n pairs pass the evaluator's query
 (both grippers close on the object, neither intersects it nor the other), ranked by the FC
-head where it was trained, else by energy. A bare cloud's pairs are written raw, said so.
+head where it was trained, else by energy. A bare cloud's pairs are written raw, said so;
+raw pairs are ranked the same way among the energy filter's survivors.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class PairGenerationResult:
     """Generated pairs (W, metres).
 
     Attributes:
-        pairs: (N, 2, 4, 4) X_WG after the energy filter, lowest energy first. energy: (N,).
+        pairs: (N, 2, 4, 4) X_WG after the energy filter, best first (``ranked``). energy: (N,).
         cloud: (P, 3) the cloud the model saw. grippers: (left, right) names.
         fc_guidance, collision_guidance: which guidance the sampler used.
         path: the file written, or None.
@@ -109,12 +110,13 @@ def generate(
         request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
             n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
             progress, overwrite, raw.
-            n: pairs wanted; ``ceil(n / sampler.energy_quantile)`` chains run (the raw path;
-            checked: rounds of ``START_FACTOR`` times ``ceil(n / sampler.checked_quantile)``
-            and more, up to ``MAX_FACTOR``), the energy filter keeps those at or below the
-            quantile (``sampler.select_clearance``: the
-            pairs the model calls colliding ranked last) and the n lowest-energy of them
-            (checked: the n best that pass Drake's query) are written. grippers: (left, right)
+            n: pairs wanted; ``ceil(sampler.raw_candidates n / sampler.energy_quantile)``
+            chains run (the raw path; checked: rounds of ``START_FACTOR`` times
+            ``ceil(n / sampler.checked_quantile)`` and more, up to ``MAX_FACTOR``), the energy
+            filter keeps those at or below the quantile (``sampler.select_clearance``: the
+            pairs the model calls colliding ranked last) and the n best of them (checked: of
+            those that pass Drake's query) are written, ranked by the FC head where it was
+            trained, else by energy (``ranked``). grippers: (left, right)
             names, None: the checkpoint's; other grippers move their own query points (the
             model's features are the trained ones). seed: of the cloud draw and the first
             chunk's chains (later chunks' are ``derived_seed(seed, chunk index)``; a checked
@@ -153,7 +155,10 @@ def generate(
     quantile = (
         config.sampler.energy_quantile if check is None else config.sampler.checked_energy_quantile
     )
-    chains = n if quantile >= 1.0 else math.ceil(n / quantile)
+    # The raw path's extra candidates are for the ranking to choose from; the checked path's
+    # rounds grow from this base by the pass rate.
+    candidates = config.sampler.raw_candidates if check is None else 1.0
+    chains = math.ceil(n * candidates / quantile)
 
     def draw(count: int, draw_seed: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` chains, the energy filter's survivors (X (K, 2, 4, 4), energy (K,))."""
@@ -186,7 +191,9 @@ def generate(
     }
     if check is None:
         X, energy = draw(chains, seed)
-        sampled, meta = chains, meta | unchecked_meta(note)
+        order, ranked_by = ranked(model, cloud, X, energy)
+        X, energy = X[order], energy[order]
+        sampled, meta = chains, meta | unchecked_meta(note) | {"ranked_by": ranked_by}
     else:
         X, energy, sampled, meta = _checked(
             model,
@@ -199,7 +206,7 @@ def generate(
             meta=meta,
             progress=request.progress,
         )
-    keep = np.argsort(energy, kind="stable")[:n] if check is None else np.arange(min(n, len(X)))
+    keep = np.arange(min(n, len(X)))
     shortfall = meta.get("check_short")
     if check is None and len(keep) < n:
         shortfall = (
@@ -327,12 +334,19 @@ def _checked(
         sampled, rounds, kept = sampled + size, rounds + 1, kept + int(ok.sum())
         say_round(progress, rounds, kept, n, "pair", sampled)
     X, energy = np.concatenate(X_kept), np.concatenate(energy_kept)
-    ranked_by = "fc_head" if bool(model.heads_trained[0]) else "energy"
-    score = -_fc_logits(model, cloud, X) if ranked_by == "fc_head" else energy
-    order = np.argsort(score, kind="stable")
+    order, ranked_by = ranked(model, cloud, X, energy)
     shortfall = None if kept >= n else shortfall_line(kept, n, "pair", sampled, base)
     meta = meta | check_meta(check, base=base, sampled=sampled, rounds=rounds, ranked_by=ranked_by)
     return X[order], energy[order], sampled, meta | {"check_short": shortfall}
+
+
+def ranked(model, cloud: np.ndarray, X_WG: np.ndarray, energy: np.ndarray):
+    """(order (K,), "fc_head" | "energy"): pairs X_WG (K, 2, 4, 4) best first, by the FC head's
+    logit at the final phase where it was trained (highest first), else by energy (lowest
+    first); ties in sample order."""
+    ranked_by = "fc_head" if bool(model.heads_trained[0]) else "energy"
+    score = -_fc_logits(model, cloud, X_WG) if ranked_by == "fc_head" else energy
+    return np.argsort(score, kind="stable"), ranked_by
 
 
 def _fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
