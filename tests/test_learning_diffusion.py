@@ -141,6 +141,39 @@ def test_the_log_std_time_input_spreads_the_noise_decades_over_zero_to_one():
         TimeCoordinate(ModelConfig(time_input="sigma"), diffusion)
 
 
+def test_query_coordinates_add_sines_and_cosines_of_the_position_at_octave_frequencies():
+    from learning.cgdf.config import ModelConfig
+    from learning.cgdf.model import QueryCoordinates
+
+    half_extent = 0.8
+    q = torch.tensor([[0.0, 0.2, -0.4], [0.1, 0.4, 0.8]])
+    assert torch.equal(QueryCoordinates(0, half_extent)(q), q)  # released: q alone
+    encoded = QueryCoordinates(2, half_extent)(q)
+    assert encoded.shape == (2, 3 + 12)
+    torch.testing.assert_close(encoded[:, :3], q)
+    # Layout per coordinate: k = 0, 1; q = 0.4 m at k = 0 is pi / 2 (sin 1, cos 0), at k = 1
+    # pi (sin 0, cos -1); q = 0.8 m at k = 0 is pi.
+    sines, cosines = encoded[:, 3:9].reshape(2, 3, 2), encoded[:, 9:].reshape(2, 3, 2)
+    torch.testing.assert_close(sines[1, 1], torch.tensor([1.0, 0.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(cosines[1, 1], torch.tensor([0.0, -1.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(cosines[1, 2], torch.tensor([-1.0, 1.0]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(sines[0, 0], torch.zeros(2))
+    with pytest.raises(ValueError, match="query_frequencies"):
+        ModelConfig(query_frequencies=-1)
+    # The encoding is not saved: the state dict is the one a model always had, but for the
+    # feature net's first layer, which reads the wider input.
+    from learning.cgdf.config import preset_config
+    from learning.cgdf.spec import build_model
+
+    config = preset_config("tiny")
+    released = build_model(config, "panda_hand").state_dict()
+    config.model.query_frequencies = 2
+    encoded = build_model(config, "panda_hand").state_dict()
+    assert encoded.keys() == released.keys()
+    widened = [k for k in released if released[k].shape != encoded[k].shape]
+    assert widened and all(k.startswith("features.layers.") for k in widened)
+
+
 def test_the_chart_update_samples_the_trained_density_where_the_left_composition_does_not():
     # Langevin at one noise level on the exact energy of a point mass, with step c / 2 and
     # noise sqrt(c), samples N(x0, s^2) in the chart the loss perturbs. A rotation of 2.5 rad

@@ -54,6 +54,11 @@ class ModelConfig:
         time_dim: size of the Fourier time embedding. time_scale: its frequency scale.
         time_input: what the embedding reads: "t" (released) or "log_std", the noise level's
             log mapped to [0, 1] (``learning.cgdf.model.TimeCoordinate``).
+        query_frequencies: K, Fourier features of each query point's coordinates given to the
+            feature net beside them (sin and cos of 2^k pi q / plane_half_extent, k < K, q about
+            the cloud mean; NeRF's positional encoding); 0 (released): the coordinates alone.
+            For the global encoder, whose one code per cloud leaves position to the feature
+            net (``analysis/recipe_ablations/README.md``).
         dropout: dropout of the feature net.
         energy_width: hidden width of the energy head.
     """
@@ -75,8 +80,13 @@ class ModelConfig:
     time_dim: int = 32
     time_scale: float = 30.0
     time_input: str = "t"
+    query_frequencies: int = 0
     dropout: float = 0.2
     energy_width: int = 512
+
+    def __post_init__(self) -> None:
+        if self.query_frequencies < 0:
+            raise ValueError(f"model.query_frequencies is {self.query_frequencies}; 0 or more")
 
 
 @dataclass

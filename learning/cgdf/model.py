@@ -88,6 +88,24 @@ class TimeCoordinate(nn.Module):
 TIME_INPUTS = ("t", "log_std")
 
 
+class QueryCoordinates(nn.Module):
+    """What the feature net reads of a query point q (m, about the cloud mean): q itself, and
+    with K frequencies also sin and cos of 2^k pi q / half_extent for k < K."""
+
+    def __init__(self, frequencies: int, half_extent: float):
+        super().__init__()
+        scales = math.pi * 2.0 ** torch.arange(frequencies, dtype=torch.float32) / half_extent
+        # Not in the state dict: checkpoints of K = 0 (every one before the field) load as saved.
+        self.register_buffer("scales", scales, persistent=False)
+        self.width = 3 + 6 * frequencies
+
+    def forward(self, q: torch.Tensor) -> torch.Tensor:
+        if not len(self.scales):
+            return q
+        angle = (q[..., None] * self.scales).flatten(-2)
+        return torch.cat([q, torch.sin(angle), torch.cos(angle)], -1)
+
+
 class FeatureNet(nn.Module):
     """Weight-normed MLP with ReLU, dropout and the input concatenated again before ``skip``."""
 
@@ -155,7 +173,10 @@ class CGDF(nn.Module):
         self.encoder = make_encoder(config)
         self.time_coordinate = TimeCoordinate(config, diffusion or DiffusionConfig())
         self.time = FourierTime(config.time_dim, config.time_scale)
-        self.features = FeatureNet(self.encoder.channels + 3 + config.time_dim, config)
+        self.coordinates = QueryCoordinates(config.query_frequencies, config.plane_half_extent)
+        self.features = FeatureNet(
+            self.encoder.channels + self.coordinates.width + config.time_dim, config
+        )
         width = config.query_points * config.feature_out
         self.energy_head = nn.Sequential(
             nn.Linear(width, config.energy_width),
@@ -173,7 +194,8 @@ class CGDF(nn.Module):
         """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
         q = p - context.centre[:, None]
         z = self.encoder.query(context.latent, q)
-        return self.features(torch.cat([z, q, self.time(self.time_coordinate(t))], -1))
+        time = self.time(self.time_coordinate(t))
+        return self.features(torch.cat([z, self.coordinates(q), time], -1))
 
     def descriptor(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, G, Q feature_out) grasp descriptors of (B, G, 4, 4) poses at times (B, G)."""
