@@ -173,8 +173,9 @@ def write_page(out: Path) -> None:
     text = f"""# Fit gate: do the learners fit their own training objects? (issue 25, item 1)
 
 Each learner's own samples (its sampler as `generate --raw` runs it, energy selection included
-where its config has one, and DAGDiff's ranking by its FC head; no Drake check) on training objects ({objects};
-{records[0]["samples_per_object"]} samples per object and checkpoint, pairs for DAGDiff, sampler
+where its config has one, and DAGDiff's ranking by its FC head; no Drake check) on training
+objects ({objects}; {records[0]["samples_per_object"]} samples per object and checkpoint, pairs
+for DAGDiff, sampler
 seed {records[0]["sample_seed"]}), judged by the object's geometry with the scene's exact query
 (`GraspScene.contacts`: the gripper closes on the object and the open gripper is clear of it;
 pair GCR: either gripper hits the object or the two hit each other), and the denoising loss on
