@@ -19,7 +19,8 @@ passes with the evaluator's force-closure program and lifts it (FCE and GSR,
   later round, up to the draw's end): the chains run and the FCE and GSR of the n written.
 
 On the FC-guided draws it also replays the raw path (``generate --raw``: no centring, no
-check): its own rule, the n lowest-energy survivors of ceil(n / q) chains, against the FC head
+check): its rule at ``sampler.raw_candidates`` 1, the n lowest-energy survivors of
+ceil(n / q) chains, against the FC head
 ranking the survivors of as many or twice the chains (``RAW_RULES``), each scored as the
 held-out tables score raw files (FCE, GSR, GCR).
 
@@ -32,8 +33,6 @@ Only training objects: whatever is chosen here is what the held-out tables then 
 from __future__ import annotations
 
 import argparse
-import hashlib
-import math
 import sys
 import time
 from pathlib import Path
@@ -42,11 +41,12 @@ import numpy as np
 import torch
 
 from drake_grasp.evaluation import json_text
+from drake_grasp.evaluation.cache_keys import file_digest
 from drake_grasp.evaluation.measurements import lift_pool
 from drake_grasp.evaluation.metrics import evaluate_pairs
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
-from learning.dagdiff.generate import _fc_logits, object_chains
+from learning.dagdiff.generate import chains_for, fc_logits, object_chains
 from learning.dagdiff.predicted_collisions import predicted_colliding
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import gate_objects
@@ -60,7 +60,8 @@ RANKINGS = ("fc_head", "energy", "drawn")
 QUANTILES = (0.125, 0.25, 0.5, 1.0)
 GUIDANCE = ("fc", "collision")
 # The raw path's rules replayed (chains, energy quantile, ranking of the survivors); the first is
-# ``generate --raw``'s own (the shipped sampler: ceil(n / 0.125) chains, the n lowest-energy).
+# ``generate --raw``'s at ``raw_candidates`` 1 (ceil(n / 0.125) chains, the n lowest-energy), the
+# third its rule at 2 (the shipped file's since 2026-12-24 night).
 RAW_RULES = (
     (512, 0.125, "energy"),
     (512, 0.25, "fc_head"),
@@ -109,7 +110,7 @@ def checked(loaded, source, check, drawn: dict, seed: int, pool, workers: int) -
         fce[passed], gsr[passed] = outcomes.fce, outcomes.gsr
     return drawn | {
         "passed": passed,
-        "logit": _fc_logits(loaded[0], source.cloud, X),
+        "logit": fc_logits(loaded[0], source.cloud, X),
         "fce": fce,
         "gsr": gsr,
     }
@@ -143,7 +144,7 @@ def one_round(chains: dict, n: int, first: int, quantile: float, ranking: str) -
 
 def rounds(chains: dict, n: int, quantile: float) -> list[int]:
     """``counts`` and the chains run of generate's rounds on the draw's chains."""
-    base = n if quantile >= 1.0 else math.ceil(n / quantile)
+    base = chains_for(n, quantile)
     available = len(chains["energy"])
     sampled, index = 0, []
     while size := min(next_round(base, n, sampled, len(index)), available - sampled):
@@ -158,7 +159,7 @@ def raw_rules(loaded, source, scene, drawn: dict, seed: int, n: int, pool, worke
     chains of the draw, scored on ``scene`` as the held-out tables score raw files: [FC pairs,
     held pairs, colliding pairs, pairs written] per rule."""
     X = drawn["X"]
-    raw = drawn | {"logit": _fc_logits(loaded[0], source.cloud, X)}
+    raw = drawn | {"logit": fc_logits(loaded[0], source.cloud, X)}
     chosen = {}
     for chains, quantile, ranking in RAW_RULES:
         index = np.arange(min(chains, len(X)))
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.monotonic()
     loaded = load_checkpoint(ckpt, learner="dagdiff")
     objects = gate_objects(args.data)
-    key = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
+    key = file_digest(ckpt)[:12]
     config, names = loaded[1], tuple(loaded[2]["grippers"])
     pools, sampling_seconds, raw = {}, {}, {}
     with lift_pool(args.workers) as pool:
@@ -412,11 +413,11 @@ def readme(result: dict, args) -> str:
         lines += [
             f"## The raw path, n = {result['raw_n']}: its selection replayed",
             "",
-            "`generate --raw` writes the n lowest-energy of the first ceil(n / q) chains' "
-            "survivors (q = 0.125, the first row); the other rows rank the survivors by the FC "
-            "head instead. Pairs as sampled (no centring, no check), scored as the held-out "
-            "tables score raw files; the FC-guided draws. Per object: FC / held / colliding / "
-            "written.",
+            "`generate --raw` at `sampler.raw_candidates` 1 writes the n lowest-energy of the "
+            "first ceil(n / q) chains' survivors (q = 0.125, the first row); the other rows rank "
+            "the survivors by the FC head instead (the third: its rule at 2). Pairs as sampled "
+            "(no centring, no check), scored as the held-out tables score raw files; the "
+            "FC-guided draws. Per object: FC / held / colliding / written.",
             "",
             "| chains | q | ranked by | FCE | GSR | GCR | per object |",
             "|---|---|---|---|---|---|---|",

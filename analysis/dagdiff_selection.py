@@ -36,7 +36,7 @@ from drake_grasp.evaluation import json_text
 from drake_grasp.files import write_text_atomic
 from drake_grasp.reporting.command_lines import analysis_folder, command_line
 from learning.dagdiff.arm_separation import ArmSeparation
-from learning.dagdiff.generate import object_chains
+from learning.dagdiff.generate import chains_for, object_chains
 from learning.dagdiff.predicted_collisions import predicted_clearance
 from learning.diffusion.langevin import energy_filter
 from learning.fit_gate import MAX_PAIR_GCR, gate_objects
@@ -68,8 +68,9 @@ def draw_chains(loaded, obj, chains: int, seed: int) -> dict:
 
 
 def selected(chains: dict, n: int, quantile: float, clearance: float | None) -> np.ndarray:
-    """Indices of the n pairs ``generate --raw`` writes from the first ceil(n / q) chains."""
-    pool = math.ceil(n / quantile)
+    """Indices of the n pairs the energy rule (``generate --raw`` at ``sampler.raw_candidates``
+    1) writes from the first ceil(n / q) chains."""
+    pool = chains_for(n, quantile)
     energy = chains["energy"][:pool]
     demoted = None
     if clearance is not None:

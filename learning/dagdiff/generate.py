@@ -121,7 +121,7 @@ def generate(
             model's features are the trained ones). seed: of the cloud draw and the first
             chunk's chains (later chunks' are ``derived_seed(seed, chunk index)``; a checked
             run's later rounds' ``round_seed``). chunk: pair chains run at once. raw: write
-            the sampler's pairs as they are.
+            the sampler's pairs unchecked (after the energy filter and the ranking).
 
     Raises:
         ValueError: not exactly one of object, mesh and points; a checkpoint of another learner;
@@ -157,8 +157,7 @@ def generate(
     )
     # The raw path's extra candidates are for the ranking to choose from; the checked path's
     # rounds grow from this base by the pass rate.
-    candidates = config.sampler.raw_candidates if check is None else 1.0
-    chains = math.ceil(n * candidates / quantile)
+    chains = chains_for(n, quantile, config.sampler.raw_candidates if check is None else 1.0)
 
     def draw(count: int, draw_seed: int) -> tuple[np.ndarray, np.ndarray]:
         """``count`` chains, the energy filter's survivors (X (K, 2, 4, 4), energy (K,))."""
@@ -237,6 +236,12 @@ def generate(
             out, source, names, meta, pairs=result.pairs, pairs_energy=result.energy
         )
     return result
+
+
+def chains_for(n: int, quantile: float, candidates: float = 1.0) -> int:
+    """Chains to run for n pairs: ``candidates`` survivors of the energy filter (``quantile``)
+    per pair, ceil(candidates n / quantile); the checked path's base, its rounds' unit."""
+    return math.ceil(n * candidates / quantile)
 
 
 def object_chains(
@@ -345,11 +350,11 @@ def ranked(model, cloud: np.ndarray, X_WG: np.ndarray, energy: np.ndarray):
     logit at the final phase where it was trained (highest first), else by energy (lowest
     first); ties in sample order."""
     ranked_by = "fc_head" if bool(model.heads_trained[0]) else "energy"
-    score = -_fc_logits(model, cloud, X_WG) if ranked_by == "fc_head" else energy
+    score = -fc_logits(model, cloud, X_WG) if ranked_by == "fc_head" else energy
     return np.argsort(score, kind="stable"), ranked_by
 
 
-def _fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
+def fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
     """(K,) the FC head's logits of pairs X_WG (K, 2, 4, 4) at the final phase (clean pairs)."""
     if len(X_WG) == 0:
         return np.zeros(0)
