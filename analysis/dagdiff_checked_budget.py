@@ -142,12 +142,13 @@ def one_round(chains: dict, n: int, first: int, quantile: float, ranking: str) -
     return counts(chains, ranked(chains, kept(chains, 0, first, quantile), ranking)[:n])
 
 
-def rounds(chains: dict, n: int, quantile: float) -> list[int]:
-    """``counts`` and the chains run of generate's rounds on the draw's chains."""
+def rounds(chains: dict, n: int, quantile: float, first: int = 0) -> list[int]:
+    """``counts`` and the chains run of generate's rounds on the draw's chains (``first``: the
+    checkpoint's ``sampler.checked_chains``, the least its first round runs)."""
     base = chains_for(n, quantile)
     available = len(chains["energy"])
     sampled, index = 0, []
-    while size := min(next_round(base, n, sampled, len(index)), available - sampled):
+    while size := min(next_round(base, n, sampled, len(index), first), available - sampled):
         index.extend(kept(chains, sampled, size, quantile))
         sampled += size
     top = ranked(chains, np.asarray(index, int), "fc_head")[:n]
@@ -255,7 +256,10 @@ def main(argv: list[str] | None = None) -> int:
             "guidance": guidance,
             "n": n,
             "quantile": q,
-            "objects": {name: rounds(pools[guidance, name], n, q) for name in names},
+            "objects": {
+                name: rounds(pools[guidance, name], n, q, config.sampler.checked_chains)
+                for name in names
+            },
         }
         for guidance in args.guidance
         for n in args.n
@@ -267,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint_sampler": {
             "checked_quantile": config.sampler.checked_energy_quantile,
             "select_clearance": config.sampler.select_clearance,
+            "checked_chains": config.sampler.checked_chains,
         },
         "chains_drawn": args.chains,
         "guidance": list(args.guidance),
@@ -392,9 +397,11 @@ def readme(result: dict, args) -> str:
                 "",
                 f"### Generate's rounds, n = {n}",
                 "",
-                "Rounds as `generate` sizes them (the first 4 ceil(n / q) chains, later rounds "
-                "from the pass rate), the chains taken in order from the draw, ranked by the FC "
-                "head.",
+                "Rounds as `generate` sizes them (the first 4 ceil(n / q) chains, or the "
+                "checkpoint's `sampler.checked_chains` "
+                f"({result['checkpoint_sampler'].get('checked_chains', 0)}) where more; later "
+                "rounds from the pass rate), the chains taken in order from the draw, ranked by "
+                "the FC head.",
                 "",
                 "| q | chains run (all objects) | FCE / GSR (pairs; per object FC/held/written) "
                 "| chains per object |",

@@ -3,7 +3,9 @@ the learners' tiny data set."""
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +31,21 @@ def fingertip_pose(gripper, p_WTcp, approach_W, closing_W) -> np.ndarray:
     X_WG = pose_from_axes(np.zeros(3), approach_W, closing_W)
     X_WG[:3, 3] = np.asarray(p_WTcp, float) - gripper.tcp_offset * X_WG[:3, 2]
     return X_WG
+
+
+@pytest.fixture(scope="session")
+def analysis_script():
+    """A loader of ``analysis/NAME.py`` as a module (the scripts are run as files, not imported
+    as a package): ``analysis_script("tables").main([...])``."""
+    root = Path(__file__).resolve().parents[1] / "analysis"
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(f"analysis_{name}", root / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    return load
 
 
 @pytest.fixture(scope="session")

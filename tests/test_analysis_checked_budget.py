@@ -2,24 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from learning.generation.checked import MAX_FACTOR, START_FACTOR
 
-SCRIPT = Path(__file__).resolve().parents[1] / "analysis" / "dagdiff_checked_budget.py"
-
 
 @pytest.fixture(scope="module")
-def budget():
-    spec = importlib.util.spec_from_file_location("dagdiff_checked_budget", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def budget(analysis_script):
+    return analysis_script("dagdiff_checked_budget")
 
 
 def chains(count: int, passed, seed: int = 0) -> dict:
@@ -59,3 +52,5 @@ def test_rounds_follow_generate_first_round_then_the_pass_rate_to_the_cap(budget
     one[[3, 20, 21, 22]] = True
     fc, held, written, sampled = budget.rounds(chains(1024, one), n, 1.0)
     assert written == n and math.ceil(START_FACTOR * n) < sampled <= MAX_FACTOR * n
+    # A checkpoint's sampler.checked_chains: a first round of that many, past the cap of n.
+    assert budget.rounds(everything, n, 1.0, first=200)[2:] == [n, 200]

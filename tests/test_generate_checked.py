@@ -246,6 +246,11 @@ def test_rounds_start_at_the_factor_grow_by_the_pass_rate_and_stop_at_the_cap():
     assert next_round(10, 10, 120, 5) == 40  # what is left under the 16x cap
     assert next_round(10, 10, 160, 5) == 0  # the cap
     assert next_round(10, 10, 40, 10) == 0  # done
+    # A pool for the ranking: the first round at least ``first``, the cap at least as high.
+    assert next_round(10, 10, 0, 0, first=300) == 300
+    assert next_round(10, 10, 0, 0, first=20) == 40
+    assert next_round(10, 10, 300, 5, first=300) == 0
+    assert next_round(10, 10, 150, 5, first=300) == 150
 
 
 def test_raw_flag_parses():
@@ -276,11 +281,13 @@ def test_cgdf_with_an_energy_quantile_runs_n_over_q_chains_and_keeps_the_n_lowes
 
 
 def short_dagdiff(path: Path, **sampler) -> Path:
-    """The shipped DAGDiff under a copy of its config with a short schedule and ``sampler``."""
+    """The shipped DAGDiff under a copy of its config with a short schedule, no minimum pool
+    for the checked path, and ``sampler``."""
     from learning.training.checkpoints import read_checkpoint, save_checkpoint
 
     state = read_checkpoint(shipped_checkpoint("dagdiff"))
-    state["config"]["sampler"] |= {"steps": 3, "fit_steps": 1, "refine_steps": 2} | sampler
+    short = {"steps": 3, "fit_steps": 1, "refine_steps": 2, "checked_chains": 0}
+    state["config"]["sampler"] |= short | sampler
     return save_checkpoint(path, state)
 
 
@@ -298,6 +305,12 @@ def test_dagdiff_raw_and_checked_paths_filter_at_their_own_quantiles(tmp_path):
     meta = meta_of(tmp_path / "c.h5")
     assert meta["sampled"] >= checked.START_FACTOR * 8
     assert meta["check"]["factor"] == meta["sampled"] / 8
+    # sampler.checked_chains: a first round of at least that many, whatever n.
+    pool = short_dagdiff(
+        tmp_path / "p.pt", energy_quantile=0.25, checked_quantile=0.5, checked_chains=48
+    )
+    generate_dagdiff(pool, object="bar", n=4, seed=0, out=tmp_path / "p.h5")
+    assert meta_of(tmp_path / "p.h5")["sampled"] >= 48
     assert meta["sampler"]["checked_quantile"] == 0.5
 
 

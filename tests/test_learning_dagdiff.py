@@ -669,6 +669,8 @@ def test_the_noise_parametrisation_divides_the_guided_energy_weight_by_std():
         ("energy_quantile", 0.0),
         ("checked_quantile", 1.5),
         ("raw_candidates", 0.5),
+        ("checked_chains", -1),
+        ("checked_chains", 2.5),
     ):
         with pytest.raises(ValueError, match=name):
             dataclasses.replace(config.sampler, **{name: value})

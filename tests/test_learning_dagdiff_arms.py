@@ -149,6 +149,26 @@ def test_the_energy_filter_ranks_the_demoted_after_the_others_and_keeps_as_many(
     ]
 
 
+def test_the_energy_filter_asks_a_demotion_function_only_until_enough_are_clear():
+    rng = np.random.default_rng(0)
+    energy = np.round(rng.normal(size=200), 1)  # ties broken by index, as with the array
+    asked = []
+    for rate in (0.1, 0.6, 1.0):
+        demoted = rng.random(200) < rate
+
+        def demotion(index, demoted=demoted):
+            asked.extend(index.tolist())
+            return demoted[index]
+
+        for quantile in (0.1, 0.25, 0.5):
+            asked.clear()
+            lazy = energy_filter(energy, quantile, demotion, block=16)
+            np.testing.assert_array_equal(lazy, energy_filter(energy, quantile, demoted))
+            assert len(set(asked)) == len(asked)
+            if rate == 0.1 and quantile == 0.1:
+                assert len(asked) <= 48  # the lowest energies, not all 200
+
+
 def test_the_models_sdf_calls_a_gripper_in_the_object_or_too_near_it_colliding(tiny, monkeypatch):
     # The model's SDF replaced by a 5 cm ball's at the origin: a gripper whose palm sits on the
     # ball's centre is in it, one 0.5 m away is not; two grippers in each other are, whatever

@@ -101,6 +101,11 @@ class DAGDiffSamplerConfig:
             (``learning.generation.checked``). The check itself removes every pair that
             collides, which is what a stricter raw quantile is for (each halving doubles the
             chains); the checked path needs enough survivors for its FC head to rank.
+        checked_chains: the first round of generation checked by Drake runs at least this
+            many chains, whatever n (0, released: ``START_FACTOR`` x ``ceil(n /
+            checked_quantile)`` alone): the pool its FC head ranks. The FC head does the
+            selecting among pairs that pass, and the more it has per written pair the better
+            the pairs (``analysis/dagdiff_checked_budget``).
         collision_term: the refinement's collision term per grasp (``DAGDiff.potential``):
             "hinge", w_C max(0, -logit p_free), moves only the grasps the head calls colliding;
             "logit", the released -w_C logit p_free, pushes every grasp. The default is the
@@ -132,6 +137,7 @@ class DAGDiffSamplerConfig:
     energy_quantile: float = 1.0
     raw_candidates: float = 1.0
     checked_quantile: float | None = None
+    checked_chains: int = 0
     collision_term: str = "logit"
     rotation_update: str = "left"
     fc_scale: float = 1.0
@@ -150,6 +156,10 @@ class DAGDiffSamplerConfig:
             value = getattr(self, name)
             if value is not None and not 0.0 < value <= 1.0:
                 raise ValueError(f"sampler.{name} is {value}; a quantile in (0, 1]")
+        if not (isinstance(self.checked_chains, int) and self.checked_chains >= 0):
+            raise ValueError(
+                f"sampler.checked_chains is {self.checked_chains!r}; a whole number of chains, >= 0"
+            )
         if not self.raw_candidates >= 1.0:
             raise ValueError(
                 f"sampler.raw_candidates is {self.raw_candidates}; at least 1 survivor per pair"
@@ -282,7 +292,9 @@ def _small() -> DAGDiffConfig:
     # model calls colliding (its SDF within 5 mm of a gripper, the grippers in each other)
     # ranked last; the raw path's lowest-energy eighth of twice the chains ranked by the FC
     # head (analysis/dagdiff_checked_budget, the raw table: on the gate objects FCE / GSR
-    # 46.1 / 34.4 -> 59.4 / 40.2 %, pair GCR 4.3 % both).
+    # 46.1 / 34.4 -> 59.4 / 40.2 %, pair GCR 4.3 % both); the checked path's FC head ranking
+    # the survivors of at least 1,024 chains whatever n (the same page: at n = 20 on the gate
+    # objects GSR 71.2 % from generate's rounds of 320 chains, 83.8 % from 1,024).
     return DAGDiffConfig(
         preset="small",
         data=DataConfig(num_points=1000, sdf_points_per_object=500),
@@ -299,6 +311,7 @@ def _small() -> DAGDiffConfig:
             energy_quantile=0.125,
             raw_candidates=2.0,
             checked_quantile=0.25,
+            checked_chains=1024,
             rotation_update="chart",
             select_clearance=0.005,
         ),

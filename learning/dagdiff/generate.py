@@ -175,7 +175,12 @@ def generate(
         )
         demoted = None
         if config.sampler.select_clearance is not None:
-            demoted = predicted_colliding(model, cloud, X, specs, config.sampler.select_clearance)
+
+            def demoted(index: np.ndarray) -> np.ndarray:
+                return predicted_colliding(
+                    model, cloud, X[index], specs, config.sampler.select_clearance
+                )
+
         keep = energy_filter(energy, quantile, demoted)
         return X[keep], energy[keep]
 
@@ -201,6 +206,7 @@ def generate(
             check,
             n=n,
             base=chains,
+            first=config.sampler.checked_chains,
             seed=seed,
             meta=meta,
             progress=request.progress,
@@ -315,11 +321,22 @@ def sample_chains(
 
 
 def _checked(
-    model, cloud, draw, check: DrakeCheck, *, n: int, base: int, seed: int, meta: dict, progress
+    model,
+    cloud,
+    draw,
+    check: DrakeCheck,
+    *,
+    n: int,
+    base: int,
+    first: int,
+    seed: int,
+    meta: dict,
+    progress,
 ):
     """The pairs Drake's query passes, best first, in rounds (``learning.generation.checked``).
 
-    Each round draws ``next_round`` chains (``draw(count, seed)``: sampled and energy
+    Each round draws ``next_round`` chains (the first at least ``first``; ``draw(count,
+    seed)``: sampled and energy
     filtered), centres each gripper on its contacts (``check.centred_pairs``) and keeps the
     pairs ``check.pairs`` passes, until n are kept or the cap; they are
     ranked by the FC head's logit at the final phase where it was trained (highest first), else
@@ -330,7 +347,7 @@ def _checked(
     """
     X_kept, energy_kept = [np.zeros((0, 2, 4, 4))], [np.zeros(0)]
     sampled = rounds = kept = 0
-    while size := next_round(base, n, sampled, kept):
+    while size := next_round(base, n, sampled, kept, first):
         X, energy = draw(size, round_seed(seed, rounds))
         X = check.centred_pairs(X)
         ok = check.pairs(X)

@@ -193,21 +193,39 @@ def langevin(
 
 
 def energy_filter(
-    energy: np.ndarray, quantile: float, demoted: np.ndarray | None = None
+    energy: np.ndarray,
+    quantile: float,
+    demoted: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
+    *,
+    block: int = 128,
 ) -> np.ndarray:
     """(M,) bool: energies at or below the ``quantile`` of ``energy`` (1.0 keeps all).
 
     ``demoted``: (M,) bool, samples ranked after every other whatever their energy (the pairs
     DAGDiff's model calls colliding): as many are kept, the lowest-energy first of the others,
-    then of the demoted (a quantile of 1.0 keeps all, demoted too).
+    then of the demoted (a quantile of 1.0 keeps all, demoted too). Or a function of sample
+    indices giving their (len,) bool: asked ``block`` samples at a time in energy order, only
+    until enough undemoted ones are found (the same samples kept as with the whole array; the
+    learnt SDF behind DAGDiff's demotion costs about a tenth of the sampling).
     """
     energy = np.asarray(energy)
     if quantile >= 1.0 or len(energy) == 0:
         return np.ones(len(energy), bool)
-    kept = energy <= np.quantile(energy, quantile)
+    below = energy <= np.quantile(energy, quantile)
     if demoted is None:
-        return kept
-    order = np.lexsort((energy, np.asarray(demoted, bool)))
-    keep = np.zeros(len(energy), bool)
-    keep[order[: kept.sum()]] = True
+        return below
+    count, keep = int(below.sum()), np.zeros(len(energy), bool)
+    if not callable(demoted):
+        keep[np.lexsort((energy, np.asarray(demoted, bool)))[:count]] = True
+        return keep
+    order = np.argsort(energy, kind="stable")
+    clear, ranked_last = [], []
+    for start in range(0, len(order), block):
+        index = order[start : start + block]
+        is_demoted = np.asarray(demoted(index), bool)
+        clear.extend(index[~is_demoted])
+        ranked_last.extend(index[is_demoted])
+        if len(clear) >= count:
+            break
+    keep[(clear + ranked_last)[:count]] = True
     return keep

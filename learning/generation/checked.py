@@ -205,18 +205,21 @@ def tip_depths(gripper: GripperSpec, X_WG: np.ndarray, p_WC: np.ndarray) -> np.n
     return z_tip - np.einsum("nki,ni->nk", p_GC_W, X_WG[:, :3, 2])
 
 
-def next_round(base: int, n: int, sampled: int, kept: int) -> int:
+def next_round(base: int, n: int, sampled: int, kept: int, first: int = 0) -> int:
     """Samples to draw in the next round (0: n are kept, or the cap is reached).
 
     Args:
         base: samples the raw path draws for the request (the factors' unit).
         n: outputs wanted. sampled: samples drawn so far. kept: outputs they give.
+        first: the first round draws at least this many (and the cap is at least this): a
+            pool for a ranking to choose from, whatever n (DAGDiff's
+            ``sampler.checked_chains``).
     """
-    left = math.floor(MAX_FACTOR * base) - sampled
+    left = max(math.floor(MAX_FACTOR * base), first) - sampled
     if kept >= n or left <= 0:
         return 0
     if sampled == 0:
-        size = math.ceil(START_FACTOR * base)
+        size = max(math.ceil(START_FACTOR * base), first)
     elif kept == 0:
         size = sampled  # nothing passed yet: double
     else:
