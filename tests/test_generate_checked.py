@@ -54,9 +54,21 @@ def mid_plane_offsets(contacts: dg.Contacts, X_WG: np.ndarray, arm: int) -> np.n
     return np.einsum("ni,ni->n", p_WM - X_WG[:, arm, :3, 3], X_WG[:, arm, :3, 0])
 
 
+def dagdiff_copy(path: Path, **sampler) -> Path:
+    """The shipped DAGDiff under a copy of its config with ``sampler``'s fields."""
+    from learning.training.checkpoints import read_checkpoint, save_checkpoint
+
+    state = read_checkpoint(shipped_checkpoint("dagdiff"))
+    state["config"]["sampler"] |= sampler
+    return save_checkpoint(path, state)
+
+
 def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
     out = tmp_path / "d.h5"
-    result = generate_dagdiff(None, object="bar", n=6, seed=1, out=out)
+    # The shipped sampler without its 1,024-chain pool (sampler.checked_chains): seconds, not
+    # minutes, of chains.
+    ckpt = dagdiff_copy(tmp_path / "s.pt", checked_chains=0)
+    result = generate_dagdiff(ckpt, object="bar", n=6, seed=1, out=out)
     assert result.checked and result.shortfall is None and len(result.pairs) == 6
     evaluation = evaluate_file(out, metrics=("fce", "gcr"))
     assert evaluation.rates["gcr"].count == 0 and evaluation.rates["gcr"].total == 6
@@ -84,7 +96,7 @@ def test_checked_dagdiff_pairs_pass_the_evaluators_own_query(tmp_path):
         assert np.all(np.diff(result.energy) >= 0)
 
 
-def test_checked_dagdiff_pairs_are_ranked_by_a_trained_fc_head(monkeypatch):
+def test_checked_dagdiff_pairs_are_ranked_by_a_trained_fc_head(monkeypatch, tmp_path):
     # The shipped FC head predates today's head (loaded as untrained): mark the fresh head
     # trained, sample without its guidance, and the kept pairs come highest logit first.
     import learning.dagdiff.generate as dagdiff_generate
@@ -99,7 +111,8 @@ def test_checked_dagdiff_pairs_are_ranked_by_a_trained_fc_head(monkeypatch):
 
     load_generator = dagdiff_generate.load_generator
     monkeypatch.setattr(dagdiff_generate, "load_generator", with_fc_head)
-    result = generate_dagdiff(None, object="bar", n=6, seed=1, fc_guidance=False)
+    ckpt = dagdiff_copy(tmp_path / "s.pt", checked_chains=0)
+    result = generate_dagdiff(ckpt, object="bar", n=6, seed=1, fc_guidance=False)
     assert result.check["ranked_by"] == "fc_head" and len(result.pairs) == 6
     model = loaded["model"]
     with torch.no_grad():
@@ -283,12 +296,8 @@ def test_cgdf_with_an_energy_quantile_runs_n_over_q_chains_and_keeps_the_n_lowes
 def short_dagdiff(path: Path, **sampler) -> Path:
     """The shipped DAGDiff under a copy of its config with a short schedule, no minimum pool
     for the checked path, and ``sampler``."""
-    from learning.training.checkpoints import read_checkpoint, save_checkpoint
-
-    state = read_checkpoint(shipped_checkpoint("dagdiff"))
     short = {"steps": 3, "fit_steps": 1, "refine_steps": 2, "checked_chains": 0}
-    state["config"]["sampler"] |= short | sampler
-    return save_checkpoint(path, state)
+    return dagdiff_copy(path, **short | sampler)
 
 
 def test_dagdiff_raw_and_checked_paths_filter_at_their_own_quantiles(tmp_path):
