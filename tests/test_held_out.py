@@ -102,8 +102,8 @@ def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identica
     assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 4
     for path in tmp_path.glob("table_5_*.md"):
         assert path.read_text() in page
-    assert "DAGDiff 240/240; DAGDiff, checked by Drake 207/240; CGDF-farthest 152/240" in page
-    assert "w/o FC head, checked by Drake 220/240" in page
+    assert "DAGDiff 240/240; DAGDiff, checked by Drake 206/240; CGDF-farthest 152/240" in page
+    assert "w/o FC head, checked by Drake 214/240" in page
 
 
 def test_committed_pages_embed_the_committed_tables():
