@@ -175,10 +175,12 @@ def generate(
         )
         demoted = None
         if config.sampler.select_clearance is not None:
+            # Asked a block at a time (``energy_filter``): the cloud encoded once for them all.
+            context = encoded(model, cloud)
 
             def demoted(index: np.ndarray) -> np.ndarray:
                 return predicted_colliding(
-                    model, cloud, X[index], specs, config.sampler.select_clearance
+                    model, cloud, X[index], specs, config.sampler.select_clearance, context=context
                 )
 
         keep = energy_filter(energy, quantile, demoted)
@@ -371,15 +373,22 @@ def ranked(model, cloud: np.ndarray, X_WG: np.ndarray, energy: np.ndarray):
     return np.argsort(score, kind="stable"), ranked_by
 
 
+def encoded(model, cloud: np.ndarray):
+    """``model.encode`` of a (P, 3) cloud in W, m, in the model's dtype and device, no grad."""
+    parameter = next(model.parameters())
+    with torch.no_grad():
+        return model.encode(
+            torch.as_tensor(np.asarray(cloud), dtype=parameter.dtype, device=parameter.device)[None]
+        )
+
+
 def fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
     """(K,) the FC head's logits of pairs X_WG (K, 2, 4, 4) at the final phase (clean pairs)."""
     if len(X_WG) == 0:
         return np.zeros(0)
     parameter = next(model.parameters())
+    context = encoded(model, cloud)
     with torch.no_grad():
-        context = model.encode(
-            torch.as_tensor(cloud, dtype=parameter.dtype, device=parameter.device)[None]
-        )
         X = torch.as_tensor(X_WG, dtype=parameter.dtype, device=parameter.device)[None]
         t = torch.full((1, len(X_WG)), FINAL_PHASE, dtype=parameter.dtype, device=parameter.device)
         return model.fc_logit(context, X, t)[0].cpu().double().numpy()

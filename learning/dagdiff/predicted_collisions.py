@@ -37,13 +37,17 @@ def box_surface_points(gripper, spacing: float = POINT_SPACING) -> np.ndarray:
     return np.concatenate(points)
 
 
-def predicted_clearance(model, cloud: np.ndarray, X_WG: np.ndarray, grippers) -> np.ndarray:
+def predicted_clearance(
+    model, cloud: np.ndarray, X_WG: np.ndarray, grippers, *, context=None
+) -> np.ndarray:
     """(N, 2) the least signed distance (m, negative inside) the model's SDF predicts over
     ``box_surface_points`` of each gripper of (N, 2, 4, 4) pairs.
 
     Args:
         model: a ``DAGDiff`` in eval mode. cloud: (P, 3) the cloud it samples on, in W, m.
         X_WG: pairs in W, m. grippers: (left, right) ``GripperSpec``.
+        context: ``model.encode`` of the cloud, where the caller asks for several batches of
+            pairs on it (None: encoded here).
     """
     X_WG = np.asarray(X_WG, dtype=float)
     if len(X_WG) == 0:
@@ -53,7 +57,8 @@ def predicted_clearance(model, cloud: np.ndarray, X_WG: np.ndarray, grippers) ->
     points = [torch.as_tensor(box_surface_points(g), **like) for g in grippers]
     least = []
     with torch.no_grad():
-        context = model.encode(torch.as_tensor(np.asarray(cloud), **like)[None])
+        if context is None:
+            context = model.encode(torch.as_tensor(np.asarray(cloud), **like)[None])
         for start in range(0, len(X_WG), PAIRS_PER_PASS):
             X = torch.as_tensor(X_WG[start : start + PAIRS_PER_PASS], **like)
             arms = []
@@ -67,14 +72,14 @@ def predicted_clearance(model, cloud: np.ndarray, X_WG: np.ndarray, grippers) ->
 
 
 def predicted_colliding(
-    model, cloud: np.ndarray, X_WG: np.ndarray, grippers, clearance: float = 0.0
+    model, cloud: np.ndarray, X_WG: np.ndarray, grippers, clearance: float = 0.0, *, context=None
 ) -> np.ndarray:
     """(N,) whether the model's SDF puts either gripper of (N, 2, 4, 4) pairs into the object
     or within ``clearance`` (m) of it (``predicted_clearance``), or the two grippers' boxes
-    intersect (``ArmSeparation``)."""
+    intersect (``ArmSeparation``). ``context``: as ``predicted_clearance``'s."""
     X_WG = np.asarray(X_WG, dtype=float)
     if len(X_WG) == 0:
         return np.zeros(0, bool)
     arms_overlap = ArmSeparation(grippers).colliding(torch.as_tensor(X_WG)).numpy()
-    near = predicted_clearance(model, cloud, X_WG, grippers).min(1) < clearance
+    near = predicted_clearance(model, cloud, X_WG, grippers, context=context).min(1) < clearance
     return near | arms_overlap
