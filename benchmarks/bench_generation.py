@@ -22,7 +22,13 @@ CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` (or ``--ckpt
 ``--objects`` library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint,
 cloud, scene, sampling, check, ranking; no file), checked and ``raw`` interleaved in one run:
 here the weights set the time, through the share of pairs that pass. The check's own seconds
-(every ``DrakeCheck.centred_pairs`` and ``DrakeCheck.pairs`` call) are timed apart.
+(every ``DrakeCheck.centred_pairs`` and ``DrakeCheck.pairs`` call) are timed apart. Beside the
+checkpoint as it is, in the same run: its sampler at ``sampler.precision`` "float32" and
+"bfloat16" (copies of the checkpoint that differ in that field only), and the reference, the
+path before 2026-12-25: float32, the tri-planes sampled by the training mode's
+twice-differentiable ``bilinear_sample`` instead of eval mode's ``grid_sample``, and the
+demotion reading every surface point of every pair (``whole_grid``) instead of a coarse pass
+first.
 
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
        [--device cpu|cuda|auto] [--threads N] [--repeats 3] [--json OUT]
@@ -36,6 +42,7 @@ import argparse
 import contextlib
 import json
 import time
+from pathlib import Path
 from unittest import mock
 
 import numpy as np
@@ -129,9 +136,45 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
     }
 
 
+CHECKED_VARIANTS = ("checked", "checked_float32", "checked_bfloat16", "checked_reference")
+"""The checked runs of ``bench_checked``: the checkpoint as it is, at each sampler precision,
+and the reference (float32, the hand-written tri-plane lookup, the whole-grid demotion)."""
+
+
+def checkpoint_variants(ckpt, folder) -> dict:
+    """The checkpoint (None: the shipped) and copies of it in ``folder`` at each
+    ``sampler.precision``, keyed as ``CHECKED_VARIANTS``."""
+    from learning.registry import shipped_checkpoint
+    from learning.training.checkpoints import read_checkpoint, save_checkpoint
+
+    source = ckpt or shipped_checkpoint("dagdiff")
+    paths = {"checked": source}
+    for precision in ("float32", "bfloat16"):
+        state = read_checkpoint(source)
+        state["config"]["sampler"]["precision"] = precision
+        paths[f"checked_{precision}"] = save_checkpoint(Path(folder) / f"{precision}.pt", state)
+    paths["checked_reference"] = paths["checked_float32"]
+    return paths
+
+
+def whole_grid(model, cloud, X_WG, grippers, clearance, *, context=None):
+    """``predicted_colliding`` as it was before 2026-12-25: every surface point of every pair."""
+    import torch
+
+    from learning.dagdiff.arm_separation import ArmSeparation
+    from learning.dagdiff.predicted_collisions import predicted_clearance
+
+    near = predicted_clearance(model, cloud, X_WG, grippers, context=context).min(1) < clearance
+    return near | ArmSeparation(grippers).colliding(torch.as_tensor(np.asarray(X_WG))).numpy()
+
+
 def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> dict:
-    """Median seconds of ``pairs`` checked and raw DAGDiff pairs on one object (``ckpt``:
-    the checkpoint, None the shipped one)."""
+    """Median seconds of ``pairs`` checked DAGDiff pairs on one object in each of
+    ``CHECKED_VARIANTS``, and raw ones (``ckpt``: the checkpoint, None the shipped one)."""
+    import tempfile
+
+    import learning.dagdiff.generate as dagdiff_generate
+    import learning.networks.encoders as encoders
     from learning.dagdiff.generate import generate
     from learning.generation.checked import DrakeCheck
 
@@ -148,18 +191,35 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
 
         return timed_query
 
-    times: dict[str, list[float]] = {"raw": [], "checked": []}
+    methods = ("raw", *CHECKED_VARIANTS)
+    times: dict[str, list[float]] = {method: [] for method in methods}
+    check_seconds_of: dict[str, list[float]] = {method: [] for method in methods}
     for name, query in queries.items():
         setattr(DrakeCheck, name, timed(query))
     try:
-        for _ in range(repeats):
-            for method in ("raw", "checked"):
-                check_seconds.append(0.0)
-                started = time.perf_counter()
-                result = generate(ckpt, object=object_name, n=pairs, raw=method == "raw")
-                times[method].append(time.perf_counter() - started)
-                if method == "checked":
-                    checked = result
+        with tempfile.TemporaryDirectory() as folder:
+            paths = checkpoint_variants(ckpt, folder) | {"raw": ckpt}
+            for _ in range(repeats):
+                for method in methods:
+                    reference = contextlib.ExitStack()
+                    if method == "checked_reference":
+                        # The lookup that training differentiates twice; every point read.
+                        reference.enter_context(
+                            mock.patch.object(encoders, "grid_lookup", encoders.bilinear_sample)
+                        )
+                        reference.enter_context(
+                            mock.patch.object(dagdiff_generate, "predicted_colliding", whole_grid)
+                        )
+                    check_seconds.append(0.0)
+                    started = time.perf_counter()
+                    with reference:
+                        result = generate(
+                            paths[method], object=object_name, n=pairs, raw=method == "raw"
+                        )
+                    times[method].append(time.perf_counter() - started)
+                    check_seconds_of[method].append(check_seconds[-1])
+                    if method == "checked":
+                        checked = result
     finally:
         for name, query in queries.items():
             setattr(DrakeCheck, name, query)
@@ -169,16 +229,21 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
         "checkpoint": str(ckpt) if ckpt else "shipped",
         "pairs_asked": pairs,
         "raw_seconds": float(np.median(times["raw"])),
-        "checked_seconds": float(np.median(times["checked"])),
-        "check_query_seconds": float(np.median(check_seconds[1::2])),
+        **{f"{method}_seconds": float(np.median(times[method])) for method in CHECKED_VARIANTS},
+        **{
+            f"{method}_ratio_to_reference": float(
+                np.median(times[method]) / np.median(times["checked_reference"])
+            )
+            for method in CHECKED_VARIANTS
+        },
+        "check_query_seconds": float(np.median(check_seconds_of["checked"])),
         "checked_pairs": len(checked.pairs),
         "shortfall": checked.shortfall,
         "sampled": check["counts"]["pairs"]["sampled"],
         "passed": check["counts"]["pairs"]["passed"],
         "factor": check["factor"],
         "rounds": check["rounds"],
-        "raw_seconds_all": times["raw"],
-        "checked_seconds_all": times["checked"],
+        "seconds_all": times,
         "repeats": repeats,
     }
 
@@ -211,6 +276,11 @@ def main() -> None:
                 f"{row['passed']} passed, factor {row['factor']:.2f}, {row['rounds']} rounds); "
                 f"raw {row['pairs_asked']} pairs in {row['raw_seconds']:.2f} s"
             )
+            for method in CHECKED_VARIANTS:
+                print(
+                    f"    {method:18s} {row[f'{method}_seconds']:7.2f} s, "
+                    f"{row[f'{method}_ratio_to_reference']:.3f} x the reference"
+                )
         if args.json:
             with open(args.json, "w") as handle:
                 json.dump(rows, handle, indent=2)

@@ -292,6 +292,29 @@ def test_dagdiff_samples_in_chunks_too(tmp_path):
     assert meta["chunk"] == 2 and (meta["pairs_asked"], meta["pairs_made"]) == (3, 3)
 
 
+def test_the_sampler_precision_is_dagdiffs_and_reaches_its_sampler(tmp_path, capsys, monkeypatch):
+    import learning.dagdiff.generate as dagdiff_generate
+    from drake_grasp.commands.generate import SAMPLER_PRECISIONS
+    from learning.dagdiff.config import SAMPLER_PRECISIONS as CONFIG_PRECISIONS
+
+    assert SAMPLER_PRECISIONS == CONFIG_PRECISIONS
+    argv = ["generate", "cgdf", "--object", "bar", "--n", "2", "--precision", "bfloat16"]
+    assert main([*argv, "--out", str(tmp_path / "c.h5")]) == 2
+    assert "--precision" in one_error_line(capsys)
+    seen = []
+    sample_chains = dagdiff_generate.sample_chains
+
+    def recorded(*args, **kwargs):
+        seen.append(kwargs["config"].sampler.precision)
+        return sample_chains(*args, **kwargs)
+
+    monkeypatch.setattr(dagdiff_generate, "sample_chains", recorded)
+    out = tmp_path / "d.h5"
+    argv = ["generate", "dagdiff", "--object", "bar", "--n", "2", "--raw", "--chunk", "8"]
+    assert main([*argv, "--precision", "bfloat16", "--no-progress", "--out", str(out)]) == 0
+    assert set(seen) == {"bfloat16"} and meta_of(out)["sampler"]["precision"] == "bfloat16"
+
+
 # Item 5: the mesh's hash and scale are stored; evaluate refuses another mesh.
 
 

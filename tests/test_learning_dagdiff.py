@@ -7,6 +7,7 @@ properties hold for any weights).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 from pathlib import Path
@@ -156,6 +157,43 @@ def test_one_fc_guided_step_raises_the_fc_probability(model_and_context):
     before = torch.sigmoid(model.fc_logit(context, X[None], t))
     after = torch.sigmoid(model.fc_logit(context, moved[None], t))
     assert (after > before).all()
+
+
+def test_the_bfloat16_sampler_keeps_its_geometry_float32_and_its_gradient_close(
+    model_and_context, monkeypatch
+):
+    model, _, config, _ = model_and_context
+    model = copy.deepcopy(model).float()
+    cloud = np.random.default_rng(1).uniform(-0.05, 0.05, (config.data.num_points, 3))
+    with torch.no_grad():
+        context = model.encode(torch.as_tensor(cloud, dtype=torch.float32)[None])
+    X = torch.as_tensor(random_pairs(32, 3), dtype=torch.float32)
+    schedule = guidance_schedule(config.sampler, config.diffusion)
+    # An annealing step above FC_MAX_T: the energy's descriptor and the FC head's both.
+    step = next(s for s in schedule if s.stage == "anneal" and s.phase > 10 * FC_MAX_T)
+    assert step.fc_weight > 0
+    points = {}
+    point_outputs = type(model).point_outputs
+
+    def recorded(self, context, p, t):
+        points.setdefault(precision, []).append(p.detach().clone())
+        return point_outputs(self, context, p, t)
+
+    monkeypatch.setattr(type(model), "point_outputs", recorded)
+    k = config.diffusion.translation_scale
+    gradients = {}
+    for precision in ("float32", "bfloat16"):
+        gradients[precision] = guided_gradient(model, context, X, step, k, precision=precision)
+    # The query points are computed in float32 under the autocast, exactly as without it.
+    for ours, reference in zip(points["bfloat16"], points["float32"], strict=True):
+        assert ours.dtype == torch.float32
+        torch.testing.assert_close(ours, reference, rtol=0, atol=0)
+    assert gradients["bfloat16"].dtype == torch.float32
+    relative = (gradients["bfloat16"] - gradients["float32"]).norm() / gradients["float32"].norm()
+    # bfloat16 keeps 8 bits of mantissa: the networks' products differ, by a few per cent.
+    assert 1e-4 < relative < 0.05
+    with pytest.raises(ValueError, match="sampler.precision"):
+        dataclasses.replace(config.sampler, precision="float16")
 
 
 def test_collision_term_is_off_before_refinement_and_on_in_it(model_and_context):

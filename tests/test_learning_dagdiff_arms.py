@@ -16,7 +16,12 @@ from learning.dagdiff.arm_separation import SEPARATION_MARGIN, ArmSeparation, bo
 from learning.dagdiff.config import preset_config
 from learning.dagdiff.generate import generate as generate_pairs
 from learning.dagdiff.model import build_dagdiff
-from learning.dagdiff.predicted_collisions import box_surface_points, predicted_colliding
+from learning.dagdiff.predicted_collisions import (
+    COARSE_STRIDE,
+    box_surface_points,
+    predicted_clearance,
+    predicted_colliding,
+)
 from learning.dagdiff.sampler import guidance_schedule, guided_gradient, sample_pairs
 from learning.diffusion.langevin import energy_filter, run_langevin
 from learning.generation.objects import shipped_checkpoint
@@ -195,6 +200,37 @@ def test_the_models_sdf_calls_a_gripper_in_the_object_or_too_near_it_colliding(t
     np.testing.assert_array_equal(
         predicted_colliding(model, cloud, pairs, grippers, clearance=0.005),
         [True, False, True, True],
+    )
+
+
+def test_the_demotion_reads_the_whole_grid_where_its_coarse_pass_finds_no_contact(
+    tiny, monkeypatch
+):
+    # A 1 mm ball at one surface point that the coarse pass skips: only the whole grid finds it.
+    model, _, _, grippers, cloud = tiny
+    points = box_surface_points(grippers[0])
+    skipped = points[COARSE_STRIDE // 2]
+    monkeypatch.setattr(
+        model, "sdf", lambda context, p: (p - torch.as_tensor(skipped)).norm(dim=-1) - 0.001
+    )
+    away = pose(np.eye(3), [0, 0.5, 0])
+    pairs = torch.stack([torch.stack([pose(np.eye(3), [0, 0, 0]), away])]).numpy()
+    assert predicted_clearance(model, cloud, pairs, grippers, stride=COARSE_STRIDE)[0, 0] > 0.001
+    assert predicted_colliding(model, cloud, pairs, grippers).tolist() == [True]
+
+
+def test_the_demotion_is_the_whole_grids_answer_on_the_models_own_sdf(tiny):
+    # Random pairs about the cloud, the clearance at the median of their least SDF: half near.
+    model, _, _, grippers, cloud = tiny
+    rng = np.random.default_rng(3)
+    pairs = np.tile(np.eye(4), (40, 2, 1, 1))
+    pairs[..., :3, :3] = Rotation.random(80, random_state=rng).as_matrix().reshape(40, 2, 3, 3)
+    pairs[..., :3, 3] = rng.normal(0, 0.05, (40, 2, 3))
+    least = predicted_clearance(model, cloud, pairs, grippers).min(1)
+    clearance = float(np.median(least))
+    overlap = ArmSeparation(grippers).colliding(torch.as_tensor(pairs)).numpy()
+    np.testing.assert_array_equal(
+        predicted_colliding(model, cloud, pairs, grippers, clearance), (least < clearance) | overlap
     )
 
 

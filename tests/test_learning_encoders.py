@@ -16,6 +16,7 @@ from learning.cgdf.model import CGDF, QUERY_BOX_MARGIN, gripper_query_points
 from learning.networks.encoders import (
     VNPointNet,
     bilinear_sample,
+    grid_lookup,
     knn_cross_features,
     vn_max_pool_cells,
 )
@@ -91,6 +92,46 @@ def test_bilinear_sampler_is_twice_differentiable():
     uv.requires_grad_(True)
     assert torch.autograd.gradcheck(bilinear_sample, (planes, uv))
     assert torch.autograd.gradgradcheck(bilinear_sample, (planes, uv))
+
+
+def test_grid_lookup_has_the_bilinear_samplers_values_and_first_derivatives():
+    planes, uv = _planes_and_points()
+    planes.requires_grad_(True)
+    uv.requires_grad_(True)
+    weights = torch.randn(2, 3, 11, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    derivatives = []
+    for lookup in (bilinear_sample, grid_lookup):
+        value = lookup(planes, uv)
+        derivatives.append((value, *torch.autograd.grad((weights * value).sum(), (planes, uv))))
+    for ours, reference in zip(derivatives[0], derivatives[1], strict=True):
+        np.testing.assert_allclose(ours.detach(), reference.detach(), atol=1e-12)
+    # Beyond the border both are flat in uv (the clamped coordinate), inside they are not.
+    outside = (uv.detach() < 0) | (uv.detach() > 1)
+    assert outside.any() and (~outside).any()
+    assert torch.all(derivatives[1][2][outside] == 0)
+    assert derivatives[1][2][~outside].abs().min() > 0
+
+
+def test_a_tri_plane_models_energy_gradient_is_the_same_in_eval_and_training_mode(gripper):
+    # Eval mode samples the planes with grid_sample (a Langevin step's one derivative); training
+    # mode with the twice-differentiable sampler. Dropout 0: the two modes then compute the same.
+    config = dataclasses.replace(preset_config("tiny").model, dropout=0.0)
+    torch.manual_seed(0)
+    model = CGDF(config, gripper_query_points(gripper, config.query_points)).double()
+    context = model.encode(_cloud(128))
+    X = torch.eye(4, dtype=torch.float64).repeat(2, 5, 1, 1)
+    X[..., :3, :3] = torch.tensor(Rotation.random(10, random_state=1).as_matrix()).view(2, 5, 3, 3)
+    X[..., :3, 3] = 0.1 * torch.randn(2, 5, 3, dtype=torch.float64)
+    t = torch.full((2, 5), 0.3, dtype=torch.float64)
+    gradients = []
+    for training in (True, False):
+        model.train(training)
+        pose = X.clone().requires_grad_(True)
+        energy = model.energy(context, pose, t)
+        gradients.append((energy, *torch.autograd.grad(energy.sum(), pose)))
+    for train_value, eval_value in zip(*gradients, strict=True):
+        np.testing.assert_allclose(eval_value.detach(), train_value.detach(), atol=1e-10)
+    assert gradients[1][1].abs().max() > 1e-6
 
 
 @pytest.fixture(scope="module")

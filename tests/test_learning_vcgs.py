@@ -36,7 +36,9 @@ from learning.vcgs.sampler import sample_vcgs
 from learning.vcgs.spec import VCGSDataset, draw_step
 
 torch.set_num_threads(1)
-STEPS = 600
+# 600 steps left the posterior fit's error at 0.41-0.74x its start over training seeds 0-3, a
+# margin that rounding moves; 1,800 at 0.23-0.26x (2026-12-25).
+STEPS = 1800
 HELD_OUT_SEED = 100
 
 
@@ -251,7 +253,7 @@ def test_the_posterior_fit_gives_back_training_grasps_better_once_trained(data, 
     for fit in before + after:
         assert fit.grasps == 16 and 0 <= fit.reconstructed_clear <= fit.grasps
         assert len(fit.kl_per_dimension) == latent and min(fit.kl_per_dimension) >= 0
-    # 600 steps on the bar: the decodes land nearer their own grasps (m) than at the start.
+    # STEPS on the bar: the decodes land nearer their own grasps (m) than at the start.
     error = [np.mean([f.median_translation_error for f in fits]) for fits in (before, after)]
     assert error[1] < 0.7 * error[0]
     assert [f.object for f in after] == [o.name for o in objects]

@@ -41,6 +41,10 @@ from drake_grasp.commands.common import (
     positive_int,
 )
 
+# ``learning.dagdiff.config.SAMPLER_PRECISIONS``, spelled out: torch is imported only when the
+# command runs (tests/test_cli_generate_checks.py holds the two equal).
+SAMPLER_PRECISIONS = ("float32", "bfloat16")
+
 
 def register(subparsers) -> None:
     # The registry's names only: no spec, model or torch is imported before the command runs.
@@ -93,6 +97,13 @@ def register(subparsers) -> None:
         "--no-collision-guidance",
         action="store_true",
         help="dagdiff: sample without collision refinement (the ablation)",
+    )
+    generate.add_argument(
+        "--precision",
+        choices=SAMPLER_PRECISIONS,
+        help="dagdiff: the arithmetic of the sampler's networks (default: the checkpoint's, "
+        "float32 in the shipped file); bfloat16 about halves the sampling time on a CPU with "
+        "AVX-512 BF16, the poses and the selection staying float32 (benchmarks/RESULTS.md)",
     )
     add_torch_options(generate)
     generate.add_argument(
@@ -179,9 +190,12 @@ def _learner_options(args: argparse.Namespace, spec) -> dict:
         return {
             "fc_guidance": False if args.no_fc_guidance else None,
             "collision_guidance": False if args.no_collision_guidance else None,
+            "precision": args.precision,
         }
-    if args.no_fc_guidance or args.no_collision_guidance:
-        raise ValueError("--no-fc-guidance and --no-collision-guidance are a dual-arm learner's")
+    if args.no_fc_guidance or args.no_collision_guidance or args.precision:
+        raise ValueError(
+            "--no-fc-guidance, --no-collision-guidance and --precision are a dual-arm learner's"
+        )
     options = {"target_region": args.target_region, "pairs": args.pairs}
     if "region_mode" in inspect.signature(spec.generate).parameters:
         options["region_mode"] = args.region_mode

@@ -77,6 +77,10 @@ class DAGDiffModelConfig(ModelConfig):
             )
 
 
+SAMPLER_PRECISIONS = ("float32", "bfloat16")
+"""The sampler's network arithmetic (``DAGDiffSamplerConfig.precision``)."""
+
+
 @dataclass
 class DAGDiffSamplerConfig:
     """The guided annealed Langevin sampler (``learning.dagdiff.sampler``).
@@ -124,6 +128,15 @@ class DAGDiffSamplerConfig:
         fc_scale: w_FC = fc_scale phase^2 during annealing (released 1). The released head
             output a constant, so its weight was never exercised; a trained head's gradient
             is that of a classifier of clean pairs at every phase (``FC_MAX_T``).
+        precision: the arithmetic of the networks in each Langevin step's gradient
+            (``SAMPLER_PRECISIONS``): "float32" (released), or "bfloat16", their matrix
+            products under ``torch.autocast`` while the poses, the query points and the pair
+            features stay float32 (``learning.dagdiff.sampler.guided_gradient``). The final
+            energies, the demotion and the FC head's ranking are float32 either way (the
+            demotion's SDF under bfloat16 moved by a median 0.2-1.0 mm and flipped 35 of 512
+            decisions at 5 mm on the bar). The preset and the shipped file keep float32, in
+            which their tables were measured; ``drake-grasp generate dagdiff --precision``
+            chooses per run.
     """
 
     steps: int = 200
@@ -143,9 +156,16 @@ class DAGDiffSamplerConfig:
     fc_scale: float = 1.0
     separation_step: float = 0.0
     select_clearance: float | None = None
+    precision: str = "float32"
 
     def __post_init__(self) -> None:
         from learning.diffusion.langevin import ROTATION_UPDATES
+
+        if self.precision not in SAMPLER_PRECISIONS:
+            raise ValueError(
+                f"sampler.precision is {self.precision!r}; choose from "
+                f"{', '.join(SAMPLER_PRECISIONS)}"
+            )
 
         if self.rotation_update not in ROTATION_UPDATES:
             raise ValueError(

@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 import drake_grasp
-from learning.dagdiff.predicted_collisions import predicted_colliding
+from learning.dagdiff.predicted_collisions import encoded_cloud, predicted_colliding
 from learning.dagdiff.sampler import sample_pairs
 from learning.diffusion.langevin import energy_filter
 from learning.diffusion.schedule import FINAL_PHASE
@@ -98,6 +98,7 @@ def generate(
     *,
     fc_guidance: bool | None = None,
     collision_guidance: bool | None = None,
+    precision: str | None = None,
     **request,
 ) -> PairGenerationResult:
     """Generates n dual-arm pairs on one object with a DAGDiff checkpoint.
@@ -107,6 +108,9 @@ def generate(
             None: the shipped ``small`` one (learning/checkpoints/README.md).
         fc_guidance, collision_guidance: use the FC / collision head (None: where the
             checkpoint trained it and its config enables it; False: the ablations).
+        precision: the sampler's network arithmetic, ``DAGDiffSamplerConfig.precision``
+            (None: the checkpoint's); recorded in ``meta/config`` with the other sampler
+            fields.
         request: the fields of ``learning.generation.objects.GenerationRequest``, as keywords:
             n, out, object (object_seed) | mesh (scale) | points, seed, device, grippers, chunk,
             progress, overwrite, raw.
@@ -140,6 +144,8 @@ def generate(
         request.grippers,
     )
     ckpt, model, config, state, source = load_generator(ckpt, "dagdiff", request)
+    if precision is not None:
+        config = replace(config, sampler=replace(config.sampler, precision=precision))
     names = tuple(state["grippers"]) if grippers is None else tuple(grippers)
     if len(names) != 2:
         raise ValueError(f"--gripper takes (left, right) names, got {list(names)}")
@@ -176,7 +182,7 @@ def generate(
         demoted = None
         if config.sampler.select_clearance is not None:
             # Asked a block at a time (``energy_filter``): the cloud encoded once for them all.
-            context = encoded(model, cloud)
+            context = encoded_cloud(model, cloud)
 
             def demoted(index: np.ndarray) -> np.ndarray:
                 return predicted_colliding(
@@ -373,21 +379,12 @@ def ranked(model, cloud: np.ndarray, X_WG: np.ndarray, energy: np.ndarray):
     return np.argsort(score, kind="stable"), ranked_by
 
 
-def encoded(model, cloud: np.ndarray):
-    """``model.encode`` of a (P, 3) cloud in W, m, in the model's dtype and device, no grad."""
-    parameter = next(model.parameters())
-    with torch.no_grad():
-        return model.encode(
-            torch.as_tensor(np.asarray(cloud), dtype=parameter.dtype, device=parameter.device)[None]
-        )
-
-
 def fc_logits(model, cloud: np.ndarray, X_WG: np.ndarray) -> np.ndarray:
     """(K,) the FC head's logits of pairs X_WG (K, 2, 4, 4) at the final phase (clean pairs)."""
     if len(X_WG) == 0:
         return np.zeros(0)
     parameter = next(model.parameters())
-    context = encoded(model, cloud)
+    context = encoded_cloud(model, cloud)
     with torch.no_grad():
         X = torch.as_tensor(X_WG, dtype=parameter.dtype, device=parameter.device)[None]
         t = torch.full((1, len(X_WG)), FINAL_PHASE, dtype=parameter.dtype, device=parameter.device)

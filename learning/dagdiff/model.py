@@ -296,7 +296,9 @@ class DAGDiff(CGDF):
             if arm.ndim
             else self.query_points_arms[arm]
         )
-        p_WQ = (X_WG[..., None, :3, :3] @ q[..., None])[..., 0] + X_WG[..., None, :3, 3]
+        # Float32 whatever the caller's autocast: a bfloat16 point is ~1 mm off at 0.3 m.
+        with torch.autocast(X_WG.device.type, enabled=False):
+            p_WQ = (X_WG[..., None, :3, :3] @ q[..., None])[..., 0] + X_WG[..., None, :3, 3]
         p_WQ = p_WQ.reshape(B, G * Q, 3)
         t_Q = t[..., None].expand(B, G, Q).reshape(B, -1)
         return self.point_outputs(context, p_WQ, t_Q).reshape(B, G, -1)
@@ -375,7 +377,7 @@ class DAGDiff(CGDF):
         above it the FC head reads its own at ``FC_MAX_T``.
         """
         descriptor = self.pair_descriptor(context, X_WG, t)
-        value = torch.zeros(descriptor.shape[:2], dtype=descriptor.dtype, device=descriptor.device)
+        value = torch.zeros(descriptor.shape[:2], dtype=X_WG.dtype, device=descriptor.device)
         if energy_weight:
             value = value + energy_weight * self.pair_energy(descriptor)
         if fc_weight:
@@ -383,7 +385,8 @@ class DAGDiff(CGDF):
             fc_descriptor = (
                 descriptor if torch.equal(fc_t, t) else self.pair_descriptor(context, X_WG, fc_t)
             )
-            features = pair_features(context, X_WG, self.grasp_centre_G)
+            with torch.autocast(X_WG.device.type, enabled=False):
+                features = pair_features(context, X_WG, self.grasp_centre_G)
             value = value - fc_weight * self.fc_head(fc_descriptor, features)[..., 0]
         if collision_weight:
             grasps = descriptor.unflatten(-1, (2, -1))

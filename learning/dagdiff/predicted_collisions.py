@@ -22,6 +22,9 @@ from learning.dagdiff.arm_separation import ArmSeparation
 # (6 per edge); 8 mm puts about 1,000 points on a Panda hand's three boxes.
 POINT_SPACING = 0.008
 PAIRS_PER_PASS = 64  # pairs whose points go through the feature net at once (memory)
+# ``predicted_colliding`` first reads every COARSE_STRIDE-th surface point: a pair near the object
+# at one of them is near it on the whole grid, so only the others need the whole grid.
+COARSE_STRIDE = 8
 
 
 def box_surface_points(gripper, spacing: float = POINT_SPACING) -> np.ndarray:
@@ -37,8 +40,17 @@ def box_surface_points(gripper, spacing: float = POINT_SPACING) -> np.ndarray:
     return np.concatenate(points)
 
 
+def encoded_cloud(model, cloud: np.ndarray):
+    """``model.encode`` of a (P, 3) cloud in W, m, in the model's dtype and device, no grad."""
+    parameter = next(model.parameters())
+    with torch.no_grad():
+        return model.encode(
+            torch.as_tensor(np.asarray(cloud), dtype=parameter.dtype, device=parameter.device)[None]
+        )
+
+
 def predicted_clearance(
-    model, cloud: np.ndarray, X_WG: np.ndarray, grippers, *, context=None
+    model, cloud: np.ndarray, X_WG: np.ndarray, grippers, *, context=None, stride: int = 1
 ) -> np.ndarray:
     """(N, 2) the least signed distance (m, negative inside) the model's SDF predicts over
     ``box_surface_points`` of each gripper of (N, 2, 4, 4) pairs.
@@ -48,17 +60,17 @@ def predicted_clearance(
         X_WG: pairs in W, m. grippers: (left, right) ``GripperSpec``.
         context: ``model.encode`` of the cloud, where the caller asks for several batches of
             pairs on it (None: encoded here).
+        stride: read every ``stride``-th of the surface points only (1: all of them).
     """
     X_WG = np.asarray(X_WG, dtype=float)
     if len(X_WG) == 0:
         return np.zeros((0, 2))
     parameter = next(model.parameters())
     like = dict(dtype=parameter.dtype, device=parameter.device)
-    points = [torch.as_tensor(box_surface_points(g), **like) for g in grippers]
+    points = [torch.as_tensor(box_surface_points(g)[::stride], **like) for g in grippers]
     least = []
+    context = encoded_cloud(model, cloud) if context is None else context
     with torch.no_grad():
-        if context is None:
-            context = model.encode(torch.as_tensor(np.asarray(cloud), **like)[None])
         for start in range(0, len(X_WG), PAIRS_PER_PASS):
             X = torch.as_tensor(X_WG[start : start + PAIRS_PER_PASS], **like)
             arms = []
@@ -76,10 +88,24 @@ def predicted_colliding(
 ) -> np.ndarray:
     """(N,) whether the model's SDF puts either gripper of (N, 2, 4, 4) pairs into the object
     or within ``clearance`` (m) of it (``predicted_clearance``), or the two grippers' boxes
-    intersect (``ArmSeparation``). ``context``: as ``predicted_clearance``'s."""
+    intersect (``ArmSeparation``). ``context``: as ``predicted_clearance``'s.
+
+    The same answer as reading every surface point of every pair, for less: overlapping pairs
+    are not read, and a pair already near the object at the coarse pass (every
+    ``COARSE_STRIDE``-th point) is not read again. On the fit gate's four objects (1,024 chains
+    each, two draws) the coarse pass finds 69-98 % of the pairs the SDF demotes, and the
+    demotion takes 0.37-0.55x the time of reading every point of every pair, the same pairs
+    demoted (``benchmarks/RESULTS.md``, 2026-12-25).
+    """
     X_WG = np.asarray(X_WG, dtype=float)
     if len(X_WG) == 0:
         return np.zeros(0, bool)
-    arms_overlap = ArmSeparation(grippers).colliding(torch.as_tensor(X_WG)).numpy()
-    near = predicted_clearance(model, cloud, X_WG, grippers, context=context).min(1) < clearance
-    return near | arms_overlap
+    colliding = ArmSeparation(grippers).colliding(torch.as_tensor(X_WG)).numpy()
+    context = encoded_cloud(model, cloud) if context is None else context
+    for stride in (COARSE_STRIDE, 1):
+        unread = np.flatnonzero(~colliding)
+        least = predicted_clearance(
+            model, cloud, X_WG[unread], grippers, context=context, stride=stride
+        )
+        colliding[unread[least.min(1) < clearance]] = True
+    return colliding

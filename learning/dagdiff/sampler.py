@@ -114,22 +114,33 @@ def guided_gradient(
     translation_scale: float,
     collision_term: str = "hinge",
     separation: ArmSeparation | None = None,
+    precision: str = "float32",
 ):
     """g (M, 2, 6) of (M, 2, 4, 4) pairs at one step, in the coordinates [k p, w] per arm
-    (``collision_term``: ``DAGDiffSamplerConfig``'s; ``separation``: the arms' boxes, read
-    where the step has a separation weight)."""
+    (``collision_term``, ``precision``: ``DAGDiffSamplerConfig``'s; ``separation``: the arms'
+    boxes, read where the step has a separation weight).
+
+    With ``precision`` "bfloat16" the model's potential runs under ``torch.autocast``: its
+    networks' matrix products in bfloat16, its geometry (the query points, the pair features)
+    in float32 (``DAGDiff.grasp_descriptor``), the gradient returned in X's dtype. On the
+    development CPU (AVX-512 BF16) the shipped DAGDiff's sampling takes about half the time, and
+    on the fit gate's objects its checked and raw pairs are as good as float32's
+    (``benchmarks/RESULTS.md``, 2026-12-25).
+    """
     t = torch.full((len(X),), step.phase, dtype=X.dtype, device=X.device)
+    reduced = precision == "bfloat16"
 
     def potential(pairs: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
-        value = model.potential(
-            context,
-            pairs[None],
-            times[None],
-            energy_weight=step.energy_weight,
-            fc_weight=step.fc_weight,
-            collision_weight=step.collision_weight,
-            collision_term=collision_term,
-        )[0]
+        with torch.autocast(pairs.device.type, dtype=torch.bfloat16, enabled=reduced):
+            value = model.potential(
+                context,
+                pairs[None],
+                times[None],
+                energy_weight=step.energy_weight,
+                fc_weight=step.fc_weight,
+                collision_weight=step.collision_weight,
+                collision_term=collision_term,
+            )[0].to(pairs.dtype)
         if separation is not None and step.separation_weight:
             value = value + step.separation_weight * separation.potential(pairs)
         return value
@@ -186,7 +197,14 @@ def sample_pairs(
 
     def gradient(X: torch.Tensor, step: LangevinStep) -> torch.Tensor:
         return guided_gradient(
-            model, context, X, step, k, config.sampler.collision_term, separation
+            model,
+            context,
+            X,
+            step,
+            k,
+            config.sampler.collision_term,
+            separation,
+            config.sampler.precision,
         )
 
     with frozen_parameters(model):

@@ -9,9 +9,12 @@ channel, the vector of largest norm, so it stays equivariant for rotations that 
 
 The last VN features are flattened (3 C scalars), averaged into the cells of the three planes and
 refined by one shared 2-D U-Net. A query point's feature is the sum of the three planes' bilinear
-samples. ``bilinear_sample`` is written with plain torch ops because the denoising loss
-differentiates the energy with respect to the query points and then again with respect to the
-weights, and ``torch.nn.functional.grid_sample`` has no double backward.
+samples. In training mode that sample is ``bilinear_sample``, written with plain torch ops,
+because the denoising loss differentiates the energy with respect to the query points and then
+again with respect to the weights, and ``torch.nn.functional.grid_sample`` has no double
+backward. In eval mode (sampling, ranking, evaluation: one derivative at most) it is
+``grid_sample`` itself, the same values up to float rounding at about half the cost
+(``TriPlaneEncoder.query``).
 
 All coordinates are metres, relative to the cloud mean (the model subtracts it).
 """
@@ -202,6 +205,16 @@ def bilinear_sample(planes: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
     )
 
 
+def grid_lookup(planes: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+    """``bilinear_sample``'s (B, C, Q) by ``torch.nn.functional.grid_sample``: once
+    differentiable only, in planes and uv."""
+    grid = (2 * uv - 1)[:, :, None]  # (B, Q, 1, 2): x along W, y along H
+    sampled = nn.functional.grid_sample(
+        planes, grid, mode="bilinear", padding_mode="border", align_corners=True
+    )
+    return sampled[..., 0]
+
+
 class VNPointNet(nn.Module):
     """The VN-PointNet trunk: cross features, VN ResNet blocks with optional pooling between.
 
@@ -299,9 +312,17 @@ class TriPlaneEncoder(nn.Module):
         return self.unet(stacked).view(B, 3, C, R, R)
 
     def query(self, planes: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, Q, C) features of (B, 3, C, R, R) planes at (B, Q, 3) points (m, about the mean).
+
+        Training mode samples with ``bilinear_sample`` (twice differentiable, for the denoising
+        loss); eval mode with ``grid_lookup``, which a Langevin step differentiates once, the
+        features equal to float rounding: 64 checked DAGDiff pairs in 0.80-0.86x the time end to
+        end (``benchmarks/bench_generation.py --checked``, ``benchmarks/RESULTS.md``).
+        """
+        lookup = bilinear_sample if self.training else grid_lookup
         out = 0
         for i, uv in enumerate(normalised_plane_coordinates(q, self.half_extent)):
-            out = out + bilinear_sample(planes[:, i], uv)
+            out = out + lookup(planes[:, i], uv)
         return out.transpose(1, 2)
 
 
