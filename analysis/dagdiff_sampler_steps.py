@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from analysis.dagdiff_checked_budget import draw, kept, ranked  # noqa: E402
+from drake_grasp.evaluation.cache_keys import file_digest  # noqa: E402
 from drake_grasp.evaluation.measurements import lift_pool  # noqa: E402
 from drake_grasp.evaluation.metrics import evaluate_pairs  # noqa: E402
 from drake_grasp.files import write_text_atomic  # noqa: E402
@@ -80,24 +81,29 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     variants = [tuple(float(x) for x in v.split(":")) for v in args.variants.split(",")]
     torch.set_num_threads(args.threads)
-    model, config, state = load_checkpoint(shipped_checkpoint("dagdiff"), learner="dagdiff")
+    ckpt = shipped_checkpoint("dagdiff")
+    model, config, state = load_checkpoint(ckpt, learner="dagdiff")
     names = tuple(state["grippers"])
+    # The budget page's draw names for the full schedule: its cache serves both pages.
+    digest = file_digest(ckpt)[:12]
     cache = args.cache
     cache.mkdir(parents=True, exist_ok=True)
     out_path = ROOT / "analysis" / "dagdiff_sampler_steps" / "steps.json"
     out = json.loads(out_path.read_text()) if out_path.is_file() else {}
+    objects = []
+    for obj in gate_objects(args.data):
+        source = generation_object(
+            object=obj.category,
+            object_seed=obj.object_seed,
+            num_points=config.data.num_points,
+            seed=0,
+        )
+        objects.append((obj, source, drake_check(False, source, names)[0]))
     with lift_pool(2) as pool:
         for anneal, fit, refine in variants:
             cfg, label = scaled(config, anneal, fit, refine)
-            key = "32f43617bbca" if (anneal, fit, refine) == (1, 1, 1) else f"v{label}"
-            for obj in gate_objects(args.data):
-                source = generation_object(
-                    object=obj.category,
-                    object_seed=obj.object_seed,
-                    num_points=config.data.num_points,
-                    seed=0,
-                )
-                check, _ = drake_check(False, source, names)
+            key = digest if (anneal, fit, refine) == (1, 1, 1) else f"{digest}_v{label}"
+            for obj, source, check in objects:
                 began = time.monotonic()
                 drawn = draw(key, (model, cfg, state), source, "fc", CHAINS, 0, cache)
                 seconds = time.monotonic() - began

@@ -148,9 +148,8 @@ def checkpoint_variants(ckpt, folder) -> dict:
     from learning.training.checkpoints import read_checkpoint, save_checkpoint
 
     source = ckpt or shipped_checkpoint("dagdiff")
-    paths = {"checked": source}
+    paths, state = {"checked": source}, read_checkpoint(source)
     for precision in ("float32", "bfloat16"):
-        state = read_checkpoint(source)
         state["config"]["sampler"]["precision"] = precision
         paths[f"checked_{precision}"] = save_checkpoint(Path(folder) / f"{precision}.pt", state)
     paths["checked_reference"] = paths["checked_float32"]
