@@ -89,6 +89,14 @@ def test_vcgs_keep_fraction_is_checked_when_the_config_loads(tmp_path):
     path.write_text("preset: tiny\nsampler: {keep_fraction: 0.0}\n")
     with pytest.raises(ValueError, match="sampler.keep_fraction = 0.0 must be in"):
         vcgs_config(str(path))
+    for field, value, message in (
+        ("refine_steps", -1, "sampler.refine_steps = -1; 0 or more"),
+        ("refine_translation", 0.0, "sampler.refine_translation = 0.0 must be > 0"),
+        ("refine_rotation", -0.1, "sampler.refine_rotation = -0.1 must be > 0"),
+    ):
+        path.write_text(f"preset: tiny\nsampler: {{{field}: {value}}}\n")
+        with pytest.raises(ValueError, match=message):
+            vcgs_config(str(path))
 
 
 def test_a_head_stage_keeps_its_frozen_backbone_in_eval_mode():

@@ -104,6 +104,56 @@ def test_se3dif_model_is_cgdfs_without_planes_or_unet():
     torch.testing.assert_close(z, code[:, None].expand(-1, 5, -1))
 
 
+def _rotated(cloud, X_WG, R, offset):
+    """The cloud and the poses X_WG turned by R about the origin, then moved by offset (m)."""
+    X = X_WG.clone()
+    X[..., :3, :3] = R @ X_WG[..., :3, :3]
+    X[..., :3, 3] = X_WG[..., :3, 3] @ R.T + offset
+    return cloud @ R.T + offset, X
+
+
+def test_the_code_frame_makes_the_energy_invariant_where_the_released_decoder_is_not():
+    from learning.cgdf.config import config_from_dict
+    from learning.diffusion.se3 import random_rotations
+    from learning.networks.encoders import CodeFrameEncoder
+
+    generator = torch.Generator().manual_seed(0)
+    cloud = torch.randn(1, 200, 3, generator=generator, dtype=torch.float64)
+    cloud = cloud * torch.tensor([0.2, 0.05, 0.03], dtype=torch.float64) + 0.1
+    X = torch.eye(4, dtype=torch.float64).repeat(1, 6, 1, 1)
+    X[0, :, :3, :3] = random_rotations(6, generator=generator, dtype=torch.float64)
+    X[0, :, :3, 3] = 0.1 + 0.1 * torch.randn(6, 3, generator=generator, dtype=torch.float64)
+    t = torch.full((1, 6), 0.3, dtype=torch.float64)
+    # A turn about a tilted axis (not only the training's z) and a shift.
+    R = random_rotations(1, generator=generator, dtype=torch.float64)[0]
+    cloud_turned, X_turned = _rotated(cloud, X, R, torch.tensor([0.5, 0.2, -0.1]).double())
+
+    def energies(config):
+        torch.manual_seed(0)
+        model = build_model(config, "panda_hand").double().eval()
+        scenes = ((cloud, X), (cloud_turned, X_turned))
+        return [model.energy(model.encode(c), x, t) for c, x in scenes]
+
+    frame = config_from_dict(
+        {"preset": "tiny", "model": {"code_frame": True, "query_frequencies": 4}}, learner="se3dif"
+    )
+    assert isinstance(build_model(frame, "panda_hand").encoder, CodeFrameEncoder)
+    before, after = energies(frame)
+    torch.testing.assert_close(before, after, atol=1e-10, rtol=0)
+    before, after = energies(preset_config("tiny", learner="se3dif"))
+    assert (before - after).abs().max() > 1e-3  # released: the MLP reads q in W
+    # The frame's rows are a rotation (det +1, up to the normalisation's 1e-6 m guard), turned
+    # with the cloud: R_FW' = R_FW R^T.
+    model = build_model(frame, "panda_hand").double()
+    codes = [model.encoder.encode(c - c.mean(1, keepdim=True)) for c in (cloud, cloud_turned)]
+    R_FW, R_FW_turned = (code[0, model.encoder.channels :].reshape(3, 3) for code in codes)
+    torch.testing.assert_close(R_FW @ R_FW.T, torch.eye(3, dtype=torch.float64), atol=1e-3, rtol=0)
+    assert float(torch.linalg.det(R_FW)) == pytest.approx(1.0, abs=1e-3)
+    torch.testing.assert_close(R_FW_turned, R_FW @ R.T)
+    with pytest.raises(ValueError, match="code_frame"):
+        config_from_dict({"preset": "tiny", "model": {"code_frame": True}}, learner="cgdf")
+
+
 def test_se3dif_trains_and_its_checkpoint_names_the_learner(trained):
     state = read_checkpoint(trained.checkpoint)
     assert state["learner"] == "se3dif" and state["step"] == STEPS

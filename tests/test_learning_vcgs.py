@@ -27,12 +27,14 @@ from learning.vcgs.config import PRESETS, VCGSConfig, load_config, preset_config
 from learning.vcgs.generate import generate
 from learning.vcgs.model import (
     VCGS,
+    canonical_rotation,
     control_point_l1,
     gripper_control_points,
     kl_divergence,
     rotation_from_6d,
+    turned,
 )
-from learning.vcgs.sampler import sample_vcgs
+from learning.vcgs.sampler import Refinement, refined, sample_vcgs
 from learning.vcgs.spec import VCGSDataset, draw_step
 
 torch.set_num_threads(1)
@@ -92,6 +94,82 @@ def test_6d_rotations_are_rotations_and_keep_an_orthonormal_pair():
     # A rotation's own first two columns give it back.
     Q = torch.as_tensor(Rotation.random(50, random_state=1).as_matrix())
     torch.testing.assert_close(rotation_from_6d(torch.cat([Q[..., 0], Q[..., 1]], -1)), Q)
+
+
+def _about_z(angle: float) -> torch.Tensor:
+    c, s = np.cos(angle), np.sin(angle)
+    return torch.tensor([[[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]], dtype=torch.float64)
+
+
+def test_the_canonical_frame_follows_a_turn_about_z_where_the_released_model_does_not():
+    generator = torch.Generator().manual_seed(0)
+    # A skewed cloud, longest along x: the frame's x axis is +-x, pointing along the skew.
+    cloud = torch.randn(1, 300, 3, generator=generator, dtype=torch.float64)
+    cloud = cloud * torch.tensor([0.2, 0.05, 0.03], dtype=torch.float64)
+    cloud[..., 0] = cloud[..., 0] + 2.5 * cloud[..., 0] ** 2
+    cloud = cloud - cloud.mean(1, keepdim=True)
+    R_CW = canonical_rotation(cloud)[0]
+    torch.testing.assert_close(R_CW @ R_CW.T, torch.eye(3, dtype=torch.float64))
+    assert R_CW[2, 2] == 1.0 and abs(float(R_CW[0, 0])) > 0.99
+    assert float(((cloud[0] @ R_CW[0]) ** 3).mean()) > 0
+    turn = _about_z(1.234)
+    torch.testing.assert_close(canonical_rotation(turned(turn, cloud))[0], R_CW @ turn[0].T)
+
+    mask = torch.ones(1, 300, dtype=torch.float64)
+    X = torch.eye(4, dtype=torch.float64).repeat(1, 5, 1, 1)
+    X[0, :, :3, :3] = torch.as_tensor(Rotation.random(5, random_state=1).as_matrix())
+    X[0, :, :3, 3] = 0.05 * torch.randn(5, 3, generator=generator, dtype=torch.float64)
+    z = torch.randn(1, 5, preset_config("tiny").model.latent_dim, generator=generator).double()
+    turned_cloud, turned_X = turned(turn, cloud, X)
+
+    def model(canonical: bool) -> VCGS:
+        config = preset_config("tiny")
+        config.model.canonical_frame = canonical
+        torch.manual_seed(0)
+        control = gripper_control_points(dg.load_gripper("panda_hand"))
+        return VCGS(config.model, control).double().eval()
+
+    frame = model(True)
+    torch.testing.assert_close(
+        frame.score(cloud, mask, X), frame.score(turned_cloud, mask, turned_X)
+    )
+    torch.testing.assert_close(
+        frame.encode(cloud, mask, X)[0], frame.encode(turned_cloud, mask, turned_X)[0]
+    )
+    decoded = turned(turn, cloud, frame.decode(cloud, mask, z))[1]
+    torch.testing.assert_close(decoded, frame.decode(turned_cloud, mask, z))
+    released = model(False)
+    change = released.score(cloud, mask, X) - released.score(turned_cloud, mask, turned_X)
+    assert change.abs().max() > 1e-3
+
+
+def test_the_refinement_climbs_the_evaluator_by_capped_steps():
+    # An evaluator whose best grasp is known: logit = -|t - t*|^2 / (1 cm)^2 + tr(R*^T R).
+    t_star = torch.tensor([0.02, -0.01, 0.03], dtype=torch.float64)
+    R_star = torch.as_tensor(Rotation.from_rotvec([0.0, 0.0, 0.3]).as_matrix())
+
+    class Evaluator:
+        def score(self, cloud, mask, X):
+            distance = ((X[..., :3, 3] - t_star) ** 2).sum(-1) / 1e-4
+            return -distance + (R_star * X[..., :3, :3]).sum((-1, -2))
+
+    X = torch.eye(4, dtype=torch.float64).repeat(1, 2, 1, 1)
+    X[0, 1, :3, 3] = t_star + torch.tensor([0.0, 0.0, 0.004], dtype=torch.float64)
+    steps = Refinement(steps=4, translation=0.005, rotation=0.05)
+    out = refined(Evaluator(), None, None, X, steps)
+    # Far away (37 mm, 0.3 rad): the falling caps, 5 + 3.75 + 2.5 + 1.25 mm towards t* and
+    # 0.125 rad turned about z towards R*.
+    moved = out[0, 0, :3, 3]
+    np.testing.assert_allclose(moved.norm(), 0.0125, rtol=1e-9)
+    np.testing.assert_allclose(moved / moved.norm(), t_star / t_star.norm(), atol=1e-9)
+    angle = Rotation.from_matrix(out[0, 0, :3, :3].numpy()).as_rotvec()
+    np.testing.assert_allclose(angle, [0.0, 0.0, 0.125], atol=1e-9)
+    # 4 mm above t*, where each gradient step is far longer than its cap: about t* by the
+    # falling caps, 1 mm below, then 2.75 above, 0.25 above, 1 below: within the last cap.
+    expected = t_star - torch.tensor([0.0, 0.0, 0.001], dtype=torch.float64)
+    torch.testing.assert_close(out[0, 1, :3, 3], expected, atol=1e-12, rtol=0)
+    untouched = refined(Evaluator(), None, None, X, Refinement(steps=0))
+    torch.testing.assert_close(untouched, X)
 
 
 def test_control_point_l1_and_kl_against_hand_values():

@@ -59,6 +59,10 @@ class ModelConfig:
             the cloud mean; NeRF's positional encoding); 0 (released): the coordinates alone.
             For the global encoder, whose one code per cloud leaves position to the feature
             net (``analysis/recipe_ablations/README.md``).
+        code_frame: the global encoder's code and query points read in a frame the code
+            itself defines (``learning.networks.encoders.CodeFrameEncoder``: rotation-invariant
+            features); False (released): the code concatenated with q in W. Global encoder only;
+            on the fit gate it made SE(3)-DiF worse (``analysis/recipe_ablations/README.md``).
         dropout: dropout of the feature net.
         energy_width: hidden width of the energy head.
     """
@@ -81,12 +85,18 @@ class ModelConfig:
     time_scale: float = 30.0
     time_input: str = "t"
     query_frequencies: int = 0
+    code_frame: bool = False
     dropout: float = 0.2
     energy_width: int = 512
 
     def __post_init__(self) -> None:
         if self.query_frequencies < 0:
             raise ValueError(f"model.query_frequencies is {self.query_frequencies}; 0 or more")
+        if self.code_frame and self.encoder != "global":
+            raise ValueError(
+                f"model.code_frame reads a global code in its own frame; model.encoder is "
+                f"{self.encoder!r} (set it to 'global' or code_frame to false)"
+            )
 
 
 @dataclass

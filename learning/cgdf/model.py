@@ -194,8 +194,9 @@ class CGDF(nn.Module):
         """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
         q = p - context.centre[:, None]
         z = self.encoder.query(context.latent, q)
+        coordinates = self.coordinates(self.encoder.query_coordinates(context.latent, q))
         time = self.time(self.time_coordinate(t))
-        return self.features(torch.cat([z, self.coordinates(q), time], -1))
+        return self.features(torch.cat([z, coordinates, time], -1))
 
     def descriptor(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, G, Q feature_out) grasp descriptors of (B, G, 4, 4) poses at times (B, G)."""

@@ -325,6 +325,10 @@ class TriPlaneEncoder(nn.Module):
             out = out + lookup(planes[:, i], uv)
         return out.transpose(1, 2)
 
+    def query_coordinates(self, planes: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, Q, 3) the query points as the feature net reads them: q itself."""
+        return q
+
 
 class GlobalEncoder(nn.Module):
     """SE(3)-DiF style: VN-PointNet with global pooling, one code per cloud (the w/o-conv model).
@@ -343,11 +347,55 @@ class GlobalEncoder(nn.Module):
     def query(self, code: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         return code[:, None].expand(-1, q.shape[1], -1)
 
+    def query_coordinates(self, code: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, Q, 3) the query points as the feature net reads them: q itself."""
+        return q
+
+
+class CodeFrameEncoder(GlobalEncoder):
+    """``GlobalEncoder`` read in a frame of its own code: rotation-invariant features.
+
+    The code's c_dim vectors V (B, c_dim, 3) rotate with the cloud. Two learned channel
+    mixtures of them, orthonormalised (Gram-Schmidt, the third the cross product of the first
+    two), give a rotation R_FW (B, 3, 3) that turns with the cloud too; the feature net reads
+    the code as V R_FW^T and each query point as R_FW q (m, about the cloud mean), both
+    unchanged when the cloud and the points rotate together. The released decoder
+    (``GlobalEncoder``) concatenates the equivariant code with q in W, so under the training's
+    rotations about z the feature net must learn the rotation itself, and on the fit gate's
+    objects SE(3)-DiF did not fit. Measured, it fits worse still (row ``se3dif_code_frame`` of
+    ``analysis/recipe_ablations/README.md``: 5.8-9.3 % against 49-53 % closing-and-clear
+    singles); it stays an option, off.
+
+    ``encode`` gives (B, 3 c_dim + 9): the code in its frame, then R_FW's rows.
+    """
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.frame = VNLinear(config.c_dim, 2)
+
+    def encode(self, p: torch.Tensor) -> torch.Tensor:
+        vectors = self.trunk(p).mean(-1)  # (B, c_dim, 3)
+        a, b = self.frame(vectors).unbind(1)
+        e1 = a / (a.norm(dim=-1, keepdim=True) + _EPS)
+        b = b - (b * e1).sum(-1, keepdim=True) * e1
+        e2 = b / (b.norm(dim=-1, keepdim=True) + _EPS)
+        R_FW = torch.stack([e1, e2, torch.linalg.cross(e1, e2)], 1)
+        code_F = vectors @ R_FW.transpose(1, 2)
+        return torch.cat([code_F.flatten(1), R_FW.flatten(1)], 1)
+
+    def query(self, code: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        return super().query(code[:, : self.channels], q)
+
+    def query_coordinates(self, code: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(B, Q, 3) the query points in the code's frame, R_FW q."""
+        R_FW = code[:, self.channels :].reshape(-1, 3, 3)
+        return q @ R_FW.transpose(1, 2)
+
 
 def make_encoder(config) -> nn.Module:
     """The encoder a ``ModelConfig`` names ("local" or "global")."""
     if config.encoder == "local":
         return TriPlaneEncoder(config)
     if config.encoder == "global":
-        return GlobalEncoder(config)
+        return CodeFrameEncoder(config) if config.code_frame else GlobalEncoder(config)
     raise ValueError(f"model.encoder must be 'local' or 'global', got {config.encoder!r}")

@@ -34,12 +34,16 @@ class VCGSModelConfig:
         latent_dim: size of z (the paper: 4; 6-DOF GraspNet: 2).
         input_scale: 1/m, lengths enter the networks times this (and the decoded translation
             offset leaves divided by it), so that a 10 cm object spans about one unit.
+        canonical_frame: the three networks read the cloud and the grasps turned about z into
+            the cloud's own frame (``learning.vcgs.model.canonical_rotation``), so that the
+            training's rotations about z are not theirs to learn; False (released): as given.
     """
 
     point_widths: tuple[int, ...] = (64, 128, 256)
     head_width: int = 256
     latent_dim: int = 4
     input_scale: float = 10.0
+    canonical_frame: bool = False
 
 
 @dataclass
@@ -53,11 +57,19 @@ class VCGSSamplerConfig:
         keep_fraction: the evaluator keeps this share of the samples, the best scored (VCGS
             samples, scores and keeps the best; 1.0 keeps all). ``n`` grasps are delivered:
             ceil(n / keep_fraction) are sampled.
+        refine_steps: steps of 6-DOF GraspNet's refinement of each decoded grasp up its
+            evaluator logit's gradient before the evaluator ranks them
+            (``learning.vcgs.sampler.refined``); 0 (released here): none.
+        refine_translation, refine_rotation: a step's largest move of a grasp, m and rad (the
+            gradient step capped at these, as 6-DOF GraspNet caps its step at 1 cm).
     """
 
     part_points: int = 100
     regions: int = 8
     keep_fraction: float = 0.5
+    refine_steps: int = 0
+    refine_translation: float = 0.005
+    refine_rotation: float = 0.05
 
 
 @dataclass
@@ -119,7 +131,13 @@ def _small() -> VCGSConfig:
         # 16 targets (and 16 negatives) per object and a last per-point layer of 64: the
         # rate measured in benchmarks/RESULTS.md ("VCGS design choices").
         data=DataConfig(num_points=1000, grasps_per_object=16),
-        model=VCGSModelConfig(point_widths=(32, 64, 64), head_width=128, latent_dim=4),
+        # The fit gate's recipe (analysis/recipe_ablations, ``vcgs_canonical_frame_refined_80_
+        # eighth``; docs/design.md, "VCGS on the fit gate"): the cloud's own frame about z, 80
+        # refinement steps up the evaluator's logit, and its best eighth kept.
+        model=VCGSModelConfig(
+            point_widths=(32, 64, 64), head_width=128, latent_dim=4, canonical_frame=True
+        ),
+        sampler=VCGSSamplerConfig(keep_fraction=0.125, refine_steps=80),
         # KL weight below the paper's 0.01: with a few hundred positives per object and minutes
         # of training the paper's weight collapses the posterior (z unused, the decoder's
         # samples one mean grasp per region); see the tiny preset.
@@ -151,11 +169,19 @@ def check_config(config: VCGSConfig, *, where: str = "config") -> VCGSConfig:
     """``config`` if its values are usable.
 
     Raises:
-        ValueError: ``sampler.keep_fraction`` outside (0, 1] (naming the field).
+        ValueError: ``sampler.keep_fraction`` outside (0, 1], ``sampler.refine_steps`` not a
+            whole number >= 0, a refinement step's cap not positive (naming the field).
     """
-    keep = config.sampler.keep_fraction
-    if not 0 < keep <= 1:
-        raise ValueError(f"{where}: sampler.keep_fraction = {keep} must be in (0, 1]")
+    sampler = config.sampler
+    if not 0 < sampler.keep_fraction <= 1:
+        raise ValueError(
+            f"{where}: sampler.keep_fraction = {sampler.keep_fraction} must be in (0, 1]"
+        )
+    if not (isinstance(sampler.refine_steps, int) and sampler.refine_steps >= 0):
+        raise ValueError(f"{where}: sampler.refine_steps = {sampler.refine_steps!r}; 0 or more")
+    for name in ("refine_translation", "refine_rotation"):
+        if not getattr(sampler, name) > 0:
+            raise ValueError(f"{where}: sampler.{name} = {getattr(sampler, name)} must be > 0")
     return config
 
 

@@ -20,7 +20,7 @@ from learning.generation.objects import GenerationRequest
 from learning.generation.output import GenerationResult
 from learning.generation.regions import TargetRegion
 from learning.generation.single_arm import PartSampler, generate_single_arm
-from learning.vcgs.sampler import sample_count, sample_vcgs
+from learning.vcgs.sampler import Refinement, sample_count, sample_vcgs
 
 
 def generate(
@@ -74,6 +74,7 @@ def generate(
                 part=part,
                 chunk=request.chunk,
                 progress=progress,
+                refinement=Refinement.of(config.sampler),
             )
 
         meta = {

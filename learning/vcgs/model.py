@@ -28,8 +28,11 @@ logit of "a good grasp on the region" per (cloud, mask, grasp); it is trained in
 positives against perturbed positives and, in constrained draws, positives off the region.
 Sampling decodes ceil(n / keep_fraction) grasps and keeps the n the evaluator scores best; the
 negated logit is the "energy" the generated-grasps file stores and the dual-arm pairing ranks.
-Dropped: VCGS's PointNet++ set abstraction (a plain PointNet here, the same at every size) and
-6-DOF GraspNet's evaluator-gradient refinement of the samples. Lengths enter the networks times
+Dropped: VCGS's PointNet++ set abstraction (a plain PointNet here, the same at every size).
+6-DOF GraspNet's evaluator-gradient refinement of the samples is the sampler's option
+(``sampler.refine_steps``, off as released here; ``learning.vcgs.sampler.refined``), and
+``model.canonical_frame`` reads the cloud and the grasps in the cloud's own frame about z
+(``canonical_rotation``; off as released). Lengths enter the networks times
 ``model.input_scale`` (10 per m). The paper's KL weight 0.01 collapses the posterior on small
 data and short runs (z unused: one mean grasp per region), hence 0.001 / 0.003 in the tiny /
 small presets (``learning.vcgs.config``).
@@ -119,6 +122,40 @@ def masked_mean(cloud: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return (cloud * weight).sum(1) / weight.sum(1).clamp_min(1.0)
 
 
+def canonical_rotation(cloud: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) R_CW, a rotation about z that turns (B, P, 3) clouds (about their mean, m) into
+    their own frame C: x_C along the principal axis of the points' xy spread, pointing where
+    their third moment along it is positive.
+
+    Equivariant: a cloud turned about z by R_z has R_CW R_z^T, so the cloud and any pose read in
+    C are the same whatever the turn (where the spread has one principal axis and a skew; a
+    round or a centrally symmetric object's frame is as ambiguous as its shape).
+    """
+    xy = cloud[..., :2] - cloud[..., :2].mean(1, keepdim=True)
+    sxx, syy = (xy[..., 0] ** 2).mean(1), (xy[..., 1] ** 2).mean(1)
+    sxy = (xy[..., 0] * xy[..., 1]).mean(1)
+    angle = 0.5 * torch.atan2(2 * sxy, sxx - syy)
+    axis = torch.stack([angle.cos(), angle.sin()], -1)
+    skew = ((xy * axis[:, None]).sum(-1) ** 3).mean(1)
+    axis = torch.where(skew[:, None] < 0, -axis, axis)
+    R_CW = torch.zeros(len(cloud), 3, 3, dtype=cloud.dtype, device=cloud.device)
+    R_CW[:, 0, :2] = axis
+    R_CW[:, 1, 0], R_CW[:, 1, 1] = -axis[:, 1], axis[:, 0]
+    R_CW[:, 2, 2] = 1
+    return R_CW
+
+
+def turned(R: torch.Tensor, cloud: torch.Tensor, X: torch.Tensor | None = None):
+    """The (B, P, 3) clouds and (B, G, 4, 4) poses X turned by (B, 3, 3) R about the origin."""
+    cloud = cloud @ R.transpose(1, 2)
+    if X is None:
+        return cloud
+    out = X.clone()
+    out[..., :3, :3] = R[:, None] @ X[..., :3, :3]
+    out[..., :3, 3] = X[..., :3, 3] @ R.transpose(1, 2)
+    return cloud, out
+
+
 class VCGS(nn.Module):
     """The conditional VAE and its grasp evaluator for one gripper.
 
@@ -161,22 +198,36 @@ class VCGS(nn.Module):
         """(B, P, 4) per-point inputs [input_scale p, mask]."""
         return torch.cat([self.scale * cloud, mask[..., None]], -1)
 
+    def _frame(self, cloud: torch.Tensor) -> torch.Tensor | None:
+        """R_CW of ``canonical_rotation`` where ``config.canonical_frame``, else None."""
+        return canonical_rotation(cloud) if self.config.canonical_frame else None
+
     def encode(self, cloud, mask, X) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, log-variance), each (B, G, latent), of q(z | cloud, mask, grasp)."""
+        R_CW = self._frame(cloud)
+        if R_CW is not None:
+            cloud, X = turned(R_CW, cloud, X)
         out = self.encoder(*self._grasp_inputs(cloud, mask, X))
         mean, log_var = out.chunk(2, -1)
         return mean, log_var.clamp(-10.0, 10.0)
 
     def decode(self, cloud, mask, z) -> torch.Tensor:
         """(B, G, 4, 4) grasps X_OG of (B, G, latent) codes on (B, P, 3) clouds, (B, P) masks."""
+        R_CW = self._frame(cloud)
+        if R_CW is not None:
+            cloud = turned(R_CW, cloud)
         pooled = self.decoder.pool(self._points(cloud, mask))[:, None].expand(*z.shape[:2], -1)
         out = self.decoder.head(torch.cat([pooled, z], -1))
         translation = masked_mean(cloud, mask)[:, None] + out[..., :3] / self.scale
         # About the identity at initialisation: Gram-Schmidt of near-zero columns is unstable.
-        return poses_from_outputs(translation, out[..., 3:] + self.identity_6d)
+        X = poses_from_outputs(translation, out[..., 3:] + self.identity_6d)
+        return X if R_CW is None else turned(R_CW.transpose(1, 2), cloud, X)[1]
 
     def score(self, cloud, mask, X) -> torch.Tensor:
         """(B, G) evaluator logits (high: a good grasp on the masked region)."""
+        R_CW = self._frame(cloud)
+        if R_CW is not None:
+            cloud, X = turned(R_CW, cloud, X)
         return self.evaluator(*self._grasp_inputs(cloud, mask, X))[..., 0]
 
     def control_points(self, X: torch.Tensor) -> torch.Tensor:
