@@ -249,21 +249,31 @@ def ablation_table(records: list[dict]) -> str:
 
 
 def plot(records: list[dict], path: Path) -> None:
-    """The gate's metric of every checkpoint against its training steps, one line a variant."""
-    fig = new_figure(7, 4)
-    axis = fig.subplots()
-    for k, record in enumerate(records):
-        fits = record["checkpoints"]
-        steps = [f["step"] for f in fits]
-        if record["kind"] == "dual-arm":
-            gcr = [f["pair_gcr"] for f in fits]
-            axis.plot(steps, gcr, "s--", color=f"C{k}", label=f"{record['variant']}: pair GCR")
-        share = [f["share"] for f in fits]
-        axis.plot(steps, share, "o-", color=f"C{k}", label=f"{record['variant']}: singles")
-    axis.axhline(MIN_SHARE, color="0.4", lw=0.8, ls=":", label="gate: singles at least")
-    axis.axhline(MAX_PAIR_GCR, color="0.4", lw=0.8, ls="-.", label="gate: pair GCR at most")
-    axis.set(xlabel="training steps", ylabel="share of samples", ylim=(0, 1))
-    axis.legend(fontsize=6)
+    """The gate's metric of every checkpoint against its training steps, one line a variant,
+    one panel a learner (its legend beside it: a page holds dozens of variants)."""
+    learners = list(dict.fromkeys(record["learner"] for record in records))
+    fig = new_figure(9, 2.6 * max(len(learners), 1))
+    axes = fig.subplots(max(len(learners), 1), 1, squeeze=False)[:, 0]
+    for axis, learner in zip(axes, learners, strict=False):
+        own = [record for record in records if record["learner"] == learner]
+        for k, record in enumerate(own):
+            fits = record["checkpoints"]
+            steps = [f["step"] for f in fits]
+            color = f"C{k % 10}"
+            style = "-" if k < 10 else ":"
+            if record["kind"] == "dual-arm":
+                gcr = [f["pair_gcr"] for f in fits]
+                label = f"{record['variant']}: pair GCR"
+                axis.plot(steps, gcr, "s--", color=color, label=label)
+            share = [f["share"] for f in fits]
+            label = f"{record['variant']}: singles"
+            axis.plot(steps, share, marker="o", ls=style, color=color, label=label)
+        axis.axhline(MIN_SHARE, color="0.4", lw=0.8, ls=":", label="gate: singles at least")
+        if any(record["kind"] == "dual-arm" for record in own):
+            axis.axhline(MAX_PAIR_GCR, color="0.4", lw=0.8, ls="-.", label="gate: pair GCR at most")
+        axis.set(ylabel="share of samples", ylim=(0, 1), title=learner_spec(learner).display_name)
+        axis.legend(fontsize=5, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    axes[-1].set(xlabel="training steps")
     save_figure(fig, path)
 
 
