@@ -32,7 +32,7 @@ from learning.vcgs.model import (
     gripper_control_points,
     kl_divergence,
     rotation_from_6d,
-    turned,
+    turned_poses,
 )
 from learning.vcgs.sampler import Refinement, refined, sample_vcgs
 from learning.vcgs.spec import VCGSDataset, draw_step
@@ -113,14 +113,15 @@ def test_the_canonical_frame_follows_a_turn_about_z_where_the_released_model_doe
     assert R_CW[2, 2] == 1.0 and abs(float(R_CW[0, 0])) > 0.99
     assert float(((cloud[0] @ R_CW[0]) ** 3).mean()) > 0
     turn = _about_z(1.234)
-    torch.testing.assert_close(canonical_rotation(turned(turn, cloud))[0], R_CW @ turn[0].T)
+    turned_cloud = cloud @ turn.transpose(1, 2)
+    torch.testing.assert_close(canonical_rotation(turned_cloud)[0], R_CW @ turn[0].T)
 
     mask = torch.ones(1, 300, dtype=torch.float64)
     X = torch.eye(4, dtype=torch.float64).repeat(1, 5, 1, 1)
     X[0, :, :3, :3] = torch.as_tensor(Rotation.random(5, random_state=1).as_matrix())
     X[0, :, :3, 3] = 0.05 * torch.randn(5, 3, generator=generator, dtype=torch.float64)
     z = torch.randn(1, 5, preset_config("tiny").model.latent_dim, generator=generator).double()
-    turned_cloud, turned_X = turned(turn, cloud, X)
+    turned_X = turned_poses(turn, X)
 
     def model(canonical: bool) -> VCGS:
         config = preset_config("tiny")
@@ -136,7 +137,7 @@ def test_the_canonical_frame_follows_a_turn_about_z_where_the_released_model_doe
     torch.testing.assert_close(
         frame.encode(cloud, mask, X)[0], frame.encode(turned_cloud, mask, turned_X)[0]
     )
-    decoded = turned(turn, cloud, frame.decode(cloud, mask, z))[1]
+    decoded = turned_poses(turn, frame.decode(cloud, mask, z))
     torch.testing.assert_close(decoded, frame.decode(turned_cloud, mask, z))
     released = model(False)
     change = released.score(cloud, mask, X) - released.score(turned_cloud, mask, turned_X)

@@ -145,15 +145,12 @@ def canonical_rotation(cloud: torch.Tensor) -> torch.Tensor:
     return R_CW
 
 
-def turned(R: torch.Tensor, cloud: torch.Tensor, X: torch.Tensor | None = None):
-    """The (B, P, 3) clouds and (B, G, 4, 4) poses X turned by (B, 3, 3) R about the origin."""
-    cloud = cloud @ R.transpose(1, 2)
-    if X is None:
-        return cloud
+def turned_poses(R: torch.Tensor, X: torch.Tensor) -> torch.Tensor:
+    """(B, G, 4, 4) poses X turned by (B, 3, 3) rotations R about the origin: [R | 0] X, as
+    ``learning.data.transforms.moved_poses`` moves a draw's poses (here batched, in torch)."""
     out = X.clone()
-    out[..., :3, :3] = R[:, None] @ X[..., :3, :3]
-    out[..., :3, 3] = X[..., :3, 3] @ R.transpose(1, 2)
-    return cloud, out
+    out[..., :3, :] = R[:, None] @ X[..., :3, :]
+    return out
 
 
 class VCGS(nn.Module):
@@ -198,36 +195,35 @@ class VCGS(nn.Module):
         """(B, P, 4) per-point inputs [input_scale p, mask]."""
         return torch.cat([self.scale * cloud, mask[..., None]], -1)
 
-    def _frame(self, cloud: torch.Tensor) -> torch.Tensor | None:
-        """R_CW of ``canonical_rotation`` where ``config.canonical_frame``, else None."""
-        return canonical_rotation(cloud) if self.config.canonical_frame else None
+    def _canonical(self, cloud: torch.Tensor, X: torch.Tensor | None = None):
+        """(cloud, X, R_CW): the (B, P, 3) clouds and (B, G, 4, 4) poses as the networks read
+        them, turned into ``canonical_rotation``'s frame where ``config.canonical_frame`` (R_CW
+        None: as given)."""
+        if not self.config.canonical_frame:
+            return cloud, X, None
+        R_CW = canonical_rotation(cloud)
+        return cloud @ R_CW.transpose(1, 2), None if X is None else turned_poses(R_CW, X), R_CW
 
     def encode(self, cloud, mask, X) -> tuple[torch.Tensor, torch.Tensor]:
         """(mean, log-variance), each (B, G, latent), of q(z | cloud, mask, grasp)."""
-        R_CW = self._frame(cloud)
-        if R_CW is not None:
-            cloud, X = turned(R_CW, cloud, X)
+        cloud, X, _ = self._canonical(cloud, X)
         out = self.encoder(*self._grasp_inputs(cloud, mask, X))
         mean, log_var = out.chunk(2, -1)
         return mean, log_var.clamp(-10.0, 10.0)
 
     def decode(self, cloud, mask, z) -> torch.Tensor:
         """(B, G, 4, 4) grasps X_OG of (B, G, latent) codes on (B, P, 3) clouds, (B, P) masks."""
-        R_CW = self._frame(cloud)
-        if R_CW is not None:
-            cloud = turned(R_CW, cloud)
+        cloud, _, R_CW = self._canonical(cloud)
         pooled = self.decoder.pool(self._points(cloud, mask))[:, None].expand(*z.shape[:2], -1)
         out = self.decoder.head(torch.cat([pooled, z], -1))
         translation = masked_mean(cloud, mask)[:, None] + out[..., :3] / self.scale
         # About the identity at initialisation: Gram-Schmidt of near-zero columns is unstable.
         X = poses_from_outputs(translation, out[..., 3:] + self.identity_6d)
-        return X if R_CW is None else turned(R_CW.transpose(1, 2), cloud, X)[1]
+        return X if R_CW is None else turned_poses(R_CW.transpose(1, 2), X)
 
     def score(self, cloud, mask, X) -> torch.Tensor:
         """(B, G) evaluator logits (high: a good grasp on the masked region)."""
-        R_CW = self._frame(cloud)
-        if R_CW is not None:
-            cloud, X = turned(R_CW, cloud, X)
+        cloud, X, _ = self._canonical(cloud, X)
         return self.evaluator(*self._grasp_inputs(cloud, mask, X))[..., 0]
 
     def control_points(self, X: torch.Tensor) -> torch.Tensor:
