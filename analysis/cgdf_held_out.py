@@ -52,6 +52,8 @@ from pathlib import Path
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation.held_out import (
     add_selection_arguments,
+    earlier_record,
+    earlier_runs_line,
     held_out_files,
     write_baselines,
     write_rows,
@@ -130,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     _, config, _ = learning.load_checkpoint(checkpoints["cgdf"])
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
+    read_back: set[str] = set()
     wanted = set(args.methods)
     with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data, args.splits, args.only)):
@@ -166,6 +169,11 @@ def main(argv: list[str] | None = None) -> int:
                         workers=args.workers,
                     )
                     records.setdefault((split, method), []).append(record)
+            for method in sorted(set(METHODS) - wanted):
+                record = earlier_record(out / "evaluations", method, data_file)
+                if record is not None:
+                    records.setdefault((split, method), []).append(record)
+                    read_back.add(method)
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
     minutes = (time.monotonic() - start) / 60
     text = cgdf_page(
@@ -174,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         out,
         budget="; ".join(budget_line(path) for path in checkpoints.values()),
         command=f"Command: `{command.text}` ({minutes:.1f} min for the evaluations not read "
-        f"from cache). {command.variables_line()}".rstrip(),
+        f"from cache). {command.variables_line()}".rstrip()
+        + earlier_runs_line(read_back),
         asked=args.pairs,
         root=ROOT,
     )

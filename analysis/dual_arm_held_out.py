@@ -35,6 +35,8 @@ from pathlib import Path
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation.held_out import (
     add_selection_arguments,
+    earlier_record,
+    earlier_runs_line,
     held_out_files,
     write_baselines,
     write_rows,
@@ -128,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     single_arm = {"cgdf": args.cgdf_ckpt} | ({"vcgs": args.vcgs_ckpt} if args.vcgs_ckpt else {})
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
+    read_back: set[str] = set()
     with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data, args.splits, args.only)):
             data = read_grasp_file(data_file)
@@ -169,6 +172,12 @@ def main(argv: list[str] | None = None) -> int:
                     workers=args.workers,
                 )
                 records.setdefault((split, method), []).append(record)
+            for method in [m for m in METHODS if m not in args.methods]:
+                cache = (args.cgdf_results if method in SHARED_WITH_CGDF else out) / "evaluations"
+                record = earlier_record(cache, method, data_file)
+                if record is not None:
+                    records.setdefault((split, method), []).append(record)
+                    read_back.add(method)
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
     checkpoints = [args.dagdiff_ckpt, args.dagdiff_no_fc_ckpt, args.vcgs_ckpt, args.cgdf_ckpt]
     checkpoints = [p for p in checkpoints if p]
@@ -179,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         out,
         budgets=[budget_line(path) for path in checkpoints],
         command=f"Command: `{command.text}` ({minutes:.1f} min for the evaluations not read "
-        f"from cache). {command.variables_line()}".rstrip(),
+        f"from cache). {command.variables_line()}".rstrip()
+        + earlier_runs_line(read_back),
         asked=args.pairs,
         root=ROOT,
     )

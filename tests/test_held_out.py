@@ -20,6 +20,7 @@ from drake_grasp.evaluation import held_out
 from drake_grasp.evaluation.cache_keys import changed_parts, file_digest, read_cached
 from drake_grasp.evaluation.held_out import (
     SPLITS,
+    earlier_record,
     evaluation_key,
     evaluation_record,
     held_out_files,
@@ -83,7 +84,7 @@ def test_cgdf_rows_and_table_3_1_from_the_committed_records_are_byte_identical(t
     rows = write_rows(records, tmp_path / "rows")
     page = cgdf_page(records, rows, tmp_path, budget="B", command="C", asked=20, root=ROOT)
     # Issue 25's item 4: the held-out instances of seed 100 (12 objects), one split.
-    assert assert_same_files(tmp_path, CGDF, "rows/*/*.json") == 7
+    assert assert_same_files(tmp_path, CGDF, "rows/*/*.json") == 13
     assert assert_same_files(tmp_path, CGDF, "table_3_1_*") == 2
     # The page embeds each table as built, not a second copy of its own.
     assert (tmp_path / "table_3_1_held_out_instances.md").read_text() in page
@@ -91,19 +92,23 @@ def test_cgdf_rows_and_table_3_1_from_the_committed_records_are_byte_identical(t
     assert "| w/o PD | SE (%) ↑ | 91.3 (701/768) | 27.6 (212/768) (filter) | 3.3x |" in page
     assert "CGDF 152/240 and 240/240" in page and "antipodal random 240/240;" in page
     assert "CGDF, checked by Drake 204/240" in page
-    assert "| w/o Conv | CD (mm) ↓ | 7.1 | 39.8 | 5.6x (mean over the 2 objects" in page
+    # SE(3)-DiF and VCGS retrained on 2026-12-25 (issue 25's item 4, the baselines).
+    assert "VCGS 196/240 and 240/240; VCGS, checked by Drake 240/240;" in page
+    assert "SE(3)-DiF 155/240 and 234/240; SE(3)-DiF, checked by Drake 176/240;" in page
+    assert "| w/o Conv | CD (mm) ↓ | 17.2 | 41.2 | 2.4x (mean over the 4 objects" in page
 
 
 def test_dual_arm_rows_and_tables_5_from_the_committed_records_are_byte_identical(tmp_path):
     records = committed_records(DUAL_ARM / "rows", [DUAL_ARM / "evaluations", CGDF / "evaluations"])
     rows = write_rows(records, tmp_path / "rows")
     page = dual_arm_page(records, rows, tmp_path, budgets=["B"], command="C", asked=20, root=ROOT)
-    assert assert_same_files(tmp_path, DUAL_ARM, "rows/*/*.json") == 9
+    assert assert_same_files(tmp_path, DUAL_ARM, "rows/*/*.json") == 11
     assert assert_same_files(tmp_path, DUAL_ARM, "table_5_*") == 4
     for path in tmp_path.glob("table_5_*.md"):
         assert path.read_text() in page
     assert "DAGDiff 240/240; DAGDiff, checked by Drake 206/240; CGDF-farthest 152/240" in page
     assert "w/o FC head, checked by Drake 214/240" in page
+    assert "VCGS-farthest 196/240; VCGS-farthest, checked by Drake 240/240;" in page
 
 
 def test_committed_pages_embed_the_committed_tables():
@@ -291,6 +296,14 @@ def test_held_out_scripts_end_to_end_and_a_rerun_reads_every_record_back(held_ou
     assert _script("cgdf_held_out").main(argv) == 0
     assert {p: p.read_bytes() for p in made} == made
     assert {p: p.stat().st_mtime_ns for p in records} == stamps  # read back, not evaluated
+    # A run of one method keeps the other's rows on the page: its records are read back.
+    assert _script("cgdf_held_out").main(argv[:-1]) == 0
+    assert {p: p.read_bytes() for p in made} == made
+    assert "antipodal farthest" in (cgdf / "table_3_1_held_out_instances.md").read_text()
+    assert (
+        "earlier runs (`analysis/README.md` gives their commands): antipodal_farthest."
+        in (cgdf / "README.md").read_text()
+    )
     # Tables 5.1: the baselines read from cgdf_held_out's cache, the oracle evaluated here.
     argv = ["--data", str(held_out_data), "--out", str(dual), "--cgdf-results", str(cgdf)]
     argv += ["--pairs", "2", "--workers", "1", "--methods", "antipodal_random", "fc_selected"]
@@ -300,6 +313,19 @@ def test_held_out_scripts_end_to_end_and_a_rerun_reads_every_record_back(held_ou
     table = (dual / "table_5_1_held_out_instances.md").read_text()
     assert table in page and "| antipodal random |" in table and "(oracle) |" in table
     assert {p: p.stat().st_mtime_ns for p in records} == stamps
+
+
+def test_earlier_record_reads_a_cached_record_and_refuses_another_methods(tmp_path):
+    data_file = tmp_path / "data" / "bar_s100.h5"
+    assert earlier_record(tmp_path, "cgdf_farthest", data_file) is None
+    folder = tmp_path / "cgdf_farthest"
+    folder.mkdir()
+    cached = record("bar_s100", {"fce": (3, 19)}) | {"method": "cgdf_farthest"}
+    (folder / "bar_s100.json").write_text(json.dumps(cached))
+    assert earlier_record(tmp_path, "cgdf_farthest", data_file) == cached
+    (folder / "bar_s100.json").write_text(json.dumps(cached | {"method": "vcgs_farthest"}))
+    with pytest.raises(ValueError, match="holds a record of 'vcgs_farthest', not of 'cgdf_"):
+        earlier_record(tmp_path, "cgdf_farthest", data_file)
 
 
 def _generated(path: Path, *, seed: int = 100, shift: float = 0.0, **config) -> Path:

@@ -108,10 +108,8 @@ def test_checkpoint_digest_reads_weights_and_config_not_the_files_bytes(tmp_path
 
 @pytest.mark.parametrize(
     ("method", "learner", "count"),
-    # SE(3)-DiF's 34 records were measured from its checkpoint before issue 24 re-saved it
-    # (other bytes, the same tensors); CGDF's 12 from the checkpoint of issue 25's item 4 on
-    # the held-out instances of seed 100.
-    [("cgdf_chamfer", "cgdf", 12), ("se3dif_chamfer", "se3dif", 34)],
+    # Both from the checkpoints of issue 25's item 4 on the held-out instances of seed 100.
+    [("cgdf_chamfer", "cgdf", 12), ("se3dif_chamfer", "se3dif", 12)],
 )
 def test_the_committed_chamfer_records_are_hits_for_the_shipped_checkpoints(method, learner, count):
     key = chamfer_key(shipped_checkpoint(learner), seed=0)

@@ -55,6 +55,8 @@ __all__ = [
     "EVALUATION_VERSION",
     "SPLITS",
     "add_selection_arguments",
+    "earlier_record",
+    "earlier_runs_line",
     "evaluation_key",
     "evaluation_record",
     "held_out_files",
@@ -254,6 +256,39 @@ def evaluation_record(
         }
 
     return cached_record(cache, key, compute)
+
+
+def earlier_record(cache: str | os.PathLike, method: str, data_file: str | os.PathLike):
+    """The record an earlier run cached of ``method`` on ``data_file``'s object (None if none),
+    as ``evaluation_record`` writes it in ``cache/METHOD/<stem>.json``.
+
+    A page shows every method evaluated on its objects, not only those of the run that writes
+    it: one learner's rows are added (its ``--methods`` alone) without drawing the others'
+    samples again, which any change to a sampler's arithmetic would make other chains. Each
+    record's key says which grasps, mesh, lift settings and seed it measured.
+
+    Raises:
+        ValueError: the file holds another method's record.
+    """
+    stem = Path(data_file).stem
+    path = Path(cache) / method / f"{stem}.json"
+    if not path.exists():
+        return None
+    record = json.loads(path.read_text())
+    if record.get("method") != method:
+        raise ValueError(f"{path}: holds a record of {record.get('method')!r}, not of {method!r}")
+    return record
+
+
+def earlier_runs_line(methods: set[str]) -> str:
+    """The sentence a page adds after its command for the rows ``earlier_record`` read back
+    ("" when none): which methods came from the records of earlier runs."""
+    if not methods:
+        return ""
+    return (
+        f" Read back from the records of earlier runs (`analysis/README.md` gives their "
+        f"commands): {', '.join(sorted(methods))}."
+    )
 
 
 def pooled(records: Sequence[Mapping], metric: str) -> Rate:
