@@ -258,7 +258,9 @@ def evaluation_record(
     return cached_record(cache, key, compute)
 
 
-def earlier_record(cache: str | os.PathLike, method: str, data_file: str | os.PathLike):
+def earlier_record(
+    cache: str | os.PathLike, method: str, data_file: str | os.PathLike
+) -> dict | None:
     """The record an earlier run cached of ``method`` on ``data_file``'s object (None if none),
     as ``evaluation_record`` writes it in ``cache/METHOD/<stem>.json``.
 
