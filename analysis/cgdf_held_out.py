@@ -51,8 +51,8 @@ from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation.held_out import (
+    add_earlier_records,
     add_selection_arguments,
-    earlier_record,
     earlier_runs_line,
     held_out_files,
     write_baselines,
@@ -169,11 +169,13 @@ def main(argv: list[str] | None = None) -> int:
                         workers=args.workers,
                     )
                     records.setdefault((split, method), []).append(record)
-            for method in sorted(set(METHODS) - wanted):
-                record = earlier_record(out / "evaluations", method, data_file)
-                if record is not None:
-                    records.setdefault((split, method), []).append(record)
-                    read_back.add(method)
+            read_back |= add_earlier_records(
+                records,
+                split,
+                data_file,
+                sorted(set(METHODS) - wanted),
+                lambda _: out / "evaluations",
+            )
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
     minutes = (time.monotonic() - start) / 60
     text = cgdf_page(

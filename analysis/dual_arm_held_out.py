@@ -34,8 +34,8 @@ from pathlib import Path
 
 from drake_grasp.dataset import read_grasp_file
 from drake_grasp.evaluation.held_out import (
+    add_earlier_records,
     add_selection_arguments,
-    earlier_record,
     earlier_runs_line,
     held_out_files,
     write_baselines,
@@ -131,6 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     start = time.monotonic()
     records: dict[tuple[str, str], list[dict]] = {}
     read_back: set[str] = set()
+
+    def cache_of(method: str) -> Path:
+        return (args.cgdf_results if method in SHARED_WITH_CGDF else out) / "evaluations"
+
     with lift_pool(args.workers) as pool:
         for k, (split, data_file) in enumerate(held_out_files(args.data, args.splits, args.only)):
             data = read_grasp_file(data_file)
@@ -161,23 +165,18 @@ def main(argv: list[str] | None = None) -> int:
             for method in args.methods:
                 if method not in files:
                     continue
-                cache = (args.cgdf_results if method in SHARED_WITH_CGDF else out) / "evaluations"
                 record = evaluation_of(
                     method,
                     files[method],
                     regions,
-                    cache,
+                    cache_of(method),
                     seed=args.seed,
                     pool=pool,
                     workers=args.workers,
                 )
                 records.setdefault((split, method), []).append(record)
-            for method in [m for m in METHODS if m not in args.methods]:
-                cache = (args.cgdf_results if method in SHARED_WITH_CGDF else out) / "evaluations"
-                record = earlier_record(cache, method, data_file)
-                if record is not None:
-                    records.setdefault((split, method), []).append(record)
-                    read_back.add(method)
+            unasked = [m for m in METHODS if m not in args.methods]
+            read_back |= add_earlier_records(records, split, data_file, unasked, cache_of)
             print(f"[{k + 1}] {split}/{data_file.name} done", file=sys.stderr, flush=True)
     checkpoints = [args.dagdiff_ckpt, args.dagdiff_no_fc_ckpt, args.vcgs_ckpt, args.cgdf_ckpt]
     checkpoints = [p for p in checkpoints if p]

@@ -54,6 +54,7 @@ from drake_grasp.simulation import LiftConfig
 __all__ = [
     "EVALUATION_VERSION",
     "SPLITS",
+    "add_earlier_records",
     "add_selection_arguments",
     "earlier_record",
     "earlier_runs_line",
@@ -280,6 +281,20 @@ def earlier_record(
     if record.get("method") != method:
         raise ValueError(f"{path}: holds a record of {record.get('method')!r}, not of {method!r}")
     return record
+
+
+def add_earlier_records(
+    records: dict, split: str, data_file: str | os.PathLike, methods, cache_of
+) -> set[str]:
+    """Adds to ``records[(split, method)]`` the ``earlier_record`` of each of ``methods`` on
+    ``data_file``'s object, from the folder ``cache_of(method)``; returns the methods found."""
+    found = set()
+    for method in methods:
+        record = earlier_record(cache_of(method), method, data_file)
+        if record is not None:
+            records.setdefault((split, method), []).append(record)
+            found.add(method)
+    return found
 
 
 def earlier_runs_line(methods: set[str]) -> str:
