@@ -17,12 +17,15 @@ from drake_grasp.sampling import SamplingConfig, sample_single_grasps
 from drake_grasp.scene import GraspScene
 from drake_grasp.simulation import LiftConfig
 from drake_grasp.stability import force_closure, resolve_physics
+from drake_grasp.stability.force_sets import force_set
+from drake_grasp.stability.grasp_matrix import contact_frames, grasp_matrix_from_frames
 from drake_grasp.stability.object_tilt import (
     ROTATION_TOLERANCE,
     TRANSLATION_TOLERANCE,
     ObjectTilt,
     tolerated_rotation,
 )
+from drake_grasp.stability.tilt_certificate import certify_stable_with_tilt
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +42,17 @@ def bucket_pairs():
     ok = contacts.found.all(1) & ~contacts.object_collision.any(1) & ~contacts.gripper_collision
     X_WG = X_WG[ok][:160]
     return scene, X_WG, scene.contacts(X_WG)
+
+
+def _independent_labels(scene, X_WG, contacts, physics) -> np.ndarray:
+    """The tilt label by the independent MathematicalProgram model (explicit moment variables)."""
+    return model_stable(
+        contacts.points,
+        contacts.normals,
+        physics,
+        ContactModel(tilt="object"),
+        pair_patches(scene, X_WG, scene.tolerated_rotation(X_WG)),
+    )
 
 
 def test_the_lift_tolerances_are_the_labels():
@@ -82,13 +96,7 @@ def test_the_label_with_the_tilt_is_the_independent_programs(bucket_pairs):
         exact_residuals=False,
     )
     exact = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics, tilt=tilt)
-    reference = model_stable(
-        contacts.points,
-        contacts.normals,
-        physics,
-        ContactModel(tilt="object"),
-        pair_patches(scene, X_WG, scene.tolerated_rotation(X_WG)),
-    )
+    reference = _independent_labels(scene, X_WG, contacts, physics)
     np.testing.assert_array_equal(labels.stable, reference)
     np.testing.assert_array_equal(exact.stable, reference)
     # The tilt only adds: every point-stable pair stays stable, and here some more hold.
@@ -96,7 +104,7 @@ def test_the_label_with_the_tilt_is_the_independent_programs(bucket_pairs):
     gained = labels.stable & ~point.stable
     assert gained.sum() >= 3, gained.sum()
     # Each stage answered some pairs; exact residuals are optimal, so never above the labels'.
-    assert {"batched", "tilt_batched", "tilt_program"} <= set(labels.method)
+    assert {"batched", "tilt_batched", "tilt_primal"} <= set(labels.method)
     unstable = ~exact.stable
     assert np.all(exact.residual[unstable] <= labels.residual[unstable] + 1e-6)
     assert np.all(exact.residual[unstable] <= point.residual[unstable] + 1e-6)
@@ -143,3 +151,71 @@ def test_a_tilt_of_another_length_is_refused(bucket_pairs):
         force_closure(
             contacts.points, contacts.normals, scene.obj, tilt=tilt, grippers=scene.grippers
         )
+
+
+def test_the_admissible_scale_keeps_each_pressure_centre_on_its_side_of_the_patch():
+    # One patch with u_1 = x, u_2 = y, K = (2, 4) N m / rad; reaches along -u_1, +u_1 and
+    # -u_2, +u_2 of 1, 2 and 3, 5 mm; 10 N pressing. A moment about u_1 moves the centre of
+    # pressure along +u_2 when positive (reach 5 mm: 0.05 N m), along -u_2 when negative
+    # (3 mm); about u_2 along -u_1 when positive (1 mm), +u_1 when negative (2 mm).
+    u_W = np.zeros((4, 4, 2, 3))
+    u_W[:, :, 0] = [1.0, 0.0, 0.0]
+    u_W[:, :, 1] = [0.0, 1.0, 0.0]
+    stiffness = np.zeros((4, 4, 2))
+    stiffness[:, 0] = [2.0, 4.0]
+    extent = np.ones((4, 4, 2, 2))
+    extent[:, 0] = [[0.001, 0.002], [0.003, 0.005]]
+    tilt = ObjectTilt(u_W, stiffness, extent, np.full(4, 1.0))
+    f_n = np.full((4, 4), 10.0)
+    theta = np.array([[0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
+    # Moments 0.2, -0.2, 0.4, -0.4 N m against limits 0.05, 0.03, 0.01, 0.02 N m.
+    np.testing.assert_allclose(
+        tilt.admissible_scale(theta, f_n), [0.25, 0.15, 0.025, 0.05], rtol=1e-12
+    )
+    # The ball: at 0.02 rad allowed, a 0.1 rad rotation about z (no moment here) scales to 0.2.
+    ball = ObjectTilt(u_W, stiffness, extent, np.full(4, 0.02))
+    z = np.tile([0.0, 0.0, 0.1], (4, 1))
+    np.testing.assert_allclose(ball.admissible_scale(z, f_n), 0.2, rtol=1e-12)
+    # No pressing force, no moment: only theta = 0.
+    assert tilt.admissible_scale(theta, np.zeros((4, 4)))[0] == 0.0
+
+
+def test_the_primal_certificate_is_admissible_forces_and_rotation(bucket_pairs):
+    scene, X_WG, contacts = bucket_pairs
+    physics = resolve_physics(scene.obj, "physical", grippers=scene.grippers)
+    tilt = scene.object_tilt(X_WG)
+    point = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics)
+    todo = np.flatnonzero(~point.stable & (point.rank == 6))
+    R_WC = contact_frames(contacts.normals[todo])
+    G = grasp_matrix_from_frames(contacts.points[todo], R_WC, physics.p_WCm)
+    f_point = np.einsum("nkji,nkj->nki", R_WC, point.forces[todo])  # back to contact frames
+    tilted = tilt.take(todo)
+    kwargs = {"mu": physics.mu, "f_max": physics.f_max, "threshold": physics.threshold}
+    found = certify_stable_with_tilt(G, f_point, physics.w_ext, tilted, **kwargs)
+    reference = _independent_labels(scene, X_WG, contacts, physics)[todo]
+    ok = found.certified
+    assert ok.sum() >= 3, ok.sum()
+    assert np.all(reference[ok])  # never a pair the independent program calls unstable
+    # Checked from scratch: forces in their truncated cones, the rotation in its ball, every
+    # patch moment within the normal force times its reach, and the residual within half the
+    # threshold.
+    f, theta, t = found.f_C[ok], found.theta[ok], tilted.take(ok)
+    assert force_set("normal").contains(f, physics.mu, physics.f_max, axis=-1).all()
+    assert np.all(np.linalg.norm(theta, axis=1) <= t.rotation * (1 + 1e-12))
+    for k in range(len(f)):
+        for i in range(4):
+            for j in range(2):
+                m = t.stiffness[k, i, j] * t.u_W[k, i, j] @ theta[k]
+                # +m_1 moves the centre along +u_2, +m_2 along -u_1.
+                side = (1, 1) if j == 0 else (0, 0)
+                if m < 0:
+                    side = (1, 0) if j == 0 else (0, 1)
+                assert abs(m) <= t.extent[k, i, side[0], side[1]] * f[k, i, 2] * (1 + 1e-9)
+    wrench = np.einsum("nab,nb->na", G[ok], f.reshape(-1, 12)) + physics.w_ext
+    wrench[:, 3:] += np.einsum("nab,nb->na", t.torque_map(), theta)
+    held = np.linalg.norm(wrench, axis=1)
+    np.testing.assert_allclose(held, found.residual[ok], rtol=1e-9, atol=1e-12)
+    assert np.all(held <= physics.threshold / 2)
+    # Without the pads' stiffness there is no torque to find.
+    stiff = ObjectTilt(tilted.u_W, 0.0 * tilted.stiffness, tilted.extent, tilted.rotation)
+    assert not certify_stable_with_tilt(G, f_point, physics.w_ext, stiff, **kwargs).certified.any()

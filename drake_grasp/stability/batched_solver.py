@@ -168,6 +168,16 @@ def _select(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.compress(mask, a, axis=-1)
 
 
+def _torque_reach(reach: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(M,) the most that torques [0; R u], ||u|| <= 1, lower a bound along y: the maximum of
+    -y^ . [0; R u], y^ = y / ||y||, which is ||R^T y^_tau||, for batch-last R (3, 3, M) and
+    y (6, M)."""
+    y = np.asarray(y, dtype=float)
+    norm = np.sqrt(np.einsum("an,an->n", y, y))
+    t = np.einsum("bam,bm->am", reach, y[3:])
+    return np.sqrt(np.einsum("am,am->m", t, t)) / np.where(norm > 0, norm, np.inf)
+
+
 def _gram_factor(G_last: np.ndarray) -> np.ndarray:
     """Returns the lower Cholesky factor of G G^T, (6, 6, M), for grasp matrices G (6, 12, M)
     (needed by few pairs, so computed where needed rather than kept for every pair)."""
@@ -205,14 +215,22 @@ class _Problem:
         force_bound: str = "norm",
         dtype: type = np.float64,
         start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        torque_reach: np.ndarray | None = None,
     ) -> None:
         n = G.shape[0]
+        # (3, 3, N) float64: the torques R u, ||u|| <= 1, that the lower bounds also minimise over.
+        self.reach = None if torque_reach is None else np.moveaxis(torque_reach, 0, -1).copy()
         self.force_bound = force_bound
         self.normal_bound = force_bound == "normal"
         K = force_set(force_bound)
         self.scale = float(np.max(f_max))  # forces are solved in units of the largest bound
         self.mu = float(mu)
-        self.w = (w / self.scale).astype(dtype)
+        # The external wrench in N (float64, for the bounds) and in units of the largest bound
+        # (the iteration's dtype): (6,) shared by every pair, or (6, N) one per pair.
+        w = np.asarray(w, dtype=float)
+        self.per_pair_wrench = w.ndim == 2
+        self.w_last = np.ascontiguousarray(w.T) if self.per_pair_wrench else w
+        self.w = (self.w_last / self.scale).astype(dtype)
         self.index = index
         self.iterations = np.zeros(n, dtype=np.int64)
         self.G_last = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N), float64
@@ -227,14 +245,18 @@ class _Problem:
         r = np.broadcast_to(self.h[0, 4:], (4, n))
         x_squeeze = np.zeros((4, 3, n), dtype=dtype)
         x_squeeze[:, 2] = start_point.squeeze * r
-        w_norm = np.linalg.norm(self.w)
-        if w_norm > 0:
-            up = -np.einsum("ajn,a->jn", self.G_ipm, self.w / w_norm)
+        if self.per_pair_wrench:
+            w_norm = np.sqrt(np.einsum("an,an->n", self.w, self.w))
+            up = -np.einsum("ajn,an->jn", self.G_ipm, self.w / np.where(w_norm > 0, w_norm, 1.0))
+        else:
+            w_norm = np.linalg.norm(self.w)
+            up = -np.einsum("ajn,a->jn", self.G_ipm, self.w / w_norm) if w_norm > 0 else None
+        self.x = x_squeeze
+        if np.any(w_norm > 0):
             x_push = K.support_point(up.reshape(4, 3, n), self.mu, r, axis=1)
             push = start_point.push
-            self.x = ((1.0 - push) * x_squeeze + push * x_push).astype(dtype)
-        else:
-            self.x = x_squeeze
+            pushed = ((1.0 - push) * x_squeeze + push * x_push).astype(dtype)
+            self.x = np.where(w_norm > 0, pushed, x_squeeze) if self.per_pair_wrench else pushed
         self.z = np.zeros((4, 8, n), dtype=dtype)
         self.z[0] = start_point.dual
         if start is not None:
@@ -250,8 +272,14 @@ class _Problem:
         self.lb = np.full(n, -np.inf)
         self.f_best = np.zeros((4, 3, n))
 
+    def wrench_of(self, mask: np.ndarray | None) -> np.ndarray:
+        """The external wrench (N, float64) of the pairs in `mask` (None: all), (6,) or (6, M)."""
+        if not self.per_pair_wrench or mask is None:
+            return self.w_last
+        return _select(self.w_last, mask)
+
     def tighten_upper(
-        self, mask: np.ndarray, w_ext: np.ndarray, f_max: np.ndarray, *, correct: bool
+        self, mask: np.ndarray, f_max: np.ndarray, *, correct: bool
     ) -> np.ndarray | None:
         """Tightens the upper bounds of the pairs in `mask` from their current iterates.
 
@@ -269,7 +297,7 @@ class _Problem:
         G = _select(self.G_last, mask)
         ub, f, e = upper_bound_last(
             G,
-            w_ext,
+            self.wrench_of(mask),
             _select(self.x, mask).astype(float) * self.scale,
             self.mu,
             f_max,
@@ -284,7 +312,6 @@ class _Problem:
     def tighten_lower(
         self,
         mask: np.ndarray | None,
-        w_ext: np.ndarray,
         f_max: np.ndarray,
         y: np.ndarray | None = None,
     ) -> None:
@@ -292,7 +319,9 @@ class _Problem:
         y (6, M), by default those of their last full Newton step, y = G (x + dx) + w."""
         if mask is None:
             y = self.e_full if y is None else y
-            lb = lower_bound_last(self.G_last, w_ext, y, self.mu, f_max, self.force_bound)
+            lb = lower_bound_last(self.G_last, self.w_last, y, self.mu, f_max, self.force_bound)
+            if self.reach is not None:
+                lb -= _torque_reach(self.reach, y)
             np.fmax(self.lb, lb, out=self.lb)  # fmax: ignore a NaN bound
             return
         if not mask.any():
@@ -300,14 +329,17 @@ class _Problem:
         sel = np.flatnonzero(mask)
         y = _select(self.e_full, mask) if y is None else y
         lb = lower_bound_last(
-            _select(self.G_last, mask), w_ext, y, self.mu, f_max, self.force_bound
+            _select(self.G_last, mask), self.wrench_of(mask), y, self.mu, f_max, self.force_bound
         )
+        if self.reach is not None:
+            lb -= _torque_reach(_select(self.reach, mask), y)
         self.lb[sel] = np.fmax(self.lb[sel], lb)
 
     def wrench_error(self) -> np.ndarray:
         """Returns G x + w, (6, N), in units of the largest force bound."""
         n = self.x.shape[-1]
-        return np.einsum("ajm,jm->am", self.G_ipm, self.x.reshape(12, n)) + self.w[:, None]
+        w = self.w if self.per_pair_wrench else self.w[:, None]
+        return np.einsum("ajm,jm->am", self.G_ipm, self.x.reshape(12, n)) + w
 
     def __len__(self) -> int:
         return self.index.shape[0]
@@ -318,6 +350,10 @@ class _Problem:
             names.append("G_ipm")
         if self.P is not None:
             names.append("P")
+        if self.per_pair_wrench:
+            names += ["w", "w_last"]
+        if self.reach is not None:
+            names.append("reach")
         return names
 
     def keep(self, mask: np.ndarray) -> None:
@@ -494,6 +530,7 @@ def _stream(
     window: int,
     dtype: type,
     start: _Handover | None = None,
+    torque_reach: np.ndarray | None = None,
 ) -> _Handover:
     """Streams the pairs `pairs` (indices into G) through the interior-point method.
 
@@ -508,7 +545,7 @@ def _stream(
         chosen = pairs[first:stop]
         problem = _Problem(
             G[chosen],
-            w_ext,
+            w_ext[chosen] if w_ext.ndim == 2 else w_ext,
             mu,
             f_max,
             chosen,
@@ -517,6 +554,7 @@ def _stream(
             force_bound=force_bound,
             dtype=dtype,
             start=None if start is None else start.slice(first, stop),
+            torque_reach=None if torque_reach is None else torque_reach[chosen],
         )
         if start is not None:
             problem.iterations = start.iterations[first:stop].copy()
@@ -550,18 +588,18 @@ def _stream(
         near = r <= CORRECTION_BELOW * scale
         if labels_only:
             # The dual bound first: a pair it proves unstable needs no correction.
-            problem.tighten_lower(None, w_ext, f_max)
-            problem.tighten_upper(near & ~(problem.lb > threshold), w_ext, f_max, correct=True)
+            problem.tighten_lower(None, f_max)
+            problem.tighten_upper(near & ~(problem.lb > threshold), f_max, correct=True)
         else:
             suboptimality = np.einsum("kcn,kcn->n", problem.slack(), problem.z) * scale**2
             hopeful = (r > stable_below) & (
                 suboptimality <= 100.0 * (gap_atol + gap_rtol * r) * np.maximum(r, threshold)
             )
-            e = problem.tighten_upper(hopeful & ~near, w_ext, f_max, correct=False)
-            problem.tighten_lower(hopeful & ~near, w_ext, f_max, e)
-            e = problem.tighten_upper(near, w_ext, f_max, correct=True)
+            e = problem.tighten_upper(hopeful & ~near, f_max, correct=False)
+            problem.tighten_lower(hopeful & ~near, f_max, e)
+            e = problem.tighten_upper(near, f_max, correct=True)
             if e is not None:
-                problem.tighten_lower(near & hopeful, w_ext, f_max, _select(e, hopeful[near]))
+                problem.tighten_lower(near & hopeful, f_max, _select(e, hopeful[near]))
         stable = problem.ub <= stable_below
         unstable = (problem.lb > threshold) & (
             problem.ub - problem.lb <= gap_atol + gap_rtol * problem.ub
@@ -571,7 +609,7 @@ def _stream(
         if not running.all():
             # Pairs leaving keep the best upper bound found, their iterate's included (labels
             # only, that of a pair proven unstable is computed here, once).
-            problem.tighten_upper(~running & ~stable, w_ext, f_max, correct=False)
+            problem.tighten_upper(~running & ~stable, f_max, correct=False)
             leaving = ~running
             idx = problem.index[leaving]
             out.certified[idx] = done[leaving]
@@ -611,6 +649,7 @@ def solve_force_closure_batched(
     gap_rtol: float = 1e-6,
     max_iterations: int = 40,
     window: int = 1024,
+    torque_reach: np.ndarray | None = None,
 ) -> BatchedSolution:
     """Solves and certifies the force-closure SOCP of many pairs at once.
 
@@ -621,7 +660,7 @@ def solve_force_closure_batched(
 
     Args:
         G: (N, 6, 12) grasp matrices of full row rank (run the rank filter first).
-        w_ext: (6,) external wrench about Cm in W ([N; N*m]).
+        w_ext: (6,) external wrench about Cm in W ([N; N*m]), or (N, 6) one per pair.
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
         threshold: Stability threshold on the residual norm (N).
@@ -637,6 +676,13 @@ def solve_force_closure_batched(
         window: Number of pairs iterated together (1024: the arrays of a window stay small
             enough to be reused by the allocator instead of being mapped afresh each
             iteration, 7% faster than 2048 per CPU second).
+        torque_reach: Optional (N, 3, 3) R: labels only, the pairs' wrench may also take any
+            torque R u, ||u|| <= 1 (N m; a relaxation of the object's tilt on the pads,
+            :mod:`~drake_grasp.stability.object_tilt`). A pair is then certified unstable when
+            no admissible forces and torque come within the threshold (the lower bound
+            phi(y) - ||R^T y_tau|| along a unit y exceeds it); stable still means that the
+            forces alone balance the wrench, as a torque of zero is one of them. Pairs
+            stable only with the torque stay uncertified.
 
     Returns:
         The BatchedSolution; uncertified pairs carry the best bounds found. Its iterations
@@ -652,10 +698,19 @@ def solve_force_closure_batched(
         f_C=np.zeros((n, 4, 3)),
         iterations=np.zeros(n, dtype=np.int64),
     )
+    w_ext = np.asarray(w_ext, dtype=float)
+    if w_ext.shape not in ((6,), (n, 6)):
+        raise ValueError(f"w_ext must have shape (6,) or ({n}, 6), got {w_ext.shape}")
+    if torque_reach is not None:
+        torque_reach = np.asarray(torque_reach, dtype=float)
+        if torque_reach.shape != (n, 3, 3):
+            raise ValueError(f"torque_reach must have shape ({n}, 3, 3), got {torque_reach.shape}")
+        if not np.isinf(gap_atol):
+            raise ValueError("torque_reach certifies labels only: pass gap_atol=np.inf")
     if n == 0:
         return out
     kwargs = {
-        "w_ext": np.asarray(w_ext, dtype=float),
+        "w_ext": w_ext,
         "mu": mu,
         "f_max": np.asarray(f_max, dtype=float),
         "force_bound": force_set(force_bound).force_bound,  # validated here
@@ -664,6 +719,7 @@ def solve_force_closure_batched(
         "gap_atol": gap_atol,
         "gap_rtol": gap_rtol,
         "window": window,
+        "torque_reach": torque_reach,
     }
     if np.isinf(gap_atol):
         left = _stream(

@@ -85,8 +85,9 @@ def _admissible(f: np.ndarray, mu: float, r: np.ndarray, K: ForceSet) -> np.ndar
 
 
 def _wrench_error(G: np.ndarray, f: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Returns (G f + w (6, N), its norm (N,)) for batch-last G (6, 12, N) and f (4, 3, N)."""
-    e = np.einsum("ajn,jn->an", G, f.reshape(12, f.shape[-1])) + w[:, None]
+    """Returns (G f + w (6, N), its norm (N,)) for batch-last G (6, 12, N), f (4, 3, N) and w
+    (6,) or (6, N)."""
+    e = np.einsum("ajn,jn->an", G, f.reshape(12, f.shape[-1])) + (w[:, None] if w.ndim == 1 else w)
     return e, np.sqrt(np.einsum("an,an->n", e, e))
 
 
@@ -105,7 +106,7 @@ def upper_bound_last(
 
     Args:
         G: (6, 12, N) grasp matrices.
-        w: (6,) external wrench.
+        w: (6,) external wrench, or (6, N) one per pair.
         f: (4, 3, N) candidate contact-frame forces (N).
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
@@ -144,18 +145,26 @@ def lower_bound_last(
     f_max: np.ndarray,
     force_bound: str = "norm",
 ) -> np.ndarray:
-    """Batch-last :func:`residual_lower_bound`: G (6, 12, N), y (6, N); returns (N,)."""
+    """Batch-last :func:`residual_lower_bound`: G (6, 12, N), w (6,) or (6, N), y (6, N);
+    returns (N,)."""
     n = y.shape[-1]
     y = np.asarray(y, dtype=float)  # normalised in float64: ||y|| <= 1 up to its rounding
     norm = np.sqrt(np.einsum("an,an->n", y, y))
     y = y / np.where(norm > 0, norm, np.inf)  # a zero direction gives the bound 0
     d = -np.einsum("ajn,an->jn", G, y).reshape(4, 3, n)  # -G_i^T y for each contact
     support = force_set(force_bound).support(d, mu, np.asarray(f_max, dtype=float)[:, None], axis=1)
-    return w @ y - support.sum(axis=0)
+    y_w = w @ y if w.ndim == 1 else np.einsum("an,an->n", w, y)
+    return y_w - support.sum(axis=0)
 
 
 def _batch_last(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype=float), 0, -1))
+
+
+def _wrench_last(w: np.ndarray) -> np.ndarray:
+    """A shared (6,) wrench as it is, a per-pair (N, 6) one batch-last (6, N)."""
+    w = np.asarray(w, dtype=float)
+    return w if w.ndim == 1 else _batch_last(w)
 
 
 def residual_upper_bound(
@@ -172,7 +181,7 @@ def residual_upper_bound(
 
     Args:
         G: (N, 6, 12) grasp matrices.
-        w: (6,) external wrench ([N; N*m]).
+        w: (6,) external wrench ([N; N*m]), or (N, 6) one per pair.
         f_C: (N, 4, 3) candidate contact-frame forces (N), admissible or not.
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
@@ -185,7 +194,7 @@ def residual_upper_bound(
     """
     residual, f, e = upper_bound_last(
         _batch_last(G),
-        np.asarray(w, dtype=float),
+        _wrench_last(w),
         _batch_last(f_C),
         mu,
         f_max,
@@ -208,7 +217,7 @@ def residual_lower_bound(
 
     Args:
         G: (N, 6, 12) grasp matrices.
-        w: (6,) external wrench ([N; N*m]).
+        w: (6,) external wrench ([N; N*m]), or (N, 6) one per pair.
         y: (N, 6) dual directions; rows are normalised here (a zero row gives the bound 0).
         mu: Friction coefficient.
         f_max: (4,) per-contact force bounds (N).
@@ -219,7 +228,7 @@ def residual_lower_bound(
     """
     return lower_bound_last(
         _batch_last(G),
-        np.asarray(w, dtype=float),
+        _wrench_last(w),
         _batch_last(y),
         mu,
         f_max,

@@ -59,7 +59,6 @@ import numpy as np
 
 from drake_grasp.protocols import PhysicalObject
 from drake_grasp.stability.batched_solver import solve_force_closure_batched
-from drake_grasp.stability.certificates import residual_lower_bound
 from drake_grasp.stability.grasp_matrix import (
     RANK_RTOL,
     contact_frames,
@@ -70,6 +69,7 @@ from drake_grasp.stability.grasp_matrix import (
 from drake_grasp.stability.object_tilt import ObjectTilt
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset, resolve_physics
 from drake_grasp.stability.socp_mathematicalprogram import SOLVERS, ForceClosureProgram
+from drake_grasp.stability.tilt_certificate import certify_stable_with_tilt
 
 __all__ = [
     "METHODS",
@@ -81,8 +81,11 @@ __all__ = [
 ]
 
 METHODS = ("batched", "mathematicalprogram")
-# Stage 2 of the object tilt solves the point contacts to this gap, for their dual direction.
-TILT_GAP_ATOL = 1e-7
+# Labels only with the object's tilt, the batched pass gives up on a pair after this many
+# iterations (the tilt's own stages take it on): on a chunk of the bucket's labelling, 9,398 of
+# the 9,401 pairs that the point optimum's direction proves unstable with the tilt are proven so
+# within 8 iterations, 2.5 on average.
+TILT_ITERATIONS = 8
 PARALLEL_MIN_PAIRS = 8192  # below this, starting worker processes costs more than it saves
 STATUSES = ("stable", "unstable", "rank_deficient", "solver_failed")
 
@@ -106,7 +109,8 @@ class ForceClosureResult:
         method: (N,) which path answered: "batched" (certified by the batched solver),
             "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation);
             with the object's tilt, "tilt_batched" (unstable by the point contacts' dual bound
-            beyond the tilt's torque) or "tilt_program" (the SOCP with the tilt).
+            beyond the tilt's torque), "tilt_primal" (stable by admissible forces and rotation
+            found by the batched solver) or "tilt_program" (the SOCP with the tilt).
         physics: The resolved physical parameters (mu, f_max and what it bounds, mass, g,
             threshold, moment point, normal convention) the pairs were tested with.
     """
@@ -173,6 +177,7 @@ def solve_force_closure(
     solver_options: dict | None = None,
     rank_rtol: float = RANK_RTOL,
     exact_residuals: bool = True,
+    tilt: ObjectTilt | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs the force-closure test on one chunk of validated pairs.
 
@@ -186,6 +191,9 @@ def solve_force_closure(
         solver_options: Extra options for that solver.
         rank_rtol: Relative tolerance of the rank filter.
         exact_residuals: False to certify labels only (see the module docstring).
+        tilt: The N pairs' object tilt, to label them with it (under a preset with
+            ``object_tilt``; see :mod:`~drake_grasp.stability.object_tilt`); None: point
+            contacts.
 
     Returns:
         The ForceClosureResult fields (without physics) as a dict of arrays.
@@ -197,7 +205,16 @@ def solve_force_closure(
     out["rank"] = grasp_matrix_rank(G, rtol=rank_rtol)
     full = np.flatnonzero(out["rank"] == 6)
     f_C = np.full((n, 4, 3), np.nan)
+    failed = np.zeros(n, dtype=bool)
+    # Labels only, the batched solver proves the tilt's "unstable" in the same pass as the
+    # point contacts' "stable" (object_tilt, stages 1 and 2); the pairs it leaves go to the
+    # tilt's own stages. Otherwise the point contacts are solved first.
+    one_pass = tilt is not None and method == "batched" and not exact_residuals
     if method == "batched":
+        reach = None
+        if one_pass:
+            tilted = tilt.take(full)
+            reach = tilted.rotation[:, None, None] * tilted.torque_map()
         batched = solve_force_closure_batched(
             G[full],
             physics.w_ext,
@@ -207,6 +224,8 @@ def solve_force_closure(
             force_bound=physics.force_bound,
             # An infinite gap tolerance certifies an unstable pair by its dual bound alone.
             gap_atol=1e-7 if exact_residuals else np.inf,
+            torque_reach=reach,
+            **({"max_iterations": TILT_ITERATIONS} if one_pass else {}),
         )
         done = full[batched.certified]
         out["residual"][done] = batched.residual[batched.certified]
@@ -214,9 +233,13 @@ def solve_force_closure(
         out["method"][done] = "batched"
         f_C[done] = batched.f_C[batched.certified]
         reference = full[~batched.certified]
+        if one_pass:
+            out["method"][done[~out["stable"][done]]] = "tilt_batched"
+            # The uncertified pairs' last admissible forces set the tilt certificate's trials.
+            f_C[reference] = batched.f_C[~batched.certified]
     else:
         reference = full
-    if reference.size:
+    if reference.size and not one_pass:
         residual, f_ref, success, stable = _solve_with_program(
             G[reference], physics, solver, solver_options
         )
@@ -224,12 +247,74 @@ def solve_force_closure(
         out["stable"][reference] = stable
         out["method"][reference] = "mathematicalprogram"
         f_C[reference] = f_ref
-        out["status"][reference[~success]] = "solver_failed"
-    solved = full[out["status"][full] != "solver_failed"]
+        failed[reference[~success]] = True
+    if tilt is not None:
+        todo = reference if one_pass else full[~out["stable"][full]]
+        failed[todo] = ~_solve_with_tilt(
+            out,
+            f_C,
+            G,
+            todo,
+            physics,
+            tilt,
+            certify=method == "batched",
+            solver=solver,
+            solver_options=solver_options,
+        )
+    out["status"][full[failed[full]]] = "solver_failed"
+    solved = full[~failed[full]]
     out["status"][solved] = np.where(out["stable"][solved], "stable", "unstable")
     # Contact-frame forces to W: f_WC = R_WC f_C.
     out["forces"] = np.einsum("nkij,nkj->nki", R_WC, f_C)
     return out
+
+
+def _solve_with_tilt(
+    out: dict[str, np.ndarray],
+    f_C: np.ndarray,
+    G: np.ndarray,
+    todo: np.ndarray,
+    physics: ContactPhysics,
+    tilt: ObjectTilt,
+    *,
+    certify: bool,
+    solver: str,
+    solver_options: dict | None,
+) -> np.ndarray:
+    """Labels the pairs `todo` with the object's tilt, in place (`out`, and `f_C` in contact
+    frames, whose rows of `todo` are the point contacts' forces on entry); returns (len(todo),)
+    whether each was solved. With `certify`, the pairs found stable by the batched primal
+    certificate (:mod:`~drake_grasp.stability.tilt_certificate`) are not solved again."""
+    solved = np.ones(todo.size, dtype=bool)
+    pending = np.ones(todo.size, dtype=bool)
+    if certify and todo.size:
+        certificate = certify_stable_with_tilt(
+            G[todo],
+            f_C[todo],
+            physics.w_ext,
+            tilt.take(todo),
+            mu=physics.mu,
+            f_max=physics.f_max,
+            threshold=physics.threshold,
+            force_bound=physics.force_bound,
+        )
+        held = todo[certificate.certified]
+        out["residual"][held] = certificate.residual[certificate.certified]
+        out["stable"][held] = True
+        out["method"][held] = "tilt_primal"
+        f_C[held] = certificate.f_C[certificate.certified]
+        pending = ~certificate.certified
+    pairs = todo[pending]
+    if pairs.size:
+        residual, f_ref, success, stable = _solve_with_program(
+            G[pairs], physics, solver, solver_options, tilt.take(pairs)
+        )
+        out["residual"][pairs] = residual
+        out["stable"][pairs] = stable
+        out["method"][pairs] = "tilt_program"
+        f_C[pairs] = f_ref
+        solved[pending] = success
+    return solved
 
 
 def _solve_chunk(args: tuple) -> dict[str, np.ndarray]:
@@ -351,9 +436,21 @@ def force_closure(
         "exact_residuals": bool(exact_residuals),
     }
     n = p_WC.shape[0]
+    if tilt is not None and len(tilt) != n:
+        raise ValueError(f"tilt has {len(tilt)} pairs but p_WC has {n}")
+    if not physics.object_tilt:
+        tilt = None  # another preset's label is that of point contacts
     parallel = workers > 1 and n >= PARALLEL_MIN_PAIRS
     size = min(int(chunk_size), -(-n // workers)) if parallel else int(chunk_size)
-    jobs = [(p_WC[s : s + size], n_WC[s : s + size], physics, kwargs) for s in range(0, n, size)]
+    jobs = [
+        (
+            p_WC[s : s + size],
+            n_WC[s : s + size],
+            physics,
+            kwargs | {"tilt": None if tilt is None else tilt.take(slice(s, s + size))},
+        )
+        for s in range(0, n, size)
+    ]
     if parallel:
         # Forked workers inherit the imported modules; each builds its own Drake program.
         methods = multiprocessing.get_all_start_methods()
@@ -365,81 +462,4 @@ def force_closure(
     if not parts:
         parts = [_empty(0)]
     fields = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
-    if tilt is not None and physics.object_tilt:
-        if len(tilt) != n:
-            raise ValueError(f"tilt has {len(tilt)} pairs but p_WC has {n}")
-        _add_object_tilt(
-            fields,
-            p_WC,
-            n_WC,
-            physics,
-            tilt,
-            exact_residuals=bool(exact_residuals),
-            solver=solver,
-            solver_options=solver_options,
-        )
     return ForceClosureResult(physics=physics, **fields)
-
-
-def _add_object_tilt(
-    fields: dict[str, np.ndarray],
-    p_WC: np.ndarray,
-    n_WC: np.ndarray,
-    physics: ContactPhysics,
-    tilt: ObjectTilt,
-    *,
-    exact_residuals: bool,
-    solver: str = "clarabel",
-    solver_options: dict | None = None,
-) -> None:
-    """Relabels the pairs unstable with point contacts with the object's tilt, in place (the
-    three stages of :mod:`drake_grasp.stability.object_tilt`). With ``exact_residuals`` every
-    such pair is solved with the tilt, for its optimal residual."""
-    todo = np.flatnonzero(~fields["stable"] & (fields["rank"] == 6))
-    if not todo.size:
-        return
-    R_WC = contact_frames(n_WC[todo])
-    G = grasp_matrix_from_frames(p_WC[todo], R_WC, physics.p_WCm)
-    solve = np.ones(todo.size, bool)
-    if not exact_residuals:
-        # Stage 2: unstable beyond the torque the tilt can add along the point contacts' own
-        # dual direction y (the residual's direction at their optimum): phi(y) is a certified
-        # lower bound on the point residual for any y, and the tilt lowers it by at most
-        # theta_max ||M y_tau||.
-        batched = solve_force_closure_batched(
-            G,
-            physics.w_ext,
-            mu=physics.mu,
-            f_max=physics.f_max,
-            threshold=physics.threshold,
-            force_bound=physics.force_bound,
-            gap_atol=TILT_GAP_ATOL,
-        )
-        f_C = batched.f_C.reshape(-1, 12)
-        y = np.einsum("nab,nb->na", G, f_C) + physics.w_ext
-        y = np.nan_to_num(y)
-        y /= np.maximum(np.linalg.norm(y, axis=1, keepdims=True), 1e-300)
-        lower = residual_lower_bound(
-            G, physics.w_ext, y, physics.mu, physics.f_max, force_bound=physics.force_bound
-        )
-        tilted = tilt.take(todo)
-        reach = tilted.rotation * np.linalg.norm(
-            np.einsum("nab,nb->na", tilted.torque_map(), y[:, 3:]), axis=1
-        )
-        unstable = lower - reach > physics.threshold
-        solve[unstable] = False
-        fields["method"][todo[unstable]] = "tilt_batched"
-    rows = np.flatnonzero(solve)
-    if not rows.size:
-        return
-    pairs = todo[rows]
-    residual, f_C, success, stable = _solve_with_program(
-        G[rows], physics, solver, solver_options, tilt.take(pairs)
-    )
-    fields["residual"][pairs] = residual
-    fields["stable"][pairs] = stable
-    fields["method"][pairs] = "tilt_program"
-    fields["forces"][pairs] = np.einsum("nkij,nkj->nki", R_WC[rows], f_C)
-    fields["status"][pairs] = np.where(
-        stable, "stable", np.where(success, "unstable", "solver_failed")
-    )

@@ -19,11 +19,15 @@ The label with the tilt is certified in three stages (``force_closure(..., tilt=
 2. a pair whose point-contact residual is proven larger than the threshold plus the torque the
    tilt can add along the residual's direction is unstable with the tilt too: for any unit
    direction y, phi(y) (``certificates.residual_lower_bound``) bounds the point residual from
-   below, and the tilt lowers y . wrench by at most theta_max ||M y_tau||; y is the point
-   optimum's residual direction (the batched solver, exact residuals);
-3. the pairs in between are solved with the tilt by the MathematicalProgram reference
-   (``ForceClosureProgram(object_tilt=True)``, Clarabel), whose residual is that of exactly
-   admissible forces and rotation.
+   below, and the tilt lowers y . wrench by at most theta_max ||M y_tau||. Labels only, stages
+   1 and 2 are one pass of the batched solver, whose lower bounds subtract that torque
+   (``torque_reach``) at every iteration, so a pair stops as soon as either is proven (2.5
+   iterations on average for the pairs proven unstable on the bucket's labelling, against 8.9
+   for the point optimum's direction); with exact residuals, y is the point optimum's;
+3. the pairs in between: the batched primal certificate (:mod:`tilt_certificate`) finds
+   admissible forces and rotations that hold most of those that are stable, and the
+   MathematicalProgram reference (``ForceClosureProgram(object_tilt=True)``, Clarabel), whose
+   residual is that of exactly admissible forces and rotation, solves the others.
 
 ``drake_grasp.evaluation.contact_models`` writes the same model independently (explicit moment
 variables per patch), the reference of the tests.
@@ -31,7 +35,8 @@ variables per patch), the reference of the tests.
 Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-24): on the 20-object
 experiment rebuilt with this label, it agrees with the default lift on 83.2 % of 660 lifted kept
 pairs against 81.1 % for point contacts at the same patches, and 86.9 % of its stable pairs hold
-(90.5 %). It makes the build's labelling 9-10x slower, the build 2x.
+(90.5 %). Its labelling costs about twice that of point contacts (benchmarks/RESULTS.md,
+2026-12-25; 6x before stages 1 and 2 were one pass and before the primal certificate).
 """
 
 from __future__ import annotations
@@ -119,6 +124,32 @@ class ObjectTilt:
     def torque_map(self) -> np.ndarray:
         """(N, 3, 3) M = sum_ij K_ij u_ij u_ij^T, the torque on the object per rotation, N m/rad."""
         return np.einsum("nkj,nkja,nkjb->nab", self.stiffness, self.u_W, self.u_W)
+
+    def admissible_scale(self, theta: np.ndarray, f_n: np.ndarray) -> np.ndarray:
+        """(N,) the largest s in [0, 1] that makes s theta an admissible rotation of each pair.
+
+        Admissible: within the ball ||s theta|| <= rotation, and every patch moment
+        K_ij u_ij . (s theta) within the normal force times the patch's reach on the side the
+        moment moves the centre of pressure to (the centre stays on the patch). The moment about
+        u_1 moves it along +u_2 when positive, about u_2 along -u_1 (u_1 x n = -u_2,
+        u_2 x n = u_1). theta = 0 is admissible, so every scale below s is too.
+
+        Args:
+            theta: (N, 3) rotations of the object on the pads in W, rad.
+            f_n: (N, 4) the contacts' normal forces, N.
+        """
+        theta = np.asarray(theta, dtype=float)
+        norm = np.linalg.norm(theta, axis=1)
+        scale = np.minimum(1.0, self.rotation / np.where(norm > 0.0, norm, np.inf))
+        moments = np.einsum("nkjc,nc->nkj", self.stiffness[..., None] * self.u_W, theta)
+        # extent[n, i, j, side]: the reach along -u_j (side 0) or +u_j (side 1).
+        positive = np.stack([self.extent[:, :, 1, 1], self.extent[:, :, 0, 0]], axis=-1)
+        negative = np.stack([self.extent[:, :, 1, 0], self.extent[:, :, 0, 1]], axis=-1)
+        limit = np.maximum(np.where(moments > 0.0, positive, negative) * f_n[..., None], 0.0)
+        need = np.abs(moments)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fits = np.where(need > 0.0, limit / need, np.inf)
+        return np.minimum(scale, fits.min(axis=(1, 2)))
 
 
 def tolerated_rotation(p_WT: np.ndarray, p_WCm: np.ndarray) -> np.ndarray:

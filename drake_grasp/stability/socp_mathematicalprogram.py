@@ -229,6 +229,7 @@ class ForceClosureProgram:
             maps = tilt.torque_map()
             # Row j of moments[k, i]: K_ij u_ij, the moment about u_ij per rotation.
             moments = tilt.stiffness[..., None] * tilt.u_W
+            theta = np.zeros((n, 3))
         for k in range(n):
             if tilt is not None:
                 self._set_tilt(maps[k], moments[k], tilt.extent[k], float(tilt.rotation[k]))
@@ -238,30 +239,18 @@ class ForceClosureProgram:
                 f_C[k] = self._set.project(f_k, self.mu, self.f_max)
                 success[k] = True
                 if tilt is not None:
-                    theta = self._admissible_theta(k, tilt, moments[k], f_C[k])
-                    torque[k, 3:] = maps[k] @ theta
+                    theta[k] = self._last_theta
+        if tilt is not None:
+            # The solver's theta scaled into its ball and, at the projected forces, into every
+            # pressure centre's limit (exactly admissible).
+            scale = tilt.admissible_scale(theta, np.nan_to_num(f_C[:, :, 2]))
+            torque[:, 3:] = np.einsum("nab,nb->na", maps, scale[:, None] * theta)
         residual = np.linalg.norm(
             np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + torque + self.w_ext, axis=-1
         )
         return ProgramSolution(
             residual=residual, f_C=f_C, success=success, solver_status=solver_status.astype(str)
         )
-
-    def _admissible_theta(self, k: int, tilt, moments: np.ndarray, f_C: np.ndarray) -> np.ndarray:
-        """The solver's theta of pair k scaled into its ball and, at the projected forces f_C,
-        into every pressure centre's limit (theta = 0 is admissible, so scaling down is)."""
-        theta = np.asarray(self._last_theta, float)
-        norm = np.linalg.norm(theta)
-        scale = min(1.0, float(tilt.rotation[k]) / norm) if norm > 0.0 else 1.0
-        m = moments @ theta  # (4, 2)
-        for i in range(4):
-            for j in range(2):
-                side = (1, 0) if j == 0 else (0, 1)
-                limit = tilt.extent[k, i, 1 - j, side[0] if m[i, j] > 0 else side[1]]
-                need = abs(m[i, j])
-                if need > 0.0:
-                    scale = min(scale, max(limit * f_C[i, 2], 0.0) / need)
-        return scale * theta
 
 
 def _configure(name: str, options: dict[str, float | int]) -> tuple[object, SolverOptions]:
