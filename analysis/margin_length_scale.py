@@ -109,6 +109,19 @@ def object_margins(record: ObjectMeasurements, data_dir: Path) -> dict:
     }
 
 
+def stored_margins_line(check: dict[str, list[float]]) -> str:
+    """Which candidate scale the files' stored margins were solved at, and how closely."""
+    largest = {c: max(v) for c, v in check.items() if v}
+    if not largest:
+        return "The files store no robust margins to compare with."
+    best = min(largest, key=largest.get)
+    return (
+        f"The margins the files store are those solved here at the {best} scale: largest "
+        f"difference {largest[best]:.2e} N (the next closest scale: "
+        f"{sorted(largest.values())[1] if len(largest) > 1 else float('nan'):.2e} N)."
+    )
+
+
 def _auc(parts: list[dict], candidate: str, *, stable_only: bool) -> AucEstimate:
     scores = np.concatenate([p["margins"][candidate] for p in parts])
     held = np.concatenate([p["held"] for p in parts])
@@ -155,7 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         described={"DATA": "the data set folder the cached measurements were made of"},
     )
     lines = ["# The robust margin's length scale against the lift", ""]
-    check = []
+    # The largest difference, per candidate, between the margins solved here and those the files
+    # store: the stored ones are those of the scale the files were built with.
+    check = {candidate: [] for candidate in CANDIDATES}
     for cache in args.caches:
         parts = []
         for path in sorted(cache.glob("*.json")):
@@ -163,15 +178,15 @@ def main(argv: list[str] | None = None) -> int:
             parts.append(object_margins(record, args.data_dir))
             stored = parts[-1]["stored"]
             if stored is not None:
-                check.append(np.max(np.abs(parts[-1]["margins"]["1 m"] - stored), initial=0.0))
+                for candidate, values in parts[-1]["margins"].items():
+                    check[candidate].append(np.max(np.abs(values - stored), initial=0.0))
             print(f"{cache}: {record.name}", file=sys.stderr)
         lines += section(str(cache), parts)
     radii = ", ".join(f"{p['name']} {p['radius']:.3f}" for p in parts)
     lines += [
         f"Radii of gyration, m: {radii}.",
         "",
-        f"The 1 m margins solved here against those the files store: largest difference "
-        f"{max(check, default=float('nan')):.2e} N.",
+        stored_margins_line(check),
         "",
         f"Command: `{command.text}` ({time.perf_counter() - start:.0f} s). "
         + command.variables_line(),

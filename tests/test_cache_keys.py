@@ -56,6 +56,18 @@ def _new_metadata(f: h5py.File) -> None:
     config.setdefault("build", {})["a_field_added_later"] = 1
     del f["meta/config"]
     f["meta/config"] = json.dumps(config)
+    # And which solver answered the labels (the tilt's batched certificate moved these).
+    counts = json.loads(f["meta/counts"][()])
+    counts["solver_paths"] = {"batched": 1, "tilt_primal": 2}
+    del f["meta/counts"]
+    f["meta/counts"] = json.dumps(counts)
+
+
+def _other_counts(f: h5py.File) -> None:
+    counts = json.loads(f["meta/counts"][()])
+    counts["pairs_passing"] += 1
+    del f["meta/counts"]
+    f["meta/counts"] = json.dumps(counts)
 
 
 def _moved_pose(f: h5py.File) -> None:
@@ -84,7 +96,11 @@ def test_a_rebuild_with_other_metadata_hits_and_a_changed_pose_or_label_misses_n
     assert cached and again.key == first.key
     np.testing.assert_array_equal(again.sim_gsr, first.sim_gsr)
 
-    for folder, edit, part in (("moved", _moved_pose, "poses"), ("flip", _flipped_label, "labels")):
+    for folder, edit, part in (
+        ("moved", _moved_pose, "poses"),
+        ("flip", _flipped_label, "labels"),
+        ("counts", _other_counts, "counts"),
+    ):
         changed = _copy(data_file, tmp_path / folder, edit)
         reasons: list[str] = []
         key = measurement_key(load_source(changed), TINY)
@@ -230,3 +246,29 @@ def test_a_keyed_measurement_record_that_cannot_be_read_is_measured_again(data_f
     again, cached = measure_file(data_file, TINY, cache_dir=cache, on_miss=reasons.append)
     assert not cached and len(reasons) == 1 and reasons[0].startswith("cached record unreadable")
     assert again.key == first.key and "pairings" in json.loads(path.read_text())
+
+
+def test_the_contact_grid_ignores_another_machines_round_off_over_a_whole_file():
+    # A file's contacts: 4,000 pairs x 4 contacts x (point, normal), about 1e5 values. Drake's
+    # queries on another machine moved them by about 1e-14 m (benchmarks/RESULTS.md,
+    # 2026-12-25); here 1e-13, ten times that.
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-0.3, 0.3, size=(4000, 4, 3))
+    normals = rng.normal(size=(4000, 4, 3))
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    noisy = [a + rng.uniform(-1e-13, 1e-13, a.shape) for a in (points, normals)]
+    step = cache_keys.CONTACT_STEP
+    assert cache_keys.grid_digest(*noisy, step=step) == cache_keys.grid_digest(
+        points, normals, step=step
+    )
+    # On the pose grid the same noise crosses a grid line somewhere in the file.
+    fine = cache_keys.POSE_STEP
+    assert cache_keys.grid_digest(*noisy, step=fine) != cache_keys.grid_digest(
+        points, normals, step=fine
+    )
+    # A contact model that moves one contact by a tenth of a millimetre is seen.
+    moved = points.copy()
+    moved[123, 2, 0] += 1e-4
+    assert cache_keys.grid_digest(moved, normals, step=step) != cache_keys.grid_digest(
+        points, normals, step=step
+    )

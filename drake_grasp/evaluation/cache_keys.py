@@ -21,9 +21,10 @@ Integer, boolean and string arrays are digested exactly, with their dtype and sh
 poses and points in m; ``significant_digest``: a number of significant bits, for quantities of
 any size): two builds of one file at one commit agree in every label but not in every last bit
 of their floats (how many processes and threads a build used changes the order of sums), and
-such noise must not make a cache miss. The grids are far coarser than that noise and far finer
-than any change that could alter a measurement (``POSE_STEP``, ``QUALITY_BITS``; the measured
-noise is in benchmarks/RESULTS.md, "Cache keys"). Mappings are digested in sorted key order;
+such noise must not make a cache miss. The grids are far coarser than that noise, times the
+number of values rounded, and far finer than any change that could alter a measurement
+(``POSE_STEP``, ``CONTACT_STEP``, ``QUALITY_BITS``; the measured noise is in
+benchmarks/RESULTS.md, "Cache keys"). Mappings are digested in sorted key order;
 other values through canonical JSON (``value_digest``).
 
 The cache itself (``read_cached``, ``write_cached``, ``cached_record``) stores one JSON record
@@ -52,6 +53,7 @@ from drake_grasp.evaluation.report import json_text
 from drake_grasp.files import write_text_atomic
 
 __all__ = [
+    "CONTACT_STEP",
     "IGNORED_PLANT_FIELDS",
     "INERTIA_STEP",
     "MASS_BITS",
@@ -87,6 +89,15 @@ IGNORED_PLANT_FIELDS = ("use_sampled_output_ports",)
 # Grid of poses, points (m) and rotation entries (-) in a key: 1 nm. Rebuilt files differ from
 # each other by at most a few 1e-17 in these; a grasp pose is sampled on a mm scale.
 POSE_STEP = 1.0e-9
+# Grid of stored contact points (m) and normals (-) in a key: 10 um. Contacts come from Drake's
+# geometry queries, whose round-off differs between machines: the 20-object data set rebuilt on
+# 2026-12-25 gave the lifted pairs' grasp-matrix qualities (functions of the contacts alone) of
+# the 2026-12-24 files to 1e-13 relative, yet the contacts on POSE_STEP missed in all 22 files: a
+# key rounds about 1e5 contact values a file, and one crosses a grid line with a chance of about
+# their number times the noise over the step. At 10 um that is about 1e-3 a file, while any
+# change of the contact model moves contacts by far more (the pressed patch moved them by a
+# median 7 mm).
+CONTACT_STEP = 1.0e-5
 # Significant bits of a stored quality metric in a key: 10 (a relative step of 1e-3 to 2e-3).
 # Between the 20-object data set's files and their rebuild at a later commit, the lifted pairs'
 # robust margins (a conic solve's result) moved by up to 4e-8 relative, one Ferrari-Canny value

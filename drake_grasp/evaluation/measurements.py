@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_grasp.evaluation.cache_keys import (
+    CONTACT_STEP,
     POSE_STEP,
     QUALITY_BITS,
     array_digest,
@@ -257,16 +258,27 @@ def _sim_index(pairs: int, config: MeasurementConfig) -> np.ndarray:
     return np.sort(rng.permutation(pairs)[: config.sim_pairs])
 
 
+COUNTS_READ = ("pairs_labelled", "pairs_passing")
+"""The build counts (``meta/counts``) the measurements read: not its ``solver_paths``, which
+say which solver answered each label and change with the solver, not with the labels."""
+
+
+def counts_digest(counts: dict) -> str:
+    """The digest of the build counts the measurements read (None where a file lacks one)."""
+    return value_digest({name: counts.get(name) for name in COUNTS_READ})
+
+
 def measurement_key(source: EvaluationSource, config: MeasurementConfig) -> dict:
     """What one file's measurements depend on: the settings (``MeasurementConfig.key``) and a
     digest of each part of the file and its object that they read.
 
     Parts: "object" (the row's name and category); "poses" (the pairs X_WG and the singles,
     on ``cache_keys.POSE_STEP``, and the singles' arms); "contacts" (the stored contact points
-    and normals, behind the labels and qualities, on the same grid); "labels" (the labels, the
-    labels' preset, the stored qualities of the lifted kept pairs to
+    and normals, behind the labels and qualities, on ``cache_keys.CONTACT_STEP``); "labels"
+    (the labels, the labels' preset, the stored qualities of the lifted kept pairs to
     ``cache_keys.QUALITY_BITS``, and the margin-ranked selection, which is all the measurements
-    read of the qualities); "counts" (the build's labelled and passing counts); "mesh" and
+    read of the qualities); "counts" (the build's labelled and passing counts, not which solver
+    answered them); "mesh" and
     "mass_properties" (the object rebuilt as the lift sees it); "grippers" (names and SDF
     models). The file's own metadata (config text, versions, dates) is not read, so it is not
     in the key; nor are the quality values of pairs that are neither lifted nor ranked.
@@ -283,7 +295,7 @@ def measurement_key(source: EvaluationSource, config: MeasurementConfig) -> dict
         "poses": value_digest(
             [grid_digest(data.X_WG, data.singles, step=POSE_STEP), array_digest(data.singles_arm)]
         ),
-        "contacts": grid_digest(data.contact_points, data.contact_normals, step=POSE_STEP),
+        "contacts": grid_digest(data.contact_points, data.contact_normals, step=CONTACT_STEP),
         "labels": value_digest(
             {
                 "labels": array_digest(np.asarray(data.labels, bool)),
@@ -295,7 +307,7 @@ def measurement_key(source: EvaluationSource, config: MeasurementConfig) -> dict
                 "margin_ranked": array_digest(ranked),
             }
         ),
-        "counts": value_digest(data.counts),
+        "counts": counts_digest(data.counts),
         **object_digests(obj),
         "grippers": gripper_digest(source.gripper_names),
     }
