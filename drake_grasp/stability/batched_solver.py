@@ -110,7 +110,8 @@ class BatchedSolution:
         stable: (N,) the proven label (False where not certified).
         residual: (N,) ||G f_C + w|| at the returned forces (N): an upper bound on the optimal
             residual, within the gap tolerance of it for certified unstable pairs.
-        lower_bound: (N,) a proven lower bound on the optimal residual (N).
+        lower_bound: (N,) a proven lower bound on the optimal residual (N); with
+            ``torque_reach``, on the residual with the reach's torques too.
         f_C: (N, 4, 3) contact-frame forces (N), each exactly admissible.
         iterations: (N,) interior-point iterations used.
     """

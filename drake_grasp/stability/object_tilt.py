@@ -35,7 +35,7 @@ variables per patch), the reference of the tests.
 Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-24): on the 20-object
 experiment rebuilt with this label, it agrees with the default lift on 83.2 % of 660 lifted kept
 pairs against 81.1 % for point contacts at the same patches, and 86.9 % of its stable pairs hold
-(90.5 %). Its labelling costs about twice that of point contacts (benchmarks/RESULTS.md,
+(90.5 %). Its labelling costs 2.35x that of point contacts (benchmarks/RESULTS.md,
 2026-12-25; 6x before stages 1 and 2 were one pass and before the primal certificate).
 """
 

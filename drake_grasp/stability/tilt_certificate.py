@@ -22,8 +22,8 @@ one pair at a time (about 0.4-0.9 ms a pair); here they are looked for in batche
    reports its optimum to well within it, says "stable" too).
 
 A pair the certificate cannot find (f, theta) for is not proven unstable; it goes on to the
-reference. On the bucket's labelling it certifies 89 % of the pairs that are stable only with
-the tilt (6,284 of 7,056; benchmarks/RESULTS.md, 2026-12-25).
+reference. Of the pairs the batched pass leaves it certifies 84-90 % (tray, bucket, crate;
+benchmarks/RESULTS.md, 2026-12-25); on the bucket 6,284 of the 6,769 of them that are stable.
 """
 
 from __future__ import annotations
