@@ -99,6 +99,8 @@ LABELS_START = _Start(squeeze=0.7, push=0.2, dual=0.001)
 CORRECTION_BELOW = 1e-2
 # Labels only, the first pass iterates in float32 for at most this many iterations.
 FLOAT32_ITERATIONS = 4
+# Interior-point iterations (in float64) before a pair is given up as uncertified, by default.
+MAX_ITERATIONS = 40
 
 
 @dataclass
@@ -648,7 +650,7 @@ def solve_force_closure_batched(
     stable_margin: float = 0.5,
     gap_atol: float = 1e-7,
     gap_rtol: float = 1e-6,
-    max_iterations: int = 40,
+    max_iterations: int = MAX_ITERATIONS,
     window: int = 1024,
     torque_reach: np.ndarray | None = None,
 ) -> BatchedSolution:

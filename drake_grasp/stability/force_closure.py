@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from drake_grasp.protocols import PhysicalObject
-from drake_grasp.stability.batched_solver import solve_force_closure_batched
+from drake_grasp.stability.batched_solver import MAX_ITERATIONS, solve_force_closure_batched
 from drake_grasp.stability.grasp_matrix import (
     RANK_RTOL,
     contact_frames,
@@ -225,7 +225,7 @@ def solve_force_closure(
             # An infinite gap tolerance certifies an unstable pair by its dual bound alone.
             gap_atol=1e-7 if exact_residuals else np.inf,
             torque_reach=reach,
-            **({"max_iterations": TILT_ITERATIONS} if one_pass else {}),
+            max_iterations=TILT_ITERATIONS if one_pass else MAX_ITERATIONS,
         )
         done = full[batched.certified]
         out["residual"][done] = batched.residual[batched.certified]

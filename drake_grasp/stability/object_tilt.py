@@ -125,14 +125,26 @@ class ObjectTilt:
         """(N, 3, 3) M = sum_ij K_ij u_ij u_ij^T, the torque on the object per rotation, N m/rad."""
         return np.einsum("nkj,nkja,nkjb->nab", self.stiffness, self.u_W, self.u_W)
 
+    def moment_reach(self) -> np.ndarray:
+        """(N, 4, 2, 2) the reach (m) of a moment about u_j, [..., j, 0] when positive and
+        [..., j, 1] when negative: how far it may move the centre of pressure on the patch.
+
+        The moment about u_1 moves it along +u_2 when positive, about u_2 along -u_1
+        (u_1 x n = -u_2, u_2 x n = u_1); ``extent[n, i, j, side]`` is the reach along -u_j
+        (side 0) or +u_j (side 1).
+        """
+        e = self.extent
+        positive = np.stack([e[:, :, 1, 1], e[:, :, 0, 0]], axis=-1)
+        negative = np.stack([e[:, :, 1, 0], e[:, :, 0, 1]], axis=-1)
+        return np.stack([positive, negative], axis=-1)
+
     def admissible_scale(self, theta: np.ndarray, f_n: np.ndarray) -> np.ndarray:
         """(N,) the largest s in [0, 1] that makes s theta an admissible rotation of each pair.
 
         Admissible: within the ball ||s theta|| <= rotation, and every patch moment
-        K_ij u_ij . (s theta) within the normal force times the patch's reach on the side the
-        moment moves the centre of pressure to (the centre stays on the patch). The moment about
-        u_1 moves it along +u_2 when positive, about u_2 along -u_1 (u_1 x n = -u_2,
-        u_2 x n = u_1). theta = 0 is admissible, so every scale below s is too.
+        K_ij u_ij . (s theta) within the normal force times its reach (``moment_reach``: the
+        centre of pressure stays on the patch). theta = 0 is admissible, so every scale below
+        s is too.
 
         Args:
             theta: (N, 3) rotations of the object on the pads in W, rad.
@@ -142,10 +154,9 @@ class ObjectTilt:
         norm = np.linalg.norm(theta, axis=1)
         scale = np.minimum(1.0, self.rotation / np.where(norm > 0.0, norm, np.inf))
         moments = np.einsum("nkjc,nc->nkj", self.stiffness[..., None] * self.u_W, theta)
-        # extent[n, i, j, side]: the reach along -u_j (side 0) or +u_j (side 1).
-        positive = np.stack([self.extent[:, :, 1, 1], self.extent[:, :, 0, 0]], axis=-1)
-        negative = np.stack([self.extent[:, :, 1, 0], self.extent[:, :, 0, 1]], axis=-1)
-        limit = np.maximum(np.where(moments > 0.0, positive, negative) * f_n[..., None], 0.0)
+        reach = self.moment_reach()
+        side = np.where(moments > 0.0, reach[..., 0], reach[..., 1])
+        limit = np.maximum(side * f_n[..., None], 0.0)
         need = np.abs(moments)
         with np.errstate(divide="ignore", invalid="ignore"):
             fits = np.where(need > 0.0, limit / need, np.inf)

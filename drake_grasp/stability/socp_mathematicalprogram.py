@@ -194,15 +194,12 @@ class ForceClosureProgram:
         A[:] = 0.0
         for i in range(4):
             for j in range(2):
-                # The moment about u_j, K_ij u_ij . theta, moves the pressure centre across
-                # u_j: along +u_{3-j} for +m_1, along -u_1 for +m_2 (u_1 x n = -u_2,
-                # u_2 x n = u_1).
-                side = (1, 0) if j == 0 else (0, 1)
-                other = 1 - j
+                # +-K_ij u_ij . theta within the reach of a moment of that sign times f_n
+                # (ObjectTilt.moment_reach: row 0 positive, row 1 negative).
                 for row, sign in ((0, 1.0), (1, -1.0)):
                     r = 4 * i + 2 * j + row
                     A[r, 12:] = sign * moments[i, j]
-                    A[r, 3 * i + 2] = -reach[i, other, side[row]]
+                    A[r, 3 * i + 2] = -reach[i, j, row]
         self._limits.UpdateCoefficients(A, np.full(16, -np.inf), np.zeros(16))
 
     def solve_batch(self, G: np.ndarray, tilt=None) -> ProgramSolution:
@@ -229,10 +226,11 @@ class ForceClosureProgram:
             maps = tilt.torque_map()
             # Row j of moments[k, i]: K_ij u_ij, the moment about u_ij per rotation.
             moments = tilt.stiffness[..., None] * tilt.u_W
+            reach = tilt.moment_reach()
             theta = np.zeros((n, 3))
         for k in range(n):
             if tilt is not None:
-                self._set_tilt(maps[k], moments[k], tilt.extent[k], float(tilt.rotation[k]))
+                self._set_tilt(maps[k], moments[k], reach[k], float(tilt.rotation[k]))
             f_k, ok, status = self.solve(G[k])
             solver_status[k] = status
             if ok:
