@@ -7,16 +7,17 @@ pair three ways in one run, alternating, ``--repeats`` times:
 * ``point``: point contacts at the pressed patches (``tilt=None``), the reference of issue 23's
   goal (the labelling at most 20 % slower than this);
 * ``tilt``: the label of record (`physical` with the object's tilt): the batched pass proves the
-  point-stable and the tilt-unstable pairs, the batched primal certificate
-  (:mod:`drake_grasp.stability.tilt_certificate`) the pairs stable only with the tilt, the
-  MathematicalProgram reference the rest;
-* ``tilt_reference``: the same without the primal certificate (``ROTATION_FACTORS = ()``), every
-  pair the batched pass leaves solved by the reference, as the label was solved before it.
+  point-stable and the tilt-unstable pairs, the batched solver of the SOCP with the tilt
+  (:mod:`drake_grasp.stability.tilt_batched_solver`) the pairs in between and, in the exact
+  pass, the kept unstable pairs' optima; the MathematicalProgram reference the few it leaves;
+* ``tilt_reference``: the same with every pair the batched pass leaves solved by the reference
+  (``ForceClosureProgram(object_tilt=True)``, Clarabel), one at a time.
 
 It prints each object's labelling seconds (all candidates, labels only) and exact seconds (the
 kept pairs again with exact residuals) per way, medians over the repeats, the ratios tilt / point
-and tilt_reference / tilt, which path answered the tilt's pairs, and checks that the three ways
-that carry the tilt write the same labels.
+and tilt_reference / tilt of those and of the whole labelling stage (with the kept pairs'
+quality metrics), which path answered the tilt's pairs, and checks that the two ways that carry
+the tilt write the same labels.
 
 Usage: PYTHONPATH=. python benchmarks/bench_tilt_label.py [--objects tray bucket crate]
            [--repeats 3]
@@ -25,12 +26,12 @@ Usage: PYTHONPATH=. python benchmarks/bench_tilt_label.py [--objects tray bucket
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 import time
 
 import numpy as np
 
-import drake_grasp.stability.tilt_certificate as tilt_certificate
 from drake_grasp.grippers import load_gripper
 from drake_grasp.objects import load_object
 from drake_grasp.pairing import candidate_pairs
@@ -39,8 +40,15 @@ from drake_grasp.pipeline.labelling import label_pairs, singles_tilt
 from drake_grasp.sampling import sample_single_grasps
 from drake_grasp.scene import GraspScene
 from drake_grasp.stability import resolve_physics
+from drake_grasp.stability.tilt_batched_solver import TiltSolution
+
+# The module, not the function `drake_grasp.stability.force_closure` that shadows its name.
+force_closure_module = importlib.import_module("drake_grasp.stability.force_closure")
 
 WAYS = ("point", "tilt", "tilt_reference")
+# The build's labelling stage: labels of every candidate, the kept pairs' exact residuals, their
+# quality metrics (the same for every way: the metrics do not read the tilt).
+STAGES = ("labelling", "exact", "qualities")
 
 
 def prepare(name: str, config: BuildConfig) -> dict:
@@ -62,11 +70,25 @@ def prepare(name: str, config: BuildConfig) -> dict:
     }
 
 
+def _certifies_none(G, w_ext, tilt, **kwargs) -> TiltSolution:
+    """A batched tilt solver that certifies no pair: every one goes to the reference."""
+    n = len(G)
+    return TiltSolution(
+        certified=np.zeros(n, dtype=bool),
+        stable=np.zeros(n, dtype=bool),
+        residual=np.full(n, np.inf),
+        lower_bound=np.full(n, -np.inf),
+        f_C=np.full((n, 4, 3), np.nan),
+        theta=np.zeros((n, 3)),
+        iterations=np.zeros(n, dtype=np.int64),
+    )
+
+
 def label(prepared: dict, way: str, config: BuildConfig):
     """(labelled pairs, timings) of one way."""
-    factors = tilt_certificate.ROTATION_FACTORS
+    solver = force_closure_module.solve_tilt_batched
     if way == "tilt_reference":
-        tilt_certificate.ROTATION_FACTORS = ()
+        force_closure_module.solve_tilt_batched = _certifies_none
     timings: dict[str, float] = {}
     try:
         labelled = label_pairs(
@@ -81,7 +103,7 @@ def label(prepared: dict, way: str, config: BuildConfig):
             tilt=None if way == "point" else prepared["tilt"],
         )
     finally:
-        tilt_certificate.ROTATION_FACTORS = factors
+        force_closure_module.solve_tilt_batched = solver
     return labelled, timings
 
 
@@ -97,12 +119,12 @@ def main() -> None:
         start = time.perf_counter()
         prepared = prepare(name, config)
         prep = time.perf_counter() - start
-        seconds = {way: {"labelling": [], "exact": []} for way in WAYS}
+        seconds = {way: {stage: [] for stage in STAGES} for way in WAYS}
         kept = {}
         for _ in range(args.repeats):
             for way in WAYS:
                 labelled, timings = label(prepared, way, config)
-                for stage in ("labelling", "exact"):
+                for stage in STAGES:
                     seconds[way][stage].append(timings.get(stage, 0.0))
                 kept[way] = labelled
         for way in WAYS[2:]:
@@ -121,11 +143,11 @@ def main() -> None:
         )
         print(f"{name:8s} {len(prepared['index']):7d} {cells}   (prepared in {prep:.1f} s)")
         print(f"         tilt's pairs answered by: {kept['tilt'].method_counts}")
-        print(f"         without the certificate:  {kept['tilt_reference'].method_counts}")
-    for stage in ("labelling", "exact"):
-        total = {way: sum(m[stage] for m in totals[way]) for way in WAYS}
+        print(f"         tilt_reference's:         {kept['tilt_reference'].method_counts}")
+    for stages in (("labelling",), ("exact",), ("labelling", "exact"), STAGES):
+        total = {way: sum(m[s] for m in totals[way] for s in stages) for way in WAYS}
         print(
-            f"{stage:9s}: point {total['point']:.2f} s, tilt {total['tilt']:.2f} s, "
+            f"{' + '.join(stages)}: point {total['point']:.2f} s, tilt {total['tilt']:.2f} s, "
             f"tilt_reference {total['tilt_reference']:.2f} s; tilt / point "
             f"{total['tilt'] / total['point']:.2f}, tilt_reference / tilt "
             f"{total['tilt_reference'] / total['tilt']:.2f}"

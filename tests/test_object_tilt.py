@@ -25,7 +25,11 @@ from drake_grasp.stability.object_tilt import (
     ObjectTilt,
     tolerated_rotation,
 )
-from drake_grasp.stability.tilt_certificate import certify_stable_with_tilt
+from drake_grasp.stability.socp_mathematicalprogram import ForceClosureProgram
+from drake_grasp.stability.tilt_batched_solver import (
+    solve_tilt_batched,
+    tilt_residual_lower_bound,
+)
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +108,7 @@ def test_the_label_with_the_tilt_is_the_independent_programs(bucket_pairs):
     gained = labels.stable & ~point.stable
     assert gained.sum() >= 3, gained.sum()
     # Each stage answered some pairs; exact residuals are optimal, so never above the labels'.
-    assert {"batched", "tilt_batched", "tilt_primal"} <= set(labels.method)
+    assert {"batched", "tilt_batched", "tilt_ipm"} <= set(labels.method)
     unstable = ~exact.stable
     assert np.all(exact.residual[unstable] <= labels.residual[unstable] + 1e-6)
     assert np.all(exact.residual[unstable] <= point.residual[unstable] + 1e-6)
@@ -180,42 +184,125 @@ def test_the_admissible_scale_keeps_each_pressure_centre_on_its_side_of_the_patc
     assert tilt.admissible_scale(theta, np.zeros((4, 4)))[0] == 0.0
 
 
-def test_the_primal_certificate_is_admissible_forces_and_rotation(bucket_pairs):
+@pytest.fixture(scope="module")
+def tilt_stage(bucket_pairs):
+    """The pairs that point contacts leave unstable (the tilt's own stage), their grasp
+    matrices and tilt, and the MathematicalProgram reference's residuals with the tilt."""
     scene, X_WG, contacts = bucket_pairs
     physics = resolve_physics(scene.obj, "physical", grippers=scene.grippers)
-    tilt = scene.object_tilt(X_WG)
     point = force_closure(contacts.points, contacts.normals, scene.obj, physics=physics)
     todo = np.flatnonzero(~point.stable & (point.rank == 6))
     R_WC = contact_frames(contacts.normals[todo])
     G = grasp_matrix_from_frames(contacts.points[todo], R_WC, physics.p_WCm)
-    f_point = np.einsum("nkji,nkj->nki", R_WC, point.forces[todo])  # back to contact frames
-    tilted = tilt.take(todo)
-    kwargs = {"mu": physics.mu, "f_max": physics.f_max, "threshold": physics.threshold}
-    found = certify_stable_with_tilt(G, f_point, physics.w_ext, tilted, **kwargs)
-    reference = _independent_labels(scene, X_WG, contacts, physics)[todo]
-    ok = found.certified
-    assert ok.sum() >= 3, ok.sum()
-    assert np.all(reference[ok])  # never a pair the independent program calls unstable
-    # Checked from scratch: forces in their truncated cones, the rotation in its ball, every
-    # patch moment within the normal force times its reach, and the residual within half the
-    # threshold.
-    f, theta, t = found.f_C[ok], found.theta[ok], tilted.take(ok)
-    assert force_set("normal").contains(f, physics.mu, physics.f_max, axis=-1).all()
-    assert np.all(np.linalg.norm(theta, axis=1) <= t.rotation * (1 + 1e-12))
+    tilted = scene.object_tilt(X_WG).take(todo)
+    program = ForceClosureProgram(
+        mu=physics.mu,
+        f_max=physics.f_max,
+        w_ext=physics.w_ext,
+        force_bound="normal",
+        object_tilt=True,
+    )
+    reference = program.solve_batch(G, tilted)
+    assert reference.success.all()
+    independent = _independent_labels(scene, X_WG, contacts, physics)[todo]
+    return physics, G, tilted, reference.residual, independent
+
+
+def _check_admissible(f, theta, tilt, mu, f_max):
+    """Forces in their truncated cones, the rotation in its ball, every patch moment within
+    the normal force times its reach: checked from scratch, pair by pair (to the projection's
+    rounding, 1e-12 N)."""
+    assert force_set("normal").contains(f, mu, f_max, slack=1e-12, axis=-1).all()
+    assert np.all(np.linalg.norm(theta, axis=1) <= tilt.rotation * (1 + 1e-12))
     for k in range(len(f)):
         for i in range(4):
             for j in range(2):
-                m = t.stiffness[k, i, j] * t.u_W[k, i, j] @ theta[k]
+                m = tilt.stiffness[k, i, j] * tilt.u_W[k, i, j] @ theta[k]
                 # +m_1 moves the centre along +u_2, +m_2 along -u_1.
                 side = (1, 1) if j == 0 else (0, 0)
                 if m < 0:
                     side = (1, 0) if j == 0 else (0, 1)
-                assert abs(m) <= t.extent[k, i, side[0], side[1]] * f[k, i, 2] * (1 + 1e-9)
-    wrench = np.einsum("nab,nb->na", G[ok], f.reshape(-1, 12)) + physics.w_ext
-    wrench[:, 3:] += np.einsum("nab,nb->na", t.torque_map(), theta)
-    held = np.linalg.norm(wrench, axis=1)
-    np.testing.assert_allclose(held, found.residual[ok], rtol=1e-9, atol=1e-12)
-    assert np.all(held <= physics.threshold / 2)
-    # Without the pads' stiffness there is no torque to find.
-    stiff = ObjectTilt(tilted.u_W, 0.0 * tilted.stiffness, tilted.extent, tilted.rotation)
-    assert not certify_stable_with_tilt(G, f_point, physics.w_ext, stiff, **kwargs).certified.any()
+                assert abs(m) <= tilt.extent[k, i, side[0], side[1]] * f[k, i, 2] * (1 + 1e-9)
+
+
+def test_the_batched_tilt_solver_proves_the_independent_programs_labels_and_optima(tilt_stage):
+    physics, G, tilt, reference, independent = tilt_stage
+    kwargs = {"mu": physics.mu, "f_max": physics.f_max, "threshold": physics.threshold}
+    exact = solve_tilt_batched(G, physics.w_ext, tilt, gap_atol=1e-7, **kwargs)
+    labels = solve_tilt_batched(G, physics.w_ext, tilt, **kwargs)
+    assert exact.certified.mean() > 0.95 and labels.certified.mean() > 0.95
+    for solution in (exact, labels):
+        ok = solution.certified
+        np.testing.assert_array_equal(solution.stable[ok], independent[ok])
+        _check_admissible(
+            solution.f_C[ok], solution.theta[ok], tilt.take(ok), physics.mu, physics.f_max
+        )
+        wrench = np.einsum("nab,nb->na", G[ok], solution.f_C[ok].reshape(-1, 12))
+        wrench += physics.w_ext
+        wrench[:, 3:] += np.einsum("nab,nb->na", tilt.take(ok).torque_map(), solution.theta[ok])
+        np.testing.assert_allclose(
+            np.linalg.norm(wrench, axis=1), solution.residual[ok], rtol=1e-9, atol=1e-12
+        )
+        assert np.all(solution.lower_bound <= solution.residual + 1e-12)
+        # No admissible forces and rotation do better than the proven bound: not the reference's.
+        assert np.all(solution.lower_bound[ok] <= reference[ok] + 1e-9)
+    assert independent.any() and not independent.all()
+    # With exact residuals the optimum is proven to 1e-7 N + 1e-6 of itself, and the reference
+    # (Clarabel, its rotation scaled into the limits at its projected forces) is never better.
+    ok = exact.certified
+    gap = exact.residual[ok] - exact.lower_bound[ok]
+    assert np.all(gap[~exact.stable[ok]] <= 1e-7 + 1e-6 * exact.residual[ok][~exact.stable[ok]])
+    assert np.all(exact.residual[ok] <= reference[ok] + 1e-6)
+    assert np.all(exact.residual[ok & exact.stable] <= physics.threshold / 2)
+
+
+def test_the_tilts_dual_bound_holds_for_any_multipliers_and_is_tight_at_the_optimum(tilt_stage):
+    physics, G, tilt, reference, _ = tilt_stage
+    kwargs = {"mu": physics.mu, "f_max": physics.f_max}
+    exact = solve_tilt_batched(
+        G, physics.w_ext, tilt, threshold=physics.threshold, gap_atol=1e-7, **kwargs
+    )
+    ok = exact.certified & ~exact.stable
+    best = np.minimum(exact.residual, reference)  # admissible points: r* is at most this
+    rng = np.random.default_rng(1)
+    for scale in (1.0, 30.0, 1000.0):  # 1 / m: up to moments of many times the normal force
+        y = rng.normal(size=(len(G), 6))
+        multipliers = scale * rng.uniform(size=(len(G), 4, 2, 2))
+        bound = tilt_residual_lower_bound(G, physics.w_ext, tilt, y, multipliers, **kwargs)
+        assert np.all(bound <= best + 1e-9)
+    with pytest.raises(ValueError, match=">= 0"):
+        tilt_residual_lower_bound(G, physics.w_ext, tilt, y, -multipliers, **kwargs)
+    assert ok.sum() >= 10
+    # Tight: the solver's own bound (its direction and multipliers) meets its admissible optimum.
+    np.testing.assert_allclose(exact.lower_bound[ok], exact.residual[ok], rtol=1e-6, atol=1e-7)
+
+
+def test_without_stiffness_the_tilt_solver_finds_the_point_contacts_optimum(tilt_stage):
+    physics, G, tilt, _, _ = tilt_stage
+    stiff = ObjectTilt(tilt.u_W, 0.0 * tilt.stiffness, tilt.extent, tilt.rotation)
+    kwargs = {"mu": physics.mu, "f_max": physics.f_max, "threshold": physics.threshold}
+    tilted = solve_tilt_batched(G, physics.w_ext, stiff, gap_atol=1e-7, **kwargs)
+    point = dg.stability.solve_force_closure_batched(
+        G, physics.w_ext, force_bound="normal", **kwargs
+    )
+    ok = tilted.certified & point.certified
+    assert ok.mean() > 0.95
+    assert not tilted.stable.any()
+    np.testing.assert_allclose(tilted.residual[ok], point.residual[ok], rtol=1e-5, atol=1e-6)
+
+
+def test_a_limit_of_no_reach_leaves_the_pair_to_the_reference(tilt_stage):
+    physics, G, tilt, _, _ = tilt_stage
+    extent = tilt.extent.copy()
+    extent[0, 1, 0, 0] = 0.0  # no reach along -u_1 on one patch of the first pair
+    flat = ObjectTilt(tilt.u_W, tilt.stiffness, extent, tilt.rotation)
+    solution = solve_tilt_batched(
+        G[:3],
+        physics.w_ext,
+        flat.take(np.arange(3)),
+        mu=physics.mu,
+        f_max=physics.f_max,
+        threshold=physics.threshold,
+    )
+    assert not solution.certified[0]
+    assert solution.certified[1:].all()

@@ -13,6 +13,8 @@ Modules, one job each:
   support function, projection, membership; :mod:`force_sets` picks one by the force bound;
 * :mod:`socp_mathematicalprogram`: the SOCP through Drake's MathematicalProgram (reference);
 * :mod:`batched_solver` and :mod:`certificates`: the vectorised, certified solver;
+* :mod:`object_tilt` and :mod:`tilt_batched_solver`: the object's tilt on the pressed pads
+  (the `physical` label's patch moments) and the vectorised, certified solver of its SOCP;
 * :mod:`force_closure`: the public test, choosing the path and falling back;
 * :mod:`metrics`: Q(G), the smallest singular value, the Ferrari-Canny epsilon;
 * :mod:`robust_margin`: the largest disturbance resisted in every direction;

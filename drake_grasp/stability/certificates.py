@@ -41,6 +41,7 @@ from drake_grasp.stability.force_sets import ForceSet, force_set
 
 __all__ = [
     "UpperBound",
+    "admissible_forces",
     "lower_bound_last",
     "residual_lower_bound",
     "residual_upper_bound",
@@ -73,7 +74,7 @@ def right_inverse_gram(G: np.ndarray) -> np.ndarray:
 # faster in numpy); the public functions below take and return the usual batch-first arrays.
 
 
-def _admissible(f: np.ndarray, mu: float, r: np.ndarray, K: ForceSet) -> np.ndarray:
+def admissible_forces(f: np.ndarray, mu: float, r: np.ndarray, K: ForceSet) -> np.ndarray:
     """Returns f (4, 3, N) with every pair that is not exactly admissible projected onto the K_i
     (an interior-point iterate usually is admissible: checking is cheaper than projecting)."""
     inside = K.contains(f, mu, r, axis=1).all(axis=0)
@@ -122,7 +123,7 @@ def upper_bound_last(
     f = np.asarray(f, dtype=float)
     r = np.asarray(f_max, dtype=float)[:, None]
     K = force_set(force_bound)
-    f_a = _admissible(f, mu, r, K)
+    f_a = admissible_forces(f, mu, r, K)
     e_a, r_a = _wrench_error(G, f_a, w)
     if gram_factor is not None:
         v = cholesky_solve(gram_factor, e_a)

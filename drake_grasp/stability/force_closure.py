@@ -69,7 +69,7 @@ from drake_grasp.stability.grasp_matrix import (
 from drake_grasp.stability.object_tilt import ObjectTilt
 from drake_grasp.stability.presets import ContactPhysics, StabilityPreset, resolve_physics
 from drake_grasp.stability.socp_mathematicalprogram import SOLVERS, ForceClosureProgram
-from drake_grasp.stability.tilt_certificate import certify_stable_with_tilt
+from drake_grasp.stability.tilt_batched_solver import solve_tilt_batched
 
 __all__ = [
     "METHODS",
@@ -109,8 +109,9 @@ class ForceClosureResult:
         method: (N,) which path answered: "batched" (certified by the batched solver),
             "mathematicalprogram" (the reference path), or "rank_filter" (no optimisation);
             with the object's tilt, "tilt_batched" (unstable by the point contacts' dual bound
-            beyond the tilt's torque), "tilt_primal" (stable by admissible forces and rotation
-            found by the batched solver) or "tilt_program" (the SOCP with the tilt).
+            beyond the tilt's torque), "tilt_ipm" (certified by the batched solver of the
+            SOCP with the tilt, :mod:`~drake_grasp.stability.tilt_batched_solver`) or
+            "tilt_program" (the SOCP with the tilt, MathematicalProgram).
         physics: The resolved physical parameters (mu, f_max and what it bounds, mass, g,
             threshold, moment point, normal convention) the pairs were tested with.
     """
@@ -235,8 +236,6 @@ def solve_force_closure(
         reference = full[~batched.certified]
         if one_pass:
             out["method"][done[~out["stable"][done]]] = "tilt_batched"
-            # The uncertified pairs' last admissible forces set the tilt certificate's trials.
-            f_C[reference] = batched.f_C[~batched.certified]
     else:
         reference = full
     if reference.size and not one_pass:
@@ -257,7 +256,8 @@ def solve_force_closure(
             todo,
             physics,
             tilt,
-            certify=method == "batched",
+            batched=method == "batched",
+            exact_residuals=exact_residuals,
             solver=solver,
             solver_options=solver_options,
         )
@@ -277,33 +277,33 @@ def _solve_with_tilt(
     physics: ContactPhysics,
     tilt: ObjectTilt,
     *,
-    certify: bool,
+    batched: bool,
+    exact_residuals: bool,
     solver: str,
     solver_options: dict | None,
 ) -> np.ndarray:
     """Labels the pairs `todo` with the object's tilt, in place (`out`, and `f_C` in contact
-    frames, whose rows of `todo` are the point contacts' forces on entry); returns (len(todo),)
-    whether each was solved. With `certify`, the pairs found stable by the batched primal
-    certificate (:mod:`~drake_grasp.stability.tilt_certificate`) are not solved again."""
+    frames); returns (len(todo),) whether each was solved. With `batched`, the batched solver
+    of the tilt's SOCP (:mod:`~drake_grasp.stability.tilt_batched_solver`) answers the pairs it
+    certifies and the MathematicalProgram reference the others."""
     solved = np.ones(todo.size, dtype=bool)
     pending = np.ones(todo.size, dtype=bool)
-    if certify and todo.size:
-        certificate = certify_stable_with_tilt(
+    if batched and todo.size:
+        solution = solve_tilt_batched(
             G[todo],
-            f_C[todo],
             physics.w_ext,
             tilt.take(todo),
             mu=physics.mu,
             f_max=physics.f_max,
             threshold=physics.threshold,
-            force_bound=physics.force_bound,
+            gap_atol=1e-7 if exact_residuals else np.inf,
         )
-        held = todo[certificate.certified]
-        out["residual"][held] = certificate.residual[certificate.certified]
-        out["stable"][held] = True
-        out["method"][held] = "tilt_primal"
-        f_C[held] = certificate.f_C[certificate.certified]
-        pending = ~certificate.certified
+        done = todo[solution.certified]
+        out["residual"][done] = solution.residual[solution.certified]
+        out["stable"][done] = solution.stable[solution.certified]
+        out["method"][done] = "tilt_ipm"
+        f_C[done] = solution.f_C[solution.certified]
+        pending = ~solution.certified
     pairs = todo[pending]
     if pairs.size:
         residual, f_ref, success, stable = _solve_with_program(

@@ -23,11 +23,13 @@ The label with the tilt is certified in three stages (``force_closure(..., tilt=
    1 and 2 are one pass of the batched solver, whose lower bounds subtract that torque
    (``torque_reach``) at every iteration, so a pair stops as soon as either is proven (2.5
    iterations on average for the pairs proven unstable on the bucket's labelling, against 8.9
-   for the point optimum's direction); with exact residuals, y is the point optimum's;
-3. the pairs in between: the batched primal certificate (:mod:`tilt_certificate`) finds
-   admissible forces and rotations that hold most of those that are stable, and the
-   MathematicalProgram reference (``ForceClosureProgram(object_tilt=True)``, Clarabel), whose
-   residual is that of exactly admissible forces and rotation, solves the others.
+   for the point optimum's direction); with exact residuals every pair that point contacts
+   leave unstable goes on to stage 3, which gives its optimum;
+3. the pairs in between: the batched interior-point solver of the SOCP with the tilt
+   (:mod:`tilt_batched_solver`) certifies their labels (and, with exact residuals, their
+   optimal residuals) by bounds from both sides; the MathematicalProgram reference
+   (``ForceClosureProgram(object_tilt=True)``, Clarabel) solves the few it leaves (2 of
+   14,240 on the tray's labelling).
 
 ``drake_grasp.evaluation.contact_models`` writes the same model independently (explicit moment
 variables per patch), the reference of the tests.
@@ -35,8 +37,8 @@ variables per patch), the reference of the tests.
 Measured against the Drake lift (benchmarks/RESULTS.md, 2026-12-24): on the 20-object
 experiment rebuilt with this label, it agrees with the default lift on 83.2 % of 660 lifted kept
 pairs against 81.1 % for point contacts at the same patches, and 86.9 % of its stable pairs hold
-(90.5 %). Its labelling costs 2.35x that of point contacts (benchmarks/RESULTS.md,
-2026-12-25; 6x before stages 1 and 2 were one pass and before the primal certificate).
+(90.5 %). Its cost against point contacts' is in benchmarks/RESULTS.md
+(``benchmarks/bench_tilt_label.py``).
 """
 
 from __future__ import annotations
