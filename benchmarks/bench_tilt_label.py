@@ -72,16 +72,7 @@ def prepare(name: str, config: BuildConfig) -> dict:
 
 def _certifies_none(G, w_ext, tilt, **kwargs) -> TiltSolution:
     """A batched tilt solver that certifies no pair: every one goes to the reference."""
-    n = len(G)
-    return TiltSolution(
-        certified=np.zeros(n, dtype=bool),
-        stable=np.zeros(n, dtype=bool),
-        residual=np.full(n, np.inf),
-        lower_bound=np.full(n, -np.inf),
-        f_C=np.full((n, 4, 3), np.nan),
-        theta=np.zeros((n, 3)),
-        iterations=np.zeros(n, dtype=np.int64),
-    )
+    return TiltSolution.uncertified(len(G))
 
 
 def label(prepared: dict, way: str, config: BuildConfig):

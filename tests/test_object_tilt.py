@@ -25,7 +25,7 @@ from drake_grasp.stability.object_tilt import (
     ObjectTilt,
     tolerated_rotation,
 )
-from drake_grasp.stability.socp_mathematicalprogram import ForceClosureProgram
+from drake_grasp.stability.socp_mathematicalprogram import ForceClosureProgram, _admissible_tilt
 from drake_grasp.stability.tilt_batched_solver import (
     solve_tilt_batched,
     tilt_residual_lower_bound,
@@ -248,11 +248,12 @@ def test_the_batched_tilt_solver_proves_the_independent_programs_labels_and_opti
         assert np.all(solution.lower_bound[ok] <= reference[ok] + 1e-9)
     assert independent.any() and not independent.all()
     # With exact residuals the optimum is proven to 1e-7 N + 1e-6 of itself, and the reference
-    # (Clarabel, its rotation scaled into the limits at its projected forces) is never better.
+    # (Clarabel, its solution made exactly admissible) is never better, nor far worse.
     ok = exact.certified
     gap = exact.residual[ok] - exact.lower_bound[ok]
     assert np.all(gap[~exact.stable[ok]] <= 1e-7 + 1e-6 * exact.residual[ok][~exact.stable[ok]])
     assert np.all(exact.residual[ok] <= reference[ok] + 1e-6)
+    assert np.all(reference[ok] <= exact.residual[ok] + 1e-5)
     assert np.all(exact.residual[ok & exact.stable] <= physics.threshold / 2)
 
 
@@ -306,3 +307,29 @@ def test_a_limit_of_no_reach_leaves_the_pair_to_the_reference(tilt_stage):
     )
     assert not solution.certified[0]
     assert solution.certified[1:].all()
+
+
+def test_the_reference_raises_a_barely_pressing_patch_rather_than_losing_the_rotation():
+    # One pair; patch 0 presses with 1e-9 N but its moment about u_1 = x at theta = 0.01 rad
+    # about x is K theta = 2e-2 N m against a reach of 5 mm: the limit wants f_n >= 4 N. Scaling
+    # theta into 5e-12 N m would keep a 2.5e-10 share of the torque; raising f_n to 4 N (within
+    # f_max = 10 N, the friction cone unchanged) keeps all of it.
+    u_W = np.zeros((1, 4, 2, 3))
+    u_W[0, :, 0] = [1.0, 0.0, 0.0]
+    u_W[0, :, 1] = [0.0, 1.0, 0.0]
+    stiffness = np.zeros((1, 4, 2))
+    stiffness[0, 0, 0] = 2.0
+    tilt = ObjectTilt(u_W, stiffness, np.full((1, 4, 2, 2), 0.005), np.array([0.05]))
+    f_C = np.zeros((1, 4, 3))
+    f_C[0, :, 2] = [1e-9, 3.0, 3.0, 3.0]
+    theta = np.array([[0.01, 0.0, 0.0]])
+    # The wrench is a torque the rotation cancels exactly; the forces carry nothing (G = 0).
+    G, w_ext = np.zeros((1, 6, 12)), np.array([0.0, 0.0, 0.0, -0.02, 0.0, 0.0])
+    forces, torque = _admissible_tilt(G, f_C, theta, tilt, w_ext, np.full(4, 10.0))
+    np.testing.assert_allclose(forces[0, :, 2], [4.0, 3.0, 3.0, 3.0], rtol=1e-12)
+    np.testing.assert_allclose(torque[0], [0.0, 0.0, 0.0, 0.02, 0.0, 0.0], rtol=1e-12)
+    # Where raising costs more residual than the torque is worth, the scaled rotation is kept:
+    # the raised normal force pushes 4 N against a wrench that needs none.
+    G[0, 2, 2] = 1.0
+    forces, torque = _admissible_tilt(G, f_C, theta, tilt, w_ext, np.full(4, 10.0))
+    assert forces[0, 0, 2] == 1e-9 and abs(torque[0, 3]) < 1e-9

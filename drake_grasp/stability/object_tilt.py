@@ -28,8 +28,8 @@ The label with the tilt is certified in three stages (``force_closure(..., tilt=
 3. the pairs in between: the batched interior-point solver of the SOCP with the tilt
    (:mod:`tilt_batched_solver`) certifies their labels (and, with exact residuals, their
    optimal residuals) by bounds from both sides; the MathematicalProgram reference
-   (``ForceClosureProgram(object_tilt=True)``, Clarabel) solves the few it leaves (2 of
-   14,240 on the tray's labelling).
+   (``ForceClosureProgram(object_tilt=True)``, Clarabel) solves the few it leaves (1 of the
+   27,908 pairs of this stage in the labelling of tray, bucket and crate).
 
 ``drake_grasp.evaluation.contact_models`` writes the same model independently (explicit moment
 variables per patch), the reference of the tests.

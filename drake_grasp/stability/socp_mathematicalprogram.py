@@ -23,6 +23,9 @@ tolerances): on the library pairs Clarabel stalls ("InsufficientProgress") on ab
 The reported residual is ``||G f_C + w_ext||`` at the returned forces after they are projected
 exactly onto their admissible sets (which moves them by at most the solver's feasibility
 tolerance), so the forces and the residual always describe a physically admissible force set.
+With the object's tilt the rotation is made admissible at those forces too (``_admissible_tilt``:
+scaled into its ball and the pressure-centre limits, a barely pressing patch's normal force raised
+to what its moments need where that leaves the smaller residual).
 A solve the solver does not report as successful gives status "solver_failed" with NaN residual
 and forces, never a stability label.
 """
@@ -239,16 +242,48 @@ class ForceClosureProgram:
                 if tilt is not None:
                     theta[k] = self._last_theta
         if tilt is not None:
-            # The solver's theta scaled into its ball and, at the projected forces, into every
-            # pressure centre's limit (exactly admissible).
-            scale = tilt.admissible_scale(theta, np.nan_to_num(f_C[:, :, 2]))
-            torque[:, 3:] = np.einsum("nab,nb->na", maps, scale[:, None] * theta)
+            f_C, torque = _admissible_tilt(G, f_C, theta, tilt, self.w_ext, self.f_max)
         residual = np.linalg.norm(
             np.einsum("nij,nj->ni", G, f_C.reshape(n, 12)) + torque + self.w_ext, axis=-1
         )
         return ProgramSolution(
             residual=residual, f_C=f_C, success=success, solver_status=solver_status.astype(str)
         )
+
+
+def _admissible_tilt(G, f_C, theta, tilt, w_ext, f_max) -> tuple[np.ndarray, np.ndarray]:
+    """(f_C (N, 4, 3), torque (N, 6)) of the solver's forces (projected) and rotation made
+    exactly admissible.
+
+    The solver meets each pressure-centre limit |k . theta| <= reach f_n to its tolerance. Where
+    a patch presses with almost nothing, that tolerance is most of its limit, and scaling theta
+    into it (``ObjectTilt.admissible_scale``) would lose most of the torque of every patch (the
+    reported residual was up to 1.6 N above the optimum on tray pairs). So each patch's normal
+    force is also raised to what its moments need, within f_max (the friction cone still holds:
+    only f_n grows), theta scaled into what still exceeds, and of the two (raised or not) the
+    smaller residual kept.
+    """
+    n = len(G)
+    f_n = np.nan_to_num(f_C[:, :, 2])
+    moments = np.einsum("nkjc,nc->nkj", tilt.stiffness[..., None] * tilt.u_W, theta)
+    reach = tilt.moment_reach()
+    side = np.where(moments > 0.0, reach[..., 0], reach[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.where(moments != 0.0, np.abs(moments) / side, 0.0).max(axis=-1)
+    raised = f_C.copy()
+    raised[:, :, 2] = np.minimum(np.maximum(f_n, need), f_max)
+    best, best_torque, best_residual = f_C, np.zeros((n, 6)), np.full(n, np.inf)
+    for forces in (f_C, raised):
+        scale = tilt.admissible_scale(theta, np.nan_to_num(forces[:, :, 2]))
+        torque = np.zeros((n, 6))
+        torque[:, 3:] = np.einsum("nab,nb->na", tilt.torque_map(), scale[:, None] * theta)
+        wrench = np.einsum("nij,nj->ni", G, forces.reshape(n, 12)) + torque + w_ext
+        residual = np.linalg.norm(wrench, axis=-1)
+        better = residual < best_residual
+        best = np.where(better[:, None, None], forces, best)
+        best_torque = np.where(better[:, None], torque, best_torque)
+        best_residual = np.where(better, residual, best_residual)
+    return best, best_torque
 
 
 def _configure(name: str, options: dict[str, float | int]) -> tuple[object, SolverOptions]:

@@ -100,6 +100,19 @@ class TiltSolution:
     theta: np.ndarray
     iterations: np.ndarray
 
+    @staticmethod
+    def uncertified(n: int) -> TiltSolution:
+        """N pairs with nothing proven (the answer before any iteration)."""
+        return TiltSolution(
+            certified=np.zeros(n, dtype=bool),
+            stable=np.zeros(n, dtype=bool),
+            residual=np.full(n, np.inf),
+            lower_bound=np.full(n, -np.inf),
+            f_C=np.full((n, 4, 3), np.nan),
+            theta=np.zeros((n, 3)),
+            iterations=np.zeros(n, dtype=np.int64),
+        )
+
 
 def _lower_bound_last(G, w, M, k, reach, rho, y, multipliers, mu, f_max) -> np.ndarray:
     """Batch-last :func:`tilt_residual_lower_bound`: G (6, 12, N), w (6, N), M (3, 3, N),
@@ -447,15 +460,7 @@ def solve_tilt_batched(
     w_ext = np.asarray(w_ext, dtype=float)
     if w_ext.shape != (6,):
         raise ValueError(f"w_ext must have shape (6,), got {w_ext.shape}")
-    out = TiltSolution(
-        certified=np.zeros(n, dtype=bool),
-        stable=np.zeros(n, dtype=bool),
-        residual=np.full(n, np.inf),
-        lower_bound=np.full(n, -np.inf),
-        f_C=np.full((n, 4, 3), np.nan),
-        theta=np.zeros((n, 3)),
-        iterations=np.zeros(n, dtype=np.int64),
-    )
+    out = TiltSolution.uncertified(n)
     moments = np.abs(tilt.stiffness[..., None] * tilt.u_W).sum(-1)[..., None]
     # A limit of zero reach on a moment that is not zero leaves no interior point.
     solvable = ~((tilt.moment_reach() <= REACH_FLOOR) & (moments > 0)).any(axis=(1, 2, 3))
