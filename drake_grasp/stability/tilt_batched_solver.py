@@ -66,8 +66,12 @@ _TRUNCATED_CONE = force_set("normal")
 MAX_ITERATIONS = 40
 """Interior-point iterations before a pair is given up as uncertified, by default."""
 # The start: each contact squeezes with this fraction of its bound, theta = 0, z = DUAL_START e.
-SQUEEZE_START = 0.5
-DUAL_START = 0.01
+# Speed only (answers are proven whatever the start): on captured chunks of the bucket's and the
+# tray's labelling, chosen on one chunk of each and checked on four others, 3.6-4.6 iterations
+# a pair for labels and 8.9-9.7 for exact residuals, against 4.7-5.6 and 9.7-10.3 from (0.5,
+# 0.01).
+SQUEEZE_START = 0.8
+DUAL_START = 3e-4
 # The correction toward zero residual is tried below this residual (in units of F_max).
 CORRECTION_BELOW = 1e-2
 # A limit with less reach than this (m) has no interior point unless its moment is zero too.
