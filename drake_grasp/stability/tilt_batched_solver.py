@@ -13,7 +13,7 @@ predictor-corrector, iterates kept primal feasible as s = h + E x), on 15 variab
 of 12: x = (f / F_max, theta / rho). Its cones are the four friction cones and the ball of
 theta (second-order), the four normal bounds and the 16 pressure-centre limits (linear, each
 row divided by its reach so that its coefficient on f_n is one). The Newton matrix
-A^T A + E^T W^-2 E (A = [G, [0; M] rho] / F_max) is a dense 15 x 15 per pair, factorised by the
+A^T A + E^T W^-2 E (A = [G, [0; M] rho / F_max]) is a dense 15 x 15 per pair, factorised by the
 vectorised Cholesky of :mod:`_batched_linalg`.
 
 As in :mod:`batched_solver`, the iterates are never trusted as such; every iteration bounds the
@@ -282,6 +282,7 @@ class _TiltProblem:
         return out
 
     def slacks(self) -> tuple[np.ndarray, np.ndarray]:
+        """s = h + E x: of the second-order cones (4, 5, N) and of the linear rows (20, N)."""
         s_soc = self.E_soc(self.x)
         s_soc[0, 4] += 1.0
         return s_soc, self.E_lin(self.x) + self.h_lin
