@@ -284,12 +284,14 @@ def test_sampling_in_chunks_gives_the_count_asked_and_one_random_stream(capsys):
 def test_dagdiff_samples_in_chunks_too(tmp_path):
     from learning.dagdiff.generate import generate as generate_pairs
 
+    # The checked path runs at least sampler.checked_chains (1,024) chains whatever n: chunks of
+    # 512 make two of them (chunks of 2, as this test had before that pool, took 412 s).
     out = tmp_path / "d.h5"
-    result = generate_pairs(None, object="bar", n=3, chunk=2, out=out)
+    result = generate_pairs(None, object="bar", n=3, chunk=512, out=out)
     assert result.pairs.shape == (3, 2, 4, 4) and np.isfinite(result.pairs).all()
     assert result.shortfall is None
     meta = meta_of(out)
-    assert meta["chunk"] == 2 and (meta["pairs_asked"], meta["pairs_made"]) == (3, 3)
+    assert meta["chunk"] == 512 and (meta["pairs_asked"], meta["pairs_made"]) == (3, 3)
 
 
 def test_the_sampler_precision_is_dagdiffs_and_reaches_its_sampler(tmp_path, capsys, monkeypatch):
