@@ -86,6 +86,8 @@ METHODS = ("batched", "mathematicalprogram")
 # the 9,401 pairs that the point optimum's direction proves unstable with the tilt are proven so
 # within 8 iterations, 2.5 on average.
 TILT_ITERATIONS = 8
+# With exact residuals, an unstable pair's residual is certified to this (N) + 1e-6 of itself.
+RESIDUAL_ATOL = 1e-7
 PARALLEL_MIN_PAIRS = 8192  # below this, starting worker processes costs more than it saves
 STATUSES = ("stable", "unstable", "rank_deficient", "solver_failed")
 
@@ -224,7 +226,7 @@ def solve_force_closure(
             threshold=physics.threshold,
             force_bound=physics.force_bound,
             # An infinite gap tolerance certifies an unstable pair by its dual bound alone.
-            gap_atol=1e-7 if exact_residuals else np.inf,
+            gap_atol=RESIDUAL_ATOL if exact_residuals else np.inf,
             torque_reach=reach,
             max_iterations=TILT_ITERATIONS if one_pass else MAX_ITERATIONS,
         )
@@ -296,7 +298,7 @@ def _solve_with_tilt(
             mu=physics.mu,
             f_max=physics.f_max,
             threshold=physics.threshold,
-            gap_atol=1e-7 if exact_residuals else np.inf,
+            gap_atol=RESIDUAL_ATOL if exact_residuals else np.inf,
         )
         done = todo[solution.certified]
         out["residual"][done] = solution.residual[solution.certified]
