@@ -140,6 +140,13 @@ class ObjectTilt:
         negative = np.stack([e[:, :, 1, 0], e[:, :, 0, 1]], axis=-1)
         return np.stack([positive, negative], axis=-1)
 
+    def patch_moments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """((N, 4, 2) the patch moments K_ij u_ij . theta (N m) of rotations theta (N, 3, rad),
+        (N, 4, 2) the reach (m) on the side each one's sign moves the centre of pressure)."""
+        moments = np.einsum("nkjc,nc->nkj", self.stiffness[..., None] * self.u_W, theta)
+        reach = self.moment_reach()
+        return moments, np.where(moments > 0.0, reach[..., 0], reach[..., 1])
+
     def admissible_scale(self, theta: np.ndarray, f_n: np.ndarray) -> np.ndarray:
         """(N,) the largest s in [0, 1] that makes s theta an admissible rotation of each pair.
 
@@ -155,9 +162,7 @@ class ObjectTilt:
         theta = np.asarray(theta, dtype=float)
         norm = np.linalg.norm(theta, axis=1)
         scale = np.minimum(1.0, self.rotation / np.where(norm > 0.0, norm, np.inf))
-        moments = np.einsum("nkjc,nc->nkj", self.stiffness[..., None] * self.u_W, theta)
-        reach = self.moment_reach()
-        side = np.where(moments > 0.0, reach[..., 0], reach[..., 1])
+        moments, side = self.patch_moments(theta)
         limit = np.maximum(side * f_n[..., None], 0.0)
         need = np.abs(moments)
         with np.errstate(divide="ignore", invalid="ignore"):

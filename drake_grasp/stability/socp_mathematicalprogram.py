@@ -265,18 +265,17 @@ def _admissible_tilt(G, f_C, theta, tilt, w_ext, f_max) -> tuple[np.ndarray, np.
     """
     n = len(G)
     f_n = np.nan_to_num(f_C[:, :, 2])
-    moments = np.einsum("nkjc,nc->nkj", tilt.stiffness[..., None] * tilt.u_W, theta)
-    reach = tilt.moment_reach()
-    side = np.where(moments > 0.0, reach[..., 0], reach[..., 1])
+    moments, side = tilt.patch_moments(theta)
     with np.errstate(divide="ignore", invalid="ignore"):
         need = np.where(moments != 0.0, np.abs(moments) / side, 0.0).max(axis=-1)
     raised = f_C.copy()
     raised[:, :, 2] = np.minimum(np.maximum(f_n, need), f_max)
+    torque_map = tilt.torque_map()
     best, best_torque, best_residual = f_C, np.zeros((n, 6)), np.full(n, np.inf)
     for forces in (f_C, raised):
         scale = tilt.admissible_scale(theta, np.nan_to_num(forces[:, :, 2]))
         torque = np.zeros((n, 6))
-        torque[:, 3:] = np.einsum("nab,nb->na", tilt.torque_map(), scale[:, None] * theta)
+        torque[:, 3:] = np.einsum("nab,nb->na", torque_map, scale[:, None] * theta)
         wrench = np.einsum("nij,nj->ni", G, forces.reshape(n, 12)) + torque + w_ext
         residual = np.linalg.norm(wrench, axis=-1)
         better = residual < best_residual

@@ -55,6 +55,7 @@ from drake_grasp.stability._second_order_cone import (
     max_step,
     nt_scaling,
 )
+from drake_grasp.stability.batched_solver import BatchedSolution
 from drake_grasp.stability.certificates import admissible_forces
 from drake_grasp.stability.force_sets import force_set
 from drake_grasp.stability.object_tilt import ObjectTilt
@@ -80,29 +81,18 @@ REACH_FLOOR = 1e-12
 _DEGREE = 25
 
 
-@dataclass(frozen=True)
-class TiltSolution:
-    """Certified answers of :func:`solve_tilt_batched` for N pairs.
+@dataclass
+class TiltSolution(BatchedSolution):
+    """Certified answers of :func:`solve_tilt_batched` for N pairs: the fields of
+    ``BatchedSolution`` for the SOCP with the tilt (``residual`` ||G f_C + w + [0; M theta]||
+    at the returned, exactly admissible forces and rotation; ``certified`` also proves the
+    residual where the gap tolerance is finite), and the rotation.
 
     Attributes:
-        certified: (N,) whether the label (and with a finite gap tolerance the residual) is
-            proven.
-        stable: (N,) the proven label (False where not certified).
-        residual: (N,) ||G f_C + w + [0; M theta]|| (N) at the returned, exactly admissible
-            forces and rotation: an upper bound on the optimum.
-        lower_bound: (N,) a proven lower bound on the optimum (N).
-        f_C: (N, 4, 3) contact-frame forces (N).
         theta: (N, 3) the rotation of the object on the pads in W (rad).
-        iterations: (N,) interior-point iterations used.
     """
 
-    certified: np.ndarray
-    stable: np.ndarray
-    residual: np.ndarray
-    lower_bound: np.ndarray
-    f_C: np.ndarray
     theta: np.ndarray
-    iterations: np.ndarray
 
     @staticmethod
     def uncertified(n: int) -> TiltSolution:
@@ -113,13 +103,13 @@ class TiltSolution:
             residual=np.full(n, np.inf),
             lower_bound=np.full(n, -np.inf),
             f_C=np.full((n, 4, 3), np.nan),
-            theta=np.zeros((n, 3)),
             iterations=np.zeros(n, dtype=np.int64),
+            theta=np.zeros((n, 3)),
         )
 
 
 def _lower_bound_last(G, w, M, k, reach, rho, y, multipliers, mu, f_max) -> np.ndarray:
-    """Batch-last :func:`tilt_residual_lower_bound`: G (6, 12, N), w (6, N), M (3, 3, N),
+    """Batch-last :func:`tilt_residual_lower_bound`: G (6, 12, N), w (6,), M (3, 3, N),
     k (4, 2, 3, N), reach and multipliers (4, 2, 2, N), rho (N,), y (6, N)."""
     norm = np.sqrt(np.einsum("an,an->n", y, y))
     y = y / np.where(norm > 0, norm, np.inf)  # a zero direction gives the bound 0
@@ -129,7 +119,7 @@ def _lower_bound_last(G, w, M, k, reach, rho, y, multipliers, mu, f_max) -> np.n
     signed = multipliers[:, :, 0] - multipliers[:, :, 1]  # (4, 2, N)
     b = np.einsum("abn,bn->an", M, y[3:]) + np.einsum("ijn,ijcn->cn", signed, k)
     ball = rho * np.sqrt(np.einsum("an,an->n", b, b))
-    return np.einsum("an,an->n", w, y) - support.sum(axis=0) - ball
+    return w @ y - support.sum(axis=0) - ball
 
 
 def tilt_residual_lower_bound(
@@ -160,14 +150,13 @@ def tilt_residual_lower_bound(
     """
     if np.any(np.asarray(multipliers) < 0):
         raise ValueError("the limits' multipliers must be >= 0 for the bound to hold")
-    n = len(G)
 
     def last(a):
         return np.ascontiguousarray(np.moveaxis(np.asarray(a, dtype=float), 0, -1))
 
     return _lower_bound_last(
         last(G),
-        np.broadcast_to(np.asarray(w_ext, dtype=float)[:, None], (6, n)),
+        np.asarray(w_ext, dtype=float),
         last(tilt.torque_map()),
         last(tilt.stiffness[..., None] * tilt.u_W),
         last(tilt.moment_reach()),
@@ -193,7 +182,7 @@ class _TiltProblem:
     x_n,i -+ c_ij . x_theta, c_ij = rho k_ij / (F_max r+-_ij).
     """
 
-    _STATE = ("x", "z_soc", "z_lin", "A", "P", "h_lin", "c", "reach", "rho", "G", "w")
+    _STATE = ("x", "z_soc", "z_lin", "A", "P", "h_lin", "c", "reach", "rho", "G")
     _STATE += ("gram_factor", "M", "k")
     _STATE += ("e", "e_full", "ub", "lb", "f_best", "theta_best")
 
@@ -206,7 +195,7 @@ class _TiltProblem:
         self.iterations = np.zeros(n, dtype=np.int64)
         self.tilt = tilt
         self.G = np.ascontiguousarray(np.moveaxis(G, 0, -1))  # (6, 12, N), N
-        self.w = np.ascontiguousarray(w.T)  # (6, N), N
+        self.w = np.asarray(w, dtype=float)  # (6,), N: the same for every pair
         self.rho = np.asarray(tilt.rotation, dtype=float)  # (N,)
         self.M = np.moveaxis(tilt.torque_map(), 0, -1)  # (3, 3, N), N m / rad
         self.A = np.zeros((6, 15, n))
@@ -250,7 +239,7 @@ class _TiltProblem:
 
     def error(self) -> np.ndarray:
         """A x + w / F_max, (6, N)."""
-        return np.einsum("ajn,jn->an", self.A, self.x) + self.w / self.scale
+        return np.einsum("ajn,jn->an", self.A, self.x) + (self.w / self.scale)[:, None]
 
     def E_soc(self, x: np.ndarray) -> np.ndarray:
         """E x of the second-order cones, (4, 5, N)."""
@@ -353,10 +342,9 @@ class _TiltProblem:
         )
         rho = _take(self.rho, rows)
         theta = x[12:] * rho
-        tilt = self.tilt.take(rows)
-        theta = theta * tilt.admissible_scale(theta.T, f[:, 2].T)
-        e = np.einsum("ajn,jn->an", _take(self.G, rows), f.reshape(12, -1)) + _take(self.w, rows)
-        e[3:] += np.einsum("nab,bn->an", tilt.torque_map(), theta)
+        theta = theta * self.tilt.take(rows).admissible_scale(theta.T, f[:, 2].T)
+        e = np.einsum("ajn,jn->an", _take(self.G, rows), f.reshape(12, -1)) + self.w[:, None]
+        e[3:] += np.einsum("abn,bn->an", _take(self.M, rows), theta)
         return f, theta, e
 
     def lower_bound(self, y: np.ndarray) -> np.ndarray:
@@ -472,9 +460,7 @@ def solve_tilt_batched(
     index = np.flatnonzero(solvable)
     if not index.size:
         return out
-    problem = _TiltProblem(
-        G[index], np.broadcast_to(w_ext, (index.size, 6)), tilt.take(index), mu, f_max, index
-    )
+    problem = _TiltProblem(G[index], w_ext, tilt.take(index), mu, f_max, index)
     stable_below = (1.0 - stable_margin) * threshold
     exact = not np.isinf(gap_atol)
     while len(problem):
