@@ -24,11 +24,14 @@ cloud, scene, sampling, check, ranking; no file), checked and ``raw`` interleave
 here the weights set the time, through the share of pairs that pass. The check's own seconds
 (every ``DrakeCheck.centred_pairs`` and ``DrakeCheck.pairs`` call) are timed apart. Beside the
 checkpoint as it is, in the same run: its sampler at ``sampler.precision`` "float32" and
-"bfloat16" (copies of the checkpoint that differ in that field only), and the reference, the
-path before 2026-12-25: float32, the tri-planes sampled by the training mode's
-twice-differentiable ``bilinear_sample`` instead of eval mode's ``grid_sample``, and the
-demotion reading every surface point of every pair (``whole_grid``) instead of a coarse pass
-first.
+"bfloat16" (copies of the checkpoint that differ in that field only); both with the feature
+net as it was written before its weights were split between the static input and the time
+(``concatenated_forward``, ``concatenated_query_outputs``: the time embedded per query point,
+and the query points read again for the FC head's time); and the reference, the path before
+2026-12-25: float32, the tri-planes sampled by the training mode's twice-differentiable
+``bilinear_sample`` instead of eval mode's ``grid_sample``, the demotion reading every surface
+point of every pair (``whole_grid``) instead of a coarse pass first, and the concatenated
+feature net.
 
 Usage: python benchmarks/bench_generation.py [--presets small] [--pairs 64] [--object bar]
        [--device cpu|cuda|auto] [--threads N] [--repeats 3] [--json OUT]
@@ -50,6 +53,7 @@ import torch
 
 import drake_grasp as dg
 from learning.cgdf.config import preset_config as cgdf_preset
+from learning.cgdf.model import CGDF, FeatureNet
 from learning.cgdf.sampler import sample_grasps
 from learning.cgdf.spec import build_model as build_cgdf
 from learning.dagdiff.config import preset_config as dagdiff_preset
@@ -136,9 +140,45 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
     }
 
 
-CHECKED_VARIANTS = ("checked", "checked_float32", "checked_bfloat16", "checked_reference")
-"""The checked runs of ``bench_checked``: the checkpoint as it is, at each sampler precision,
-and the reference (float32, the hand-written tri-plane lookup, the whole-grid demotion)."""
+CHECKED_VARIANTS = (
+    "checked",
+    "checked_float32",
+    "checked_bfloat16",
+    "checked_concatenated",
+    "checked_bfloat16_concatenated",
+    "checked_reference",
+)
+"""The checked runs of ``bench_checked``: the checkpoint as it is, at each sampler precision;
+the feature net as written before its split (``concatenated_query_outputs``), in float32 and
+bfloat16; and the reference (float32, the hand-written tri-plane lookup, the whole-grid
+demotion, the concatenated feature net)."""
+
+CONCATENATED = ("checked_concatenated", "checked_bfloat16_concatenated", "checked_reference")
+
+
+def concatenated_forward(self, static, time):
+    """``FeatureNet.forward`` as it was before 2026-12-25 (late): the time embedding
+    concatenated to every point's input, the whole input again before the skip layer."""
+    x = torch.cat([static, time.expand(*static.shape[:-1], -1)], -1)
+    h = x
+    for i, layer in enumerate(self.layers):
+        if i == self.skip and i > 0:
+            h = torch.cat([h, x], -1)
+        h = self.dropout(torch.relu(layer(h)))
+    return self.out(h)
+
+
+def concatenated_query_outputs(self, context, p_WQ, times):
+    """``CGDF.query_outputs`` as it was before 2026-12-25 (late): the query points read and
+    the whole feature net run again for each time, the time embedded per query point."""
+    B, G, Q = p_WQ.shape[:3]
+    points = p_WQ.reshape(B, G * Q, 3)
+    outputs = []
+    for t in times:
+        t_Q = t[..., None].expand(B, G, Q).reshape(B, -1)
+        static = self.point_static(context, points)
+        outputs.append(self.features(static, self.time_features(t_Q)).reshape(B, G, -1))
+    return outputs
 
 
 def checkpoint_variants(ckpt, folder) -> dict:
@@ -153,6 +193,8 @@ def checkpoint_variants(ckpt, folder) -> dict:
         state["config"]["sampler"]["precision"] = precision
         paths[f"checked_{precision}"] = save_checkpoint(Path(folder) / f"{precision}.pt", state)
     paths["checked_reference"] = paths["checked_float32"]
+    paths["checked_concatenated"] = paths["checked_float32"]
+    paths["checked_bfloat16_concatenated"] = paths["checked_bfloat16"]
     return paths
 
 
@@ -201,6 +243,13 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
             for _ in range(repeats):
                 for method in methods:
                     reference = contextlib.ExitStack()
+                    if method in CONCATENATED:
+                        reference.enter_context(
+                            mock.patch.object(FeatureNet, "forward", concatenated_forward)
+                        )
+                        reference.enter_context(
+                            mock.patch.object(CGDF, "query_outputs", concatenated_query_outputs)
+                        )
                     if method == "checked_reference":
                         # The lookup that training differentiates twice; every point read.
                         reference.enter_context(

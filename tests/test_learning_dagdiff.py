@@ -173,17 +173,19 @@ def test_the_bfloat16_sampler_keeps_its_geometry_float32_and_its_gradient_close(
     step = next(s for s in schedule if s.stage == "anneal" and s.phase > 10 * FC_MAX_T)
     assert step.fc_weight > 0
     points = {}
-    point_outputs = type(model).point_outputs
+    point_static = type(model).point_static
 
-    def recorded(self, context, p, t):
+    def recorded(self, context, p):
         points.setdefault(precision, []).append(p.detach().clone())
-        return point_outputs(self, context, p, t)
+        return point_static(self, context, p)
 
-    monkeypatch.setattr(type(model), "point_outputs", recorded)
+    monkeypatch.setattr(type(model), "point_static", recorded)
     k = config.diffusion.translation_scale
     gradients = {}
     for precision in ("float32", "bfloat16"):
         gradients[precision] = guided_gradient(model, context, X, step, k, precision=precision)
+    # The energy's and the FC head's descriptors read the query points once between them.
+    assert len(points["float32"]) == 1
     # The query points are computed in float32 under the autocast, exactly as without it.
     for ours, reference in zip(points["bfloat16"], points["float32"], strict=True):
         assert ours.dtype == torch.float32

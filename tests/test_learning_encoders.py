@@ -182,3 +182,84 @@ def test_paper_model_has_the_released_size(gripper):
     assert 0.9 < unet / count < 0.97
     assert model.features.layers[0].in_features == 3 * 44 + 3 + config.time_dim
     assert model.energy_head[0].in_features == 210
+
+
+def _concatenated_feature_net(features, static, time):
+    """The feature net as its layers are written: the whole input [static, time] concatenated,
+    and again before the skip layer (what ``FeatureNet``'s split weights must reproduce)."""
+    x = torch.cat([static, time.expand(*static.shape[:-1], -1)], -1)
+    h = x
+    for i, layer in enumerate(features.layers):
+        if i == features.skip and i > 0:
+            h = torch.cat([h, x], -1)
+        h = torch.relu(layer(h))
+    return features.out(h)
+
+
+@pytest.mark.parametrize("skip", [0, 1, 2])
+def test_the_split_feature_net_is_the_concatenated_one(gripper, skip):
+    # Its layers read the static part and the time through their own weight columns, the
+    # time's once per grasp: the same function as concatenating them, value and gradient.
+    config = dataclasses.replace(
+        preset_config("tiny").model, dropout=0.0, feature_skip=skip, feature_layers=3
+    )
+    torch.manual_seed(0)
+    model = CGDF(config, gripper_query_points(gripper, config.query_points)).double()
+    c_static = model.features.c_static
+    static = torch.randn(2, 5, 7, c_static, dtype=torch.float64, requires_grad=True)
+    time = torch.randn(2, 5, 1, config.time_dim, dtype=torch.float64, requires_grad=True)
+    ours = model.features(static, time)
+    reference = _concatenated_feature_net(model.features, static, time)
+    torch.testing.assert_close(ours, reference, rtol=0, atol=1e-12)
+    weights = torch.randn_like(ours)
+    for got, expected in zip(
+        torch.autograd.grad((ours * weights).sum(), (static, time)),
+        torch.autograd.grad((reference * weights).sum(), (static, time)),
+        strict=True,
+    ):
+        torch.testing.assert_close(got, expected, rtol=0, atol=1e-12)
+    # A wrong column split (the time read as the first static columns) is caught.
+    wrong = _concatenated_feature_net(model.features, static.flip(-1), time)
+    assert (wrong - ours).abs().max() > 1e-6
+
+
+def test_descriptors_at_several_times_read_the_points_once_and_equal_one_time_each(
+    gripper, monkeypatch
+):
+    config = dataclasses.replace(preset_config("tiny").model, dropout=0.0)
+    torch.manual_seed(0)
+    model = CGDF(config, gripper_query_points(gripper, config.query_points)).double().eval()
+    context = model.encode(_cloud(128))
+    X = torch.eye(4, dtype=torch.float64).repeat(2, 5, 1, 1)
+    X[..., :3, :3] = torch.tensor(Rotation.random(10, random_state=2).as_matrix()).view(2, 5, 3, 3)
+    X[..., :3, 3] = 0.1 * torch.randn(2, 5, 3, dtype=torch.float64)
+    times = [torch.full((2, 5), 0.4, dtype=torch.float64), torch.rand(2, 5, dtype=torch.float64)]
+    reads = []
+    point_static = CGDF.point_static
+
+    def counted(self, context, p):
+        reads.append(p.shape)
+        return point_static(self, context, p)
+
+    monkeypatch.setattr(CGDF, "point_static", counted)
+    p_WQ = (X[..., None, :3, :3] @ model.query_points_G[..., None])[..., 0]
+    p_WQ = p_WQ + X[..., None, :3, 3]
+    together = model.query_outputs(context, p_WQ, times)
+    assert len(reads) == 1
+    for t, descriptor in zip(times, together, strict=True):
+        # Each grasp's points at its own time, through the concatenated net.
+        points = p_WQ.reshape(2, -1, 3)
+        t_Q = t[..., None].expand(2, 5, config.query_points).reshape(2, -1)
+        expected = _concatenated_feature_net(
+            model.features, point_static(model, context, points), model.time_features(t_Q)
+        )
+        torch.testing.assert_close(descriptor, expected.reshape(2, 5, -1), rtol=0, atol=1e-12)
+        torch.testing.assert_close(descriptor, model.descriptor(context, X, t), rtol=0, atol=1e-12)
+    # The SDF is channel 0 at time zero.
+    points = p_WQ.reshape(2, -1, 3)
+    expected = _concatenated_feature_net(
+        model.features,
+        point_static(model, context, points),
+        model.time_features(torch.zeros(points.shape[:2], dtype=torch.float64)),
+    )[..., 0]
+    torch.testing.assert_close(model.sdf(context, points), expected, rtol=0, atol=1e-12)

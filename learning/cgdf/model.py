@@ -107,12 +107,21 @@ class QueryCoordinates(nn.Module):
 
 
 class FeatureNet(nn.Module):
-    """Weight-normed MLP with ReLU, dropout and the input concatenated again before ``skip``."""
+    """Weight-normed MLP with ReLU, dropout and the input concatenated again before ``skip``.
 
-    def __init__(self, c_in: int, config: ModelConfig):
+    Its input is a point's features that do not depend on the diffusion time (the encoder's,
+    the coordinates: ``static``, c_static wide) and the time embedding, concatenated in that
+    order. Each layer that reads the input splits its weight along the same columns, so a
+    point's static part is projected once for all the times it is read at, and the time's once
+    per grasp, not once per query point: ``project`` then ``at_time``, or ``forward``.
+    """
+
+    def __init__(self, c_static: int, c_time: int, config: ModelConfig):
         super().__init__()
         self.skip = config.feature_skip
+        self.c_static = c_static
         width = config.feature_width
+        c_in = c_static + c_time
         layers = []
         for i in range(config.feature_layers):
             d_in = c_in if i == 0 else width
@@ -123,13 +132,45 @@ class FeatureNet(nn.Module):
         self.out = nn.Linear(width, config.feature_out)
         self.dropout = nn.Dropout(config.dropout)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = x
+    def _input_start(self, i: int) -> int | None:
+        """The column of layer i's weight where its copy of the input starts (the first
+        layer's at 0, the skip layer's after the hidden width), or None: it reads no input."""
+        if i == 0:
+            return 0
+        return self.layers[0].out_features if i == self.skip else None
+
+    def project(self, static: torch.Tensor) -> torch.Tensor:
+        """(..., P, L width) the static part's contribution to each of the L layers that read
+        the input (the first, and the skip layer), of (..., P, c_static) features."""
+        columns = [
+            layer.weight[:, start : start + self.c_static]
+            for i, layer in enumerate(self.layers)
+            if (start := self._input_start(i)) is not None
+        ]
+        return nn.functional.linear(static, torch.cat(columns))
+
+    def at_time(self, projected: torch.Tensor, time: torch.Tensor) -> torch.Tensor:
+        """(..., P, feature_out) outputs of ``project``'s (..., P, L width) at time embeddings
+        (..., P or 1, c_time) (one per grasp, broadcast over its points)."""
+        parts = iter(projected.split(self.layers[0].out_features, -1))
+        h = None
         for i, layer in enumerate(self.layers):
-            if i == self.skip and i > 0:
-                h = torch.cat([h, x], -1)
-            h = self.dropout(torch.relu(layer(h)))
+            start = self._input_start(i)
+            if start is None:
+                h = layer(h)
+            else:
+                weight = layer.weight
+                read = next(parts) + nn.functional.linear(
+                    time, weight[:, start + self.c_static :], layer.bias
+                )
+                h = read if h is None else read + nn.functional.linear(h, weight[:, :start])
+            h = self.dropout(torch.relu(h))
         return self.out(h)
+
+    def forward(self, static: torch.Tensor, time: torch.Tensor) -> torch.Tensor:
+        """(..., P, feature_out) of (..., P, c_static) features at (..., P or 1, c_time) time
+        embeddings."""
+        return self.at_time(self.project(static), time)
 
 
 @dataclass
@@ -175,7 +216,7 @@ class CGDF(nn.Module):
         self.time = FourierTime(config.time_dim, config.time_scale)
         self.coordinates = QueryCoordinates(config.query_frequencies, config.plane_half_extent)
         self.features = FeatureNet(
-            self.encoder.channels + self.coordinates.width + config.time_dim, config
+            self.encoder.channels + self.coordinates.width, config.time_dim, config
         )
         width = config.query_points * config.feature_out
         self.energy_head = nn.Sequential(
@@ -190,21 +231,40 @@ class CGDF(nn.Module):
         centre = cloud.mean(1)
         return Context(self.encoder.encode(cloud - centre[:, None]), centre)
 
-    def point_outputs(self, context: Context, p: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
+    def point_static(self, context: Context, p: torch.Tensor) -> torch.Tensor:
+        """(B, K, c_static) what the feature net reads of (B, K, 3) points in W that does not
+        depend on the time: the encoder's features and the coordinates."""
         q = p - context.centre[:, None]
         z = self.encoder.query(context.latent, q)
         coordinates = self.coordinates(self.encoder.query_coordinates(context.latent, q))
-        time = self.time(self.time_coordinate(t))
-        return self.features(torch.cat([z, coordinates, time], -1))
+        return torch.cat([z, coordinates], -1)
+
+    def time_features(self, t: torch.Tensor) -> torch.Tensor:
+        """(..., time_dim) the time embedding of times t (...)."""
+        return self.time(self.time_coordinate(t))
+
+    def point_outputs(self, context: Context, p: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(B, K, feature_out) outputs of the feature net at (B, K, 3) points in W, times (B, K)."""
+        return self.features(self.point_static(context, p), self.time_features(t))
+
+    def query_outputs(
+        self, context: Context, p_WQ: torch.Tensor, times: list[torch.Tensor]
+    ) -> list[torch.Tensor]:
+        """(B, G, Q feature_out) descriptors of grasps whose query points are p_WQ (B, G, Q, 3)
+        (W, m), one per entry of ``times`` ((B, G) each): the points' static features read and
+        projected once for all the times."""
+        B, G, Q = p_WQ.shape[:3]
+        static = self.point_static(context, p_WQ.reshape(B, G * Q, 3)).reshape(B, G, Q, -1)
+        projected = self.features.project(static)
+        return [
+            self.features.at_time(projected, self.time_features(t)[..., None, :]).reshape(B, G, -1)
+            for t in times
+        ]
 
     def descriptor(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, G, Q feature_out) grasp descriptors of (B, G, 4, 4) poses at times (B, G)."""
-        B, G = X_WG.shape[:2]
         p_WQ = X_WG[..., None, :3, :3] @ self.query_points_G[..., None] + X_WG[..., None, :3, 3:]
-        p_WQ = p_WQ[..., 0].reshape(B, G * self.config.query_points, 3)
-        t_Q = t[..., None].expand(B, G, self.config.query_points).reshape(B, -1)
-        return self.point_outputs(context, p_WQ, t_Q).reshape(B, G, -1)
+        return self.query_outputs(context, p_WQ[..., 0], [t])[0]
 
     def energy(self, context: Context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """(B, G) energies of (B, G, 4, 4) poses X_WG (m, in the cloud's frame) at times (B, G)."""
@@ -212,4 +272,6 @@ class CGDF(nn.Module):
 
     def sdf(self, context: Context, p: torch.Tensor) -> torch.Tensor:
         """(B, S) predicted signed distance (m, positive outside) at (B, S, 3) points in W."""
-        return self.point_outputs(context, p, torch.zeros_like(p[..., 0]))[..., 0]
+        # One time for every point: its embedding is projected once, not once per point.
+        time = self.time_features(p.new_zeros(p.shape[0], 1))
+        return self.features(self.point_static(context, p), time)[..., 0]

@@ -280,10 +280,11 @@ class DAGDiff(CGDF):
         centres = np.stack([g.closing_region_center_G for g in grippers])
         self.grasp_centre_G.copy_(torch.as_tensor(centres).to(self.grasp_centre_G))
 
-    def grasp_descriptor(
-        self, context, X_WG: torch.Tensor, t: torch.Tensor, arm: torch.Tensor | int
-    ) -> torch.Tensor:
-        """(B, G, Q feature_out) descriptors of (B, G, 4, 4) grasps at times (B, G).
+    def grasp_descriptors(
+        self, context, X_WG: torch.Tensor, times: list[torch.Tensor], arm: torch.Tensor | int
+    ) -> list[torch.Tensor]:
+        """(B, G, Q feature_out) descriptors of (B, G, 4, 4) grasps, one per entry of ``times``
+        ((B, G) each; the query points read once for all of them, ``CGDF.query_outputs``).
 
         ``arm``: 0 or 1 for all grasps, or a (G,) / (B, G) integer tensor: whose gripper's query
         points each grasp moves.
@@ -299,19 +300,33 @@ class DAGDiff(CGDF):
         # Float32 whatever the caller's autocast: a bfloat16 point is ~1 mm off at 0.3 m.
         with torch.autocast(X_WG.device.type, enabled=False):
             p_WQ = (X_WG[..., None, :3, :3] @ q[..., None])[..., 0] + X_WG[..., None, :3, 3]
-        p_WQ = p_WQ.reshape(B, G * Q, 3)
-        t_Q = t[..., None].expand(B, G, Q).reshape(B, -1)
-        return self.point_outputs(context, p_WQ, t_Q).reshape(B, G, -1)
+        return self.query_outputs(context, p_WQ, times)
 
-    def pair_descriptor(self, context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """(B, K, 2 Q feature_out) descriptors of (B, K, 2, 4, 4) pairs at times (B, K): the
-        left grasp's then the right one's."""
+    def grasp_descriptor(
+        self, context, X_WG: torch.Tensor, t: torch.Tensor, arm: torch.Tensor | int
+    ) -> torch.Tensor:
+        """(B, G, Q feature_out) descriptors of (B, G, 4, 4) grasps at times (B, G) of ``arm``
+        (``grasp_descriptors``)."""
+        return self.grasp_descriptors(context, X_WG, [t], arm)[0]
+
+    def pair_descriptors(
+        self, context, X_WG: torch.Tensor, times: list[torch.Tensor]
+    ) -> list[torch.Tensor]:
+        """(B, K, 2 Q feature_out) descriptors of (B, K, 2, 4, 4) pairs, one per entry of
+        ``times`` ((B, K) each): the left grasp's then the right one's."""
         B, K = X_WG.shape[:2]
         arms = torch.arange(2, device=X_WG.device).repeat(K)
-        t2 = t.repeat_interleave(2, dim=1)
-        return self.grasp_descriptor(context, X_WG.reshape(B, 2 * K, 4, 4), t2, arms).reshape(
-            B, K, -1
-        )
+        grasp_times = [t.repeat_interleave(2, dim=1) for t in times]
+        return [
+            descriptor.reshape(B, K, -1)
+            for descriptor in self.grasp_descriptors(
+                context, X_WG.reshape(B, 2 * K, 4, 4), grasp_times, arms
+            )
+        ]
+
+    def pair_descriptor(self, context, X_WG: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """(B, K, 2 Q feature_out) descriptors of (B, K, 2, 4, 4) pairs at times (B, K)."""
+        return self.pair_descriptors(context, X_WG, [t])[0]
 
     def pair_energy(self, descriptor: torch.Tensor) -> torch.Tensor:
         """(B, K) energies of (B, K, 2 Q F) pair descriptors (``config.pair_energy``)."""
@@ -374,17 +389,17 @@ class DAGDiff(CGDF):
         10 of 64 into collision (``analysis/dagdiff_heads``); log p_free, whose gradient fades
         as the head grows sure, still moved them by a median 5-12 mm. One descriptor evaluation
         serves all terms where t <= ``FC_MAX_T`` (the pair's is its grasps' side by side);
-        above it the FC head reads its own at ``FC_MAX_T``.
+        above it the FC head reads its own at ``FC_MAX_T``, from the same query points' static
+        features (``pair_descriptors``: only the time's part and the layers after it again).
         """
-        descriptor = self.pair_descriptor(context, X_WG, t)
+        fc_t = t.clamp(max=FC_MAX_T)
+        times = [t, fc_t] if fc_weight and not torch.equal(fc_t, t) else [t]
+        descriptors = self.pair_descriptors(context, X_WG, times)
+        descriptor, fc_descriptor = descriptors[0], descriptors[-1]
         value = torch.zeros(descriptor.shape[:2], dtype=X_WG.dtype, device=descriptor.device)
         if energy_weight:
             value = value + energy_weight * self.pair_energy(descriptor)
         if fc_weight:
-            fc_t = t.clamp(max=FC_MAX_T)
-            fc_descriptor = (
-                descriptor if torch.equal(fc_t, t) else self.pair_descriptor(context, X_WG, fc_t)
-            )
             with torch.autocast(X_WG.device.type, enabled=False):
                 features = pair_features(context, X_WG, self.grasp_centre_G)
             value = value - fc_weight * self.fc_head(fc_descriptor, features)[..., 0]
