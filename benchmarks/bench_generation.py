@@ -11,7 +11,10 @@ one library object's cloud (``--object``, ``data.num_points`` surface points) in
 - DAGDiff without FC guidance (collision guidance alone; ``--no-fc-guidance``);
 - CGDF-farthest: 2 x ``--pairs`` single grasps by CGDF's Langevin schedule, then the
   farthest-region pairing (``learning.generation.pairs.farthest_region_pairs``, its
-  gripper-collision checks included); pairs/s counts the pairs it returns.
+  gripper-collision checks included); pairs/s counts the pairs it returns;
+- DAGDiff and CGDF-farthest again with the feature net as written before its input layers'
+  weights were split between the static part and the time (``concatenated_forward``,
+  ``concatenated_query_outputs``; the same samples to rounding): the reference of that change.
 
 Untrained models of the preset's sizes: the arithmetic, not the weights, sets the time. The
 thesis' goal is 64 pairs in under 10 s at small size on this CPU. Timings on a shared machine
@@ -99,11 +102,25 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
         with mock.patch("learning.dagdiff.sampler.frozen_parameters", contextlib.nullcontext):
             return run_dagdiff()
 
+    def concatenated(run):
+        # The reference of the split feature net: the time embedded per query point and the
+        # points read again for each time (the same samples to rounding).
+        def run_concatenated():
+            with (
+                mock.patch.object(FeatureNet, "forward", concatenated_forward),
+                mock.patch.object(CGDF, "query_outputs", concatenated_query_outputs),
+            ):
+                return run()
+
+        return run_concatenated
+
     runs = (
         ("dagdiff", run_dagdiff),
         ("dagdiff_weights_tracked", run_dagdiff_weights_tracked),
         ("dagdiff_no_fc_guidance", run_dagdiff_no_fc_guidance),
+        ("dagdiff_concatenated", concatenated(run_dagdiff)),
         ("cgdf", run_cgdf),
+        ("cgdf_concatenated", concatenated(run_cgdf)),
     )
     times: dict[str, list[float]] = {method: [] for method, _ in runs}
     for _ in range(repeats):
@@ -130,6 +147,8 @@ def bench_preset(name: str, *, pairs: int, object_name: str, device, repeats: in
         "dagdiff_steps": dagdiff_config.sampler.steps * dagdiff_config.sampler.inner_steps
         + dagdiff_config.sampler.fit_steps
         + dagdiff_config.sampler.refine_steps,
+        "dagdiff_concatenated_seconds": float(np.median(times["dagdiff_concatenated"])),
+        "cgdf_concatenated_seconds": float(np.median(times["cgdf_concatenated"])),
         "cgdf_farthest_pairs": len(paired),
         "cgdf_farthest_seconds": cgdf_seconds,
         "cgdf_farthest_pairs_per_s": len(paired) / cgdf_seconds,
@@ -354,7 +373,12 @@ def main() -> None:
             f"weights in autograd {row['dagdiff_weights_tracked_seconds']:.2f} s (frozen / "
             f"tracked {row['dagdiff_seconds'] / row['dagdiff_weights_tracked_seconds']:.3f}); "
             f"without FC guidance {row['dagdiff_no_fc_guidance_seconds']:.2f} s (/ guided "
-            f"{row['dagdiff_no_fc_guidance_seconds'] / row['dagdiff_seconds']:.3f})"
+            f"{row['dagdiff_no_fc_guidance_seconds'] / row['dagdiff_seconds']:.3f}); the "
+            f"concatenated feature net: DAGDiff {row['dagdiff_concatenated_seconds']:.2f} s "
+            f"(split / concatenated "
+            f"{row['dagdiff_seconds'] / row['dagdiff_concatenated_seconds']:.3f}), CGDF-farthest "
+            f"{row['cgdf_concatenated_seconds']:.2f} s (split / concatenated "
+            f"{row['cgdf_farthest_seconds'] / row['cgdf_concatenated_seconds']:.3f})"
         )
     if args.json:
         with open(args.json, "w") as handle:
