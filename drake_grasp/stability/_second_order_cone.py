@@ -27,10 +27,12 @@ import numpy as np
 
 __all__ = [
     "NTScaling",
+    "corrector_target",
     "jdot",
     "jordan_inverse_product",
     "jordan_product",
     "max_step",
+    "mehrotra_centring",
     "nt_scaling",
 ]
 
@@ -61,6 +63,23 @@ def jordan_inverse_product(lam: np.ndarray, r: np.ndarray) -> np.ndarray:
     np.subtract(r[1:], u[0] * lam[1:], out=u[1:])
     u[1:] /= lam[0]
     return u
+
+
+def mehrotra_centring(affine_step: np.ndarray) -> np.ndarray:
+    """Mehrotra's centring weight sigma = (1 - min(1, alpha_a))^3 of the affine step alpha_a."""
+    return (1.0 - np.minimum(1.0, affine_step)) ** 3
+
+
+def corrector_target(
+    lam: np.ndarray, ds_a: np.ndarray, dz_a: np.ndarray, sigma_gap: np.ndarray
+) -> np.ndarray:
+    """The corrector's right-hand side -lam o lam - ds_a o dz_a + sigma_gap e: what
+    lam o (ds~ + dz~) must equal after the affine step (ds_a, dz_a) (Mehrotra)."""
+    target = jordan_product(lam, lam)
+    target += jordan_product(ds_a, dz_a)
+    target *= -1.0
+    target[0] += sigma_gap
+    return target
 
 
 @dataclass

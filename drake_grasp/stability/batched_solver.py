@@ -62,10 +62,11 @@ import numpy as np
 from drake_grasp.stability._batched_linalg import BlockCholesky, GramPlusBlocks, cholesky
 from drake_grasp.stability._second_order_cone import (
     NTScaling,
+    corrector_target,
     jdot,
     jordan_inverse_product,
-    jordan_product,
     max_step,
+    mehrotra_centring,
     nt_scaling,
 )
 from drake_grasp.stability.certificates import (
@@ -496,14 +497,8 @@ def _interior_point_iteration(problem: _Problem) -> np.ndarray:
     # Predictor (affine scaling): ds~ + dz~ = -lambda.
     _, ds_a, dz_a = _newton_step(problem, K, W, r_x, -lam)
     linear = problem.normal_bound
-    sigma = (
-        1.0 - np.minimum(1.0, _step_bound(lam, lam_jdot, ds_a, dz_a, normal_bound=linear))
-    ) ** 3
-    # Corrector: lambda o (ds~ + dz~) = -lambda o lambda - ds~_a o dz~_a + sigma * gap * e.
-    r_c = jordan_product(lam, lam)
-    r_c += jordan_product(ds_a, dz_a)
-    r_c *= -1.0
-    r_c[0] += sigma * gap
+    sigma = mehrotra_centring(_step_bound(lam, lam_jdot, ds_a, dz_a, normal_bound=linear))
+    r_c = corrector_target(lam, ds_a, dz_a, sigma * gap)
     dx, ds, dz = _newton_step(problem, K, W, r_x, jordan_inverse_product(lam, r_c))
     alpha = np.minimum(1.0, 0.99 * _step_bound(lam, lam_jdot, ds, dz, normal_bound=linear))
     ok = K.ok & np.isfinite(alpha) & np.isfinite(dx).all(axis=(0, 1))

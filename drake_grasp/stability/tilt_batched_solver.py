@@ -49,10 +49,11 @@ import numpy as np
 
 from drake_grasp.stability._batched_linalg import cholesky, cholesky_solve
 from drake_grasp.stability._second_order_cone import (
+    corrector_target,
     jdot,
     jordan_inverse_product,
-    jordan_product,
     max_step,
+    mehrotra_centring,
     nt_scaling,
 )
 from drake_grasp.stability.batched_solver import BatchedSolution
@@ -398,9 +399,8 @@ class _TiltProblem:
             return soc
 
         _, ds_a, dz_a = newton(-lam, -lam_lin)
-        sigma = (1.0 - np.minimum(1.0, step_bound(ds_a, dz_a))) ** 3
-        r_soc = -jordan_product(lam, lam) - jordan_product(ds_a[0], dz_a[0])
-        r_soc[0] += sigma * gap
+        sigma = mehrotra_centring(step_bound(ds_a, dz_a))
+        r_soc = corrector_target(lam, ds_a[0], dz_a[0], sigma * gap)
         r_lin = -lam_lin * lam_lin - ds_a[1] * dz_a[1] + sigma * gap
         dx, ds, dz = newton(jordan_inverse_product(lam, r_soc), r_lin / lam_lin)
         alpha = np.minimum(1.0, 0.99 * step_bound(ds, dz))
