@@ -24,8 +24,10 @@ are noisy: compare the two methods within one run (the ratio).
 CPU) instead. The shipped ``learning/checkpoints/dagdiff_small.pt`` (or ``--ckpt``) on each
 ``--objects`` library object, ``learning.dagdiff.generate.generate`` end to end (checkpoint,
 cloud, scene, sampling, check, ranking; no file), checked and ``raw`` interleaved in one run:
-here the weights set the time, through the share of pairs that pass. The check's own seconds
-(every ``DrakeCheck.centred_pairs`` and ``DrakeCheck.pairs`` call) are timed apart. Beside the
+here the weights set the time, through the share of pairs that pass. Each run's stages are
+timed apart (medians): the sampling (``sample_chains``), the demotion
+(``predicted_colliding``), the centring (``DrakeCheck.centred_pairs``) and the check
+(``DrakeCheck.pairs``). Beside the
 checkpoint as it is, in the same run: its sampler at ``sampler.precision`` "float32" and
 "bfloat16" (copies of the checkpoint that differ in that field only); both with the feature
 net as it was written before its weights were split between the static input and the time
@@ -238,58 +240,63 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
     from learning.dagdiff.generate import generate
     from learning.generation.checked import DrakeCheck
 
-    check_seconds: list[float] = []
-    queries = {"pairs": DrakeCheck.pairs, "centred_pairs": DrakeCheck.centred_pairs}
+    # Where each run's time goes: ``generate``'s stages, timed where it calls them.
+    stages = {
+        "sampling": (dagdiff_generate, "sample_chains"),
+        "demotion": (dagdiff_generate, "predicted_colliding"),
+        "centring": (DrakeCheck, "centred_pairs"),
+        "check": (DrakeCheck, "pairs"),
+    }
+    seconds: dict[str, float] = {}
 
-    def timed(query):
-        def timed_query(self, X_WG):
+    def timed(stage, function):
+        def timed_function(*args, **kwargs):
             started = time.perf_counter()
             try:
-                return query(self, X_WG)
+                return function(*args, **kwargs)
             finally:
-                check_seconds[-1] += time.perf_counter() - started
+                seconds[stage] += time.perf_counter() - started
 
-        return timed_query
+        return timed_function
 
     methods = ("raw", *CHECKED_VARIANTS)
     times: dict[str, list[float]] = {method: [] for method in methods}
-    check_seconds_of: dict[str, list[float]] = {method: [] for method in methods}
-    for name, query in queries.items():
-        setattr(DrakeCheck, name, timed(query))
-    try:
-        with tempfile.TemporaryDirectory() as folder:
-            paths = checkpoint_variants(ckpt, folder) | {"raw": ckpt}
-            for _ in range(repeats):
-                for method in methods:
-                    reference = contextlib.ExitStack()
-                    if method in CONCATENATED:
-                        reference.enter_context(
-                            mock.patch.object(FeatureNet, "forward", concatenated_forward)
-                        )
-                        reference.enter_context(
-                            mock.patch.object(CGDF, "query_outputs", concatenated_query_outputs)
-                        )
-                    if method == "checked_reference":
-                        # The lookup that training differentiates twice; every point read.
-                        reference.enter_context(
-                            mock.patch.object(encoders, "grid_lookup", encoders.bilinear_sample)
-                        )
-                        reference.enter_context(
-                            mock.patch.object(dagdiff_generate, "predicted_colliding", whole_grid)
-                        )
-                    check_seconds.append(0.0)
-                    started = time.perf_counter()
-                    with reference:
-                        result = generate(
-                            paths[method], object=object_name, n=pairs, raw=method == "raw"
-                        )
-                    times[method].append(time.perf_counter() - started)
-                    check_seconds_of[method].append(check_seconds[-1])
-                    if method == "checked":
-                        checked = result
-    finally:
-        for name, query in queries.items():
-            setattr(DrakeCheck, name, query)
+    stage_seconds = {method: {stage: [] for stage in stages} for method in methods}
+    with tempfile.TemporaryDirectory() as folder:
+        paths = checkpoint_variants(ckpt, folder) | {"raw": ckpt}
+        for _ in range(repeats):
+            for method in methods:
+                run = contextlib.ExitStack()
+                if method in CONCATENATED:
+                    run.enter_context(
+                        mock.patch.object(FeatureNet, "forward", concatenated_forward)
+                    )
+                    run.enter_context(
+                        mock.patch.object(CGDF, "query_outputs", concatenated_query_outputs)
+                    )
+                if method == "checked_reference":
+                    # The lookup that training differentiates twice; every point read.
+                    run.enter_context(
+                        mock.patch.object(encoders, "grid_lookup", encoders.bilinear_sample)
+                    )
+                    run.enter_context(
+                        mock.patch.object(dagdiff_generate, "predicted_colliding", whole_grid)
+                    )
+                for stage, (owner, name) in stages.items():
+                    run.enter_context(
+                        mock.patch.object(owner, name, timed(stage, getattr(owner, name)))
+                    )
+                seconds.update(dict.fromkeys(stages, 0.0))
+                started = time.perf_counter()
+                with run:
+                    result = generate(
+                        paths[method], object=object_name, n=pairs, raw=method == "raw"
+                    )
+                times[method].append(time.perf_counter() - started)
+                for stage in stages:
+                    stage_seconds[method][stage].append(seconds[stage])
+                if method == "checked":
+                    checked = result
     check = checked.check
     return {
         "object": object_name,
@@ -303,7 +310,16 @@ def bench_checked(object_name: str, *, pairs: int, repeats: int, ckpt=None) -> d
             )
             for method in CHECKED_VARIANTS
         },
-        "check_query_seconds": float(np.median(check_seconds_of["checked"])),
+        "check_query_seconds": float(
+            np.median(
+                np.add(stage_seconds["checked"]["centring"], stage_seconds["checked"]["check"])
+            )
+        ),
+        **{
+            f"{method}_{stage}_seconds": float(np.median(values))
+            for method, by_stage in stage_seconds.items()
+            for stage, values in by_stage.items()
+        },
         "checked_pairs": len(checked.pairs),
         "shortfall": checked.shortfall,
         "sampled": check["counts"]["pairs"]["sampled"],
@@ -344,9 +360,13 @@ def main() -> None:
                 f"raw {row['pairs_asked']} pairs in {row['raw_seconds']:.2f} s"
             )
             for method in CHECKED_VARIANTS:
+                stages = ", ".join(
+                    f"{stage} {row[f'{method}_{stage}_seconds']:.2f}"
+                    for stage in ("sampling", "demotion", "centring", "check")
+                )
                 print(
-                    f"    {method:18s} {row[f'{method}_seconds']:7.2f} s, "
-                    f"{row[f'{method}_ratio_to_reference']:.3f} x the reference"
+                    f"    {method:30s} {row[f'{method}_seconds']:7.2f} s, "
+                    f"{row[f'{method}_ratio_to_reference']:.3f} x the reference ({stages} s)"
                 )
         if args.json:
             with open(args.json, "w") as handle:
